@@ -1,0 +1,70 @@
+"""The `workbench` command: one entry point, one subcommand per module in `workbench.commands`.
+
+Each command module defines `register(subparsers)` (argparse only, cheap) and does its heavy
+imports inside the function it runs, so `workbench --help` stays fast. A command appears when
+its module exists: nothing here is a placeholder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import pkgutil
+import sys
+from collections.abc import Sequence
+
+import workbench
+from workbench import commands
+
+__all__ = ["CommandError", "build_parser", "main"]
+
+
+class CommandError(Exception):
+    """A user-facing failure: printed as `workbench: error: ...` with exit status 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="workbench",
+        description="Point-cloud workbench for a SICK LMS291 on a pan/tilt turret.",
+    )
+    parser.add_argument("--version", action="version", version=f"workbench {workbench.__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    if not getattr(args, "run", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.run(args) or 0)
+    except CommandError as err:
+        print(f"workbench: error: {err}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as err:
+        # library errors carry the file/key/value; show them without a traceback
+        if args.verbose:
+            raise
+        print(f"workbench: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("workbench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

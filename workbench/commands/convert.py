@@ -1,0 +1,49 @@
+"""`workbench convert`: range log ⇄ PLY cloud (through the geometry of eq. 1–6)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "convert",
+        help="range log (.npz) <-> point cloud (.ply)",
+        description="Convert a range log to a PLY cloud of world points (one per finite reading, "
+        "with time, range, beam, scan, label, keep fields), or such a PLY back to a range log.",
+    )
+    p.add_argument("input", type=Path, help="a range log (.npz) or a workbench PLY")
+    p.add_argument("--out", "-o", type=Path, required=True, help="output .ply or .npz")
+    p.add_argument(
+        "--robot",
+        type=Path,
+        default=None,
+        help="robot config TOML (mount offsets); default configs/robot/morcs1.toml",
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from workbench.cli import CommandError
+    from workbench.cloud import block_to_cloud, cloud_to_block
+    from workbench.config import load_robot
+    from workbench.io import load_range_log, read_ply, save_range_log, write_ply
+
+    src, dst = args.input.suffix.lower(), args.out.suffix.lower()
+    if src == ".npz" and dst == ".ply":
+        block = load_range_log(args.input)
+        mount = load_robot(args.robot).mount.to_mount()
+        fields = block_to_cloud(block, mount)
+        write_ply(args.out, fields, comments=(f"workbench convert from {args.input.name}",))
+        print(
+            f"{args.out}: {fields['x'].size} points from {block.n_scans} scans x {block.n_beams} beams"
+        )
+        return 0
+    if src == ".ply" and dst == ".npz":
+        block = cloud_to_block(read_ply(args.input), source=str(args.input))
+        save_range_log(args.out, block)
+        print(f"{args.out}: {block.n_scans} scans x {block.n_beams} beams")
+        return 0
+    msg = f"cannot convert {args.input} ({src or 'no suffix'}) to {args.out} ({dst or 'no suffix'}): use .npz -> .ply or .ply -> .npz"
+    raise CommandError(msg)
