@@ -43,8 +43,9 @@ class BeamLayout:
         return self.n_turns / self.rotation_hz
 
 
-def beam_layout(fov_deg: float = 180.0, resolution_deg: float = 0.5,
-                rotation_hz: float = ROTATION_HZ) -> BeamLayout:
+def beam_layout(
+    fov_deg: float = 180.0, resolution_deg: float = 0.5, rotation_hz: float = ROTATION_HZ
+) -> BeamLayout:
     """The beam angles and per-beam times of a complete scan (see module docstring)."""
     if fov_deg not in (100.0, 180.0):
         msg = f"field of view must be 100 or 180 deg, got {fov_deg!r}"
