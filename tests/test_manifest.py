@@ -1,0 +1,19 @@
+from pathlib import Path
+
+from workbench.manifest import Manifest, file_sha256, load_manifest
+
+
+def test_manifest_records_outputs_with_hashes_and_merges_runs(tmp_path: Path) -> None:
+    (tmp_path / "a.txt").write_text("hello")
+    m = Manifest(tmp_path, "survey", seeds={"scene": 1})
+    m.add_output(tmp_path / "a.txt", "text")
+    m.write()
+    (tmp_path / "b.txt").write_text("world")
+    m2 = Manifest(tmp_path, "drive", seeds={"noise": 2})
+    m2.add_output(tmp_path / "b.txt", "text")
+    m2.write()
+    got = load_manifest(tmp_path)
+    assert set(got["outputs"]) == {"a.txt", "b.txt"}
+    assert got["outputs"]["a.txt"]["sha256"] == file_sha256(tmp_path / "a.txt")
+    assert got["seeds"] == {"scene": 1, "noise": 2}
+    assert got["command"] == "drive" and got["history"][0]["command"] == "survey"

@@ -1,0 +1,131 @@
+"""`manifest.json`: what a run read, how it was configured, and every file it wrote (with hash).
+
+Every command that writes a run directory records it through `Manifest`, so a run can be
+reproduced (seeds, config, versions) and its outputs checked (sha256).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["Manifest", "file_sha256", "load_manifest"]
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with Path(path).open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for dist in (
+        "turret-workbench",
+        "numpy",
+        "scipy",
+        "open3d-cpu",
+        "open3d",
+        "trimesh",
+        "pyserial",
+    ):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            continue
+    return out
+
+
+@dataclass
+class Manifest:
+    """Collects a run's provenance; `write()` puts it in `run_dir/manifest.json` atomically."""
+
+    run_dir: Path
+    command: str
+    inputs: dict[str, Any] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    seeds: dict[str, int] = field(default_factory=dict)
+    outputs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    results: dict[str, Any] = field(default_factory=dict)
+    started: float = field(default_factory=time.time)
+
+    def __post_init__(self) -> None:
+        self.run_dir = Path(self.run_dir)
+        existing = self.run_dir / "manifest.json"
+        if existing.exists():
+            # several commands may write into one run directory (demo): keep what is recorded
+            try:
+                old = json.loads(existing.read_text())
+            except (OSError, json.JSONDecodeError):
+                old = {}
+            for key in ("inputs", "config", "seeds", "outputs", "results"):
+                merged = dict(old.get(key, {}))
+                merged.update(getattr(self, key))
+                setattr(self, key, merged)
+            self._history = [
+                *old.get("history", []),
+                {"command": old.get("command"), "started": old.get("started")},
+            ]
+        else:
+            self._history = []
+
+    def add_output(self, path: str | Path, kind: str, **info: Any) -> Path:
+        """Record a file written by the run (hashed now), keyed by its path relative to run_dir."""
+        path = Path(path)
+        try:
+            key = str(path.resolve().relative_to(self.run_dir.resolve()))
+        except ValueError:
+            key = str(path)
+        self.outputs[key] = {
+            "kind": kind,
+            "bytes": path.stat().st_size,
+            "sha256": file_sha256(path),
+            **info,
+        }
+        return path
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "command": self.command,
+            "argv": sys.argv,
+            "started": self.started,
+            "finished": time.time(),
+            "versions": _versions(),
+            "inputs": self.inputs,
+            "config": self.config,
+            "seeds": self.seeds,
+            "outputs": self.outputs,
+            "results": self.results,
+            "history": self._history,
+        }
+
+    def write(self) -> Path:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        path = self.run_dir / "manifest.json"
+        fd, tmp = tempfile.mkstemp(prefix=".manifest.", suffix=".tmp", dir=self.run_dir)
+        with os.fdopen(fd, "w") as fh:
+            json.dump(self.to_dict(), fh, indent=2, sort_keys=True, default=str)
+            fh.write("\n")
+        os.replace(tmp, path)
+        return path
+
+
+def load_manifest(run_dir: str | Path) -> dict[str, Any]:
+    path = Path(run_dir) / "manifest.json"
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError as err:
+        msg = f"{path}: no manifest (is {run_dir} a run directory?)"
+        raise FileNotFoundError(msg) from err
