@@ -27,6 +27,8 @@ _LAZY = {
     "lms+socket": "drivers.lms2xx.client",
     "sim": "drivers.sim.source",
     "replay": "drivers.recording",
+    "uos": "drivers.importers",
+    "carmen": "drivers.importers",
 }
 
 
