@@ -1,0 +1,326 @@
+"""Height map (eq. 7), tiles and smoothing (eq. 11): known answers and oracle tests."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from workbench.heightmap import (
+    HeightMap,
+    TileGrid,
+    cell_index,
+    fill_gaps,
+    gaussian_kernel,
+    quantise,
+    smooth,
+)
+
+# -- eq. (7) ----------------------------------------------------------------------------------
+
+
+def test_cell_index_floor_on_hand_placed_points_including_negative():
+    # cell 3 cm: x = 0.01 → 0; −0.01 → −1 (C truncation would give 0); −0.03 → −1; −0.031 → −2
+    x = np.array([0.01, -0.01, -0.029, -0.031, 0.045, 0.061, -0.095])
+    y = np.array([-0.001, 0.0, 0.029, -0.06 - 1e-9, -1.0, 2.0, 0.0])
+    m, n = cell_index(x, y, 0.03)
+    assert m.tolist() == [0, -1, -1, -2, 1, 2, -4]
+    assert n.tolist() == [-1, 0, 0, -3, -34, 66, 0]
+    assert m.dtype == np.int64
+    # with an origin the index counts from that corner
+    m, n = cell_index([1.0], [-1.0], 0.03, origin=(0.985, -1.015))
+    assert (m.tolist(), n.tolist()) == ([0], [0])
+
+
+def test_cell_index_rejects_nan_and_bad_cell():
+    with pytest.raises(ValueError, match="must be finite"):
+        cell_index([np.nan], [0.0], 0.03)
+    with pytest.raises(ValueError, match=r"cell must be > 0 m, got 0"):
+        cell_index([0.0], [0.0], 0)
+
+
+def test_quantise_floor():
+    q = quantise([0.0, 0.019, 0.02, 0.05, -0.001, -0.02, -0.021, np.nan], 0.02)
+    assert q[:-1].tolist() == [0, 0, 1, 2, -1, -1, -2]
+    assert np.isnan(q[-1])
+    with pytest.raises(ValueError, match=r"quantum must be > 0 m, got -1"):
+        quantise([0.0], -1)
+
+
+# -- the map ----------------------------------------------------------------------------------
+
+
+def _pts(*rows):
+    return np.array(rows, dtype=np.float64)
+
+
+@pytest.mark.parametrize(("aggregate", "expected"), [("max", 0.30), ("mean", 0.20), ("last", 0.10)])
+def test_aggregates_hits_and_last_hit(aggregate, expected):
+    hm = HeightMap(aggregate=aggregate)
+    xyz = _pts([0.01, 0.01, 0.20], [0.02, 0.02, 0.30], [0.005, 0.025, 0.10], [1.0, 1.0, 0.5])
+    t = np.array([0.0, 0.1, 0.2, 0.05])
+    cells = hm.add_points(xyz, t)
+    assert sorted(zip(*hm.grid.cells(cells), strict=True)) == [(0, 0), (33, 33)]
+    layers = hm.to_layers()
+    assert layers.shape == (34, 34)
+    assert layers.layers["height"][0, 0] == pytest.approx(expected)
+    assert layers.layers["height"][33, 33] == 0.5
+    assert layers.layers["hits"][0, 0] == 3 and layers.layers["hits"][33, 33] == 1
+    assert layers.layers["last_hit"][0, 0] == 0.2
+    # everything else is explicitly unknown, not 0
+    assert layers.layers["unknown"].sum() == 34 * 34 - 2
+    assert np.isnan(layers.layers["height"][1, 0]) and np.isnan(layers.layers["last_hit"][1, 0])
+    assert np.array_equal(layers.origin, [0.0, 0.0])
+
+
+def test_last_is_by_data_time_and_ties_keep_input_order():
+    hm = HeightMap(aggregate="last")
+    hm.add_points(_pts([0, 0, 0.3], [0, 0, 0.1], [0, 0, 0.2]), np.array([2.0, 1.0, 2.0]))
+    assert hm.heights_at(hm.grid.keys([0], [0]))[0] == 0.2
+
+
+def test_nan_points_are_skipped():
+    hm = HeightMap()
+    cells = hm.add_points(_pts([np.nan, 0, 0], [0.1, 0.1, 0.1]), [0.0, 0.0])
+    assert cells.size == 1 and hm.n_points == 1
+
+
+def test_growth_without_clipping_far_apart_negative_and_positive():
+    hm = HeightMap(tile=64)
+    xyz = _pts([-1234.56, -789.01, 0.4], [987.65, 1500.2, -0.2], [0.0, 0.0, 0.1])
+    hm.add_points(xyz, [0.0, 1.0, 2.0])
+    # only the tiles holding data exist: memory is bounded by the area seen
+    assert hm.grid.n_tiles == 3
+    per_tile = 64 * 64 * (8 + 4 + 8)
+    assert 3 * per_tile <= hm.nbytes <= 2 * 3 * per_tile
+    for x, y, z in xyz:
+        win = hm.window(x, y, 2)
+        assert win.shape == (4, 4)
+        assert win.layers["height"][2, 2] == z  # the centre cell holds the point
+        assert win.origin[0] <= x < win.origin[0] + 4 * 0.03
+        assert win.origin[1] <= y < win.origin[1] + 4 * 0.03
+    m, n = hm.cell_of(-1234.56, -789.01)
+    assert (int(m), int(n)) == (math.floor(-1234.56 / 0.03), math.floor(-789.01 / 0.03))
+    with pytest.raises(ValueError, match="more than max_cells"):
+        hm.to_layers(max_cells=1000)
+
+
+def test_far_beyond_the_grid_is_an_error():
+    hm = HeightMap(tile=4)
+    with pytest.raises(ValueError, match=r"beyond ±4194304 cells"):
+        hm.add_points(_pts([1e6, 0, 0]), [0.0])
+
+
+def test_revisit_restarts_max_so_a_walked_away_pedestrian_leaves_no_ghost():
+    hm = HeightMap(aggregate="max", revisit_gap=1.0)
+    key = hm.grid.keys([0], [0])
+    hm.add_points(_pts([0.01, 0.01, 1.7], [0.01, 0.01, 1.6]), [10.0, 10.5])
+    assert hm.heights_at(key)[0] == 1.7
+    hm.add_points(_pts([0.01, 0.01, 0.01]), [11.0])  # same visit (0.5 s later): max holds
+    assert hm.heights_at(key)[0] == 1.7
+    hm.add_points(_pts([0.01, 0.01, 0.0], [0.01, 0.01, 0.02]), [20.0, 20.1])  # a new visit
+    assert hm.heights_at(key)[0] == 0.02
+    assert hm.grid.gather("hits", key)[0] == 5
+    forever = HeightMap(aggregate="max", revisit_gap=math.inf)
+    forever.add_points(_pts([0, 0, 1.7]), [0.0])
+    forever.add_points(_pts([0, 0, 0.0]), [100.0])
+    assert forever.heights_at(key)[0] == 1.7
+
+
+def _reference(points, times, aggregate, gap):
+    """Slow, obviously-correct per-point version of HeightMap.add_points (one call)."""
+    state = {}
+    order = sorted(range(len(times)), key=lambda i: times[i])  # stable: ties in input order
+    for i in order:
+        x, y, z = points[i]
+        c = (math.floor(x / 0.03), math.floor(y / 0.03))
+        if c not in state:
+            state[c] = {"vals": [z], "last": times[i], "hits": 1}
+            continue
+        s = state[c]
+        if times[i] - s["last"] > gap:
+            s["vals"] = []
+        s["vals"].append(z)
+        s["last"] = max(s["last"], times[i])
+        s["hits"] += 1
+    out = {}
+    for c, s in state.items():
+        v = s["vals"]
+        h = {"max": max(v), "mean": sum(v) / len(v), "last": v[-1]}[aggregate]
+        out[c] = (h, s["hits"], s["last"])
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    n=st.integers(1, 60),
+    aggregate=st.sampled_from(["max", "mean", "last"]),
+    chunks=st.integers(1, 4),
+)
+def test_add_points_equals_slow_reference_in_any_chunking(seed, n, aggregate, chunks):
+    gen = np.random.default_rng(seed)
+    xyz = np.column_stack(
+        [gen.uniform(-0.1, 0.1, n), gen.uniform(-0.1, 0.1, n), gen.normal(0, 0.1, n)]
+    )
+    t = np.sort(gen.integers(0, 12, n).astype(float) * 0.25)
+    ref = _reference(xyz.tolist(), t.tolist(), aggregate, 1.0)
+    hm = HeightMap(aggregate=aggregate, revisit_gap=1.0, tile=4)
+    cuts = np.linspace(0, n, chunks + 1).astype(int)
+    for a, b in itertools.pairwise(cuts):
+        hm.add_points(xyz[a:b], t[a:b])
+    cells = list(ref)
+    keys = hm.grid.keys([c[0] for c in cells], [c[1] for c in cells])
+    got_h = hm.heights_at(keys)
+    got_hits = hm.grid.gather("hits", keys)
+    got_last = hm.grid.gather("last_hit", keys)
+    for i, c in enumerate(cells):
+        assert got_h[i] == pytest.approx(ref[c][0], abs=1e-12)
+        assert got_hits[i] == ref[c][1]
+        assert got_last[i] == ref[c][2]
+    assert hm.to_layers().layers["unknown"].size - hm.to_layers().layers["unknown"].sum() == len(
+        ref
+    )
+
+
+def test_window_equals_the_same_cells_of_the_whole_map():
+    gen = np.random.default_rng(3)
+    xyz = np.column_stack(
+        [gen.uniform(-1, 1, 3000), gen.uniform(-1, 1, 3000), gen.normal(0, 0.05, 3000)]
+    )
+    hm = HeightMap(tile=16)
+    hm.add_points(xyz, np.zeros(3000))
+    full = hm.to_layers()
+    m0, _, n0, _ = full.meta["cell_bounds"]
+    win = hm.window(0.2, -0.3, 10)
+    mc, nc = hm.cell_of(0.2, -0.3)
+    sl = np.s_[int(mc) - 10 - m0 : int(mc) + 10 - m0, int(nc) - 10 - n0 : int(nc) + 10 - n0]
+    for name in ("height", "height_smoothed", "hits", "unknown"):
+        assert np.array_equal(win.layers[name], full.layers[name][sl], equal_nan=True), name
+
+
+def test_tile_grid_keys_round_trip_and_dense():
+    grid = TileGrid({"v": (np.int16, -1)}, tile=8)
+    m = np.array([-17, -1, 0, 7, 8, 100, -100])
+    n = np.array([5, -9, 0, -8, 7, -3, 44])
+    keys = grid.keys(m, n)
+    mm, nn = grid.cells(keys)
+    assert mm.tolist() == m.tolist() and nn.tolist() == n.tolist()
+    for (tile_key, sl), want in zip(grid.groups(np.sort(keys)), [1] * 7, strict=False):
+        arr = grid.tile_arrays(tile_key)
+        arr["v"][grid.local(np.sort(keys)[sl])] = want
+    dense = grid.dense("v", -100, 101, -10, 45)
+    assert dense.shape == (201, 55)
+    assert dense.sum() == 7 * 1 + (-1) * (201 * 55 - 7)
+    assert dense[-17 + 100, 5 + 10] == 1 and dense[0 + 100, 1 + 10] == -1
+    assert grid.gather("v", np.array([[keys[0], grid.keys([3], [3])[0]]])).tolist() == [[1, -1]]
+    with pytest.raises(ValueError, match="power of two"):
+        TileGrid({"v": (np.int8, 0)}, tile=48)
+
+
+# -- eq. (11) ---------------------------------------------------------------------------------
+
+
+def test_gaussian_kernel_r1_k1():
+    w = gaussian_kernel(1, 1.0)
+    e1, e2 = math.exp(-1), math.exp(-2)
+    assert np.allclose(w, [[e2, e1, e2], [e1, 1, e1], [e2, e1, e2]])
+    with pytest.raises(ValueError, match="radius must be an integer >= 1, got 0"):
+        gaussian_kernel(0)
+    with pytest.raises(ValueError, match="k must be > 0"):
+        gaussian_kernel(1, 0.0)
+
+
+def test_normalised_smoothing_of_a_field_with_a_hole_equals_the_hand_computation():
+    e1, e2 = math.exp(-1), math.exp(-2)
+    h = np.array(
+        [
+            [0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.1, np.nan, 0.0],
+            [0.0, 0.0, 0.2, 0.0],
+            [np.nan, np.nan, np.nan, np.nan],
+        ]
+    )
+    s = smooth(h, radius=1, k=1.0, min_weight=0.4)
+    # the hole at (1, 2): known neighbours (0,1)(0,2)(0,3)(1,1)(1,3)(2,1)(2,2)(2,3)
+    num = e1 * 0.1 + e1 * 0.2  # (1,1) left and (2,2) below are direct neighbours
+    den = 4 * e1 + 4 * e2
+    assert s[1, 2] == pytest.approx(num / den)
+    # a known cell: normalised over its known neighbours, (1,1) has all 8 known but (1,2)
+    den11 = 1 + 3 * e1 + 4 * e2
+    num11 = 0.1 + e2 * 0.2
+    assert s[1, 1] == pytest.approx(num11 / den11)
+    # corner (0,0): neighbours beyond the array are unknown
+    assert s[0, 0] == pytest.approx((e2 * 0.1) / (1 + 2 * e1 + e2))
+    # the bottom row is unknown: (3,1) sees row 2 only, (2,1) direct and (2,0), (2,2) diagonal
+    w31 = e1 + 2 * e2
+    assert w31 / (1 + 4 * e1 + 4 * e2) < 0.4
+    assert np.isnan(s[3]).all()
+    # with a lower threshold the row fills from above
+    s2 = smooth(h, min_weight=0.2)
+    assert s2[3, 1] == pytest.approx((e2 * 0.2) / w31)
+
+
+def test_gap_between_two_known_rows_is_filled_and_far_unknown_stays_unknown():
+    h = np.full((7, 5), np.nan)
+    h[1] = 0.1
+    h[3] = 0.3
+    s = smooth(h)
+    assert np.allclose(s[2, 1:4], 0.2)  # symmetric gap → mean of the rows
+    assert np.isnan(s[5]).all() and np.isnan(s[6]).all()
+    filled = fill_gaps(h, s)
+    assert np.array_equal(filled[1], h[1]) and np.array_equal(filled[3], h[3])
+    assert np.allclose(filled[2, 1:4], 0.2)
+
+
+def _paper_literal(a, radius, k):
+    """Eq. (11) as printed, with two loops: unknown and out-of-array cells are 0."""
+    n_x, n_y = a.shape
+    out = np.zeros_like(a)
+    wsum = sum(
+        math.exp(-k * (i * i + j * j))
+        for i in range(-radius, radius + 1)
+        for j in range(-radius, radius + 1)
+    )
+    for m in range(n_x):
+        for n in range(n_y):
+            acc = 0.0
+            for i in range(-radius, radius + 1):
+                for j in range(-radius, radius + 1):
+                    if 0 <= m + i < n_x and 0 <= n + j < n_y and not math.isnan(a[m + i, n + j]):
+                        acc += a[m + i, n + j] * math.exp(-k * (i * i + j * j))
+            out[m, n] = acc / wsum
+    return out
+
+
+@pytest.mark.parametrize(("radius", "k"), [(1, 1.0), (2, 0.5), (1, 3.0)])
+def test_paper_mode_equals_eq_11_literally(radius, k):
+    gen = np.random.default_rng(11)
+    a = gen.integers(-3, 8, (9, 7)).astype(float)
+    a[gen.random(a.shape) < 0.2] = np.nan
+    got = smooth(a, radius=radius, k=k, mode="paper")
+    assert np.allclose(got, _paper_literal(a, radius, k), rtol=0, atol=1e-12)
+
+
+def test_to_layers_paper_mode_smooths_the_quantised_heights():
+    hm = HeightMap()
+    hm.add_points(_pts([0.01, 0.01, 0.05], [0.04, 0.01, 0.01]), [0.0, 0.0])
+    layers = hm.to_layers(mode="paper")
+    a = np.array([[0.04], [0.0]])  # cells (0, 0) and (1, 0) quantised: 2 quanta, 0 quanta
+    ref = _paper_literal(np.pad(a, 1), 1, 1.0)[1:-1, 1:-1]
+    assert np.allclose(layers.layers["height_smoothed"], ref)
+
+
+def test_smooth_rejects_bad_input():
+    with pytest.raises(ValueError, match="2-D"):
+        smooth(np.zeros(3))
+    with pytest.raises(ValueError, match="mode must be 'normalised' or 'paper', got 'x'"):
+        smooth(np.zeros((3, 3)), mode="x")
+    with pytest.raises(ValueError, match=r"min_weight must be in \[0, 1\], got 1.5"):
+        smooth(np.zeros((3, 3)), min_weight=1.5)
+    with pytest.raises(ValueError, match="aggregate must be 'max', 'mean' or 'last', got 'min'"):
+        HeightMap(aggregate="min")
