@@ -1,0 +1,217 @@
+"""Filters on range images: the paper's DAF (eq. 8–10) and the baselines, by name, in chains.
+
+Every filter is one module with a batch function ``fn(block, *, params...) -> keep`` and a
+streaming class ``Filter(params).push(block) -> ScanBlock | None`` / ``flush()`` equal to it
+(DESIGN §4). `get(name)` returns the registry entry; `build_chain` / `load_chain` /
+`apply_chain` run an ordered list of filters whose decisions are ANDed. Importing this package
+does not import Open3D (only `sor` / `ror` do, when they run).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.config import ConfigError
+from workbench.filters import daf, none
+from workbench.filters._registry import FilterSpec, Stream, params_to_dict
+from workbench.filters._stream import _concat, _slice, with_keep
+from workbench.filters.daf import DafParams, DynamicAdaptiveFilter, threshold
+from workbench.filters.sigma import SigmaTable, load_sigma_table
+from workbench.geometry import Mount
+from workbench.scan import ScanBlock
+
+__all__ = [
+    "REGISTRY",
+    "DafParams",
+    "DynamicAdaptiveFilter",
+    "FilterChain",
+    "FilterSpec",
+    "SigmaTable",
+    "Stream",
+    "apply_chain",
+    "build_chain",
+    "get",
+    "load_chain",
+    "load_sigma_table",
+    "names",
+    "params_to_dict",
+    "threshold",
+]
+
+#: name -> FilterSpec, in the order of DESIGN §4
+REGISTRY: dict[str, FilterSpec] = {m.SPEC.name: m.SPEC for m in (daf, none)}
+
+
+def names() -> list[str]:
+    """The registered filter names."""
+    return list(REGISTRY)
+
+
+def get(name: str) -> FilterSpec:
+    """The registry entry for `name` (``daf``, ``cas``, ``median``, ``temporal-median``,
+    ``shadow``, ``speckle``, ``sor``, ``ror``, ``none``)."""
+    try:
+        return REGISTRY[name]
+    except (KeyError, TypeError):
+        msg = f"unknown filter {name!r}; known filters: {', '.join(REGISTRY)}"
+        raise ValueError(msg) from None
+
+
+def _member(entry: Mapping[str, Any], *, source: str, prefix: str) -> tuple[FilterSpec, Any]:
+    if not isinstance(entry, Mapping):
+        raise ConfigError(source, prefix, f"expected a table with a 'method' key, got {entry!r}")
+    if "method" not in entry:
+        raise ConfigError(source, f"{prefix}.method", "missing key (required)")
+    method = entry["method"]
+    if method not in REGISTRY:
+        raise ConfigError(
+            source,
+            f"{prefix}.method",
+            f"unknown filter {method!r}; known filters: {', '.join(REGISTRY)}",
+        )
+    spec = REGISTRY[method]
+    values = {k: v for k, v in entry.items() if k != "method"}
+    return spec, spec.make_params(values, source=source, prefix=prefix)
+
+
+class FilterChain:
+    """An ordered list of filters run on one stream; `keep` is the AND of their decisions.
+
+    Every member sees the same readings (a member's rejections do not hide readings from the
+    next one), so the order does not change the result; the chain emits a scan once every
+    member has decided it, so its delay is the largest member's. An incoming block's own
+    `keep` is ANDed in as well.
+
+    Parameters
+    ----------
+    members : sequence of (FilterSpec, params)
+    mount : Mount — for the filters that work on world points (cas, sor, ror).
+    """
+
+    def __init__(self, members: Sequence[tuple[FilterSpec, Any]], *, mount: Mount | None = None):
+        if not members:
+            msg = "a filter chain needs at least one filter (use method 'none' to keep everything)"
+            raise ValueError(msg)
+        self.mount = mount or Mount()
+        self.members = [(spec, spec._params(p)) for spec, p in members]
+        self._streams = [spec.stream(p, mount=self.mount) for spec, p in self.members]
+        self._inputs: list[ScanBlock] = []
+        self._decided: list[list[np.ndarray]] = [[] for _ in self._streams]
+
+    @property
+    def names(self) -> list[str]:
+        return [spec.name for spec, _ in self.members]
+
+    def describe(self) -> list[dict[str, Any]]:
+        """The chain as `[{"method": name, **params}, ...]` (JSON-ready, for metadata)."""
+        return [{"method": spec.name, **params_to_dict(p)} for spec, p in self.members]
+
+    def batch(self, block: ScanBlock) -> np.ndarray:
+        """keep : (n_scans, n_beams) bool — the AND of every member's batch decision."""
+        keep = np.ones(block.ranges.shape, dtype=bool)
+        for spec, p in self.members:
+            keep &= spec.batch(block, p, mount=self.mount)
+        return keep
+
+    def push(self, block: ScanBlock) -> ScanBlock | None:
+        """Feed a block; returns the scans every member has decided, or None."""
+        self._inputs.append(block)
+        for k, stream in enumerate(self._streams):
+            out = stream.push(block)
+            if out is not None and out.n_scans:
+                self._decided[k].append(out.keep)
+        return self._release()
+
+    def flush(self) -> ScanBlock | None:
+        """The end of the stream: every held scan, decided."""
+        for k, stream in enumerate(self._streams):
+            out = stream.flush()
+            if out is not None and out.n_scans:
+                self._decided[k].append(out.keep)
+        result = self._release()
+        self._inputs, self._decided = [], [[] for _ in self._streams]
+        return result
+
+    def _release(self) -> ScanBlock | None:
+        ready = min(sum(len(k) for k in queue) for queue in self._decided)
+        if ready == 0:
+            return None
+        keep = None
+        for k, queue in enumerate(self._decided):
+            joined = queue[0] if len(queue) == 1 else np.concatenate(queue)
+            part, rest = joined[:ready], joined[ready:]
+            self._decided[k] = [rest] if len(rest) else []
+            keep = part if keep is None else keep & part
+        rows, m = 0, 0
+        while rows < ready:
+            rows += self._inputs[m].n_scans
+            m += 1
+        head = _concat(self._inputs[:m])
+        rest_blocks = self._inputs[m:]
+        if rows > ready:
+            rest_blocks.insert(0, _slice(head, ready, None))
+            head = _slice(head, 0, ready)
+        self._inputs = rest_blocks
+        return with_keep(head, keep)
+
+
+def build_chain(chain: Sequence[Mapping[str, Any]], *, mount: Mount | None = None) -> FilterChain:
+    """A `FilterChain` from ``[{"method": name, **params}, ...]`` (parameters validated)."""
+    if isinstance(chain, Mapping):
+        chain = [chain]
+    members = [
+        _member(entry, source="filter chain", prefix=f"filters[{i}]")
+        for i, entry in enumerate(chain)
+    ]
+    return FilterChain(members, mount=mount)
+
+
+def load_chain(path: str | Path) -> list[dict[str, Any]]:
+    """Read a chain from TOML: an array of tables ``[[filters]]`` each with ``method = "..."`` and
+    that filter's parameters. Every entry is validated now (errors name the file and the key,
+    e.g. ``filters[1].sigma``); a relative σ-table path is taken relative to the file."""
+    path = Path(path)
+    source = str(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError as err:
+        raise ConfigError(source, "", "file not found") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(source, "", f"not valid TOML: {err}") from err
+    if "filters" not in data:
+        raise ConfigError(source, "filters", "missing array of tables [[filters]] (required)")
+    unknown = sorted(set(data) - {"filters", "description"})
+    if unknown:
+        raise ConfigError(source, unknown[0], "unknown key; a chain file has [[filters]] tables")
+    entries = data["filters"]
+    if not isinstance(entries, list) or not entries:
+        raise ConfigError(
+            source, "filters", f"expected a non-empty array of tables, got {entries!r}"
+        )
+    chain = []
+    for i, entry in enumerate(entries):
+        entry = dict(entry) if isinstance(entry, Mapping) else entry
+        if isinstance(entry, dict) and isinstance(entry.get("sigma"), str):
+            local = path.parent / entry["sigma"]
+            if not Path(entry["sigma"]).is_absolute() and local.exists():
+                entry["sigma"] = str(local)
+        _member(entry, source=source, prefix=f"filters[{i}]")
+        chain.append(entry)
+    return chain
+
+
+def apply_chain(
+    block: ScanBlock,
+    chain: Sequence[Mapping[str, Any]] | FilterChain,
+    *,
+    mount: Mount | None = None,
+) -> np.ndarray:
+    """keep : (n_scans, n_beams) bool — a chain's batch decision on a whole block."""
+    if not isinstance(chain, FilterChain):
+        chain = build_chain(chain, mount=mount)
+    return chain.batch(block)

@@ -1,0 +1,275 @@
+"""The dynamic adaptive filter (DAF) of the paper, PAPER §4, eq. (8)–(10).
+
+A reading ρ(i, j) (scan i, beam j) is noise when even its closest direct neighbour in the range
+image — the same beam in scans i ± 1, beams j ± 1 in the same scan (eq. 9) — differs from it by
+more than δ = σ(ρ) + (|v_target| + |v_robot|)·T (eq. 10; T = 0.04 s is the paper's 1/25).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from workbench.config import ConfigValueError, spec
+from workbench.filters._registry import FilterSpec
+from workbench.filters._stream import ScanWindowStream
+from workbench.filters.sigma import SigmaTable, resolve_sigma
+from workbench.scan import ScanBlock
+
+__all__ = [
+    "DafParams",
+    "DynamicAdaptiveFilter",
+    "daf",
+    "neighbour_dmin",
+    "robot_speed",
+    "threshold",
+]
+
+#: the paper's poll cycle: the 1/25 s of eq. (10)
+PAPER_PERIOD = 0.04
+
+
+@dataclass(frozen=True)
+class DafParams:
+    """Parameters of the DAF (TOML table / ``--param`` keys).
+
+    sigma : metres, a `SigmaTable` ``{edges = [...], sigma = [...]}`` or the path of the σ TOML
+        written by ``workbench calibrate``. Default 0.01 m: the paper's static δ of Fig. 4.
+    v_target : m/s — the fastest target to keep (paper: pedestrians, < 1 m/s).
+    v_robot : m/s, or ``"pose"`` for the robot's own speed per scan from the block's poses.
+    period : s — the time between two scans of the filter's input (paper: 0.04 s).
+    neighbourhood : 4 (eq. 9, the paper) or 8 (the whole 3×3 window of eq. 8).
+    """
+
+    sigma: float | SigmaTable | str = field(default=0.01, metadata=spec(lo=0.0))
+    v_target: float = field(default=0.0, metadata=spec(lo=0.0, hi=100.0))
+    v_robot: float | Literal["pose"] = field(default=0.0, metadata=spec(lo=0.0, hi=100.0))
+    period: float = field(default=PAPER_PERIOD, metadata=spec(lo=0.0, hi=10.0, lo_open=True))
+    neighbourhood: Literal[4, 8] = 4
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sigma", resolve_sigma(self.sigma))
+        if self.neighbourhood not in (4, 8) or isinstance(self.neighbourhood, bool):
+            raise ConfigValueError(
+                "neighbourhood", f"neighbourhood must be 4 or 8, got {self.neighbourhood!r}"
+            )
+        if not (isinstance(self.period, int | float) and self.period > 0):
+            raise ConfigValueError("period", f"period must be > 0 seconds, got {self.period!r}")
+
+
+def threshold(
+    rho: np.ndarray | float,
+    *,
+    sigma: float | SigmaTable | str,
+    v_target: float,
+    v_robot: float | np.ndarray,
+    period: float = PAPER_PERIOD,
+) -> np.ndarray | float:
+    """Eq. (10) in SI units: δ = σ(ρ) + (|v_target| + |v_robot|)·period.
+
+    Parameters
+    ----------
+    rho : float or (n_scans, n_beams) float — metres.
+    sigma : metres, a `SigmaTable`, or the path of a σ TOML.
+    v_target : m/s.
+    v_robot : m/s, a number or (n_scans,) — one speed per scan (row of `rho`).
+    period : s — the paper's 1/25 s is its 40 ms poll cycle.
+
+    Returns
+    -------
+    δ in metres, shaped like `rho` (a float for a scalar `rho` and scalar speeds).
+
+    Examples
+    --------
+    The paper's worked example: σ = 3 cm, pedestrians < 1 m/s, robot 0.25 m/s, ρ = 4 m.
+
+    >>> round(threshold(4.0, sigma=0.03, v_target=1.0, v_robot=0.25), 10)
+    0.08
+    """
+    sigma = resolve_sigma(sigma)
+    motion = _motion(v_target, v_robot, period, np.ndim(rho))
+    if isinstance(sigma, SigmaTable):
+        out = sigma(rho) + motion
+    else:
+        out = sigma + motion
+    if np.ndim(rho):
+        out = np.broadcast_to(out, np.shape(rho)).copy()
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def _motion(v_target: float, v_robot: float | np.ndarray, period: float, ndim: int):
+    if not period > 0:
+        msg = f"period must be > 0 seconds, got {period!r}"
+        raise ValueError(msg)
+    v_robot = np.asarray(v_robot, dtype=np.float64)
+    if v_robot.ndim == 0:
+        return (abs(float(v_target)) + abs(float(v_robot))) * period
+    if v_robot.ndim != 1:
+        msg = f"v_robot must be a number or (n_scans,), got shape {v_robot.shape}"
+        raise ValueError(msg)
+    motion = (abs(float(v_target)) + np.abs(v_robot)) * period
+    return motion[:, None] if ndim == 2 else motion
+
+
+def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
+    """Eq. (9): Δρ_min, the smallest |ρ(neighbour) − ρ(i, j)| over the valid direct neighbours.
+
+    Parameters
+    ----------
+    ranges : (n_scans, n_beams) float — metres; NaN where no echo.
+    neighbourhood : 4 — (i ± 1, j) and (i, j ± 1); 8 — the whole 3×3 window of eq. (8).
+
+    Returns
+    -------
+    (n_scans, n_beams) float64 — metres; NaN where the reading is NaN or has no valid neighbour
+    (outside the image is no neighbour; NaN readings are never neighbours).
+    """
+    r = np.asarray(ranges, dtype=np.float64)
+    if r.ndim != 2:
+        msg = f"ranges must be (n_scans, n_beams), got shape {r.shape}"
+        raise ValueError(msg)
+    if neighbourhood not in (4, 8):
+        msg = f"neighbourhood must be 4 or 8, got {neighbourhood!r}"
+        raise ValueError(msg)
+    dmin = np.full(r.shape, np.nan)
+    # each difference is shared by the two readings it joins; fmin ignores NaN (no neighbour)
+    pairs = [((slice(1, None), slice(None)), (slice(None, -1), slice(None)))]  # scans i, i-1
+    pairs.append(((slice(None), slice(1, None)), (slice(None), slice(None, -1))))  # beams
+    if neighbourhood == 8:
+        pairs.append(((slice(1, None), slice(1, None)), (slice(None, -1), slice(None, -1))))
+        pairs.append(((slice(1, None), slice(None, -1)), (slice(None, -1), slice(1, None))))
+    for a, b in pairs:
+        diff = r[a] - r[b]
+        np.abs(diff, out=diff)
+        np.fmin(dmin[a], diff, out=dmin[a])
+        np.fmin(dmin[b], diff, out=dmin[b])
+    return dmin
+
+
+def daf(
+    ranges: np.ndarray | ScanBlock,
+    *,
+    sigma: float | SigmaTable | str,
+    v_target: float = 0.0,
+    v_robot: float | np.ndarray | str = 0.0,
+    period: float = PAPER_PERIOD,
+    neighbourhood: int = 4,
+) -> np.ndarray:
+    """The DAF decision on a range image: keep where Δρ_min ≤ δ(ρ, v) (eq. 9–10).
+
+    Parameters
+    ----------
+    ranges : (n_scans, n_beams) float — metres, NaN where no echo; or a `ScanBlock`.
+    sigma : metres, a `SigmaTable` (σ by range band), or the path of a σ TOML.
+    v_target : m/s.
+    v_robot : m/s — a number, (n_scans,) per scan, or ``"pose"`` (needs a ScanBlock with poses:
+        the robot's speed from its poses, `robot_speed`).
+    period : s — time between scans (the paper's 0.04 s).
+    neighbourhood : {4, 8}
+
+    Returns
+    -------
+    keep : (n_scans, n_beams) bool — False for noise, for NaN readings and for readings with no
+    valid neighbour.
+    """
+    block = ranges if isinstance(ranges, ScanBlock) else None
+    r = block.ranges if block is not None else np.asarray(ranges, dtype=np.float64)
+    if isinstance(v_robot, str):
+        if v_robot != "pose":
+            msg = f"v_robot must be m/s, an (n_scans,) array or 'pose', got {v_robot!r}"
+            raise ValueError(msg)
+        if block is None:
+            msg = "v_robot='pose' needs a ScanBlock (its t and pose), got a bare range array"
+            raise ValueError(msg)
+        v_robot = robot_speed(block.t, block.poses())
+    elif np.ndim(v_robot) == 1 and np.shape(v_robot) != (r.shape[0],):
+        msg = f"v_robot must have one speed per scan ({r.shape[0]},), got shape {np.shape(v_robot)}"
+        raise ValueError(msg)
+    sigma = resolve_sigma(sigma)
+    dmin = neighbour_dmin(r, neighbourhood=neighbourhood)
+    excess = dmin - _motion(v_target, v_robot, period, 2)  # NaN stays NaN: never kept
+    if not isinstance(sigma, SigmaTable):
+        return excess <= sigma
+    # a band table: only readings between the smallest and the largest σ need their band
+    lo, hi = min(sigma.sigma), max(sigma.sigma)
+    keep = excess <= lo
+    unsure = (excess > lo) & (excess <= hi)
+    if unsure.any():
+        keep[unsure] = excess[unsure] <= sigma(r[unsure])
+    return keep
+
+
+def robot_speed(t: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """(n_scans,) float64 — m/s, the robot's translational speed from its poses.
+
+    Central differences inside, one-sided at the ends (numpy.gradient), so a scan's speed reads
+    only the scans beside it: the streaming filter, one scan behind, sees the same values.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    pose = np.asarray(pose, dtype=np.float64)
+    if t.size < 2:
+        return np.zeros(t.size)
+    velocity = np.gradient(pose[:, :3], t, axis=0)
+    return np.sqrt((velocity**2).sum(axis=1))
+
+
+class DynamicAdaptiveFilter:
+    """The DAF on a stream: `push(block)` returns the scans decided so far with `keep`.
+
+    A scan is judged once the next scan has arrived (eq. 9 needs scan i + 1), so the output is
+    one scan behind the input — the paper's one 40 ms cycle; `flush()` returns the last scan,
+    judged without a scan after it as the batch function does at the end of a log. The result
+    equals `daf` on the concatenated blocks, however the stream is split.
+
+    Parameters
+    ----------
+    params : DafParams, optional — defaults; keyword arguments override single fields.
+    """
+
+    name = "daf"
+
+    def __init__(self, params: DafParams | None = None, **overrides: Any) -> None:
+        params = params or DafParams()
+        self.params = dataclasses.replace(params, **overrides) if overrides else params
+        needs = ("ranges", "t", "pose") if self.params.v_robot == "pose" else ("ranges",)
+        self._stream = ScanWindowStream(self._decide, lookback=1, lookahead=1, needs=needs)
+
+    @property
+    def latency_scans(self) -> int:
+        return 1
+
+    def _decide(self, block: ScanBlock) -> np.ndarray:
+        return daf_block(block, self.params)
+
+    def push(self, block: ScanBlock) -> ScanBlock | None:
+        return self._stream.push(block)
+
+    def flush(self) -> ScanBlock | None:
+        return self._stream.flush()
+
+
+def daf_block(block: ScanBlock, params: DafParams) -> np.ndarray:
+    """`daf` on a block with its parameters in a `DafParams`."""
+    p = params
+    source = block if p.v_robot == "pose" else block.ranges
+    return daf(
+        source,
+        sigma=p.sigma,
+        v_target=p.v_target,
+        v_robot=p.v_robot,
+        period=p.period,
+        neighbourhood=p.neighbourhood,
+    )
+
+
+SPEC = FilterSpec(
+    name="daf",
+    params=DafParams,
+    summary="dynamic adaptive filter (PAPER §4): 4-neighbour Δρ_min against σ(ρ) + (|v_t|+|v_r|)·T",
+    latency="1 scan (the next scan is needed)",
+    run_batch=lambda block, p, mount: daf_block(block, p),
+    run_stream=lambda p, mount: DynamicAdaptiveFilter(p),
+)

@@ -1,0 +1,123 @@
+"""σ(ρ): the range noise of the scanner as a table of range bands (PAPER §4, eq. 10).
+
+The DAF's acceptance threshold starts from the standard deviation of a reading at its range;
+`workbench calibrate` estimates it per band from a static recording and writes the TOML that
+`load_sigma_table` reads back. Pure numpy apart from reading that small TOML file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from workbench.config import ConfigError, ConfigValueError, load_config, spec
+
+__all__ = ["SigmaLike", "SigmaTable", "load_sigma_table", "resolve_sigma", "sigma_at"]
+
+
+@dataclass(frozen=True)
+class SigmaTable:
+    """σ(ρ) as a piecewise-constant function of range: one value per range band.
+
+    Parameters
+    ----------
+    edges : (n_bands + 1,) float — metres, strictly increasing, >= 0. Band k is
+        ``edges[k] <= ρ < edges[k + 1]``; a range below the first edge takes the first band's σ,
+        one at or above the last edge the last band's (the table is clamped, never NaN).
+    sigma : (n_bands,) float — metres, >= 0.
+
+    Examples
+    --------
+    >>> table = SigmaTable(edges=(0.0, 4.0, 82.0), sigma=(0.01, 0.02))
+    >>> table(np.array([1.0, 4.0, 100.0])).tolist()
+    [0.01, 0.02, 0.02]
+    """
+
+    edges: tuple[float, ...] = field(metadata=spec(doc="band edges in metres"))
+    sigma: tuple[float, ...] = field(metadata=spec(doc="σ per band in metres"))
+
+    def __post_init__(self) -> None:
+        edges = tuple(float(e) for e in self.edges)
+        sigma = tuple(float(s) for s in self.sigma)
+        object.__setattr__(self, "edges", edges)
+        object.__setattr__(self, "sigma", sigma)
+        if len(edges) < 2:
+            raise ConfigValueError("edges", f"needs at least 2 band edges, got {list(edges)}")
+        if len(sigma) != len(edges) - 1:
+            raise ConfigValueError(
+                "sigma",
+                f"needs one value per band ({len(edges) - 1} for {len(edges)} edges), "
+                f"got {len(sigma)}: {list(sigma)}",
+            )
+        if not all(np.isfinite(edges)) or edges[0] < 0 or any(np.diff(edges) <= 0):
+            raise ConfigValueError(
+                "edges", f"must be finite, >= 0 and strictly increasing, got {list(edges)}"
+            )
+        if not all(np.isfinite(sigma)) or min(sigma) < 0:
+            raise ConfigValueError("sigma", f"must be finite and >= 0, got {list(sigma)}")
+
+    @property
+    def n_bands(self) -> int:
+        return len(self.sigma)
+
+    def __call__(self, rho: np.ndarray | float) -> np.ndarray:
+        """σ at range `rho` (any shape, metres); NaN ranges get the first band's σ."""
+        rho = np.asarray(rho, dtype=np.float64)
+        inner = np.asarray(self.edges[1:-1])
+        band = np.searchsorted(inner, np.nan_to_num(rho, nan=0.0), side="right")
+        return np.asarray(self.sigma)[band]
+
+
+#: what every filter accepts for σ: metres, a table, or the path of a table written by calibrate
+SigmaLike = float | SigmaTable | str
+
+
+@dataclass(frozen=True)
+class _SigmaFile:
+    sigma: SigmaTable
+    calibration: dict = field(default_factory=dict)
+
+
+def load_sigma_table(path: str | Path) -> SigmaTable:
+    """Read the σ(ρ) TOML written by `workbench calibrate` (table ``[sigma]`` with ``edges`` and
+    ``sigma``; an optional ``[calibration]`` table records how it was made).
+
+    A relative path that does not exist is also looked up under the shipped ``configs/``.
+    """
+    from workbench.config import CONFIG_DIR
+
+    path = Path(path)
+    if not path.is_absolute() and not path.exists() and (CONFIG_DIR / path).exists():
+        path = CONFIG_DIR / path
+    return load_config(path, _SigmaFile).sigma
+
+
+def sigma_at(rho: np.ndarray | float, sigma: SigmaLike | np.ndarray) -> np.ndarray | float:
+    """σ(ρ) for a number (returned as is), a `SigmaTable`, or the path of a σ TOML."""
+    if isinstance(sigma, str | Path):
+        sigma = load_sigma_table(sigma)
+    if isinstance(sigma, SigmaTable):
+        return sigma(rho)
+    return sigma
+
+
+def resolve_sigma(sigma: SigmaLike | Path, *, key: str = "sigma") -> float | SigmaTable:
+    """A filter parameter `sigma` made concrete: a path is loaded, a number checked (>= 0).
+
+    Raises `ConfigValueError` (carrying `key`) so that a config loader names the key."""
+    if isinstance(sigma, str | Path):
+        try:
+            return load_sigma_table(sigma)
+        except ConfigError as err:
+            raise ConfigValueError(key, f"cannot read the σ table: {err}") from err
+    if isinstance(sigma, SigmaTable):
+        return sigma
+    if isinstance(sigma, bool) or not isinstance(sigma, int | float | np.floating | np.integer):
+        msg = f"{key} must be metres, a SigmaTable or a σ TOML path, got {sigma!r}"
+        raise ConfigValueError(key, msg)
+    value = float(sigma)
+    if not np.isfinite(value) or value < 0:
+        raise ConfigValueError(key, f"{key} must be a finite number >= 0 (metres), got {sigma!r}")
+    return value
