@@ -6,11 +6,12 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 APT_PACKAGES := libusb-1.0-0 libgomp1 libvulkan1 mesa-vulkan-drivers
 
-.PHONY: help test lint format sysdeps install test-browser clean
+.PHONY: help test lint format sysdeps install test-browser clean bench
 
 help:
 	@echo "make test    run the test suite"
 	@echo "make lint    ruff check + format check"
+	@echo "make bench   throughput table (medians, x sensor rate, x Open3D SOR) -> bench.json"
 
 sysdeps:
 	@missing=""; for p in $(APT_PACKAGES); do \
@@ -39,6 +40,9 @@ install: sysdeps $(STAMP)
 test: install
 	@$(BIN)/python -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing on purpose"; fi; exit $$rc
+
+bench: install
+	$(BIN)/python experiments/bench.py --out bench.json
 
 lint: install
 	$(BIN)/ruff check .
