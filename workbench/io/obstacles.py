@@ -1,0 +1,261 @@
+"""The segmented obstacles of a map (eq. 13 memory ≥ 1) as a JSON list and GeoJSON footprints.
+
+Footprints are the exact outlines of each obstacle's cells (unions of `cell`-sized squares),
+exterior rings counter-clockwise and holes clockwise (RFC 7946 right-hand rule), in map-frame
+metres: x, y of the world frame whose grid origin `MapLayers.origin` is.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.io._atomic import write_text_atomic
+
+__all__ = [
+    "cell_footprint",
+    "obstacle_label_grid",
+    "obstacle_records",
+    "write_obstacles_geojson",
+    "write_obstacles_json",
+]
+
+FORMAT = "workbench-obstacles/1"
+
+
+def _has_cell_lists(obstacles: list[dict[str, Any]]) -> bool:
+    return bool(obstacles) and all(
+        isinstance(ob.get("cells"), list | tuple)
+        and all(isinstance(c, list | tuple) and len(c) == 2 for c in ob["cells"])
+        for ob in obstacles
+    )
+
+
+def obstacle_label_grid(layers: Any) -> np.ndarray:
+    """(n_x, n_y) int32: the id of the obstacle owning each cell, 0 for none.
+
+    Uses each obstacle's `cells` when it lists (m, n) indices; otherwise labels the connected
+    (8-neighbour) components of memory ≥ 1 in scan order, ids 1, 2, … (the order of
+    `scipy.ndimage.label`).
+    """
+    grid = np.zeros(layers.shape, np.int32)
+    if _has_cell_lists(layers.obstacles):
+        for ob in layers.obstacles:
+            cells = np.asarray(ob["cells"], np.intp).reshape(-1, 2)
+            ok = (
+                (cells[:, 0] >= 0)
+                & (cells[:, 0] < grid.shape[0])
+                & (cells[:, 1] >= 0)
+                & (cells[:, 1] < grid.shape[1])
+            )
+            grid[cells[ok, 0], cells[ok, 1]] = int(ob["id"])
+        return grid
+    if "memory" not in layers.layers:
+        return grid
+    from scipy import ndimage
+
+    labels, _ = ndimage.label(layers.layers["memory"] >= 1, structure=np.ones((3, 3), bool))
+    return labels.astype(np.int32)
+
+
+def obstacle_records(layers: Any) -> list[dict[str, Any]]:
+    """The map's obstacle list, JSON-ready; derived from the memory layer when the map has none.
+
+    Each record: id, cells (count), area_m2, bbox [x_min, y_min, x_max, y_max] (m),
+    max_height (m, NaN → null), memory (max count), plus whatever the segmentation added.
+    """
+    grid = obstacle_label_grid(layers)
+    given = {int(ob["id"]): ob for ob in layers.obstacles if "id" in ob}
+    height = layers.layers.get("height_smoothed", layers.layers["height"])
+    memory = layers.layers.get("memory")
+    records = []
+    ids = sorted(set(np.unique(grid[grid > 0]).tolist()) | set(given))
+    for ob_id in ids:
+        m, n = np.nonzero(grid == ob_id)
+        rec: dict[str, Any] = {"id": int(ob_id)}
+        if m.size:
+            x0, y0 = layers.origin
+            heights = height[m, n]
+            rec.update(
+                cells=int(m.size),
+                area_m2=float(m.size * layers.cell**2),
+                bbox=[
+                    float(x0 + m.min() * layers.cell),
+                    float(y0 + n.min() * layers.cell),
+                    float(x0 + (m.max() + 1) * layers.cell),
+                    float(y0 + (n.max() + 1) * layers.cell),
+                ],
+                max_height=float(np.nanmax(heights)) if np.isfinite(heights).any() else None,
+                memory=int(memory[m, n].max()) if memory is not None else None,
+            )
+        for key, value in given.get(ob_id, {}).items():
+            if key == "cells" and isinstance(value, list | tuple):
+                continue  # the index list stays in the map file; the JSON carries the count
+            rec[key] = _jsonable(value)
+        records.append(rec)
+    return records
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    return value
+
+
+def cell_footprint(
+    cells: np.ndarray, origin: np.ndarray, cell: float
+) -> list[list[list[tuple[float, float]]]]:
+    """The outline of a set of grid cells as polygons.
+
+    Parameters
+    ----------
+    cells : (k, 2) int — (m, n) indices (axis 0 world x, axis 1 world y).
+    origin : (2,) float — world x, y (m) of the corner of cell [0, 0].
+    cell : float — cell size (m).
+
+    Returns
+    -------
+    polygons : list of polygons, each a list of closed rings (first = exterior, counter-clockwise;
+        then holes, clockwise) of (x, y) in metres. Cells touching only at a corner are separate
+        polygons.
+    """
+    cells = np.asarray(cells, np.int64).reshape(-1, 2)
+    if cells.size == 0:
+        return []
+    # each cell's boundary as counter-clockwise directed edges; inner edges cancel in pairs
+    edges: set[tuple[int, int, int, int]] = set()
+    for m, n in {(int(a), int(b)) for a, b in cells}:
+        corners = [(m, n), (m + 1, n), (m + 1, n + 1), (m, n + 1)]
+        for k in range(4):
+            (a, b), (c, d) = corners[k], corners[(k + 1) % 4]
+            if (c, d, a, b) in edges:
+                edges.remove((c, d, a, b))
+            else:
+                edges.add((a, b, c, d))
+    outgoing: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for a, b, c, d in edges:
+        outgoing.setdefault((a, b), []).append((c, d))
+    rings = []
+    while outgoing:
+        # start where only one edge leaves, so the first step needs no turn rule
+        start = next((v for v, out in outgoing.items() if len(out) == 1), next(iter(outgoing)))
+        ring = [start]
+        prev, here = None, start
+        while True:
+            options = outgoing[here]
+            if len(options) == 1 or prev is None:
+                nxt = options[0]
+            else:
+                # at a corner where two cells touch diagonally: turn left (keep the cell on the
+                # left that we came along), so each ring stays simple
+                dx, dy = here[0] - prev[0], here[1] - prev[1]
+                left = (here[0] - dy, here[1] + dx)
+                nxt = left if left in options else options[0]
+            options.remove(nxt)
+            if not options:
+                del outgoing[here]
+            prev, here = here, nxt
+            if here == start:
+                break
+            ring.append(here)
+        rings.append(_drop_collinear(ring))
+    exteriors = [r for r in rings if _signed_area(r) > 0]
+    holes = [r for r in rings if _signed_area(r) < 0]
+    polygons: list[list[list[tuple[int, int]]]] = [[r] for r in exteriors]
+    for hole in holes:
+        # a point just inside the hole: right of its first edge (the cells are on the left)
+        (a, b), (c, d) = hole[0], hole[1]
+        px, py = (a + c) / 2 + (d - b) * 0.25, (b + d) / 2 - (c - a) * 0.25
+        owners = [p for p in polygons if _inside(px, py, p[0])]
+        if owners:
+            min(owners, key=lambda p: abs(_signed_area(p[0]))).append(hole)
+    x0, y0 = float(origin[0]), float(origin[1])
+    return [
+        [[(x0 + a * cell, y0 + b * cell) for a, b in [*ring, ring[0]]] for ring in poly]
+        for poly in polygons
+    ]
+
+
+def _drop_collinear(ring: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    out = []
+    k = len(ring)
+    for i in range(k):
+        p, q, r = ring[i - 1], ring[i], ring[(i + 1) % k]
+        if (q[0] - p[0]) * (r[1] - q[1]) - (q[1] - p[1]) * (r[0] - q[0]) != 0:
+            out.append(q)
+    return out
+
+
+def _signed_area(ring: list[tuple[float, float]]) -> float:
+    xs = np.array([p[0] for p in ring], float)
+    ys = np.array([p[1] for p in ring], float)
+    return 0.5 * float(np.sum(xs * np.roll(ys, -1) - np.roll(xs, -1) * ys))
+
+
+def _inside(px: float, py: float, ring: list[tuple[float, float]]) -> bool:
+    inside = False
+    k = len(ring)
+    for i in range(k):
+        (x1, y1), (x2, y2) = ring[i], ring[(i + 1) % k]
+        if (y1 > py) != (y2 > py) and px < x1 + (py - y1) * (x2 - x1) / (y2 - y1):
+            inside = not inside
+    return inside
+
+
+def write_obstacles_json(path: str | Path, layers: Any) -> Path:
+    """The obstacle list with the grid's georeference, as JSON (format workbench-obstacles/1)."""
+    doc = {
+        "format": FORMAT,
+        "frame": "map",
+        "units": "m",
+        "origin": [float(v) for v in layers.origin],
+        "cell": float(layers.cell),
+        "shape": list(layers.shape),
+        "obstacles": obstacle_records(layers),
+    }
+    return write_text_atomic(path, json.dumps(doc, indent=2, allow_nan=False) + "\n")
+
+
+def write_obstacles_geojson(path: str | Path, layers: Any) -> Path:
+    """One GeoJSON Feature per obstacle: its cell outline as a (Multi)Polygon in map metres.
+
+    The map frame is a local metric frame, not WGS84; the FeatureCollection says so in its
+    `crs` member (the GeoJSON 2008 form QGIS and GDAL honour), taken from `layers.meta["crs"]`
+    when the map is georeferenced.
+    """
+    grid = obstacle_label_grid(layers)
+    features = []
+    for rec in obstacle_records(layers):
+        m, n = np.nonzero(grid == rec["id"])
+        polygons = cell_footprint(np.column_stack([m, n]), layers.origin, layers.cell)
+        if not polygons:
+            geometry = None
+        elif len(polygons) == 1:
+            geometry = {"type": "Polygon", "coordinates": _coords(polygons[0])}
+        else:
+            geometry = {"type": "MultiPolygon", "coordinates": [_coords(p) for p in polygons]}
+        features.append(
+            {"type": "Feature", "id": rec["id"], "geometry": geometry, "properties": rec}
+        )
+    doc: dict[str, Any] = {"type": "FeatureCollection", "features": features}
+    crs = layers.meta.get("crs")
+    doc["crs"] = {
+        "type": "name",
+        "properties": {"name": crs if crs else "local map frame (x east, y north, metres)"},
+    }
+    return write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+
+
+def _coords(polygon: list[list[tuple[float, float]]]) -> list[list[list[float]]]:
+    return [[[round(x, 9), round(y, 9)] for x, y in ring] for ring in polygon]
