@@ -1,0 +1,435 @@
+"""Terrain analysis on the height map: the 3×3 step gradient of eq. (12), the obstacle memory of
+eq. (13) with forgetting on the data clock, and the segmentation of obstacle cells into obstacles.
+
+Two modes (DESIGN §5): ``metric`` (default) takes g on metric heights, gaps filled, against
+0.04 m, so a 5 cm step is an obstacle and a 3 cm one is not; ``paper`` takes g on the quantised
+heights (unknown = 0) against 2 quanta. Pure numpy/scipy.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy import ndimage
+
+from workbench.heightmap import HeightMap, TileGrid, fill_gaps, gaussian_kernel, quantise
+from workbench.maplayers import MapLayers
+
+__all__ = [
+    "ObstacleMemory",
+    "TerrainMode",
+    "analyse",
+    "gradient",
+    "gradient_at",
+    "is_obstacle",
+    "segment_obstacles",
+]
+
+TerrainMode = Literal["metric", "paper"]
+
+
+def _check_mode(mode: str) -> None:
+    if mode not in ("metric", "paper"):
+        msg = f"terrain: mode must be 'metric' or 'paper', got {mode!r}"
+        raise ValueError(msg)
+
+
+def gradient(
+    height: np.ndarray, *, mode: TerrainMode = "metric", quantum: float = 0.02
+) -> np.ndarray:
+    """Eq. (12): g[m, n] = max |A[m, n] − A[m+i, n+j]|, i, j ∈ {−1, 0, 1}.
+
+    Parameters
+    ----------
+    height : (n_x, n_y) float64 — metres; NaN where unknown.
+    mode : {'metric', 'paper'}
+        ``metric``: on the metric heights; unknown neighbours (and those beyond the array) are
+        ignored. ``paper``: on the quantised heights A = ⌊z/quantum⌋ with unknown = 0, as the
+        paper assumes for occlusions and scan gaps; the result is g in quanta × quantum.
+    quantum : float — metres (paper: 0.02).
+
+    Returns
+    -------
+    (n_x, n_y) float64 — the largest 3×3 step in metres; NaN where `height` is unknown.
+    """
+    _check_mode(mode)
+    height = np.asarray(height, dtype=np.float64)
+    if height.ndim != 2:
+        msg = f"gradient: height must be a 2-D (n_x, n_y) array, got shape {height.shape}"
+        raise ValueError(msg)
+    unknown = np.isnan(height)
+    if mode == "paper":
+        a = np.nan_to_num(quantise(height, quantum), nan=0.0)
+        hi = ndimage.maximum_filter(a, size=3, mode="constant", cval=0.0)
+        lo = ndimage.minimum_filter(a, size=3, mode="constant", cval=0.0)
+        g = np.maximum(hi - a, a - lo) * quantum
+    else:
+        hi = ndimage.maximum_filter(
+            np.where(unknown, -np.inf, height), size=3, mode="constant", cval=-np.inf
+        )
+        lo = ndimage.minimum_filter(
+            np.where(unknown, np.inf, height), size=3, mode="constant", cval=np.inf
+        )
+        with np.errstate(invalid="ignore"):
+            g = np.maximum(hi - height, height - lo)
+    g[unknown] = np.nan
+    return g
+
+
+def is_obstacle(
+    g: np.ndarray, threshold: float = 0.04, *, mode: TerrainMode = "metric", quantum: float = 0.02
+) -> np.ndarray:
+    """g > threshold (eq. 13's test); in ``paper`` mode compared in whole quanta (g > 2).
+
+    NaN (unknown) is never an obstacle.
+    """
+    _check_mode(mode)
+    g = np.asarray(g, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        if mode == "paper":
+            return np.rint(g / quantum) > threshold / quantum + 1e-9
+        return g > threshold
+
+
+def gradient_at(
+    patches: np.ndarray,
+    *,
+    mode: TerrainMode = "metric",
+    quantum: float = 0.02,
+    radius: int = 1,
+    k: float = 1.0,
+    min_weight: float = 0.4,
+) -> np.ndarray:
+    """Eq. (12) at single cells from their raw neighbourhoods (the streaming update).
+
+    The same numbers as `gradient` on the gap-filled map (``metric``: `fill_gaps` of the
+    normalised smoothing of eq. 11) or on the quantised map (``paper``), for the centre cells only.
+
+    Parameters
+    ----------
+    patches : (u, P, P) float64 — raw heights (m, NaN unknown) around each cell, P = 2·radius + 3
+        (the 3×3 of eq. 12 plus the smoothing radius), the cell in the middle.
+
+    Returns
+    -------
+    (u,) float64 — g in metres; NaN where the centre cell is unknown.
+    """
+    _check_mode(mode)
+    patches = np.asarray(patches, dtype=np.float64)
+    r = radius
+    size = 2 * r + 3
+    if patches.ndim != 3 or patches.shape[1:] != (size, size):
+        msg = (
+            f"gradient_at: patches must be (u, {size}, {size}) for radius {r}, got {patches.shape}"
+        )
+        raise ValueError(msg)
+    inner = patches[:, r : r + 3, r : r + 3]
+    if mode == "paper":
+        a = np.nan_to_num(quantise(inner, quantum), nan=0.0)
+        g = np.abs(a - a[:, 1:2, 1:2]).max(axis=(1, 2)) * quantum
+    else:
+        w = gaussian_kernel(r, k)
+        known = np.isfinite(patches)
+        values = np.where(known, patches, 0.0)
+        num = np.einsum("uabij,ij->uab", sliding_window_view(values, w.shape, axis=(1, 2)), w)
+        den = np.einsum(
+            "uabij,ij->uab", sliding_window_view(known.astype(np.float64), w.shape, axis=(1, 2)), w
+        )
+        known_inner = known[:, r : r + 3, r : r + 3]
+        ok = den >= min_weight * w.sum()
+        smoothed = np.full(num.shape, np.nan)
+        np.divide(num, den, out=smoothed, where=ok & (den > 0))
+        filled = np.where(known_inner, inner, smoothed)
+        with np.errstate(invalid="ignore"):
+            d = np.abs(filled - filled[:, 1:2, 1:2])
+        g = np.where(np.isnan(d), 0.0, d).max(axis=(1, 2))
+    g[np.isnan(inner[:, 1, 1])] = np.nan
+    return g
+
+
+class ObstacleMemory:
+    """The accumulated obstacle map of eq. (13), world-anchored and tiled like the height map.
+
+    Values: −1 unknown (never observed), 0 free, 1 … cap obstacle. An observation of a cell sets
+    it to min(max(v, 0) + increment, cap) when its g exceeds the threshold and to 0 otherwise (the
+    paper's equation adds 2, its text says 1: `increment` is configurable; starting from
+    max(v, 0) makes the first obstacle observation worth `increment`, not increment − 1).
+
+    Forgetting runs on the data clock: every `forget_period` seconds of data time after the first
+    `advance`, every obstacle cell (v ≥ 1) among the `forget_window`² cells centred on the
+    robot's cell (m − w//2 … m − w//2 + w − 1, likewise n) loses 1, down to 0; cells outside the
+    window, free and unknown cells are untouched. Replays and simulations forget the same way.
+
+    Parameters
+    ----------
+    increment : int — added per obstacle observation (eq. 13: 2).
+    cap : int — the largest value (paper: 9).
+    forget_period : float — seconds of data time between forgetting steps (paper: 10).
+    forget_window : int — cells per side of the forgetting window (paper: 300).
+    tile : int — tile size; use the height map's to pass its keys to `observe_keys`.
+    """
+
+    def __init__(
+        self,
+        *,
+        increment: int = 2,
+        cap: int = 9,
+        forget_period: float = 10.0,
+        forget_window: int = 300,
+        tile: int = 64,
+    ) -> None:
+        if not (1 <= increment <= 127 and 1 <= cap <= 127):
+            msg = (
+                f"ObstacleMemory: increment and cap must be in 1 … 127, got {increment!r}, {cap!r}"
+            )
+            raise ValueError(msg)
+        if not forget_period > 0:
+            msg = f"ObstacleMemory: forget_period must be > 0 s (inf: never), got {forget_period!r}"
+            raise ValueError(msg)
+        if forget_window < 1:
+            msg = f"ObstacleMemory: forget_window must be >= 1 cell, got {forget_window!r}"
+            raise ValueError(msg)
+        self.increment, self.cap = int(increment), int(cap)
+        self.forget_period = float(forget_period)
+        self.forget_window = int(forget_window)
+        self.grid = TileGrid({"memory": (np.int8, -1)}, tile=tile)
+        self.t0: float | None = None
+        self.forgettings = 0
+
+    def observe(self, m: np.ndarray, n: np.ndarray, obstacle: np.ndarray) -> None:
+        """One observation of each cell (m, n): obstacle (g > threshold) or free."""
+        self.observe_keys(self.grid.keys(m, n), obstacle)
+
+    def observe_keys(self, keys: np.ndarray, obstacle: np.ndarray) -> None:
+        """As `observe`, cells given by unique TileGrid keys (of a grid with the same tile)."""
+        keys = np.asarray(keys, dtype=np.int64)
+        obstacle = np.asarray(obstacle, dtype=bool)
+        if keys.shape != obstacle.shape:
+            msg = f"ObstacleMemory.observe: {keys.shape[0]} cells but {obstacle.shape} decisions"
+            raise ValueError(msg)
+        idx = self.grid.index(keys, create=True)
+        mem = self.grid.data["memory"]
+        old = mem[idx].astype(np.int16)
+        mem[idx] = np.where(obstacle, np.minimum(np.maximum(old, 0) + self.increment, self.cap), 0)
+
+    def advance(self, t: float, robot_cell: tuple[int, int]) -> int:
+        """Move the data clock to `t` (s); forget around `robot_cell` for every period crossed.
+
+        The first call starts the clock. Returns the number of forgetting steps applied.
+        """
+        if self.t0 is None:
+            self.t0 = float(t)
+            return 0
+        due = (
+            math.floor((t - self.t0) / self.forget_period)
+            if math.isfinite(self.forget_period)
+            else 0
+        )
+        steps = due - self.forgettings
+        if steps > 0:
+            self.forget(robot_cell, steps)
+            self.forgettings = due
+            return steps
+        return 0
+
+    def forget(self, robot_cell: tuple[int, int], steps: int = 1) -> None:
+        """Decrease the obstacle cells of the window around `robot_cell` by `steps` (to ≥ 0)."""
+        w = self.forget_window
+        m0 = int(robot_cell[0]) - w // 2
+        n0 = int(robot_cell[1]) - w // 2
+        t = self.grid.tile
+        for slot, (tm, tn) in self.grid._tiles_in(m0, m0 + w, n0, n0 + w):
+            view = self.grid.view("memory", slot)
+            a0, a1 = max(m0, tm * t) - tm * t, min(m0 + w, tm * t + t) - tm * t
+            b0, b1 = max(n0, tn * t) - tn * t, min(n0 + w, tn * t + t) - tn * t
+            part = view[a0:a1, b0:b1]
+            obst = part >= 1
+            part[obst] = np.maximum(part[obst].astype(np.int16) - steps, 0)
+
+    def values(self, bounds: tuple[int, int, int, int]) -> np.ndarray:
+        """(m1 − m0, n1 − n0) int8 memory over cells [m0, m1) × [n0, n1)."""
+        m0, m1, n0, n1 = bounds
+        return self.grid.dense("memory", m0, m1, n0, n1)
+
+    @property
+    def nbytes(self) -> int:
+        return self.grid.nbytes
+
+
+def segment_obstacles(
+    memory: np.ndarray,
+    heights: np.ndarray,
+    *,
+    origin: tuple[float, float] | np.ndarray = (0.0, 0.0),
+    cell: float = 0.03,
+    hits: np.ndarray | None = None,
+    gradient: np.ndarray | None = None,
+    min_memory: int = 1,
+    min_cells: int = 1,
+    connectivity: Literal[4, 8] = 8,
+) -> list[dict[str, Any]]:
+    """Connected obstacle cells (memory ≥ `min_memory`) as obstacles (scipy.ndimage.label).
+
+    Parameters
+    ----------
+    memory : (n_x, n_y) int — eq. (13) values (−1 unknown, 0 free, ≥ 1 obstacle).
+    heights : (n_x, n_y) float64 — metres, NaN unknown (for each obstacle's height).
+    origin : world (x, y) of the corner of cell [0, 0]; cell : cell size in metres.
+    hits, gradient : optional (n_x, n_y) layers summed / maximised per obstacle.
+    min_memory : int — memory value that makes a cell an obstacle cell.
+    min_cells : int — smaller components are dropped.
+    connectivity : {4, 8} — which neighbours join cells into one obstacle.
+
+    Returns
+    -------
+    list of JSON-serialisable dicts in raster order, ids 1 … k: ``id``, ``cells``, ``area_m2``,
+    ``bbox`` (world ``[x_min, y_min, x_max, y_max]`` in metres), ``cell_bbox`` (array indices
+    ``[m0, m1, n0, n1]``, half-open), ``centroid`` (world x, y), ``max_height`` and
+    ``min_height`` (m, None if unknown), ``memory`` (the largest value), ``hits`` and
+    ``max_step`` (m) when those layers are given.
+    """
+    memory = np.asarray(memory)
+    heights = np.asarray(heights, dtype=np.float64)
+    if memory.ndim != 2 or heights.shape != memory.shape:
+        msg = f"segment_obstacles: memory {memory.shape} and heights {heights.shape} must be the same 2-D shape"
+        raise ValueError(msg)
+    if connectivity not in (4, 8):
+        msg = f"segment_obstacles: connectivity must be 4 or 8, got {connectivity!r}"
+        raise ValueError(msg)
+    structure = ndimage.generate_binary_structure(2, 1 if connectivity == 4 else 2)
+    labels, count = ndimage.label(memory >= min_memory, structure=structure)
+    if count == 0:
+        return []
+    x0, y0 = float(origin[0]), float(origin[1])
+    flat = labels.ravel()
+    sel = flat > 0
+    lab = flat[sel] - 1
+    n_cells = np.bincount(lab, minlength=count)
+    h = heights.ravel()[sel]
+    finite = np.isfinite(h)
+    h_max = np.full(count, -np.inf)
+    h_min = np.full(count, np.inf)
+    np.maximum.at(h_max, lab[finite], h[finite])
+    np.minimum.at(h_min, lab[finite], h[finite])
+    mem_max = np.full(count, -128, np.int64)
+    np.maximum.at(mem_max, lab, memory.ravel()[sel].astype(np.int64))
+    mm, nn = np.nonzero(labels)
+    order_lab = labels[mm, nn] - 1
+    cx = np.bincount(order_lab, weights=mm + 0.5, minlength=count) / n_cells
+    cy = np.bincount(order_lab, weights=nn + 0.5, minlength=count) / n_cells
+    hit_sum = None
+    if hits is not None:
+        hit_sum = np.bincount(lab, weights=np.asarray(hits).ravel()[sel], minlength=count)
+    step_max = None
+    if gradient is not None:
+        g = np.asarray(gradient, dtype=np.float64).ravel()[sel]
+        step_max = np.full(count, -np.inf)
+        ok = np.isfinite(g)
+        np.maximum.at(step_max, lab[ok], g[ok])
+    out: list[dict[str, Any]] = []
+    for i, slc in enumerate(ndimage.find_objects(labels)):
+        if slc is None or n_cells[i] < min_cells:
+            continue
+        sm, sn = slc
+        ob: dict[str, Any] = {
+            "id": len(out) + 1,
+            "cells": int(n_cells[i]),
+            "area_m2": float(n_cells[i] * cell * cell),
+            "bbox": [
+                x0 + sm.start * cell,
+                y0 + sn.start * cell,
+                x0 + sm.stop * cell,
+                y0 + sn.stop * cell,
+            ],
+            "cell_bbox": [int(sm.start), int(sm.stop), int(sn.start), int(sn.stop)],
+            "centroid": [x0 + float(cx[i]) * cell, y0 + float(cy[i]) * cell],
+            "max_height": float(h_max[i]) if np.isfinite(h_max[i]) else None,
+            "min_height": float(h_min[i]) if np.isfinite(h_min[i]) else None,
+            "memory": int(mem_max[i]),
+        }
+        if hit_sum is not None:
+            ob["hits"] = int(hit_sum[i])
+        if step_max is not None:
+            ob["max_step"] = float(step_max[i]) if np.isfinite(step_max[i]) else None
+        out.append(ob)
+    return out
+
+
+def analyse(
+    height_map: HeightMap,
+    bounds: tuple[int, int, int, int] | None = None,
+    *,
+    mode: TerrainMode = "metric",
+    threshold: float = 0.04,
+    radius: int = 1,
+    k: float = 1.0,
+    min_weight: float = 0.4,
+    memory: ObstacleMemory | None = None,
+    increment: int = 2,
+    min_memory: int = 1,
+    min_cells: int = 1,
+    connectivity: Literal[4, 8] = 8,
+    max_cells: int = 100_000_000,
+) -> MapLayers:
+    """Every layer of the map over `bounds` (default: all hit cells), with the obstacle list.
+
+    height, height_smoothed, hits, last_hit, unknown come from `height_map.to_layers` (eq. 7, 11);
+    gradient is eq. (12) on the gap-filled map (``metric``) or the quantised one (``paper``),
+    computed two cells beyond `bounds` so a window matches the whole map; memory is the
+    streaming `ObstacleMemory` when given, else a single observation of every hit cell
+    (the survey path: `increment` where g > threshold, 0 elsewhere, −1 unknown).
+    """
+    _check_mode(mode)
+    if bounds is None:
+        bounds = height_map.bounds() or (0, 0, 0, 0)
+    m0, m1, n0, n1 = (int(v) for v in bounds)
+    pad = 2
+    big = height_map.to_layers(
+        (m0 - pad, m1 + pad, n0 - pad, n1 + pad),
+        radius=radius,
+        k=k,
+        mode="paper" if mode == "paper" else "normalised",
+        min_weight=min_weight,
+        max_cells=max_cells,
+    )
+    crop = np.s_[pad : big.shape[0] - pad, pad : big.shape[1] - pad]
+    if mode == "paper":
+        g = gradient(big.layers["height"], mode="paper", quantum=height_map.quantum)
+    else:
+        surface = fill_gaps(big.layers["height"], big.layers["height_smoothed"])
+        g = gradient(surface, mode="metric", quantum=height_map.quantum)
+    layers = {name: arr[crop] for name, arr in big.layers.items()}
+    layers["gradient"] = g[crop]
+    if memory is not None:
+        layers["memory"] = memory.values((m0, m1, n0, n1))
+    else:
+        obst = is_obstacle(layers["gradient"], threshold, mode=mode, quantum=height_map.quantum)
+        layers["memory"] = np.where(layers["unknown"], -1, np.where(obst, increment, 0)).astype(
+            np.int8
+        )
+    origin = np.array(height_map.cell_corner(m0, n0))
+    obstacles = segment_obstacles(
+        layers["memory"],
+        layers["height"],
+        origin=origin,
+        cell=height_map.cell,
+        hits=layers["hits"],
+        gradient=layers["gradient"],
+        min_memory=min_memory,
+        min_cells=min_cells,
+        connectivity=connectivity,
+    )
+    meta = dict(big.meta)
+    meta["cell_bounds"] = [m0, m1, n0, n1]
+    meta["terrain"] = {"mode": mode, "threshold": threshold}
+    return MapLayers(
+        origin=origin,
+        cell=height_map.cell,
+        quantum=height_map.quantum,
+        layers=layers,
+        obstacles=obstacles,
+        meta=meta,
+    )
