@@ -195,3 +195,27 @@ def test_obstacle_cells_listed_by_the_segmentation_are_used(layers) -> None:
     layers.obstacles = [{"id": 7, "cells": [[4, 3], [4, 4]], "kind": "box"}]
     (rec,) = obstacle_records(layers)
     assert rec["id"] == 7 and rec["cells"] == 2 and rec["kind"] == "box"
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+def test_obstacles_from_the_terrain_segmentation_get_their_cells(layers, connectivity) -> None:
+    from workbench.io.obstacles import obstacle_label_grid
+    from workbench.terrain import segment_obstacles
+
+    memory = layers.layers["memory"]
+    layers.obstacles = segment_obstacles(
+        memory,
+        layers.layers["height"],
+        origin=layers.origin,
+        cell=layers.cell,
+        min_cells=2,
+        connectivity=connectivity,
+    )
+    grid = obstacle_label_grid(layers)
+    for ob in layers.obstacles:
+        m0, m1, n0, n1 = ob["cell_bbox"]
+        assert (grid == ob["id"]).sum() == ob["cells"]
+        assert (grid[m0:m1, n0:n1] == ob["id"]).sum() == ob["cells"]
+    # the two corner-touching cells are one obstacle with 8 neighbours, dropped (1 cell) with 4
+    assert len(layers.obstacles) == (3 if connectivity == 8 else 2)
+    assert [r["id"] for r in obstacle_records(layers)] == [ob["id"] for ob in layers.obstacles]

@@ -209,11 +209,27 @@ def load(path: str | Path, fmt: str | None = None) -> Any:
     path = Path(path)
     if fmt is None and path.suffix.lower() == ".npz":
         return _load_npz(path)
+    if fmt is None and path.suffix.lower() == ".ply" and _ply_has_faces(path):
+        fmt = "mesh-ply"
     f = format_for(path, None, fmt)
     if f.loader is None:
         msg = f"{path}: format {f.name!r} is export-only"
         raise ExportError(msg)
     return f.loader(path)
+
+
+def _ply_has_faces(path: Path) -> bool:
+    """A PLY with a non-empty face element is a mesh, else a cloud."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    for line in head.split(b"end_header")[0].splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == b"element" and parts[1] == b"face":
+            return parts[2] != b"0"
+    return False
 
 
 def _load_npz(path: Path) -> Any:

@@ -37,9 +37,10 @@ def _has_cell_lists(obstacles: list[dict[str, Any]]) -> bool:
 def obstacle_label_grid(layers: Any) -> np.ndarray:
     """(n_x, n_y) int32: the id of the obstacle owning each cell, 0 for none.
 
-    Uses each obstacle's `cells` when it lists (m, n) indices; otherwise labels the connected
-    (8-neighbour) components of memory ≥ 1 in scan order, ids 1, 2, … (the order of
-    `scipy.ndimage.label`).
+    Uses each obstacle's `cells` when it lists (m, n) indices; else matches the connected
+    components of memory ≥ 1 to the segmentation's `cell_bbox` and `cells` count
+    (`workbench.terrain.segment_obstacles`); a map without an obstacle list gets the
+    8-neighbour components in raster order, ids 1, 2, … (`scipy.ndimage.label`).
     """
     grid = np.zeros(layers.shape, np.int32)
     if _has_cell_lists(layers.obstacles):
@@ -57,8 +58,44 @@ def obstacle_label_grid(layers: Any) -> np.ndarray:
         return grid
     from scipy import ndimage
 
-    labels, _ = ndimage.label(layers.layers["memory"] >= 1, structure=np.ones((3, 3), bool))
-    return labels.astype(np.int32)
+    obstacle_cells = layers.layers["memory"] >= 1
+    listed = [
+        ob for ob in layers.obstacles if "cell_bbox" in ob and isinstance(ob.get("cells"), int)
+    ]
+    for connectivity in (2, 1):  # 8-neighbour components first, then 4-neighbour
+        labels, _ = ndimage.label(
+            obstacle_cells, structure=ndimage.generate_binary_structure(2, connectivity)
+        )
+        if not listed:
+            return labels.astype(np.int32)
+        matched = _match_segmentation(labels, listed)
+        if matched is not None:
+            return matched
+    return grid
+
+
+def _match_segmentation(labels: np.ndarray, listed: list[dict[str, Any]]) -> np.ndarray | None:
+    """Give each listed obstacle (id, cells, cell_bbox [m0, m1, n0, n1]) the connected component
+    with exactly that box and cell count; None if one does not match."""
+    from scipy import ndimage
+
+    counts = np.bincount(labels.ravel())
+    boxes = ndimage.find_objects(labels)
+    by_key = {}
+    for k, box in enumerate(boxes, start=1):
+        if box is not None:
+            key = (box[0].start, box[0].stop, box[1].start, box[1].stop, int(counts[k]))
+            by_key.setdefault(key, k)
+    out = np.zeros(labels.shape, np.int32)
+    lut = np.zeros(counts.size, np.int32)
+    for ob in listed:
+        m0, m1, n0, n1 = (int(v) for v in ob["cell_bbox"])
+        k = by_key.get((m0, m1, n0, n1, int(ob["cells"])))
+        if k is None:
+            return None
+        lut[k] = int(ob["id"])
+    out[...] = lut[labels]
+    return out
 
 
 def obstacle_records(layers: Any) -> list[dict[str, Any]]:
