@@ -1,0 +1,614 @@
+"""Every filter on real recordings: how much each rejects, and where (depth edges vs elsewhere).
+
+Real data have no labels, so this study measures what a filter *does*: the fraction of valid
+readings it rejects, and how those rejections split between depth edges — where mixed pixels
+live (PAPER §4, Fig. 4) — and the rest. Inputs: the 3DTK nodding-SICK scans (a turret-like
+range image: scan lines 0.517° apart) and CARMEN FLASER logs (2D scans, one per pose node).
+Outputs: results.csv/.md/.json, pictures of the clouds and maps, manifest.json.
+
+    python experiments/realdata.py --out runs/realdata [--data ../shared/data/real] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import json
+import logging
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+if str(REPO) not in sys.path:  # run as a script
+    sys.path.insert(0, str(REPO))
+
+from drivers.importers import (  # noqa: E402
+    CARMEN_MOUNT,
+    THREEDTK_MOUNT,
+    load_3dtk_scan,
+    load_carmen_log,
+)
+from workbench.geometry import Mount, scan_to_world  # noqa: E402
+from workbench.scan import ScanBlock  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+DEFAULT_DATA = REPO.parent / "shared" / "data" / "real"
+#: a depth edge: a valid reading whose range differs from a valid beam neighbour's by more
+#: than this (metres). Mixed pixels sit on such jumps; smooth surfaces seen even at 80°
+#: incidence stay below it up to ~6 m (Δρ ≈ ρ·Δλ·tan θ with Δλ = 0.5°).
+EDGE_JUMP_M = 0.30
+#: returns this close are the robot's own body or mixed pixels on it (3DTK: ~1900 per scan)
+NEAR_M = 0.25
+#: the height maps keep points up to this far above the scanner (m): floor and obstacles
+CEILING_CUT_M = 0.5
+CARMEN_LOGS = ("intel", "aces", "csail", "fhw", "freiburg-079")
+CARMEN_SCANS, CARMEN_SCANS_QUICK = 400, 60
+#: extra DAF settings beside every filter's defaults: the paper's δ of Fig. 5 and of the worked
+#: example of eq. (10) (σ 3 cm + (1 + 0.25 m/s)·0.04 s = 8 cm)
+EXTRA_VARIANTS: dict[str, list[dict[str, Any]]] = {
+    "daf δ=3cm": [{"method": "daf", "sigma": 0.03}],
+    "daf δ=8cm": [{"method": "daf", "sigma": 0.03, "v_target": 1.0, "v_robot": 0.25}],
+}
+
+__all__ = [
+    "EDGE_JUMP_M",
+    "datasets",
+    "depth_edges",
+    "load_dataset",
+    "rejection_stats",
+    "run_cell",
+    "variants",
+]
+
+
+# -- data ------------------------------------------------------------------------------------------
+def datasets(data_dir: Path = DEFAULT_DATA, *, quick: bool = False) -> list[dict[str, Any]]:
+    """The recordings found under `data_dir` as dataset descriptions (JSON-able dicts)."""
+    out: list[dict[str, Any]] = []
+    uos = Path(data_dir) / "3dtk-nodding-sick"
+    for path in sorted(uos.glob("scan*.3d"))[: 1 if quick else None]:
+        out.append({"dataset": f"3dtk/{path.stem}", "format": "3dtk", "path": str(path)})
+    carmen = Path(data_dir) / "carmen-sick-2d"
+    for name in CARMEN_LOGS[: 2 if quick else None]:
+        path = carmen / f"{name}-corrected.log.gz"
+        if path.exists():
+            out.append(
+                {
+                    "dataset": f"carmen/{name}",
+                    "format": "carmen",
+                    "path": str(path),
+                    "max_scans": CARMEN_SCANS_QUICK if quick else CARMEN_SCANS,
+                }
+            )
+    return out
+
+
+@functools.lru_cache(maxsize=4)
+def _load(fmt: str, path: str, max_scans: int | None) -> ScanBlock:
+    if fmt == "3dtk":
+        return load_3dtk_scan(path)
+    return load_carmen_log(path, max_scans)
+
+
+def load_dataset(desc: dict[str, Any]) -> tuple[ScanBlock, Mount]:
+    """The ScanBlock of a dataset description and the mount that places its readings."""
+    block = _load(desc["format"], desc["path"], desc.get("max_scans"))
+    return block, THREEDTK_MOUNT if desc["format"] == "3dtk" else CARMEN_MOUNT
+
+
+def variants(filter_names: Sequence[str] | None = None) -> dict[str, list[dict[str, Any]]]:
+    """label -> filter chain: every registered filter at its defaults (except `none`), then the
+    DAF at the paper's other thresholds."""
+    from workbench import filters
+
+    names = list(filter_names) if filter_names else [n for n in filters.names() if n != "none"]
+    out = {name: [{"method": name}] for name in names}
+    if not filter_names or "daf" in names:
+        if "daf" in filters.names():
+            out.update(EXTRA_VARIANTS)
+    return out
+
+
+# -- measures --------------------------------------------------------------------------------------
+def depth_edges(ranges: np.ndarray, jump: float = EDGE_JUMP_M) -> np.ndarray:
+    """(n_scans, n_beams) bool — valid readings with |Δρ| > `jump` to a valid beam neighbour.
+
+    Parameters
+    ----------
+    ranges : (n_scans, n_beams) float — metres; NaN where no echo (never an edge, never a
+        neighbour).
+    jump : metres.
+    """
+    rho = np.asarray(ranges, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        step = np.abs(np.diff(rho, axis=1)) > jump  # NaN compares False
+    edge = np.zeros(rho.shape, dtype=bool)
+    edge[:, 1:] |= step
+    edge[:, :-1] |= step
+    return edge & np.isfinite(rho)
+
+
+def rejection_stats(
+    ranges: np.ndarray, keep: np.ndarray, *, jump: float = EDGE_JUMP_M, near: float = NEAR_M
+) -> dict[str, Any]:
+    """Where a filter's rejections fall.
+
+    Returns the counts of valid readings, of rejected ones, of depth edges, and the fractions:
+    `rejected_frac` (of valid), `at_edges_share` (of the rejections, the part at depth edges),
+    `edge_rejected_frac` / `elsewhere_rejected_frac` (of edge / non-edge readings, how many
+    were rejected), `edge_enrichment` (their ratio: > 1 means the filter picks edges), and
+    `near_rejected_frac` (of returns closer than `near`).
+    """
+    rho = np.asarray(ranges, dtype=np.float64)
+    valid = np.isfinite(rho)
+    rejected = valid & ~np.asarray(keep, dtype=bool)
+    edge = depth_edges(rho, jump)
+    near_mask = valid & (np.nan_to_num(rho, nan=np.inf) < near)
+    n_valid, n_rej, n_edge = int(valid.sum()), int(rejected.sum()), int(edge.sum())
+    rej_edge = int((rejected & edge).sum())
+    n_else = n_valid - n_edge
+
+    def frac(a: int, b: int) -> float:
+        return a / b if b else math.nan
+
+    edge_frac = frac(rej_edge, n_edge)
+    else_frac = frac(n_rej - rej_edge, n_else)
+    return {
+        "readings": int(rho.size),
+        "valid": n_valid,
+        "rejected": n_rej,
+        "rejected_frac": frac(n_rej, n_valid),
+        "edges": n_edge,
+        "edge_frac_of_valid": frac(n_edge, n_valid),
+        "rejected_at_edges": rej_edge,
+        "at_edges_share": frac(rej_edge, n_rej),
+        "edge_rejected_frac": edge_frac,
+        "elsewhere_rejected_frac": else_frac,
+        "edge_enrichment": (edge_frac / else_frac) if else_frac and else_frac > 0 else math.nan,
+        "near": int(near_mask.sum()),
+        "near_rejected_frac": frac(int((rejected & near_mask).sum()), int(near_mask.sum())),
+    }
+
+
+def run_cell(cell: dict[str, Any]) -> dict[str, Any]:
+    """One (dataset, filter chain) cell: the filter's decision and where its rejections fall.
+
+    Module-level, so the grid runner can send it to worker processes or a Dask cluster.
+    """
+    from workbench import filters
+
+    block, mount = load_dataset(cell)
+    start = time.perf_counter()
+    keep = filters.apply_chain(block, cell["chain"], mount=mount)
+    seconds = time.perf_counter() - start
+    stats = rejection_stats(block.ranges, keep, jump=cell.get("edge_jump_m", EDGE_JUMP_M))
+    return {
+        "dataset": cell["dataset"],
+        "variant": cell["variant"],
+        "scans": block.n_scans,
+        "beams": block.n_beams,
+        **stats,
+        "seconds": seconds,
+        "readings_per_s": block.ranges.size / seconds if seconds > 0 else math.nan,
+        "keep_packed": np.packbits(keep, axis=None),
+        "shape": list(keep.shape),
+    }
+
+
+def unpack_keep(result: dict[str, Any]) -> np.ndarray:
+    n = int(np.prod(result["shape"]))
+    return np.unpackbits(result["keep_packed"], count=n).astype(bool).reshape(result["shape"])
+
+
+# -- pictures --------------------------------------------------------------------------------------
+def _figure(width: float, height: float) -> Any:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Any, path: Path) -> Path:
+    tmp = path.with_name(f".{path.name}.tmp")
+    fig.savefig(tmp, format="png", metadata={"Software": None})
+    tmp.replace(path)
+    return path
+
+
+def _view(points: np.ndarray, fmt: str) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """Top view (x, y) and the axis limits: the central 98 % of the points, with a margin."""
+    xy = points[:, :2]
+    lo, hi = np.percentile(xy, 1, axis=0), np.percentile(xy, 99, axis=0)
+    pad = 0.08 * (hi - lo) + (0.5 if fmt == "3dtk" else 1.0)
+    return xy, (lo[0] - pad[0], hi[0] + pad[0], lo[1] - pad[1], hi[1] + pad[1])
+
+
+def plot_removed(
+    block: ScanBlock, mount: Mount, results: list[dict[str, Any]], path: Path, *, fmt: str
+) -> Path:
+    """Small multiples, one per filter: the top view of the cloud, kept readings grey, rejected
+    readings red, depth edges (for reference, first panel) blue."""
+    xyz = scan_to_world(block, mount)
+    valid = np.isfinite(block.ranges)
+    pts = xyz[valid]
+    xy, (x0, x1, y0, y1) = _view(pts, fmt)
+    edges = depth_edges(block.ranges)[valid]
+    n = len(results) + 1
+    cols = min(4, n)
+    rows = math.ceil(n / cols)
+    aspect = (y1 - y0) / max(x1 - x0, 1e-9)
+    fig = _figure(4.0 * cols, max(2.2, 4.0 * aspect) * rows + 0.6)
+    dataset = results[0]["dataset"] if results else "?"
+    fig.suptitle(
+        f"{dataset}: {block.n_scans} scans × {block.n_beams} beams, top view (m); "
+        "red = rejected by the filter",
+        fontsize=11,
+    )
+    for k in range(n):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        ax.set_aspect("equal")
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.tick_params(labelsize=7)
+        ax.scatter(xy[:, 0], xy[:, 1], s=0.2, c="#8c8c8c", linewidths=0, rasterized=True)
+        if k == 0:
+            ax.scatter(xy[edges, 0], xy[edges, 1], s=0.6, c="#1f77b4", linewidths=0)
+            ax.set_title(
+                f"depth edges (|Δρ| > {EDGE_JUMP_M:g} m): {edges.mean():.1%} of valid", fontsize=9
+            )
+            continue
+        res = results[k - 1]
+        rejected = ~unpack_keep(res)[valid]
+        ax.scatter(xy[rejected, 0], xy[rejected, 1], s=0.5, c="#d62728", linewidths=0)
+        share = res["at_edges_share"]
+        share_text = "—" if not math.isfinite(share) else f"{share:.0%}"
+        ax.set_title(
+            f"{res['variant']}: {res['rejected_frac']:.1%} rejected, {share_text} at edges",
+            fontsize=9,
+        )
+    return _save(fig, path)
+
+
+def plot_fractions(results: list[dict[str, Any]], path: Path) -> Path:
+    """Per dataset and filter: top, the fraction of valid readings rejected (log scale); bottom,
+    the share of those rejections at depth edges, against the share of edges in the data (black
+    tick: a filter blind to edges would sit on it)."""
+    from matplotlib import colormaps
+
+    ds_names = list(dict.fromkeys(r["dataset"] for r in results))
+    var_names = list(dict.fromkeys(r["variant"] for r in results))
+    table = {(r["dataset"], r["variant"]): r for r in results}
+    fig = _figure(max(9.0, 0.35 * len(ds_names) * len(var_names) + 2.0), 7.5)
+    top, bottom = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2, sharex=None)
+    width = 0.8 / max(len(var_names), 1)
+    cmap = colormaps["tab10"]
+    for v, var in enumerate(var_names):
+        xs, rejected, share = [], [], []
+        for d, ds in enumerate(ds_names):
+            r = table.get((ds, var))
+            if r is None or not math.isfinite(r["rejected_frac"]):
+                continue
+            xs.append(d + (v - (len(var_names) - 1) / 2) * width)
+            rejected.append(max(r["rejected_frac"], 1e-5))
+            share.append(r["at_edges_share"] if math.isfinite(r["at_edges_share"]) else 0.0)
+        top.bar(xs, rejected, width, color=cmap(v % 10), label=var)
+        bottom.bar(xs, share, width, color=cmap(v % 10))
+    for d, ds in enumerate(ds_names):
+        base = next(table[(ds, v)]["edge_frac_of_valid"] for v in var_names if (ds, v) in table)
+        bottom.hlines(base, d - 0.45, d + 0.45, colors="black", linestyles="--", linewidth=1.2)
+    top.set_yscale("log")
+    top.set_ylim(1e-4, 1.5)
+    top.set_ylabel("rejected / valid")
+    top.set_title("How much each filter rejects on real recordings (filter defaults unless named)")
+    top.legend(fontsize=7, ncols=5, loc="lower center", bbox_to_anchor=(0.5, 1.08))
+    bottom.set_ylim(0, 1)
+    bottom.set_ylabel("share of rejections at depth edges")
+    bottom.set_title(
+        f"…and where: at depth edges (|Δρ| > {EDGE_JUMP_M:g} m); dashed = edges' share of the data"
+    )
+    for ax in (top, bottom):
+        ax.set_xticks(range(len(ds_names)), ds_names, fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_height_maps(
+    blocks: list[ScanBlock], keeps: dict[str, list[np.ndarray]], path: Path, *, cell: float = 0.10
+) -> Path:
+    """Height maps (eq. 7, max per cell) of the merged 3DTK scans, one panel per filter."""
+    from workbench.heightmap import HeightMap
+
+    panels = {"no filter": [np.ones(b.ranges.shape, bool) for b in blocks], **keeps}
+    clouds = [scan_to_world(b, THREEDTK_MOUNT) for b in blocks]
+    maps = {}
+    for name, masks in panels.items():
+        hm = HeightMap(cell=cell, quantum=0.02, aggregate="max", revisit_gap=math.inf)
+        for xyz, blk, keep in zip(clouds, blocks, masks, strict=True):
+            sel = keep & np.isfinite(blk.ranges)
+            # the ground and what stands on it, not the ceiling: up to CEILING_CUT_M above the
+            # scanner (Kurt3D's scanner is ~0.5 m above the floor)
+            pts = xyz[sel]
+            pts = pts[pts[:, 2] < CEILING_CUT_M]
+            hm.add_points(pts, 0.0)
+        maps[name] = hm
+    # the central 98 % of the unfiltered cloud (a few far returns would stretch the map)
+    allpts = np.concatenate(
+        [xyz[np.isfinite(b.ranges)] for xyz, b in zip(clouds, blocks, strict=True)]
+    )
+    lo, hi = (
+        np.percentile(allpts[:, :2], 1, axis=0) - 1.0,
+        np.percentile(allpts[:, :2], 99, axis=0) + 1.0,
+    )
+    m0, n0 = maps["no filter"].cell_of(lo[0], lo[1])
+    m1, n1 = maps["no filter"].cell_of(hi[0], hi[1])
+    bounds = (int(m0), int(m1) + 1, int(n0), int(n1) + 1)
+    layers = {name: hm.to_layers(bounds) for name, hm in maps.items()}
+    cols = min(3, len(layers))
+    rows = math.ceil(len(layers) / cols)
+    first = layers["no filter"]
+    x0, x1, y0, y1 = first.extent()
+    aspect = (y1 - y0) / max(x1 - x0, 1e-9)
+    fig = _figure(5.0 * cols, (5.0 * aspect + 0.5) * rows + 0.5)
+    fig.suptitle(
+        f"3DTK scans merged with their poses: height map, {cell * 100:g} cm cells, max per cell, "
+        f"points up to {CEILING_CUT_M:g} m above the scanner",
+        fontsize=11,
+    )
+    finite = first.layers["height"][np.isfinite(first.layers["height"])]
+    vmin, vmax = np.percentile(finite, [2, 98]) if finite.size else (0.0, 1.0)
+    from matplotlib import colormaps
+
+    cmap = colormaps["viridis"].with_extremes(bad="#d0d0d0")
+    for k, (name, lay) in enumerate(layers.items()):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        h = lay.layers["height"]
+        img = np.ma.masked_invalid(h.T[::-1])
+        im = ax.imshow(
+            img, extent=lay.extent(), cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest"
+        )
+        known = int(np.isfinite(h).sum())
+        ax.set_title(f"{name}: {known} known cells", fontsize=9)
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=7)
+    fig.colorbar(im, ax=fig.axes, label="height above the scanner (m)", shrink=0.8)
+    return _save(fig, path)
+
+
+# -- tables ----------------------------------------------------------------------------------------
+COLUMNS = (
+    "dataset",
+    "variant",
+    "scans",
+    "beams",
+    "valid",
+    "rejected",
+    "rejected_frac",
+    "edges",
+    "edge_frac_of_valid",
+    "at_edges_share",
+    "edge_rejected_frac",
+    "elsewhere_rejected_frac",
+    "edge_enrichment",
+    "near",
+    "near_rejected_frac",
+    "seconds",
+    "readings_per_s",
+    "error",
+)
+
+
+def _fmt(value: Any, key: str) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "—"
+        if key.endswith("_frac") or key.endswith("_share") or key == "edge_frac_of_valid":
+            return f"{value:.2%}"
+        if key == "readings_per_s":
+            return f"{value / 1e6:.2f} M" if value >= 1e6 else f"{value / 1e3:.0f} k"
+        if key == "seconds":
+            return f"{value:.3f}"
+        return f"{value:.2f}"
+    return str(value)
+
+
+def markdown_table(results: list[dict[str, Any]]) -> str:
+    cols = (
+        ("dataset", "dataset"),
+        ("variant", "filter"),
+        ("valid", "valid readings"),
+        ("rejected_frac", "rejected"),
+        ("at_edges_share", "of which at edges"),
+        ("edge_frac_of_valid", "edges in data"),
+        ("edge_rejected_frac", "edge readings rejected"),
+        ("elsewhere_rejected_frac", "others rejected"),
+        ("edge_enrichment", "edge enrichment"),
+        ("near_rejected_frac", f"returns < {NEAR_M:g} m rejected"),
+        ("readings_per_s", "readings/s"),
+    )
+    lines = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
+    for r in results:
+        if "error" in r:
+            lines.append(
+                f"| {r['dataset']} | {r['variant']} | FAILED: {r['error']} |"
+                + " |" * (len(cols) - 3)
+            )
+            continue
+        lines.append("| " + " | ".join(_fmt(r.get(k), k) for k, _ in cols) + " |")
+    return "\n".join(lines)
+
+
+# -- the study -------------------------------------------------------------------------------------
+def run(
+    out: Path,
+    *,
+    data_dir: Path = DEFAULT_DATA,
+    quick: bool = False,
+    filter_names: Sequence[str] | None = None,
+    scheduler: str | None = None,
+    workers: int = 2,
+    render: bool = True,
+) -> dict[str, Any]:
+    """Run every filter on every recording under `data_dir`; write tables, pictures, manifest."""
+    from workbench.grid import CellFailure, run_grid
+    from workbench.manifest import Manifest
+
+    out = Path(out)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    found = datasets(data_dir, quick=quick)
+    if not found:
+        msg = f"{data_dir}: no 3dtk-nodding-sick/scan*.3d or carmen-sick-2d/*.log.gz recordings"
+        raise FileNotFoundError(msg)
+    chains = variants(filter_names)
+    cells = [
+        {**ds, "variant": label, "chain": chain, "edge_jump_m": EDGE_JUMP_M}
+        for ds in found
+        for label, chain in chains.items()
+    ]
+    raw = run_grid(
+        cells, run_cell, scheduler=scheduler, workers=workers, on_error="record", progress=True
+    )
+    results: list[dict[str, Any]] = []
+    for cell, res in zip(cells, raw, strict=True):
+        if isinstance(res, CellFailure):
+            results.append(
+                {"dataset": cell["dataset"], "variant": cell["variant"], "error": res.error}
+            )
+        else:
+            results.append(res)
+    ok = [r for r in results if "error" not in r]
+    manifest = Manifest(
+        out,
+        "experiments/realdata.py",
+        inputs={ds["dataset"]: ds["path"] for ds in found},
+        config={
+            "edge_jump_m": EDGE_JUMP_M,
+            "near_m": NEAR_M,
+            "variants": chains,
+            "quick": quick,
+            "carmen_max_scans": CARMEN_SCANS_QUICK if quick else CARMEN_SCANS,
+        },
+    )
+    table = markdown_table(results)
+    _write_text(out / "results.md", f"# Filters on real recordings\n\n{table}\n")
+    manifest.add_output(out / "results.md", "table")
+    with (out / ".results.csv.tmp").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        for r in results:
+            writer.writerow({k: r.get(k, "") for k in COLUMNS})
+    (out / ".results.csv.tmp").replace(out / "results.csv")
+    manifest.add_output(out / "results.csv", "table")
+    plain = [{k: v for k, v in r.items() if k not in ("keep_packed",)} for r in results]
+    _write_text(out / "results.json", json.dumps(_jsonable(plain), indent=1) + "\n")
+    manifest.add_output(out / "results.json", "table")
+    figures: list[Path] = []
+    if render and ok:
+        figures.append(plot_fractions(ok, out / "figures" / "rejected_fractions.png"))
+        for ds in found:
+            mine = [r for r in ok if r["dataset"] == ds["dataset"]]
+            if not mine:
+                continue
+            block, mount = load_dataset(ds)
+            name = ds["dataset"].replace("/", "_")
+            figures.append(
+                plot_removed(
+                    block, mount, mine, out / "figures" / f"{name}_removed.png", fmt=ds["format"]
+                )
+            )
+        uos = [ds for ds in found if ds["format"] == "3dtk"]
+        if uos:
+            blocks = [load_dataset(ds)[0] for ds in uos]
+            keeps = {}
+            for var in ("daf", "daf δ=3cm", "median", "sor"):
+                got = [
+                    next(
+                        (r for r in ok if r["dataset"] == ds["dataset"] and r["variant"] == var),
+                        None,
+                    )
+                    for ds in uos
+                ]
+                if all(g is not None for g in got):
+                    keeps[var] = [unpack_keep(g) for g in got]
+            figures.append(
+                plot_height_maps(blocks, keeps, out / "figures" / "3dtk_height_maps.png")
+            )
+        for fig in figures:
+            manifest.add_output(fig, "figure")
+    manifest.results.update({"cells": len(cells), "failed": len(results) - len(ok)})
+    manifest.write()
+    return {"results": results, "table": table, "figures": figures, "out": out}
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return _jsonable(value.item())
+    return value
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("runs/realdata"))
+    parser.add_argument(
+        "--data",
+        type=Path,
+        default=DEFAULT_DATA,
+        help="folder with 3dtk-nodding-sick/ and carmen-sick-2d/",
+    )
+    parser.add_argument("--quick", action="store_true", help="one 3DTK scan, two short CARMEN logs")
+    parser.add_argument(
+        "--filters", default=None, help="comma-separated filter names (default: all)"
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="'serial', 'processes' (default) or a Dask scheduler address",
+    )
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--no-render", action="store_true")
+    args = parser.parse_args(argv)
+    # run_cell must be pickled by reference to an importable module, not __main__
+    from experiments import realdata
+
+    done = realdata.run(
+        args.out,
+        data_dir=args.data,
+        quick=args.quick,
+        filter_names=args.filters.split(",") if args.filters else None,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        render=not args.no_render,
+    )
+    print(done["table"])
+    for fig in done["figures"]:
+        print(f"figure: {fig}")
+    print(f"{args.out}: results.md, results.csv, results.json, manifest.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
