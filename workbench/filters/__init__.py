@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from workbench.config import ConfigError
-from workbench.filters import daf, none
+from workbench.filters import cas, daf, median, none, ror, shadow, sor, speckle, temporal_median
 from workbench.filters._registry import FilterSpec, Stream, params_to_dict
 from workbench.filters._stream import _concat, _slice, with_keep
 from workbench.filters.daf import DafParams, DynamicAdaptiveFilter, threshold
@@ -44,7 +44,10 @@ __all__ = [
 ]
 
 #: name -> FilterSpec, in the order of DESIGN §4
-REGISTRY: dict[str, FilterSpec] = {m.SPEC.name: m.SPEC for m in (daf, none)}
+REGISTRY: dict[str, FilterSpec] = {
+    m.SPEC.name: m.SPEC
+    for m in (daf, cas, median, temporal_median, shadow, speckle, sor, ror, none)
+}
 
 
 def names() -> list[str]:

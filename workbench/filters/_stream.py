@@ -93,7 +93,7 @@ class _Checker:
             raise ScanBlockError(msg)
         if block.n_scans:
             if block.t[0] <= self.last_t:
-                msg = f"push: scan time must increase, got t={block.t[0]!r} after {self.last_t!r}"
+                msg = f"push: scan time must increase, got t={float(block.t[0])!r} after {float(self.last_t)!r}"
                 raise ScanBlockError(msg)
             self.last_t = block.t[-1]
 

@@ -1,0 +1,118 @@
+"""Open3D radius outlier removal on the world cloud, mapped back to readings.
+
+Open3D's ``remove_radius_outlier(nb_points, radius)`` keeps a point with more than `nb_points`
+points (itself included) within `radius`, i.e. at least `nb_points` others. The cloud is the
+block (or each chunk of `window` scans with `margin` scans of context). Open3D is imported only
+when this runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from workbench.config import spec
+from workbench.filters._cloud import scatter_keep, world_points
+from workbench.filters._registry import FilterSpec
+from workbench.filters._stream import ChunkStream, chunked_batch
+from workbench.geometry import Mount
+from workbench.scan import ScanBlock
+
+__all__ = ["RadiusOutlierFilter", "RorParams", "open3d_ror", "ror_filter"]
+
+
+@dataclass(frozen=True)
+class RorParams:
+    """nb_points, radius : Open3D's parameters (no defaults there; the tutorial's 16 and
+    0.05 m here). window : scans per cloud, 0 = the whole log or stream. margin : context."""
+
+    nb_points: int = field(default=16, metadata=spec(lo=1, hi=100000))
+    radius: float = field(default=0.05, metadata=spec(lo=0.0, hi=100.0, lo_open=True))
+    window: int = field(default=0, metadata=spec(lo=0))
+    margin: int = field(default=0, metadata=spec(lo=0))
+
+
+def open3d_ror(points: np.ndarray, *, nb_points: int, radius: float) -> np.ndarray:
+    """(m,) bool — Open3D's radius outlier decision on `points` (m, 3), True = kept."""
+    import open3d as o3d
+
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    kept = np.zeros(len(points), dtype=bool)
+    if len(points) == 0:
+        return kept
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    _, index = pcd.remove_radius_outlier(nb_points=int(nb_points), radius=float(radius))
+    kept[np.asarray(index, dtype=np.int64)] = True
+    return kept
+
+
+def _decide(block: ScanBlock, params: RorParams, mount: Mount) -> np.ndarray:
+    points, flat = world_points(block, mount)
+    kept = open3d_ror(points, nb_points=params.nb_points, radius=params.radius)
+    return scatter_keep(block.ranges.shape, flat, kept)
+
+
+def ror_filter(
+    block: ScanBlock,
+    *,
+    mount: Mount,
+    nb_points: int = 16,
+    radius: float = 0.05,
+    window: int = 0,
+    margin: int = 0,
+) -> np.ndarray:
+    """keep : (n_scans, n_beams) bool — Open3D ROR on the block's world points (NaN: not kept).
+
+    Parameters
+    ----------
+    block : ScanBlock
+    mount : Mount — world points by `workbench.geometry.scan_to_world`.
+    nb_points : other points needed within `radius` (metres).
+    window, margin : scans per cloud (0 = all) and context scans either side.
+    """
+    params = RorParams(nb_points, radius, window, margin)
+    return chunked_batch(
+        block, lambda b: _decide(b, params, mount), window=params.window, margin=params.margin
+    )
+
+
+class RadiusOutlierFilter:
+    """Streaming ROR (latency window + margin − 1 scans; window 0: decided at `flush()`)."""
+
+    name = "ror"
+
+    def __init__(
+        self, params: RorParams | None = None, *, mount: Mount | None = None, **overrides: Any
+    ) -> None:
+        params = params or RorParams()
+        self.params = dataclasses.replace(params, **overrides) if overrides else params
+        self.mount = mount or Mount()
+        self._stream = ChunkStream(
+            lambda b: _decide(b, self.params, self.mount),
+            window=self.params.window,
+            margin=self.params.margin,
+        )
+
+    @property
+    def latency_scans(self) -> int | None:
+        return self._stream.latency_scans
+
+    def push(self, block: ScanBlock) -> ScanBlock | None:
+        return self._stream.push(block)
+
+    def flush(self) -> ScanBlock | None:
+        return self._stream.flush()
+
+
+SPEC = FilterSpec(
+    name="ror",
+    params=RorParams,
+    summary="Open3D radius outlier removal on the world cloud, mapped back to readings",
+    latency="window + margin − 1 scans; window 0: the whole stream (decided at flush)",
+    run_batch=lambda block, p, mount: ror_filter(block, mount=mount, **dataclasses.asdict(p)),
+    run_stream=lambda p, mount: RadiusOutlierFilter(p, mount=mount),
+    uses_mount=True,
+)
