@@ -205,6 +205,11 @@ def _run_dask(cells: list[dict], fn: Callable, address: str, record: bool, progr
                     f"grid cell {i} {json.dumps(cells[i], sort_keys=True, default=str)} "
                     f"failed on {address}: {type(err).__name__}: {err}"
                 )
+                if "deserializ" in str(err) or isinstance(err, ModuleNotFoundError):
+                    msg += (
+                        f" (the scheduler and every worker must import {fn.__module__!r}: run them "
+                        "from the same checkout and environment, e.g. with PYTHONPATH=.)"
+                    )
                 raise GridError(msg) from err
     finally:
         client.close()
