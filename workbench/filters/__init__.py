@@ -163,13 +163,18 @@ class FilterChain:
         return with_keep(head, keep)
 
 
-def build_chain(chain: Sequence[Mapping[str, Any]], *, mount: Mount | None = None) -> FilterChain:
-    """A `FilterChain` from ``[{"method": name, **params}, ...]`` (parameters validated)."""
+def build_chain(
+    chain: Sequence[Mapping[str, Any]],
+    *,
+    mount: Mount | None = None,
+    source: str = "filter chain",
+) -> FilterChain:
+    """A `FilterChain` from ``[{"method": name, **params}, ...]`` (parameters validated; errors
+    name `source` and the entry, e.g. ``filters[1].sigma``)."""
     if isinstance(chain, Mapping):
         chain = [chain]
     members = [
-        _member(entry, source="filter chain", prefix=f"filters[{i}]")
-        for i, entry in enumerate(chain)
+        _member(entry, source=source, prefix=f"filters[{i}]") for i, entry in enumerate(chain)
     ]
     return FilterChain(members, mount=mount)
 
