@@ -161,6 +161,10 @@ def discover(directory: Path = HERE, only: str | None = None) -> list[Path]:
 
 
 def _load(path: Path) -> Any:
+    if path.resolve().parent == HERE:
+        # the repository's own modules: a package import, so `from experiments.bench import
+        # measure` and relative imports work
+        return importlib.import_module(f"experiments.{path.stem}")
     if str(path.parent.parent) not in sys.path:
         sys.path.insert(0, str(path.parent.parent))
     name = f"_bench_modules.{path.stem}"

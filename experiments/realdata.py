@@ -385,6 +385,51 @@ def plot_height_maps(
     return _save(fig, path)
 
 
+def render_3d_views(
+    desc: dict[str, Any], results: list[dict[str, Any]], folder: Path
+) -> list[Path]:
+    """Open3D renders (`workbench.viz.renders`) of one 3DTK scan: coloured by height, and by the
+    decision of the DAF at δ = 3 cm and of Open3D SOR. Skipped if the renderer module is absent."""
+    try:
+        from workbench.viz.renders import render_cloud
+    except ImportError:
+        log.info("workbench.viz.renders not available: no 3D renders")
+        return []
+    from workbench.cloud import block_to_cloud
+
+    block, mount = load_dataset(desc)
+    name = desc["dataset"].replace("/", "_")
+    done = [
+        render_cloud(
+            block_to_cloud(block, mount),
+            folder / f"{name}_height.png",
+            color="height",
+            view="iso",
+            title=f"{desc['dataset']}: the nodding scan, coloured by height",
+        )
+    ]
+    for variant in ("daf δ=3cm", "sor"):
+        res = next(
+            (r for r in results if r["dataset"] == desc["dataset"] and r["variant"] == variant),
+            None,
+        )
+        if res is None:
+            continue
+        cloud = block_to_cloud(block.replace(keep=unpack_keep(res)), mount)
+        slug = variant.replace(" ", "_").replace("δ=", "")
+        done.append(
+            render_cloud(
+                cloud,
+                folder / f"{name}_{slug}.png",
+                color="keep",
+                view="iso",
+                title=f"{desc['dataset']}, {variant}: {res['rejected_frac']:.1%} rejected, "
+                f"{res['at_edges_share']:.0%} of them at depth edges",
+            )
+        )
+    return done
+
+
 # -- tables ----------------------------------------------------------------------------------------
 COLUMNS = (
     "dataset",
@@ -460,8 +505,12 @@ def run(
     scheduler: str | None = None,
     workers: int = 2,
     render: bool = True,
+    render_3d: bool = True,
 ) -> dict[str, Any]:
-    """Run every filter on every recording under `data_dir`; write tables, pictures, manifest."""
+    """Run every filter on every recording under `data_dir`; write tables, pictures, manifest.
+
+    `render` draws the matplotlib figures; `render_3d` adds the Open3D renders of one 3DTK scan
+    (a few seconds each with software Vulkan)."""
     from workbench.grid import CellFailure, run_grid
     from workbench.manifest import Manifest
 
@@ -545,6 +594,8 @@ def run(
             figures.append(
                 plot_height_maps(blocks, keeps, out / "figures" / "3dtk_height_maps.png")
             )
+            if render_3d:
+                figures.extend(render_3d_views(uos[0], ok, out / "figures"))
         for fig in figures:
             manifest.add_output(fig, "figure")
     manifest.results.update({"cells": len(cells), "failed": len(results) - len(ok)})
@@ -589,7 +640,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="'serial', 'processes' (default) or a Dask scheduler address",
     )
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--no-render", action="store_true")
+    parser.add_argument("--no-render", action="store_true", help="tables only, no pictures")
+    parser.add_argument("--no-3d", action="store_true", help="no Open3D renders")
     args = parser.parse_args(argv)
     # run_cell must be pickled by reference to an importable module, not __main__
     from experiments import realdata
@@ -602,6 +654,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         scheduler=args.scheduler,
         workers=args.workers,
         render=not args.no_render,
+        render_3d=not args.no_3d,
     )
     print(done["table"])
     for fig in done["figures"]:

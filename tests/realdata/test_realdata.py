@@ -88,7 +88,9 @@ def test_run_end_to_end_on_small_recordings(tmp_path: Path) -> None:
     data = tmp_path / "real"
     _write_small_recordings(data)
     out = tmp_path / "run"
-    done = realdata.run(out, data_dir=data, filter_names=["daf"], scheduler="serial")
+    done = realdata.run(
+        out, data_dir=data, filter_names=["daf"], scheduler="serial", render_3d=False
+    )
     results = done["results"]
     assert [(r["dataset"], r["variant"]) for r in results] == [
         (ds, v)
