@@ -177,8 +177,10 @@ def _read_uos_points(path: Path) -> np.ndarray:
 def _split_lines(lam: np.ndarray, path: Path, beams_per_line: int | None) -> int:
     n = lam.size
     if beams_per_line is None:
-        # the beam angle sweeps one way along a line and jumps back at the next line
-        starts = np.flatnonzero(np.diff(lam) < -np.pi / 2) + 1
+        # the beam angle sweeps one way along a line and jumps back (by more than half the
+        # field of view) at the next line
+        span = float(lam.max() - lam.min())
+        starts = np.flatnonzero(np.diff(lam) < -span / 2) + 1
         if starts.size == 0:
             msg = f"{path}: found a single scan line of {n} points; pass beams_per_line"
             raise ThreeDTKError(msg)

@@ -90,6 +90,35 @@ def test_uos_writer_reader_round_trip(tmp_path: Path) -> None:
     assert back.meta["n_no_return"] == int(np.isnan(block.ranges).sum())
 
 
+@settings(max_examples=25, deadline=None)
+@given(
+    st.integers(2, 12),
+    st.sampled_from([(91, 2.0), (181, 1.0), (361, 0.5), (46, 2.0)]),
+    st.integers(0, 2**32 - 1),
+)
+def test_uos_round_trip_property(n_lines: int, layout: tuple[int, float], seed: int) -> None:
+    import tempfile
+
+    n_beams, step = layout
+    gen = np.random.default_rng(seed)
+    ranges = gen.uniform(0.05, 32.0, (n_lines, n_beams))
+    ranges[gen.random(ranges.shape) < 0.1] = np.nan
+    first = -step * (n_beams - 1) / 2
+    block = ScanBlock(
+        t=np.arange(n_lines) / 37.5,
+        ranges=ranges,
+        angles=np.deg2rad(first + step * np.arange(n_beams)),
+        pan=np.zeros(n_lines),
+        tilt=np.sort(gen.uniform(-1.2, 1.2, n_lines)),
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        back = load_3dtk_scan(save_3dtk_scan(Path(tmp) / "s.3d", block))
+    np.testing.assert_array_equal(np.isnan(back.ranges), np.isnan(ranges))
+    np.testing.assert_allclose(back.ranges, ranges, atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(back.tilt, block.tilt, atol=1e-6)
+    np.testing.assert_allclose(back.angles, block.angles, atol=1e-9)
+
+
 def test_uos_reads_pose_beside_the_scan(tmp_path: Path) -> None:
     save_3dtk_scan(tmp_path / "scan001.3d", _synthetic_nod(6, 91))
     (tmp_path / "scan001.pose").write_text("-3.1 -7.5 156.9\n1.36 -0.85 -0.56\n")
