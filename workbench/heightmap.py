@@ -21,6 +21,7 @@ __all__ = [
     "Aggregate",
     "HeightMap",
     "SmoothMode",
+    "TickHistory",
     "TileGrid",
     "cell_index",
     "fill_gaps",
@@ -215,15 +216,20 @@ class TileGrid:
         self._limit = _TILE_OFFSET * tile
 
     # -- keys --------------------------------------------------------------------------------
-    def keys(self, m: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """(k,) int64 keys of cells (m, n); raises for cells beyond the grid's reach."""
+    def keys(self, m: np.ndarray, n: np.ndarray, *, check: bool = True) -> np.ndarray:
+        """(k,) int64 keys of cells (m, n); raises for cells beyond the grid's reach (unless
+        `check` is False, for neighbours of cells already known to be valid)."""
         m = np.asarray(m, dtype=np.int64)
         n = np.asarray(n, dtype=np.int64)
-        if m.size and (
-            m.min() < -self._limit
-            or m.max() >= self._limit
-            or n.min() < -self._limit
-            or n.max() >= self._limit
+        if (
+            check
+            and m.size
+            and (
+                m.min() < -self._limit
+                or m.max() >= self._limit
+                or n.min() < -self._limit
+                or n.max() >= self._limit
+            )
         ):
             bad = int(np.flatnonzero((np.abs(m) >= self._limit) | (np.abs(n) >= self._limit))[0])
             msg = (
@@ -392,6 +398,68 @@ class TileGrid:
         return sum(a.nbytes for a in self.data.values())
 
 
+_MEAN_SCALE = 1e6  # the 'mean' aggregate sums heights in whole micrometres
+
+
+def _mean(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    return total / (count * _MEAN_SCALE)
+
+
+class TickHistory:
+    """The cells one `HeightMap` update touched and their heights after each tick.
+
+    cells : (c,) int64 — sorted keys of the touched cells.
+    before : (c,) float64 — their heights before the update (m, NaN unknown).
+    group_cell, group_tick, group_height : (g,) — for every (cell, tick) with points, sorted by
+        cell then tick: the index into `cells`, the tick, the height after that tick.
+    """
+
+    def __init__(
+        self,
+        cells: np.ndarray,
+        before: np.ndarray,
+        group_cell: np.ndarray | None = None,
+        group_tick: np.ndarray | None = None,
+        group_height: np.ndarray | None = None,
+    ) -> None:
+        self.cells = cells
+        self.before = before
+        self.group_cell = group_cell if group_cell is not None else np.empty(0, np.int64)
+        self.group_tick = group_tick if group_tick is not None else np.empty(0, np.int64)
+        self.group_height = group_height if group_height is not None else np.empty(0)
+
+    @classmethod
+    def empty(cls) -> TickHistory:
+        return cls(np.empty(0, np.int64), np.empty(0))
+
+    def at(self, keys: np.ndarray, ticks: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """Heights of cells `keys` as they were after tick `ticks` (same shapes).
+
+        current : the map's heights at `keys` now (after the update), used for cells the update
+            did not touch.
+        """
+        out = np.array(current, dtype=np.float64, copy=True)
+        if self.cells.size == 0:
+            return out
+        flat_keys = keys.ravel()
+        pos = np.minimum(np.searchsorted(self.cells, flat_keys), self.cells.size - 1)
+        touched = self.cells[pos] == flat_keys
+        if not touched.any():
+            return out
+        sel = np.flatnonzero(touched)
+        cell = pos[sel]
+        tick = np.broadcast_to(ticks, keys.shape).ravel()[sel]
+        t0 = int(self.group_tick.min())
+        span = int(self.group_tick.max()) - t0 + 2
+        group_code = self.group_cell * span + (self.group_tick - t0)
+        query = cell * span + np.clip(tick - t0, -1, span - 1)
+        g = np.searchsorted(group_code, query, side="right") - 1
+        hit = (g >= 0) & (self.group_cell[np.maximum(g, 0)] == cell)
+        flat = out.reshape(-1)
+        flat[sel] = np.where(hit, self.group_height[np.maximum(g, 0)], self.before[cell])
+        return out
+
+
 class HeightMap:
     """A growing, world-anchored height map (eq. 7) with per-cell hit count and last-hit time.
 
@@ -447,7 +515,7 @@ class HeightMap:
             "last_hit": (np.float64, np.nan),
         }
         if aggregate == "mean":
-            fields["zsum"] = (np.float64, 0.0)
+            fields["zsum"] = (np.int64, 0)  # micrometres
             fields["vcount"] = (np.int32, 0)
         self.grid = TileGrid(fields, tile=tile)
         self.n_points = 0
@@ -476,71 +544,98 @@ class HeightMap:
         -------
         (k,) int64 — sorted keys of the cells touched (`self.grid.cells(keys)` gives (m, n)).
         """
+        return self._add(xyz, t, None).cells
+
+    def add_points_ticked(
+        self, xyz: np.ndarray, t: np.ndarray | float, ticks: np.ndarray
+    ) -> TickHistory:
+        """As `add_points` for points of several consecutive map updates (ticks) at once, and
+        the height of every touched cell after each tick that touched it — what the map held
+        after that tick, had the ticks been added one by one (the result is the same).
+
+        ticks : (n,) int64 — the update each point belongs to, non-decreasing with time.
+        """
+        return self._add(xyz, t, np.asarray(ticks, dtype=np.int64))
+
+    def _add(self, xyz: np.ndarray, t: np.ndarray | float, ticks: np.ndarray | None) -> TickHistory:
         xyz = np.asarray(xyz, dtype=np.float64)
         if xyz.ndim != 2 or xyz.shape[1] != 3:
             msg = f"HeightMap.add_points: xyz must be (n, 3), got shape {xyz.shape}"
             raise ValueError(msg)
         t = np.broadcast_to(np.asarray(t, dtype=np.float64), (xyz.shape[0],))
+        if ticks is not None and ticks.shape != (xyz.shape[0],):
+            msg = f"HeightMap.add_points_ticked: ticks must be ({xyz.shape[0]},), got {ticks.shape}"
+            raise ValueError(msg)
         ok = np.isfinite(xyz).all(axis=1) & np.isfinite(t)
         if not ok.all():
             xyz, t = xyz[ok], t[ok]
+            ticks = None if ticks is None else ticks[ok]
         if xyz.shape[0] == 0:
-            return np.empty(0, np.int64)
+            return TickHistory.empty()
         m, n = self.cell_of(xyz[:, 0], xyz[:, 1])
         keys = self.grid.keys(m, n)
-        order = np.lexsort((t, keys))  # by cell, then time; stable, so ties keep input order
+        # by cell, then tick, then time; stable, so ties keep the input order
+        order = np.lexsort((t, keys) if ticks is None else (t, ticks, keys))
         ks, ts, zs = keys[order], t[order], xyz[order, 2]
         n_pts = ks.size
+        point = np.arange(n_pts)
         new_cell = np.empty(n_pts, bool)
         new_cell[0] = True
         np.not_equal(ks[1:], ks[:-1], out=new_cell[1:])
         starts = np.flatnonzero(new_cell)
         ends = np.append(starts[1:], n_pts)
+        cell_of_point = np.cumsum(new_cell) - 1
         cells = ks[starts]
-        t_last = ts[ends - 1]
-        if self.aggregate == "last":
-            v_start = starts
-            restart = np.zeros(starts.size, bool)
-        else:
-            # a visit starts at a cell's first point or after a gap longer than revisit_gap
-            new_visit = new_cell.copy()
-            new_visit[1:] |= np.diff(ts) > self.revisit_gap
-            v_start_all = np.maximum.accumulate(np.where(new_visit, np.arange(n_pts), 0))
-            v_start = v_start_all[ends - 1]
-            restart = v_start > starts
-            bounds = np.empty(2 * starts.size, np.int64)
-            bounds[0::2], bounds[1::2] = v_start, ends
-            zs_pad = np.append(zs, 0.0)  # reduceat needs every index < len
-            if self.aggregate == "max":
-                v_value = np.maximum.reduceat(zs_pad, bounds)[0::2]
-            else:
-                v_value = np.add.reduceat(zs_pad, bounds)[0::2]
-                v_count = (ends - v_start).astype(np.int32)
-        n_hits = (ends - starts).astype(np.int32)
         grid = self.grid
         idx = grid.index(cells, create=True)
         data = grid.data
+        before = data["height"][idx]
         old_hits = data["hits"][idx]
+        old_last = data["last_hit"][idx]
+        # the aggregate after each point, in order: `running`
         if self.aggregate == "last":
-            data["height"][idx] = zs[ends - 1]
+            running = zs
         else:
-            cont = (
-                ~restart
-                & (old_hits > 0)
-                & ~(ts[v_start] - data["last_hit"][idx] > self.revisit_gap)
-            )
+            # a visit starts at a cell's first point or after a gap longer than revisit_gap;
+            # a cell's first visit here continues the stored one unless the gap says otherwise
+            new_visit = new_cell.copy()
+            new_visit[1:] |= np.diff(ts) > self.revisit_gap
+            visit = np.cumsum(new_visit) - 1
+            cont_cell = (old_hits > 0) & ~(ts[starts] - old_last > self.revisit_gap)
+            cont = cont_cell[cell_of_point] & (visit == visit[starts][cell_of_point])
+            owner = cell_of_point[cont]
             if self.aggregate == "max":
-                data["height"][idx] = np.where(cont, np.fmax(data["height"][idx], v_value), v_value)
+                # segmented running max, exact: on ranks, offset by visit
+                by_z = np.argsort(zs, kind="stable")
+                rank = np.empty(n_pts, np.int64)
+                rank[by_z] = point
+                run_rank = np.maximum.accumulate(visit * n_pts + rank) - visit * n_pts
+                running = zs[by_z][run_rank]
+                running[cont] = np.fmax(running[cont], before[owner])
             else:
-                zsum = np.where(cont, data["zsum"][idx] + v_value, v_value)
-                count = np.where(cont, data["vcount"][idx] + v_count, v_count)
-                data["zsum"][idx] = zsum
-                data["vcount"][idx] = count
-                data["height"][idx] = zsum / count
-        data["hits"][idx] = old_hits + n_hits
-        data["last_hit"][idx] = np.fmax(data["last_hit"][idx], t_last)
+                # running sums in whole micrometres: exact, so any chunking gives the same mean
+                micro = np.rint(zs * _MEAN_SCALE).astype(np.int64)
+                v_start = np.maximum.accumulate(np.where(new_visit, point, 0))
+                csum = np.cumsum(micro)
+                run_sum = csum - csum[v_start] + micro[v_start]
+                run_count = point - v_start + 1
+                run_sum[cont] += data["zsum"][idx][owner]
+                run_count[cont] += data["vcount"][idx][owner]
+                running = _mean(run_sum, run_count)
+                data["zsum"][idx] = run_sum[ends - 1]
+                data["vcount"][idx] = run_count[ends - 1]
+        data["height"][idx] = running[ends - 1]
+        data["hits"][idx] = old_hits + (ends - starts).astype(np.int32)
+        data["last_hit"][idx] = np.fmax(old_last, np.maximum.reduceat(ts, starts))
         self.n_points += n_pts
-        return cells
+        if ticks is None:
+            return TickHistory(cells, before)
+        tk = ticks[order]
+        last_of_group = np.empty(n_pts, bool)
+        last_of_group[-1] = True
+        last_of_group[:-1] = new_cell[1:] | (tk[1:] != tk[:-1])
+        g = np.flatnonzero(last_of_group)
+        return TickHistory(cells, before, cell_of_point[g], tk[g], running[g])
 
     # -- reading -----------------------------------------------------------------------------
     def bounds(self) -> tuple[int, int, int, int] | None:

@@ -12,7 +12,6 @@ import math
 from typing import Any, Literal
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 from scipy import ndimage
 
 from workbench.heightmap import HeightMap, TileGrid, fill_gaps, gaussian_kernel, quantise
@@ -131,18 +130,23 @@ def gradient_at(
         a = np.nan_to_num(quantise(inner, quantum), nan=0.0)
         g = np.abs(a - a[:, 1:2, 1:2]).max(axis=(1, 2)) * quantum
     else:
-        w = gaussian_kernel(r, k)
-        known = np.isfinite(patches)
-        values = np.where(known, patches, 0.0)
-        num = np.einsum("uabij,ij->uab", sliding_window_view(values, w.shape, axis=(1, 2)), w)
-        den = np.einsum(
-            "uabij,ij->uab", sliding_window_view(known.astype(np.float64), w.shape, axis=(1, 2)), w
-        )
-        known_inner = known[:, r : r + 3, r : r + 3]
-        ok = den >= min_weight * w.sum()
-        smoothed = np.full(num.shape, np.nan)
-        np.divide(num, den, out=smoothed, where=ok & (den > 0))
-        filled = np.where(known_inner, inner, smoothed)
+        known_inner = np.isfinite(inner)
+        filled = inner
+        holes = np.nonzero(~known_inner)
+        if holes[0].size:
+            # eq. (11) normalised over the known cells, only where the 3×3 has a hole
+            w = gaussian_kernel(r, k)
+            span = np.arange(2 * r + 1)
+            rows = holes[1][:, None, None] + span[None, :, None]
+            cols = holes[2][:, None, None] + span[None, None, :]
+            win = patches[holes[0][:, None, None], rows, cols]
+            known = np.isfinite(win)
+            num = np.where(known, win, 0.0).reshape(win.shape[0], -1) @ w.ravel()
+            den = known.reshape(win.shape[0], -1) @ w.ravel()
+            fill = np.full(num.shape, np.nan)
+            np.divide(num, den, out=fill, where=(den >= min_weight * w.sum()) & (den > 0))
+            filled = inner.copy()
+            filled[holes] = fill
         with np.errstate(invalid="ignore"):
             d = np.abs(filled - filled[:, 1:2, 1:2])
         g = np.where(np.isnan(d), 0.0, d).max(axis=(1, 2))
@@ -204,16 +208,35 @@ class ObstacleMemory:
         self.observe_keys(self.grid.keys(m, n), obstacle)
 
     def observe_keys(self, keys: np.ndarray, obstacle: np.ndarray) -> None:
-        """As `observe`, cells given by unique TileGrid keys (of a grid with the same tile)."""
-        keys = np.asarray(keys, dtype=np.int64)
-        obstacle = np.asarray(obstacle, dtype=bool)
+        """As `observe`, cells given by TileGrid keys (of a grid with the same tile).
+
+        A key may repeat: its observations are applied in the order given (eq. 13 step by step;
+        computed in closed form: after the last free observation only the obstacle
+        observations count, each adding `increment`, capped)."""
+        keys = np.asarray(keys, dtype=np.int64).ravel()
+        obstacle = np.asarray(obstacle, dtype=bool).ravel()
         if keys.shape != obstacle.shape:
             msg = f"ObstacleMemory.observe: {keys.shape[0]} cells but {obstacle.shape} decisions"
             raise ValueError(msg)
-        idx = self.grid.index(keys, create=True)
+        if keys.size == 0:
+            return
+        order = np.argsort(keys, kind="stable")
+        ks, obst = keys[order], obstacle[order]
+        new = np.empty(ks.size, bool)
+        new[0] = True
+        np.not_equal(ks[1:], ks[:-1], out=new[1:])
+        starts = np.flatnonzero(new)
+        ends = np.append(starts[1:], ks.size)
+        obs = np.arange(ks.size)
+        last_free = np.maximum.accumulate(np.where(obst, -1, obs))[ends - 1]
+        had_free = last_free >= starts
+        after = np.where(had_free, ends - 1 - last_free, ends - starts).astype(np.int64)
+        idx = self.grid.index(ks[starts], create=True)
         mem = self.grid.data["memory"]
-        old = mem[idx].astype(np.int16)
-        mem[idx] = np.where(obstacle, np.minimum(np.maximum(old, 0) + self.increment, self.cap), 0)
+        base = np.where(had_free, 0, np.maximum(mem[idx].astype(np.int64), 0))
+        mem[idx] = np.where(
+            (after == 0) & had_free, 0, np.minimum(base + self.increment * after, self.cap)
+        )
 
     def advance(self, t: float, robot_cell: tuple[int, int]) -> int:
         """Move the data clock to `t` (s); forget around `robot_cell` for every period crossed.

@@ -179,12 +179,47 @@ def test_add_points_equals_slow_reference_in_any_chunking(seed, n, aggregate, ch
     got_hits = hm.grid.gather("hits", keys)
     got_last = hm.grid.gather("last_hit", keys)
     for i, c in enumerate(cells):
-        assert got_h[i] == pytest.approx(ref[c][0], abs=1e-12)
+        # 'mean' sums whole micrometres (exact in any order)
+        assert got_h[i] == pytest.approx(ref[c][0], abs=1e-12 if aggregate != "mean" else 5e-7)
         assert got_hits[i] == ref[c][1]
         assert got_last[i] == ref[c][2]
     assert hm.to_layers().layers["unknown"].size - hm.to_layers().layers["unknown"].sum() == len(
         ref
     )
+
+
+@pytest.mark.parametrize("aggregate", ["max", "mean", "last"])
+def test_ticked_history_equals_adding_tick_by_tick(aggregate):
+    gen = np.random.default_rng(5)
+    n = 400
+    xyz = np.column_stack(
+        [gen.uniform(-0.2, 0.2, n), gen.uniform(-0.2, 0.2, n), gen.normal(0, 0.1, n)]
+    )
+    t = np.sort(gen.uniform(0, 6, n))
+    ticks = np.floor(t / 0.5).astype(np.int64)
+    one = HeightMap(aggregate=aggregate, tile=4)
+    pre = HeightMap(aggregate=aggregate, tile=4)
+    pre.add_points(xyz[:50], t[:50])
+    one.add_points(xyz[:50], t[:50])
+    hist = one.add_points_ticked(xyz[50:], t[50:], ticks[50:])
+    probe_m, probe_n = np.meshgrid(np.arange(-8, 8), np.arange(-8, 8))
+    probe = one.grid.keys(probe_m.ravel(), probe_n.ravel())
+    for k in np.unique(ticks[50:]):
+        sel = np.flatnonzero(ticks[50:] == k) + 50
+        pre.add_points(xyz[sel], t[sel])
+        want = pre.heights_at(probe)
+        got = hist.at(probe, np.full(probe.shape, k), one.heights_at(probe))
+        assert np.array_equal(got, want, equal_nan=True), k
+    # a tick before all of them gives the heights before the update
+    got = hist.at(probe, np.full(probe.shape, -5), one.heights_at(probe))
+    first = HeightMap(aggregate=aggregate, tile=4)
+    first.add_points(xyz[:50], t[:50])
+    assert np.array_equal(got, first.heights_at(probe), equal_nan=True)
+    # and the final state equals the one-by-one map's
+    for name in ("height", "hits", "last_hit"):
+        assert np.array_equal(
+            one.grid.gather(name, probe), pre.grid.gather(name, probe), equal_nan=True
+        )
 
 
 def test_window_equals_the_same_cells_of_the_whole_map():

@@ -229,3 +229,18 @@ def test_analyse_window_equals_whole_map_and_survey_memory():
         "unknown",
     }
     assert math.isclose(whole.cell, 0.03)
+
+
+def test_repeated_observations_in_one_call_equal_one_by_one():
+    gen = np.random.default_rng(9)
+    keys_m = gen.integers(0, 6, 300)
+    keys_n = gen.integers(0, 3, 300)
+    obst = gen.random(300) < 0.7
+    together = ObstacleMemory()
+    apart = ObstacleMemory()
+    together.observe(np.array([0, 1]), np.array([0, 0]), np.array([True, True]))
+    apart.observe(np.array([0, 1]), np.array([0, 0]), np.array([True, True]))
+    together.observe(keys_m, keys_n, obst)
+    for m, n, o in zip(keys_m, keys_n, obst, strict=True):
+        apart.observe(np.array([m]), np.array([n]), np.array([o]))
+    assert np.array_equal(together.values((0, 6, 0, 3)), apart.values((0, 6, 0, 3)))

@@ -1,0 +1,694 @@
+"""The map pipeline: source → filter chain → geometry (per-beam deskew, eq. 1–6) → height map
+(eq. 7) → terrain (eq. 12) → obstacle memory (eq. 13), live or offline, with one result.
+
+The composition root of the maps (DESIGN §1): it may open sources by URL and build filter chains;
+the maths lives in `workbench.heightmap` and `workbench.terrain`.
+
+Update rule. Scans are grouped into *ticks* of `terrain.update_period` seconds of data time
+(0.04 s: the paper's 40 ms cycle; 0 = every scan), counted from the first scan. A tick is mapped
+once all of its scans have left the filter chain and the next scan's pose is known (for the
+deskew of its last beams): its points enter the height map, the data clock advances (forgetting
+every 10 s around the robot), and every cell the tick touched is *observed* once — g of eq. (12)
+at that cell on the current map, +increment or 0 by eq. (13). Because this depends only on the
+scan times and never on how the scans were chunked into blocks, a live run (one scan per push)
+and an offline run (the whole log at once) build identical maps.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import logging
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from workbench.config import CONFIG_DIR, ConfigValueError, RobotConfig, load_config, spec
+from workbench.geometry import Mount, robot_to_world, scan_to_robot
+from workbench.heightmap import HeightMap
+from workbench.maplayers import MapLayers
+from workbench.scan import ScanBlock
+from workbench.terrain import ObstacleMemory, analyse, gradient_at, is_obstacle
+
+__all__ = [
+    "GridConfig",
+    "MapConfig",
+    "MapPipeline",
+    "ObstacleConfig",
+    "SmoothingConfig",
+    "TerrainConfig",
+    "UpdateInfo",
+    "build_map",
+    "deskewed_points",
+    "load_map_config",
+    "map_from_cloud",
+]
+
+log = logging.getLogger(__name__)
+
+#: the shipped map configs
+MAP_CONFIG_DIR = CONFIG_DIR / "maps"
+
+#: scans per geometry batch (bounds the (n, beams, 4, 4) pose matrices)
+_GEOMETRY_CHUNK = 256
+
+
+# -- configuration -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """``[grid]``: the height map of eq. (7)."""
+
+    cell: float = field(default=0.03, metadata=spec(lo=0.0, hi=10.0, lo_open=True, doc="m"))
+    quantum: float = field(default=0.02, metadata=spec(lo=0.0, hi=10.0, lo_open=True, doc="m"))
+    aggregate: Literal["max", "mean", "last"] = "max"
+    revisit_gap: float = field(
+        default=1.0, metadata=spec(lo=0.0, doc="s; a later hit starts a new visit; 0 = never")
+    )
+    tile: int = field(default=64, metadata=spec(lo=4, hi=1024, doc="cells per tile side"))
+    range_max: float = field(
+        default=0.0, metadata=spec(lo=0.0, doc="m; readings farther are not mapped; 0 = all")
+    )
+
+    def __post_init__(self) -> None:
+        if self.tile & (self.tile - 1):
+            raise ConfigValueError("tile", f"must be a power of two, got {self.tile!r}")
+
+
+@dataclass(frozen=True)
+class SmoothingConfig:
+    """``[smoothing]``: eq. (11)."""
+
+    radius: int = field(default=1, metadata=spec(lo=1, hi=10, doc="R"))
+    k: float = field(default=1.0, metadata=spec(lo=0.0, hi=100.0, lo_open=True))
+    min_weight: float = field(
+        default=0.4, metadata=spec(lo=0.0, hi=1.0, doc="known weight fraction to fill a gap")
+    )
+
+
+@dataclass(frozen=True)
+class TerrainConfig:
+    """``[terrain]``: eq. (12) and the obstacle memory of eq. (13)."""
+
+    threshold: float = field(default=0.04, metadata=spec(lo=0.0, hi=10.0, doc="m (2 quanta)"))
+    increment: int = field(default=2, metadata=spec(lo=1, hi=127))
+    cap: int = field(default=9, metadata=spec(lo=1, hi=127))
+    forget_period: float = field(default=10.0, metadata=spec(lo=0.0, lo_open=True, doc="s"))
+    forget_window: int = field(default=300, metadata=spec(lo=1, hi=100_000, doc="cells"))
+    update_period: float = field(
+        default=0.04, metadata=spec(lo=0.0, hi=60.0, doc="s of data time per tick; 0 = per scan")
+    )
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """``[obstacles]``: segmentation of the memory layer."""
+
+    min_memory: int = field(default=1, metadata=spec(lo=1, hi=127))
+    min_cells: int = field(default=1, metadata=spec(lo=1))
+    connectivity: Literal[4, 8] = 8
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """A map configuration (`configs/maps/*.toml`); every table and key is optional.
+
+    mode : ``"metric"`` (default: g on metric, gap-filled heights against `threshold` metres) or
+        ``"paper"`` (eq. 11 with unknown = 0, g on quantised heights against threshold/quantum
+        quanta).
+    """
+
+    mode: Literal["metric", "paper"] = "metric"
+    grid: GridConfig = field(default_factory=GridConfig)
+    smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def load_map_config(path: str | Path | None = None) -> MapConfig:
+    """The map config at `path`, or the defaults (`configs/maps/default.toml`)."""
+    if path is None:
+        return MapConfig()
+    return load_config(path, MapConfig)
+
+
+def _height_map(cfg: MapConfig) -> HeightMap:
+    g = cfg.grid
+    return HeightMap(
+        cell=g.cell,
+        quantum=g.quantum,
+        aggregate=g.aggregate,
+        revisit_gap=g.revisit_gap if g.revisit_gap > 0 else math.inf,
+        tile=g.tile,
+    )
+
+
+def _analyse(
+    hm: HeightMap, cfg: MapConfig, memory: ObstacleMemory | None, bounds=None
+) -> MapLayers:
+    return analyse(
+        hm,
+        bounds,
+        mode=cfg.mode,
+        threshold=cfg.terrain.threshold,
+        radius=cfg.smoothing.radius,
+        k=cfg.smoothing.k,
+        min_weight=cfg.smoothing.min_weight,
+        memory=memory,
+        increment=cfg.terrain.increment,
+        min_memory=cfg.obstacles.min_memory,
+        min_cells=cfg.obstacles.min_cells,
+        connectivity=cfg.obstacles.connectivity,
+    )
+
+
+# -- geometry ----------------------------------------------------------------------------------
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def deskewed_points(
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    beam_time: np.ndarray | None,
+    t: np.ndarray,
+    pan: np.ndarray,
+    tilt: np.ndarray,
+    pose: np.ndarray,
+    *,
+    t_next: float | None,
+    pan_next: float | None,
+    tilt_next: float | None,
+    pose_next: np.ndarray | None,
+    t_prev: float | None = None,
+    pan_prev: float | None = None,
+    tilt_prev: float | None = None,
+    pose_prev: np.ndarray | None = None,
+    mount: Mount,
+) -> np.ndarray:
+    """World points of consecutive scans, each beam at its own time (eq. 1–6).
+
+    Pan, tilt and pose are interpolated for every beam between its scan and the next one
+    (the scan after the last is `*_next`), or extrapolated from the previous scan at the end of a
+    stream (`t_next` None). Only neighbouring scans are used and heading is interpolated through
+    its wrapped difference, so the result does not depend on how a stream is cut into blocks;
+    it equals `workbench.geometry.scan_to_world` on the whole log up to rounding.
+
+    Parameters
+    ----------
+    ranges : (n_scans, n_beams) float64 — metres, NaN no echo. angles : (n_beams,) rad.
+    beam_time : (n_beams,) s or None. t, pan, tilt : (n_scans,). pose : (n_scans, 6).
+
+    Returns
+    -------
+    (n_scans, n_beams, 3) float64 — metres, world frame; NaN for NaN ranges.
+    """
+    n = t.size
+    if beam_time is None or not np.any(beam_time):
+        robot = scan_to_robot(ranges, angles, pan, tilt, mount)
+        return robot_to_world(robot, pose)
+    # extended sequence [previous?] + scans + [next?]; scan i uses (i, i + 1) when it exists,
+    # else (i − 1, i) (the end of a stream), else it is held (a lone scan)
+    has_prev, has_next = t_prev is not None, t_next is not None
+    te = np.concatenate([[t_prev] if has_prev else [], t, [t_next] if has_next else []])
+    pane = np.concatenate([[pan_prev] if has_prev else [], pan, [pan_next] if has_next else []])
+    tilte = np.concatenate([[tilt_prev] if has_prev else [], tilt, [tilt_next] if has_next else []])
+    parts = [pose]
+    if has_prev:
+        parts.insert(0, np.reshape(pose_prev, (1, 6)))
+    if has_next:
+        parts.append(np.reshape(pose_next, (1, 6)))
+    posee = np.vstack(parts)
+    idx = np.arange(n) + int(has_prev)
+    lo, hi = idx.copy(), idx + 1
+    over = hi >= te.size
+    lo[over], hi[over] = idx[over] - 1, idx[over]
+    hold = lo < 0
+    lo[hold] = hi[hold] = idx[hold]
+    t1, t2 = te[lo], te[hi]
+    pan1, pan2, tilt1, tilt2 = pane[lo], pane[hi], tilte[lo], tilte[hi]
+    pose1, pose2 = posee[lo], posee[hi]
+    span = np.where(hold, 1.0, t2 - t1)
+    times = t[:, None] + beam_time[None, :]
+    w = np.where(hold[:, None], 0.0, (times - t1[:, None]) / span[:, None])
+    pan_b = pan1[:, None] * (1 - w) + pan2[:, None] * w
+    tilt_b = tilt1[:, None] * (1 - w) + tilt2[:, None] * w
+    robot = scan_to_robot(ranges, angles, pan_b, tilt_b, mount)
+    if not (pose1.any() or pose2.any()):
+        return robot_to_world(robot, np.zeros(6))
+    pose2 = pose2.copy()
+    pose2[:, 3] = pose1[:, 3] + _wrap(pose2[:, 3] - pose1[:, 3])
+    pose_b = pose1[:, None, :] * (1 - w[..., None]) + pose2[:, None, :] * w[..., None]
+    return robot_to_world(robot, pose_b)
+
+
+# -- the pipeline ------------------------------------------------------------------------------
+
+
+@dataclass
+class UpdateInfo:
+    """What one `MapPipeline.push` did.
+
+    scans_in : scans received; scans_mapped : scans that entered the map (the filter chain and
+    the deskew may hold the newest ones back); ticks : map updates run; points : points added;
+    cells_observed : cell observations (eq. 13); obstacle_cells : of those, obstacles;
+    t_data : data time of the newest mapped scan (s; NaN if none yet); held : scans waiting.
+    """
+
+    scans_in: int = 0
+    scans_mapped: int = 0
+    ticks: int = 0
+    points: int = 0
+    cells_observed: int = 0
+    obstacle_cells: int = 0
+    t_data: float = math.nan
+    held: int = 0
+
+
+class _PassThrough:
+    """The `none` chain without the filter package: keep = finite range (AND the block's keep)."""
+
+    def push(self, block: ScanBlock) -> ScanBlock | None:
+        keep = np.isfinite(block.ranges)
+        if block.keep is not None:
+            keep &= block.keep
+        return block.replace(keep=keep)
+
+    def flush(self) -> ScanBlock | None:
+        return None
+
+    def describe(self) -> list[dict[str, Any]]:
+        return [{"method": "none"}]
+
+
+def _chain(filters: Any, mount: Mount):
+    """A filter chain from a name, a list of {"method": ..., params} tables, or a chain object."""
+    if filters is None:
+        filters = "none"
+    if hasattr(filters, "push") and hasattr(filters, "flush"):
+        return filters
+    if isinstance(filters, str):
+        filters = [{"method": filters}]
+    elif isinstance(filters, Mapping):
+        filters = [filters]
+    filters = [dict(f) for f in filters]
+    try:
+        from workbench.filters import build_chain
+    except ImportError:  # the filter package is optional for the pass-through
+        if all(f.get("method") == "none" and len(f) == 1 for f in filters):
+            return _PassThrough()
+        raise
+    return build_chain(filters, mount=mount)
+
+
+class MapPipeline:
+    """A live map: push ScanBlocks as they arrive, read the map at any time, finish at the end.
+
+    Parameters
+    ----------
+    mount : Mount, a RobotConfig (its mount is used) or None (the paper's MORCS-1 defaults).
+    config : MapConfig (default: the defaults of `configs/maps/default.toml`).
+    filters : a filter name (``"daf"``), a chain ``[{"method": "daf", ...}, ...]`` as for
+        `workbench.filters.build_chain`, a chain object with push/flush, or None (``none``).
+
+    The pipeline honours the chain's delay (the DAF holds one scan) and adds none of its own
+    when the chain already holds a scan; with ``none`` it holds one scan to deskew the newest
+    scan's last beams against the next pose. `finish()` flushes everything.
+    """
+
+    def __init__(
+        self,
+        mount: Mount | RobotConfig | None = None,
+        config: MapConfig | None = None,
+        filters: Any = None,
+    ) -> None:
+        if isinstance(mount, RobotConfig):
+            mount = mount.mount.to_mount()
+        self.mount = mount or Mount()
+        self.config = config or MapConfig()
+        self.chain = _chain(filters, self.mount)
+        self.height_map = _height_map(self.config)
+        t = self.config.terrain
+        self.memory = ObstacleMemory(
+            increment=t.increment,
+            cap=t.cap,
+            forget_period=t.forget_period,
+            forget_window=t.forget_window,
+            tile=self.config.grid.tile,
+        )
+        # raw kinematics (t, pan, tilt, pose, tick) of scans [self._k0, self._n_in)
+        self._k0 = 0
+        self._n_in = 0
+        self._kt = np.empty(0)
+        self._kpan = np.empty(0)
+        self._ktilt = np.empty(0)
+        self._kpose = np.empty((0, 6))
+        self._ktick = np.empty(0, np.int64)
+        self._t_first: float | None = None
+        # filtered scans [self._f0, self._f0 + len) waiting for the map
+        self._f0 = 0
+        self._filtered: list[ScanBlock] = []
+        self._angles: np.ndarray | None = None
+        self._beam_time: np.ndarray | None = None
+        self.finished = False
+        self.stats = UpdateInfo()
+        self._range_max = self.config.grid.range_max or math.inf
+        r = self.config.smoothing.radius
+        p = 2 * r + 3
+        off = np.arange(p) - p // 2
+        self._dm = np.repeat(off, p)
+        self._dn = np.tile(off, p)
+        self._patch = p
+
+    # -- input -------------------------------------------------------------------------------
+    def push(self, block: ScanBlock) -> UpdateInfo:
+        """Feed one block (any number of scans) and map every tick that is now complete."""
+        if self.finished:
+            msg = "MapPipeline.push: the pipeline is finished"
+            raise RuntimeError(msg)
+        if not isinstance(block, ScanBlock):
+            msg = f"MapPipeline.push: expected a ScanBlock, got {type(block).__name__}"
+            raise TypeError(msg)
+        info = UpdateInfo(scans_in=block.n_scans)
+        if block.n_scans == 0:
+            return info
+        self._record(block)
+        out = self.chain.push(block)
+        if out is not None and out.n_scans:
+            self._filtered.append(out)
+        self._map(info, final=False)
+        return info
+
+    def finish(self) -> MapLayers:
+        """Flush the chain, map what is left and return every layer with the obstacle list."""
+        if not self.finished:
+            out = self.chain.flush()
+            if out is not None and out.n_scans:
+                self._filtered.append(out)
+            self._map(UpdateInfo(), final=True)
+            self.finished = True
+        return self.layers()
+
+    def layers(self, bounds: tuple[int, int, int, int] | None = None) -> MapLayers:
+        """The map as it stands (all hit cells, or the cells `bounds` = (m0, m1, n0, n1))."""
+        layers = _analyse(self.height_map, self.config, self.memory, bounds)
+        layers.meta.update(
+            {
+                "mode": self.config.mode,
+                "config": self.config.to_dict(),
+                "filters": self._describe_chain(),
+                "scans": self.stats.scans_mapped,
+                "points": self.stats.points,
+                "ticks": self.stats.ticks,
+            }
+        )
+        return layers
+
+    def window(self, x: float, y: float, half_cells: int = 150) -> MapLayers:
+        """The robot-centred view: (2·half_cells)² cells around world (x, y) (default 300²)."""
+        m, n = self.height_map.cell_of(x, y)
+        h = int(half_cells)
+        return self.layers((int(m) - h, int(m) + h, int(n) - h, int(n) + h))
+
+    def _describe_chain(self) -> list[dict[str, Any]]:
+        describe = getattr(self.chain, "describe", None)
+        if describe is None:
+            return [{"method": type(self.chain).__name__}]
+        try:
+            return describe()
+        except Exception:  # a foreign chain's metadata must not break the map
+            return [{"method": type(self.chain).__name__}]
+
+    # -- bookkeeping ---------------------------------------------------------------------------
+    def _record(self, block: ScanBlock) -> None:
+        if self._angles is None:
+            self._angles = block.angles
+            self._beam_time = block.beam_time
+            self._t_first = float(block.t[0])
+        elif block.n_beams != self._angles.size or not np.array_equal(block.angles, self._angles):
+            msg = (
+                f"MapPipeline.push: block with {block.n_beams} beams and a different beam layout "
+                f"than the stream's first ({self._angles.size} beams)"
+            )
+            raise ValueError(msg)
+        if self._kt.size and block.t[0] <= self._kt[-1]:
+            msg = (
+                f"MapPipeline.push: scan time {float(block.t[0])!r} s is not after the previous "
+                f"scan's {float(self._kt[-1])!r} s"
+            )
+            raise ValueError(msg)
+        period = self.config.terrain.update_period
+        if period > 0:
+            ticks = np.floor((block.t - self._t_first) / period).astype(np.int64)
+        else:
+            ticks = np.arange(self._n_in, self._n_in + block.n_scans, dtype=np.int64)
+        self._kt = np.concatenate([self._kt, block.t])
+        self._kpan = np.concatenate([self._kpan, block.pan])
+        self._ktilt = np.concatenate([self._ktilt, block.tilt])
+        self._kpose = np.concatenate([self._kpose, block.poses()])
+        self._ktick = np.concatenate([self._ktick, ticks])
+        self._n_in += block.n_scans
+
+    def _trim(self) -> None:
+        keep_from = max(self._f0 - 1, self._k0)  # the previous scan, for end extrapolation
+        cut = keep_from - self._k0
+        if cut > 64:
+            self._kt, self._kpan, self._ktilt = self._kt[cut:], self._kpan[cut:], self._ktilt[cut:]
+            self._kpose, self._ktick = self._kpose[cut:], self._ktick[cut:]
+            self._k0 = keep_from
+
+    # -- mapping -------------------------------------------------------------------------------
+    def _map(self, info: UpdateInfo, *, final: bool) -> None:
+        n_filtered = sum(b.n_scans for b in self._filtered)
+        if n_filtered == 0:
+            info.held = self._n_in - self._f0
+            return
+        f0, f1 = self._f0, self._f0 + n_filtered
+        ticks = self._ktick[f0 - self._k0 : f1 - self._k0]
+        if final:
+            stop = f1
+        else:
+            last_tick = self._ktick[self._n_in - 1 - self._k0]
+            # scans whose tick is over (a later scan exists) and fully filtered
+            stop = f0 + int(np.searchsorted(ticks, last_tick, side="left"))
+            if stop == f1 and f1 < self._n_in and self._ktick[f1 - self._k0] == ticks[-1]:
+                stop = f0 + int(np.searchsorted(ticks, ticks[-1], side="left"))
+        if stop > f0:
+            blocks = self._filtered
+            joined = blocks[0] if len(blocks) == 1 else ScanBlock.concat(blocks)
+            head_n = stop - f0
+            self._map_scans(joined, head_n, info, final=final and stop == f1)
+            self._filtered = [joined.scans(slice(head_n, None))] if head_n < joined.n_scans else []
+            self._f0 = stop
+        info.held = self._n_in - self._f0
+        self._trim()
+
+    def _map_scans(self, block: ScanBlock, count: int, info: UpdateInfo, *, final: bool) -> None:
+        """Map the first `count` scans of `block` (absolute indices from self._f0): whole ticks,
+        in geometry chunks of up to _GEOMETRY_CHUNK scans."""
+        k = self._f0 - self._k0
+        ticks = self._ktick[k : k + count]
+        cuts = np.flatnonzero(np.diff(ticks)) + 1
+        tick_starts = np.concatenate(([0], cuts))
+        tick_ends = np.concatenate((cuts, [count]))
+        first = 0
+        while first < len(tick_starts):
+            last = first + 1
+            while (
+                last < len(tick_starts) and tick_ends[last] - tick_starts[first] <= _GEOMETRY_CHUNK
+            ):
+                last += 1
+            a, b = int(tick_starts[first]), int(tick_ends[last - 1])
+            xyz, times, valid = self._geometry(block, a, b, final=final and b == count)
+            self._update(xyz, times, valid, a, tick_ends[first:last], info)
+            first = last
+        info.scans_mapped += count
+        self.stats.scans_mapped += count
+
+    def _geometry(
+        self, block: ScanBlock, a: int, b: int, *, final: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World points, beam times and the mapped-reading mask of scans [a, b) of `block`."""
+        ka = self._f0 + a - self._k0  # index of scan a in the kinematics buffer
+        kb = self._f0 + b - self._k0
+        nxt = kb if kb < self._kt.size and not final else None
+        prv = ka - 1 if ka >= 1 else None
+        ranges = block.ranges[a:b]
+        xyz = deskewed_points(
+            ranges,
+            block.angles,
+            self._beam_time,
+            self._kt[ka:kb],
+            self._kpan[ka:kb],
+            self._ktilt[ka:kb],
+            self._kpose[ka:kb],
+            t_next=None if nxt is None else float(self._kt[nxt]),
+            pan_next=None if nxt is None else float(self._kpan[nxt]),
+            tilt_next=None if nxt is None else float(self._ktilt[nxt]),
+            pose_next=None if nxt is None else self._kpose[nxt],
+            t_prev=None if prv is None else float(self._kt[prv]),
+            pan_prev=None if prv is None else float(self._kpan[prv]),
+            tilt_prev=None if prv is None else float(self._ktilt[prv]),
+            pose_prev=None if prv is None else self._kpose[prv],
+            mount=self.mount,
+        )
+        valid = np.isfinite(ranges)
+        if block.keep is not None:
+            valid &= block.keep[a:b]
+        if self._range_max < math.inf:
+            with np.errstate(invalid="ignore"):
+                valid &= ranges <= self._range_max
+        offset = self._beam_time if self._beam_time is not None else np.zeros(block.n_beams)
+        times = self._kt[ka:kb, None] + offset[None, :]
+        return xyz, times, valid
+
+    def _update(
+        self,
+        xyz: np.ndarray,
+        times: np.ndarray,
+        valid: np.ndarray,
+        a: int,
+        tick_ends: np.ndarray,
+        info: UpdateInfo,
+    ) -> None:
+        """Map updates for the ticks of scans a … (xyz rows 0 …), ending at `tick_ends`.
+
+        Equal to running the ticks one by one: the height map returns each touched cell's
+        height after every tick, g is taken on those, and the memory is updated in closed form;
+        the batch is split where the data clock makes the memory forget."""
+        mem = self.memory
+        last_scan = self._f0 + np.asarray(tick_ends) - 1 - self._k0  # kinematics index per tick
+        t_tick = self._kt[last_scan]
+        cells_m, cells_n = self.height_map.cell_of(
+            self._kpose[last_scan, 0], self._kpose[last_scan, 1]
+        )
+        if mem.t0 is None:
+            mem.advance(float(t_tick[0]), (int(cells_m[0]), int(cells_n[0])))
+        if math.isfinite(mem.forget_period):
+            due = np.floor((t_tick - mem.t0) / mem.forget_period).astype(np.int64)
+            events = np.flatnonzero(due > np.concatenate(([mem.forgettings], due[:-1])))
+        else:
+            events = np.empty(0, np.int64)
+        bounds = [0, *events.tolist(), len(tick_ends)]
+        row_end = np.asarray(tick_ends) - a
+        row_start = np.concatenate(([0], row_end[:-1]))
+        for lo, hi in itertools.pairwise(bounds):
+            if lo in events:
+                mem.advance(float(t_tick[lo]), (int(cells_m[lo]), int(cells_n[lo])))
+            if hi > lo:
+                self._update_ticks(
+                    xyz, times, valid, row_start[lo:hi], row_end[lo:hi], t_tick[lo:hi], info
+                )
+
+    def _update_ticks(
+        self,
+        xyz: np.ndarray,
+        times: np.ndarray,
+        valid: np.ndarray,
+        row_start: np.ndarray,
+        row_end: np.ndarray,
+        t_tick: np.ndarray,
+        info: UpdateInfo,
+    ) -> None:
+        cfg = self.config
+        hm = self.height_map
+        rows = slice(int(row_start[0]), int(row_end[-1]))
+        tick_of_row = np.repeat(np.arange(row_start.size), row_end - row_start)
+        ok = valid[rows]
+        pts = xyz[rows][ok]
+        hist = hm.add_points_ticked(
+            pts, times[rows][ok], np.broadcast_to(tick_of_row[:, None], ok.shape)[ok]
+        )
+        n_obs = hist.group_cell.size
+        n_obst = 0
+        if n_obs:
+            keys = hist.cells[hist.group_cell]
+            m, n = hm.grid.cells(keys)
+            nb = hm.grid.keys(m[:, None] + self._dm, n[:, None] + self._dn, check=False)
+            patches = hist.at(nb, hist.group_tick[:, None], hm.heights_at(nb))
+            g = gradient_at(
+                patches.reshape(n_obs, self._patch, self._patch),
+                mode=cfg.mode,
+                quantum=hm.quantum,
+                radius=cfg.smoothing.radius,
+                k=cfg.smoothing.k,
+                min_weight=cfg.smoothing.min_weight,
+            )
+            obst = is_obstacle(g, cfg.terrain.threshold, mode=cfg.mode, quantum=hm.quantum)
+            self.memory.observe_keys(keys, obst)  # sorted by cell, then tick: in order
+            n_obst = int(obst.sum())
+        for target in (info, self.stats):
+            target.ticks += int(row_start.size)
+            target.points += int(pts.shape[0])
+            target.cells_observed += n_obs
+            target.obstacle_cells += n_obst
+            target.t_data = float(t_tick[-1])
+
+
+# -- one-call forms -----------------------------------------------------------------------------
+
+
+def build_map(
+    source: str | ScanBlock | Iterable[ScanBlock],
+    *,
+    mount: Mount | RobotConfig | None = None,
+    filters: Any = None,
+    config: MapConfig | None = None,
+    progress: Callable[[ScanBlock, UpdateInfo], None] | None = None,
+) -> MapLayers:
+    """The map of a whole source: a URL for `drivers.sources.open_source` (``npz://``,
+    ``sim://``, ``replay://``, ``lms://`` …, or a bare ``.npz``/``.mcap`` path), a ScanBlock, or
+    an iterable of ScanBlocks. The same result as pushing the scans one by one.
+
+    `progress(block, info)` is called after every pushed block.
+    """
+    pipe = MapPipeline(mount, config, filters)
+    with contextlib.ExitStack() as stack:
+        if isinstance(source, str | Path):
+            from drivers.sources import open_source
+
+            blocks: Iterable[ScanBlock] = stack.enter_context(open_source(str(source)))
+        elif isinstance(source, ScanBlock):
+            blocks = [source]
+        else:
+            blocks = source
+        for block in blocks:
+            info = pipe.push(block)
+            if progress is not None:
+                progress(block, info)
+    return pipe.finish()
+
+
+def map_from_cloud(
+    xyz: np.ndarray,
+    t: np.ndarray | float = 0.0,
+    config: MapConfig | None = None,
+    *,
+    bounds: tuple[int, int, int, int] | None = None,
+) -> MapLayers:
+    """The survey path: one map from a full world cloud.
+
+    Every hit cell is observed once (memory = increment where g > threshold, 0 elsewhere,
+    −1 unknown); heights aggregate as configured.
+
+    Parameters
+    ----------
+    xyz : (n, 3) float64 — metres, world frame; NaN rows skipped.
+    t : (n,) float64 or scalar — seconds (for last_hit and 'last').
+    """
+    cfg = config or MapConfig()
+    hm = _height_map(cfg)
+    hm.add_points(xyz, t)
+    layers = _analyse(hm, cfg, None, bounds)
+    layers.meta.update({"mode": cfg.mode, "config": cfg.to_dict(), "points": hm.n_points})
+    return layers
