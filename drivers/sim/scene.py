@@ -771,41 +771,80 @@ class Scene:
         times : (n,) float or scalar — seconds (scene time); None leaves pedestrians out.
         nthreads : Open3D threads (0 = all cores).
         """
-        built = self.build()
         o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
         d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
-        rays = np.concatenate([o, d], axis=1).astype(np.float32)
+        rays = np.empty((len(o), 6), np.float32)
+        rays[:, :3] = o
+        rays[:, 3:] = d
+        if times is not None:
+            times = np.broadcast_to(np.asarray(times, dtype=np.float64), (len(o),))
+        return self.cast_rays(rays, times, nthreads=nthreads, pedestrians=pedestrians)
+
+    def cast_rays(
+        self,
+        rays: np.ndarray,
+        times: np.ndarray | None = None,
+        *,
+        repeat: int = 1,
+        nthreads: int = 0,
+        pedestrians: bool = True,
+    ) -> Hits:
+        """`cast` for prepared rays: (n, 6) float32 (origin, unit direction), Open3D's layout.
+
+        `times` has n / `repeat` entries when the rays come in `repeat` consecutive blocks that
+        share the same times (the sub-rays of a footprint): time[i] applies to rays i,
+        i + n/repeat, ... (seconds; None leaves pedestrians out).
+        """
+        built = self.build()
         res = built["static"].cast_rays(rays, nthreads=nthreads)
         t = res["t_hit"].numpy().astype(np.float64)
-        gids = res["geometry_ids"].numpy().astype(np.int64)
-        normals = res["primitive_normals"].numpy().astype(np.float64)
-        miss = ~np.isfinite(t) | (gids == built["invalid"])
-        gids = np.where(miss, len(built["ids"]) - 1, gids)
-        t = np.where(miss, np.inf, t)
+        # INVALID_ID (a miss) clamps onto the table's last entry: no surface, reflectivity 0
+        gids = np.minimum(res["geometry_ids"].numpy(), len(built["ids"]) - 1)
+        normals = res["primitive_normals"].numpy()
         oid = built["ids"][gids]
         refl = built["refl"][gids]
-        cos = np.abs(np.einsum("ij,ij->i", normals, d))
-        cos = np.where(miss, 0.0, cos)
+        cos = np.abs(np.einsum("ij,ij->i", normals, rays[:, 3:])).astype(np.float64)
+        miss = oid == NO_SURFACE
+        if miss.any():
+            t[miss] = np.inf
+            cos[miss] = 0.0
         if pedestrians and times is not None and self._walkers:
-            tt = np.broadcast_to(np.asarray(times, dtype=np.float64), (len(o),))
+            times = np.asarray(times, dtype=np.float64)
             for pid, walker in self._walkers.items():
-                tp, cp = self._cast_pedestrian(walker, o, d, tt)
-                closer = tp < t
-                t = np.where(closer, tp, t)
-                oid = np.where(closer, pid, oid)
-                refl = np.where(closer, walker.spec.reflectivity, refl)
-                cos = np.where(closer, cp, cos)
+                centre = np.tile(walker.position(times), (repeat, 1))
+                sel, tp, cp = self._cast_pedestrian(walker, rays, centre)
+                closer = tp < t[sel]
+                idx = sel[closer]
+                t[idx] = tp[closer]
+                oid[idx] = pid
+                refl[idx] = walker.spec.reflectivity
+                cos[idx] = cp[closer]
         return Hits(t=t, object_id=oid.astype(np.int32), cos_incidence=cos, reflectivity=refl)
 
     def _cast_pedestrian(
-        self, walker: _Walker, o: np.ndarray, d: np.ndarray, times: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Analytic ray / vertical capped cylinder at each ray's time: (t, |cos incidence|)."""
+        self, walker: _Walker, rays: np.ndarray, centre: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Analytic ray / vertical capped cylinder, the walker at `centre` (n, 2) for each ray.
+
+        Returns (indices of the rays that hit, their t, their |cos incidence|).
+        """
         spec_ = walker.spec
-        c = walker.position(times)
+        r = spec_.radius
+        # cull (float32): a ray whose line passes farther than r from the walker cannot hit;
+        # the few others are intersected exactly
+        c32 = centre.astype(np.float32)
+        px, py = rays[:, 0] - c32[:, 0], rays[:, 1] - c32[:, 1]
+        dx, dy = rays[:, 3], rays[:, 4]
+        cross = px * dy - py * dx
+        a = dx * dx + dy * dy
+        sel = np.flatnonzero((cross * cross <= (1.01 * r * r + 1e-4) * a) | (a <= 1e-6))
+        if sel.size == 0:
+            return sel, np.empty(0), np.empty(0)
+        o = rays[sel, :3].astype(np.float64)
+        d = rays[sel, 3:].astype(np.float64)
+        c = centre[sel]
         base = self.ground_level(c[:, 0], c[:, 1])
         top = base + spec_.height
-        r = spec_.radius
         px, py = o[:, 0] - c[:, 0], o[:, 1] - c[:, 1]
         dx, dy = d[:, 0], d[:, 1]
         a = dx * dx + dy * dy
@@ -832,8 +871,9 @@ class Scene:
         t_cap = np.where(on_top, t_top, np.inf)
         use_cap = t_cap < t_side
         t_hit = np.where(use_cap, t_cap, t_side)
-        cos = np.where(use_cap, np.abs(d[:, 2]), cos_side)
-        return t_hit, np.clip(cos, 0.0, 1.0)
+        cos = np.clip(np.where(use_cap, np.abs(d[:, 2]), cos_side), 0.0, 1.0)
+        hit = np.isfinite(t_hit)
+        return sel[hit], t_hit[hit], cos[hit]
 
     def _cast_down(
         self, x: np.ndarray, y: np.ndarray, *, which: str = "static", t: float | None = None
