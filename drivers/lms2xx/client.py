@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import select
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
@@ -347,6 +348,7 @@ class LMS2xx:
         self._config: P.ConfigBlock | None = None
         self._assembler: ScanAssembler | None = None
         self._slow_writes = False
+        self._fileno: int | None = None
         #: (raw bytes, host receive time) of the telegram of the last scan `stream` yielded
         self.last_telegram: tuple[bytes, float] | None = None
         #: called with (chunk, host time) for every chunk read from the port
@@ -389,7 +391,7 @@ class LMS2xx:
         try:
             port = serial.serial_for_url(self.url, do_not_open=True)
             port.baudrate = baud
-            port.timeout = 0.02
+            port.timeout = 0  # reads return what is there; _read waits with select
             port.write_timeout = 2.0
             port.open()
         except (serial.SerialException, OSError, ValueError) as err:
@@ -399,6 +401,10 @@ class LMS2xx:
             )
             raise DriverError(msg) from err
         self._port = port
+        try:
+            self._fileno = port.fileno()
+        except Exception:  # rfc2217://, loop:// have no descriptor to wait on
+            self._fileno = None
         self._parser.reset()
         self._stash.clear()
 
@@ -458,9 +464,14 @@ class LMS2xx:
             msg = f"{self.url}: not connected"
             raise DriverError(msg)
         try:
-            n = port.in_waiting
-            data = port.read(n if n > 0 else 1)
-        except (serial.SerialException, OSError) as err:
+            data = port.read(65536)
+            if not data:
+                if self._fileno is not None:
+                    select.select([self._fileno], [], [], 0.02)
+                else:
+                    time.sleep(0.002)
+                data = port.read(65536)
+        except (serial.SerialException, OSError, ValueError) as err:
             raise ConnectionLost(f"{self.url}: the port went away ({err})") from err
         host = time.time()
         if data:
