@@ -114,6 +114,12 @@ def _motion(v_target: float, v_robot: float | np.ndarray, period: float, ndim: i
     return motion[:, None] if ndim == 2 else motion
 
 
+_ALL, _HEAD, _TAIL = slice(None), slice(1, None), slice(None, -1)
+#: (reading, neighbour) index pairs: scans i and i − 1, beams j and j − 1 (and the diagonals)
+_PAIRS_4 = (((_HEAD, _ALL), (_TAIL, _ALL)), ((_ALL, _HEAD), (_ALL, _TAIL)))
+_PAIRS_8 = (*_PAIRS_4, ((_HEAD, _HEAD), (_TAIL, _TAIL)), ((_HEAD, _TAIL), (_TAIL, _HEAD)))
+
+
 def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
     """Eq. (9): Δρ_min, the smallest |ρ(neighbour) − ρ(i, j)| over the valid direct neighbours.
 
@@ -136,12 +142,7 @@ def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
         raise ValueError(msg)
     dmin = np.full(r.shape, np.nan)
     # each difference is shared by the two readings it joins; fmin ignores NaN (no neighbour)
-    pairs = [((slice(1, None), slice(None)), (slice(None, -1), slice(None)))]  # scans i, i-1
-    pairs.append(((slice(None), slice(1, None)), (slice(None), slice(None, -1))))  # beams
-    if neighbourhood == 8:
-        pairs.append(((slice(1, None), slice(1, None)), (slice(None, -1), slice(None, -1))))
-        pairs.append(((slice(1, None), slice(None, -1)), (slice(None, -1), slice(1, None))))
-    for a, b in pairs:
+    for a, b in _PAIRS_8 if neighbourhood == 8 else _PAIRS_4:
         diff = r[a] - r[b]
         np.abs(diff, out=diff)
         np.fmin(dmin[a], diff, out=dmin[a])
@@ -242,7 +243,13 @@ class DynamicAdaptiveFilter:
         return 1
 
     def _decide(self, block: ScanBlock) -> np.ndarray:
-        return daf_block(block, self.params)
+        p = self.params
+        if p.v_robot != "pose" and not isinstance(p.sigma, SigmaTable):
+            # the live fast path: the same arithmetic as `daf`, without its argument handling
+            motion = (abs(p.v_target) + abs(p.v_robot)) * p.period
+            dmin = neighbour_dmin(block.ranges, neighbourhood=p.neighbourhood)
+            return dmin - motion <= p.sigma
+        return daf_block(block, p)
 
     def push(self, block: ScanBlock) -> ScanBlock | None:
         return self._stream.push(block)
