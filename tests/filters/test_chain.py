@@ -72,6 +72,8 @@ def test_chain_streams_with_the_largest_delay_and_equals_batch(mount) -> None:
     ]
     want = apply_chain(block, chain, mount=mount)
     stream = build_chain(chain, mount=mount)
+    assert stream.latency_scans == 7
+    assert build_chain([{"method": "daf"}, {"method": "cas"}]).latency_scans is None
     outs = []
     for i, scan in enumerate(block):
         out = stream.push(scan)

@@ -6,6 +6,9 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from tests.conftest import make_block
 from workbench.config import ConfigError
@@ -218,6 +221,21 @@ def test_daf_equals_a_slow_loop(neighbourhood: int, seed: int) -> None:
         np.testing.assert_array_equal(got, want)
     dmin = neighbour_dmin(r, neighbourhood=neighbourhood)
     assert np.isnan(dmin[np.isnan(r)]).all()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    r=arrays(
+        np.float64,
+        st.tuples(st.integers(1, 6), st.integers(1, 6)),
+        elements=st.one_of(st.just(np.nan), st.sampled_from([1.0, 1.01, 1.02, 1.05, 2.0])),
+    ),
+    sigma=st.sampled_from([0.0, 0.01, 0.02, 0.5]),
+    neighbourhood=st.sampled_from([4, 8]),
+)
+def test_daf_equals_the_slow_loop_on_any_small_image(r, sigma, neighbourhood) -> None:
+    got = daf(r, sigma=sigma, neighbourhood=neighbourhood)
+    np.testing.assert_array_equal(got, slow_daf(r, sigma, 0.0, 0.0, 0.04, neighbourhood))
 
 
 # -- streaming = batch --------------------------------------------------------------------------------

@@ -110,6 +110,12 @@ class FilterChain:
     def names(self) -> list[str]:
         return [spec.name for spec, _ in self.members]
 
+    @property
+    def latency_scans(self) -> int | None:
+        """The chain's worst-case delay in scans (None: some member waits for the end)."""
+        delays = [getattr(s, "latency_scans", 0) for s in self._streams]
+        return None if any(d is None for d in delays) else max(delays)
+
     def describe(self) -> list[dict[str, Any]]:
         """The chain as `[{"method": name, **params}, ...]` (JSON-ready, for metadata)."""
         return [{"method": spec.name, **params_to_dict(p)} for spec, p in self.members]
