@@ -305,6 +305,29 @@ class TileGrid:
         flat = self._sorted_slots[pos] * self.size + (keys & (self.size - 1))
         return np.where(found, flat, -1)
 
+    def neighbour_index(self, keys: np.ndarray, dm: np.ndarray, dn: np.ndarray) -> np.ndarray:
+        """Pool indices of the cells (m + dm, n + dn) around each cell key (which must exist).
+
+        keys : (u,) int64; dm, dn : (p,) int offsets. Returns (u, p) int64, −1 where the
+        neighbour's tile does not exist. Neighbours in the same tile are found by arithmetic,
+        only the others by a tile lookup.
+        """
+        keys = np.asarray(keys, dtype=np.int64)
+        dm = np.asarray(dm, dtype=np.int64)
+        dn = np.asarray(dn, dtype=np.int64)
+        centre = self.index(keys)
+        t = self.tile
+        lm = ((keys >> self.bits) & (t - 1))[:, None] + dm[None, :]
+        ln = (keys & (t - 1))[:, None] + dn[None, :]
+        out = centre[:, None] + (dm * t + dn)[None, :]
+        outside = (lm < 0) | (lm >= t) | (ln < 0) | (ln >= t)
+        if outside.any():
+            m, n = self.cells(keys)
+            rows, cols = np.nonzero(outside)
+            far = self.keys(m[rows] + dm[cols], n[rows] + dn[cols], check=False)
+            out[rows, cols] = self.index(far)
+        return out
+
     def local(self, keys: np.ndarray) -> np.ndarray:
         """Flat index of each key inside its tile."""
         return keys & (self.size - 1)
@@ -410,6 +433,7 @@ class TickHistory:
 
     cells : (c,) int64 — sorted keys of the touched cells.
     before : (c,) float64 — their heights before the update (m, NaN unknown).
+    index : (c,) int64 — their flat indices in the map's tile pool (valid until the next update).
     group_cell, group_tick, group_height : (g,) — for every (cell, tick) with points, sorted by
         cell then tick: the index into `cells`, the tick, the height after that tick.
     """
@@ -421,9 +445,11 @@ class TickHistory:
         group_cell: np.ndarray | None = None,
         group_tick: np.ndarray | None = None,
         group_height: np.ndarray | None = None,
+        index: np.ndarray | None = None,
     ) -> None:
         self.cells = cells
         self.before = before
+        self.index = index if index is not None else np.empty(0, np.int64)
         self.group_cell = group_cell if group_cell is not None else np.empty(0, np.int64)
         self.group_tick = group_tick if group_tick is not None else np.empty(0, np.int64)
         self.group_height = group_height if group_height is not None else np.empty(0)
@@ -431,6 +457,35 @@ class TickHistory:
     @classmethod
     def empty(cls) -> TickHistory:
         return cls(np.empty(0, np.int64), np.empty(0))
+
+    def replay(self, heights: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
+        """Heights at `neighbours` of every (cell, tick) group, as they were after its tick.
+
+        Rewinds the touched cells of the pool array `heights` to `before`, then replays the
+        groups tick by tick (one vectorised step per tick), gathering each group's neighbours
+        right after its tick; `heights` ends in the final state again.
+
+        heights : the map's flat height pool (written in place). neighbours : (g, p) int64 pool
+        indices (−1: no tile, NaN). Returns (g, p) float64.
+        """
+        out = np.empty(neighbours.shape)
+        if self.group_cell.size == 0:
+            return out
+        heights[self.index] = self.before
+        order = np.argsort(self.group_tick, kind="stable")
+        ticks = self.group_tick[order]
+        cuts = np.flatnonzero(ticks[1:] != ticks[:-1]) + 1
+        target = self.index[self.group_cell]
+        for s, e in zip(
+            np.concatenate(([0], cuts)).tolist(),
+            np.concatenate((cuts, [order.size])).tolist(),
+            strict=True,
+        ):
+            g = order[s:e]
+            heights[target[g]] = self.group_height[g]
+            out[g] = heights[neighbours[g]]
+        out[neighbours < 0] = np.nan
+        return out
 
     def at(self, keys: np.ndarray, ticks: np.ndarray, current: np.ndarray) -> np.ndarray:
         """Heights of cells `keys` as they were after tick `ticks` (same shapes).
@@ -577,6 +632,7 @@ class HeightMap:
         # by cell, then tick, then time; stable, so ties keep the input order
         order = np.lexsort((t, keys) if ticks is None else (t, ticks, keys))
         ks, ts, zs = keys[order], t[order], xyz[order, 2]
+        tk = None if ticks is None else ticks[order]
         n_pts = ks.size
         point = np.arange(n_pts)
         new_cell = np.empty(n_pts, bool)
@@ -605,13 +661,28 @@ class HeightMap:
             cont = cont_cell[cell_of_point] & (visit == visit[starts][cell_of_point])
             owner = cell_of_point[cont]
             if self.aggregate == "max":
-                # segmented running max, exact: on ranks, offset by visit
-                by_z = np.argsort(zs, kind="stable")
-                rank = np.empty(n_pts, np.int64)
-                rank[by_z] = point
-                run_rank = np.maximum.accumulate(visit * n_pts + rank) - visit * n_pts
-                running = zs[by_z][run_rank]
-                running[cont] = np.fmax(running[cont], before[owner])
+                # the running max is only read at the end of a (cell, tick, visit) segment:
+                # each segment's max, then a running max over segments within a visit, exact
+                # on ranks offset by visit
+                seg_start = new_visit.copy()
+                if tk is not None:
+                    seg_start[1:] |= tk[1:] != tk[:-1]
+                starts_s = np.flatnonzero(seg_start)
+                ends_s = np.append(starts_s[1:], n_pts) - 1
+                seg_max = np.maximum.reduceat(zs, starts_s)
+                seg_visit = visit[starts_s]
+                n_seg = starts_s.size
+                by_z = np.argsort(seg_max, kind="stable")
+                rank = np.empty(n_seg, np.int64)
+                rank[by_z] = np.arange(n_seg)
+                run_rank = np.maximum.accumulate(seg_visit * n_seg + rank) - seg_visit * n_seg
+                seg_running = seg_max[by_z][run_rank]
+                seg_cont = cont[starts_s]
+                seg_running[seg_cont] = np.fmax(
+                    seg_running[seg_cont], before[cell_of_point[starts_s[seg_cont]]]
+                )
+                running = np.empty(n_pts)
+                running[ends_s] = seg_running
             else:
                 # running sums in whole micrometres: exact, so any chunking gives the same mean
                 micro = np.rint(zs * _MEAN_SCALE).astype(np.int64)
@@ -628,14 +699,13 @@ class HeightMap:
         data["hits"][idx] = old_hits + (ends - starts).astype(np.int32)
         data["last_hit"][idx] = np.fmax(old_last, np.maximum.reduceat(ts, starts))
         self.n_points += n_pts
-        if ticks is None:
-            return TickHistory(cells, before)
-        tk = ticks[order]
+        if tk is None:
+            return TickHistory(cells, before, index=idx)
         last_of_group = np.empty(n_pts, bool)
         last_of_group[-1] = True
         last_of_group[:-1] = new_cell[1:] | (tk[1:] != tk[:-1])
         g = np.flatnonzero(last_of_group)
-        return TickHistory(cells, before, cell_of_point[g], tk[g], running[g])
+        return TickHistory(cells, before, cell_of_point[g], tk[g], running[g], idx)
 
     # -- reading -----------------------------------------------------------------------------
     def bounds(self) -> tuple[int, int, int, int] | None:

@@ -613,9 +613,8 @@ class MapPipeline:
         n_obst = 0
         if n_obs:
             keys = hist.cells[hist.group_cell]
-            m, n = hm.grid.cells(keys)
-            nb = hm.grid.keys(m[:, None] + self._dm, n[:, None] + self._dn, check=False)
-            patches = hist.at(nb, hist.group_tick[:, None], hm.heights_at(nb))
+            nb = hm.grid.neighbour_index(keys, self._dm, self._dn)
+            patches = hist.replay(hm.grid.data["height"], nb)
             g = gradient_at(
                 patches.reshape(n_obs, self._patch, self._patch),
                 mode=cfg.mode,

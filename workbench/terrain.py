@@ -125,32 +125,37 @@ def gradient_at(
             f"gradient_at: patches must be (u, {size}, {size}) for radius {r}, got {patches.shape}"
         )
         raise ValueError(msg)
-    inner = patches[:, r : r + 3, r : r + 3]
+    u = patches.shape[0]
+    flat = patches.reshape(u, size * size)
+    # the 3×3 of eq. (12) as flat positions in the patch, centre at index 4
+    pos = ((np.arange(3)[:, None] + r) * size + np.arange(3)[None, :] + r).ravel()
+    inner = flat[:, pos]
+    centre = inner[:, 4:5]
     if mode == "paper":
         a = np.nan_to_num(quantise(inner, quantum), nan=0.0)
-        g = np.abs(a - a[:, 1:2, 1:2]).max(axis=(1, 2)) * quantum
+        g = np.abs(a - a[:, 4:5]).max(axis=1) * quantum
     else:
-        known_inner = np.isfinite(inner)
-        filled = inner
-        holes = np.nonzero(~known_inner)
-        if holes[0].size:
-            # eq. (11) normalised over the known cells, only where the 3×3 has a hole
-            w = gaussian_kernel(r, k)
-            span = np.arange(2 * r + 1)
-            rows = holes[1][:, None, None] + span[None, :, None]
-            cols = holes[2][:, None, None] + span[None, None, :]
-            win = patches[holes[0][:, None, None], rows, cols]
-            known = np.isfinite(win)
-            num = np.where(known, win, 0.0).reshape(win.shape[0], -1) @ w.ravel()
-            den = known.reshape(win.shape[0], -1) @ w.ravel()
+        holes_u, holes_p = np.nonzero(np.isnan(inner))
+        if holes_u.size:
+            # eq. (11) normalised over the known cells, only at the holes of the 3×3
+            w = gaussian_kernel(r, k).ravel()
+            taps = ((np.arange(2 * r + 1)[:, None] - r) * size + np.arange(2 * r + 1) - r).ravel()
+            base = holes_u * (size * size) + pos[holes_p]
+            num = np.zeros(holes_u.size)
+            den = np.zeros(holes_u.size)
+            values = patches.reshape(-1)
+            for tap, weight in zip(taps.tolist(), w.tolist(), strict=True):
+                v = values[base + tap]
+                known = ~np.isnan(v)
+                num += np.where(known, v, 0.0) * weight
+                den += known * weight
             fill = np.full(num.shape, np.nan)
             np.divide(num, den, out=fill, where=(den >= min_weight * w.sum()) & (den > 0))
-            filled = inner.copy()
-            filled[holes] = fill
+            inner = inner.copy()
+            inner[holes_u, holes_p] = fill
         with np.errstate(invalid="ignore"):
-            d = np.abs(filled - filled[:, 1:2, 1:2])
-        g = np.where(np.isnan(d), 0.0, d).max(axis=(1, 2))
-    g[np.isnan(inner[:, 1, 1])] = np.nan
+            g = np.fmax.reduce(np.abs(inner - centre), axis=1)
+    g[np.isnan(centre[:, 0])] = np.nan
     return g
 
 
@@ -220,8 +225,11 @@ class ObstacleMemory:
             raise ValueError(msg)
         if keys.size == 0:
             return
-        order = np.argsort(keys, kind="stable")
-        ks, obst = keys[order], obstacle[order]
+        if keys.size > 1 and (keys[1:] < keys[:-1]).any():
+            order = np.argsort(keys, kind="stable")
+            ks, obst = keys[order], obstacle[order]
+        else:  # already in cell order (the pipeline's observations are)
+            ks, obst = keys, obstacle
         new = np.empty(ks.size, bool)
         new[0] = True
         np.not_equal(ks[1:], ks[:-1], out=new[1:])
