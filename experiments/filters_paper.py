@@ -432,38 +432,55 @@ def dynamic_pedestrian(seed: int = 0, *, quick: bool = False) -> dict[str, Any]:
 
 
 def simulated_variant(seed: int = 0, *, quick: bool = False) -> dict[str, Any] | None:
-    """The DAF on the project simulator's labelled yard drive, if the simulator offers a
-    `sim://` source; None (with the reason logged) when it does not (yet)."""
+    """The filters on the project simulator's labelled yard drive (`drivers/sim`, the paper's
+    tilt −45° drive at 0.30 m/s past boxes of 3–40 cm, a ramp, a ditch, a post and a walker),
+    with the obstacle split from the simulator's object ids. None (the reason logged) when the
+    simulator is not available."""
     import logging
 
     log = logging.getLogger(__name__)
     try:
-        from drivers.sources import open_source
+        from drivers import acquire
 
-        url = f"sim://configs/scenes/yard.toml?seconds={4 if quick else 12}&seed={seed}"
-        with open_source(url) as stream:
-            blocks = list(stream)
+        run = acquire.Acquisition.drive(
+            REPO / "configs" / "scenes" / "yard.toml",
+            seconds=8.0 if quick else None,
+            seed=seed,
+            truth_fields=("true_range", "object_id"),
+        )
+        block = run.run(via="inprocess")
+        object_id = run.truth("object_id")
+        flags = np.array([False, *(bool(getattr(o, "obstacle", True)) for o in run.scene.objects)])
+        obstacle = (object_id >= 1) & flags[np.clip(object_id, 0, len(flags) - 1)]
     except Exception as err:  # the simulator is another part of the project
         log.info("simulated variant skipped: %s", err)
         return None
-    block = ScanBlock.concat(blocks)
     if block.labels is None:
         return None
+    obstacle &= block.labels == Label.VALID
     chains = {
         "daf δ=1cm": [{"method": "daf", "sigma": 0.01}],
         "daf δ=3cm": [{"method": "daf", "sigma": 0.03}],
-        "daf worked example": [
-            {"method": "daf", "sigma": 0.03, "v_target": 1.0, "v_robot": "pose"}
+        "daf worked example (δ=8cm)": [
+            {"method": "daf", "sigma": 0.03, "v_target": 1.0, "v_robot": 0.25}
         ],
+        "daf σ=3cm, v_robot from poses": [{"method": "daf", "sigma": 0.03, "v_robot": "pose"}],
         **BASELINES,
     }
-    results = _score(block, None, chains)
+    results = _score(block, obstacle, chains)
+    keys = (
+        "mixed_removed",
+        "impulse_removed",
+        "valid_lost",
+        "valid_lost_obstacle",
+        "valid_lost_ground",
+    )
+    figures = {f"δ=3cm {k}": results["daf δ=3cm"][k] for k in keys}
+    figures.update({f"δ=8cm {k}": results["daf worked example (δ=8cm)"][k] for k in keys})
     return {
         "name": "simulated",
-        "claim": "the same filters on the simulator's labelled data",
-        "figures": {
-            k: results["daf δ=3cm"][k] for k in ("mixed_removed", "impulse_removed", "valid_lost")
-        },
+        "claim": "the same filters on the simulator's labelled yard drive (tilt −45°, 0.30 m/s)",
+        "figures": figures,
         "metrics": _public(results),
         "table": format_comparison(_public(results)),
         "scans": block.n_scans,
