@@ -32,7 +32,7 @@ from drivers.lms2xx.timing import BeamLayout, beam_layout
 from drivers.sources import register_scheme
 from workbench.scan import ScanBlock
 
-__all__ = ["PROBE_ORDER", "ClientCounters", "DeviceInfo", "LMS2xx", "ScanAssembler"]
+__all__ = ["PROBE_ORDER", "ClientCounters", "DeviceInfo", "LMS2xx", "ScanAssembler", "scan_block"]
 
 log = logging.getLogger(__name__)
 
@@ -239,16 +239,24 @@ class ScanAssembler:
             "status": m.status,
             "clock": self.clock,
         }
-        return ScanBlock(
-            t=np.array([t]),
-            ranges=m.ranges[None, :],
-            angles=lay.angles,
-            pan=np.zeros(1),
-            tilt=np.zeros(1),
-            beam_time=lay.beam_time,
-            codes=m.values[None, :],
-            meta=meta,
-        )
+        return scan_block(m, lay, t, meta)
+
+
+def scan_block(
+    m: P.MeasurementTelegram, lay: BeamLayout, t: float, meta: dict[str, Any]
+) -> ScanBlock:
+    """One decoded B0 as a one-scan block: ranges (NaN for codes), the masked raw values as
+    `codes`, angles and per-beam times of the variant, pan/tilt 0 (the LMS knows no turret)."""
+    return ScanBlock(
+        t=np.array([t]),
+        ranges=m.ranges[None, :],
+        angles=lay.angles,
+        pan=np.zeros(1),
+        tilt=np.zeros(1),
+        beam_time=lay.beam_time,
+        codes=m.values[None, :],
+        meta=meta,
+    )
 
 
 class _Nak(Exception):

@@ -1,0 +1,616 @@
+"""Recordings: MCAP files with ROS 2 message encoding, their replay, and ROS 1 / ROS 2 bag import.
+
+A recording holds, per scan, the exact LMS telegram with its host receive time (replayed through
+the same parser and decoder), a `sensor_msgs/msg/LaserScan`, a `sensor_msgs/msg/JointState` for
+the turret and a `geometry_msgs/msg/PoseStamped` for the robot when known (DESIGN.md §3). Writes
+are append-only and flushed at least every second: a file cut by ``kill -9`` replays up to its
+last complete chunk. Registers the ``replay://`` source scheme.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import math
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from drivers.lms2xx import protocol as P
+from drivers.lms2xx.client import scan_block
+from drivers.lms2xx.timing import beam_layout
+from drivers.sources import register_scheme
+from workbench.scan import ScanBlock
+
+__all__ = [
+    "TOPIC_JOINTS",
+    "TOPIC_POSE",
+    "TOPIC_SCAN",
+    "TOPIC_TELEGRAM",
+    "Recorder",
+    "RecordingError",
+    "import_bag",
+    "read_recording",
+]
+
+log = logging.getLogger(__name__)
+
+TOPIC_SCAN = "/lms/scan"
+TOPIC_TELEGRAM = "/lms/telegram"
+TOPIC_JOINTS = "/turret/joint_states"
+TOPIC_POSE = "/robot/pose"
+FORMAT = "workbench-recording/1"
+
+_SEP = "=" * 80 + "\n"
+_TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+_HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+MSGDEFS = {
+    "sensor_msgs/msg/LaserScan": (
+        "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\nfloat32 angle_increment\n"
+        "float32 time_increment\nfloat32 scan_time\nfloat32 range_min\nfloat32 range_max\n"
+        "float32[] ranges\nfloat32[] intensities\n" + _SEP + _HEADER + _SEP + _TIME
+    ),
+    "sensor_msgs/msg/JointState": (
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
+        + _SEP
+        + _HEADER
+        + _SEP
+        + _TIME
+    ),
+    "geometry_msgs/msg/PoseStamped": (
+        "std_msgs/Header header\ngeometry_msgs/Pose pose\n"
+        + _SEP
+        + _HEADER
+        + _SEP
+        + _TIME
+        + _SEP
+        + "MSG: geometry_msgs/Pose\ngeometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"
+        + _SEP
+        + "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n"
+        + _SEP
+        + "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n"
+    ),
+    # our own: the exact bytes of one LMS telegram and what decoding it needs
+    "lms2xx_msgs/msg/Telegram": (
+        "# one LMS2xx telegram exactly as received, STX through CRC\n"
+        "builtin_interfaces/Time stamp  # host receive time\n"
+        "uint8[] data\n"
+        "uint8 measuring_mode  # config byte D: the distance mask\n"
+        "int64 scan_index  # the client's unwrapped real-time scan index (-1 unknown)\n"
+        "float64 t  # the scan time the client gave the scan, s\n" + _SEP + _TIME
+    ),
+}
+_TOPIC_TYPES = {
+    TOPIC_SCAN: "sensor_msgs/msg/LaserScan",
+    TOPIC_TELEGRAM: "lms2xx_msgs/msg/Telegram",
+    TOPIC_JOINTS: "sensor_msgs/msg/JointState",
+    TOPIC_POSE: "geometry_msgs/msg/PoseStamped",
+}
+
+
+class RecordingError(ValueError):
+    """A recording or bag that cannot be read or written; the message names the file."""
+
+
+def _stamp(t: float) -> dict[str, int]:
+    ns = round(t * 1e9)
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def _seconds(stamp: Any) -> float:
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def _pose_to_msg(pose: np.ndarray) -> dict[str, Any]:
+    from workbench.geometry import pose_matrix
+
+    m = pose_matrix(pose)
+    r = m[:3, :3]
+    # rotation matrix → unit quaternion (Shepperd's method: the largest diagonal term first)
+    tr = np.trace(r)
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        w, x, y, z = (
+            0.25 * s,
+            (r[2, 1] - r[1, 2]) / s,
+            (r[0, 2] - r[2, 0]) / s,
+            (r[1, 0] - r[0, 1]) / s,
+        )
+    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
+        w, x, y, z = (
+            (r[2, 1] - r[1, 2]) / s,
+            0.25 * s,
+            (r[0, 1] + r[1, 0]) / s,
+            (r[0, 2] + r[2, 0]) / s,
+        )
+    elif r[1, 1] > r[2, 2]:
+        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
+        w, x, y, z = (
+            (r[0, 2] - r[2, 0]) / s,
+            (r[0, 1] + r[1, 0]) / s,
+            0.25 * s,
+            (r[1, 2] + r[2, 1]) / s,
+        )
+    else:
+        s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
+        w, x, y, z = (
+            (r[1, 0] - r[0, 1]) / s,
+            (r[0, 2] + r[2, 0]) / s,
+            (r[1, 2] + r[2, 1]) / s,
+            0.25 * s,
+        )
+    return {
+        "position": {"x": float(pose[0]), "y": float(pose[1]), "z": float(pose[2])},
+        "orientation": {"x": float(x), "y": float(y), "z": float(z), "w": float(w)},
+    }
+
+
+def _msg_to_pose(msg: Any) -> np.ndarray:
+    q = msg.pose.orientation
+    w, x, y, z = q.w, q.x, q.y, q.z
+    r00 = 1 - 2 * (y * y + z * z)
+    r10 = 2 * (x * y + w * z)
+    r20 = 2 * (x * z - w * y)
+    r21 = 2 * (y * z + w * x)
+    r22 = 1 - 2 * (x * x + y * y)
+    # eq. (5): R = Rz(heading)·Ry(−pitch)·Rx(φ'), φ' the pitch-corrected roll of eq. (6)
+    heading = math.atan2(r10, r00)
+    pitch = math.asin(max(-1.0, min(1.0, r20)))
+    roll_c = math.atan2(r21, r22)
+    roll = math.asin(max(-1.0, min(1.0, math.sin(roll_c) * math.cos(pitch))))
+    p = msg.pose.position
+    return np.array([p.x, p.y, p.z, heading, pitch, roll])
+
+
+class Recorder:
+    """Write scans to an MCAP file (ROS 2 message encoding), append-only.
+
+    Parameters
+    ----------
+    path : str or Path
+        A new `.mcap` file (an existing file is never overwritten: nothing recorded is lost).
+    flush_interval : float
+        Seconds between flushes of the chunk in progress (a background thread); a crash loses at
+        most this much.
+    chunk_size : int
+        Bytes per MCAP chunk (zstd-compressed) before one is closed anyway.
+    metadata : dict, optional
+        Strings stored as the file's 'workbench' metadata record (device, config, command).
+    joint_states : bool
+        Write the turret's pan/tilt as JointState (False for a bare LMS, whose pan/tilt are 0).
+    frame_id : str
+        The LaserScan frame.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        flush_interval: float = 1.0,
+        chunk_size: int = 64 * 1024,
+        metadata: dict[str, Any] | None = None,
+        joint_states: bool = True,
+        frame_id: str = "laser",
+    ) -> None:
+        from mcap.writer import CompressionType, Writer
+        from mcap_ros2._dynamic import serialize_dynamic
+
+        self.path = Path(path)
+        if self.path.suffix.lower() != ".mcap":
+            msg = f"{self.path}: a recording is an .mcap file"
+            raise RecordingError(msg)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._fh: BinaryIO = open(self.path, "xb")
+        except FileExistsError as err:
+            msg = f"{self.path}: exists already; a recording is never overwritten (choose another --out)"
+            raise RecordingError(msg) from err
+        self.joint_states = joint_states
+        self.frame_id = frame_id
+        self.flush_interval = flush_interval
+        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library="turret-workbench drivers.recording")
+        meta = {
+            "format": FORMAT,
+            **{k: v if isinstance(v, str) else json.dumps(v) for k, v in (metadata or {}).items()},
+        }
+        self._writer.add_metadata("workbench", meta)
+        self._encoders = {}
+        self._channels: dict[str, int] = {}
+        for topic, datatype in _TOPIC_TYPES.items():
+            text = MSGDEFS[datatype]
+            self._encoders[topic] = serialize_dynamic(datatype, text)[datatype]
+            self._schema = self._writer.register_schema(datatype, "ros2msg", text.encode())
+            self._channels[topic] = self._writer.register_channel(topic, "cdr", self._schema)
+        self._writer.flush()
+        self._lock = threading.Lock()
+        self._dirty = False
+        self._closed = False
+        self._seq = 0
+        self.scans = 0
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(
+            target=self._flush_loop, name="recorder-flush", daemon=True
+        )
+        self._flusher.start()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(self.flush_interval / 2):
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the operating system."""
+        with self._lock:
+            if self._dirty and not self._closed:
+                self._writer.flush()
+                self._dirty = False
+
+    def _put(self, topic: str, message: dict[str, Any], log_ns: int, seq: int) -> None:
+        data = self._encoders[topic](message)
+        self._writer.add_message(
+            self._channels[topic], log_time=log_ns, data=data, publish_time=log_ns, sequence=seq
+        )
+
+    def write(
+        self,
+        block: ScanBlock,
+        *,
+        telegram: tuple[bytes, float] | None = None,
+        measuring_mode: int = 0,
+    ) -> None:
+        """Record the scans of `block`; `telegram` = (raw bytes, host receive time) of a
+        one-scan block from the LMS client (`LMS2xx.last_telegram`)."""
+        if telegram is not None and block.n_scans != 1:
+            msg = f"a telegram belongs to one scan, got a block of {block.n_scans}"
+            raise RecordingError(msg)
+        res = float(np.median(np.diff(block.angles))) if block.n_beams > 1 else 0.0
+        units = block.meta.get("units", "cm")
+        range_max = 81.82 if units == "cm" else 8.182
+        beam_time = block.beam_time if block.beam_time is not None else np.zeros(block.n_beams)
+        with self._lock:
+            if self._closed:
+                msg = f"{self.path}: the recorder is closed"
+                raise RecordingError(msg)
+            for k in range(block.n_scans):
+                t = float(block.t[k])
+                host = (
+                    telegram[1]
+                    if telegram is not None
+                    else float(block.meta.get("host_time", time.time()))
+                )
+                log_ns = round(host * 1e9)
+                seq = self._seq & 0xFFFFFFFF
+                self._seq += 1
+                header = {"stamp": _stamp(t), "frame_id": self.frame_id}
+                if telegram is not None:
+                    self._put(
+                        TOPIC_TELEGRAM,
+                        {
+                            "stamp": _stamp(host),
+                            "data": bytes(telegram[0]),
+                            "measuring_mode": measuring_mode,
+                            "scan_index": int(block.meta.get("scan_index", -1)),
+                            "t": t,
+                        },
+                        log_ns,
+                        seq,
+                    )
+                ranges = block.ranges[k].astype(np.float32)
+                self._put(
+                    TOPIC_SCAN,
+                    {
+                        "header": header,
+                        "angle_min": float(block.angles[0]),
+                        "angle_max": float(block.angles[-1]),
+                        "angle_increment": res,
+                        # the 0.5° interlace has no LaserScan form: one turn's beam spacing
+                        "time_increment": float(np.deg2rad(abs(res)) / (2 * np.pi) / 75.0)
+                        if res
+                        else 0.0,
+                        "scan_time": float(beam_time.max() - beam_time.min()),
+                        "range_min": 0.0,
+                        "range_max": range_max,
+                        "ranges": ranges.tolist(),
+                        "intensities": [],
+                    },
+                    log_ns,
+                    seq,
+                )
+                if self.joint_states:
+                    self._put(
+                        TOPIC_JOINTS,
+                        {
+                            "header": header,
+                            "name": ["pan", "tilt"],
+                            "position": [float(block.pan[k]), float(block.tilt[k])],
+                            "velocity": [],
+                            "effort": [],
+                        },
+                        log_ns,
+                        seq,
+                    )
+                if block.pose is not None:
+                    self._put(
+                        TOPIC_POSE,
+                        {"header": header, "pose": _pose_to_msg(block.pose[k])},
+                        log_ns,
+                        seq,
+                    )
+                self.scans += 1
+            self._dirty = True
+
+    def close(self) -> None:
+        """Finish the file (summary and footer) and close it."""
+        if self._closed:
+            return
+        self._stop.set()
+        self._flusher.join(timeout=5.0)
+        with self._lock:
+            self._writer.finish()
+            self._closed = True
+            self._fh.close()
+
+
+# -- reading -------------------------------------------------------------------------------
+
+
+def read_recording(path: str | Path) -> Iterator[ScanBlock]:
+    """Scans from a recording: our MCAP (telegrams re-decoded), a ROS 1 `.bag`, a ROS 2 bag
+    directory or `.db3`, or a range log `.npz` — one-scan blocks (a range log: its scans)."""
+    path = Path(path)
+    if not path.exists():
+        msg = f"{path}: no such recording"
+        raise RecordingError(msg)
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        from workbench.io import load_range_log
+
+        yield from load_range_log(path)
+    elif suffix == ".mcap":
+        yield from _read_mcap(path)
+    elif path.is_dir() or suffix in (".bag", ".db3"):
+        yield from import_bag(path)
+    else:
+        msg = f"{path}: not a recording (expected .mcap, .bag, a ROS 2 bag directory, .db3 or .npz)"
+        raise RecordingError(msg)
+
+
+def _read_mcap(path: Path) -> Iterator[ScanBlock]:
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap_ros2.decoder import DecoderFactory
+
+    factory = DecoderFactory()
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    decoders: dict[int, Any] = {}
+    parser = P.TelegramParser(events=False)
+    meta: dict[str, Any] = {"source": str(path)}
+    group: dict[str, Any] = {}
+    group_seq: int | None = None
+    state = {"last_t": -math.inf, "n": 0}
+    cut: str | None = None
+
+    with open(path, "rb") as fh:
+        reader = StreamReader(fh, skip_magic=False, validate_crcs=True)
+        records = reader.records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except (McapError, EOFError, ValueError, OSError) as err:
+                log.warning(
+                    "%s: the recording ends in an incomplete record (%s); replayed %d scans",
+                    path,
+                    type(err).__name__,
+                    state["n"],
+                )
+                break
+            except Exception as err:  # zstd errors of a chunk cut in the middle
+                log.warning(
+                    "%s: the recording ends in a damaged chunk (%s); replayed %d scans",
+                    path,
+                    err,
+                    state["n"],
+                )
+                break
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Metadata) and record.name == "workbench":
+                meta.update({k: v for k, v in record.metadata.items() if k != "format"})
+            elif isinstance(record, Message):
+                ch = channels.get(record.channel_id)
+                if ch is None:
+                    continue
+                if record.sequence != group_seq and group:
+                    block = _group_to_block(group, parser, meta, state)
+                    if block is not None:
+                        yield block
+                    group = {}
+                group_seq = record.sequence
+                dec = decoders.get(ch.id)
+                if dec is None:
+                    dec = decoders[ch.id] = factory.decoder_for(
+                        ch.message_encoding, schemas.get(ch.schema_id)
+                    )
+                if dec is None:
+                    continue
+                group[ch.topic] = (dec(record.data), record.log_time)
+    if group:
+        block = _group_to_block(group, parser, meta, state)
+        if block is not None:
+            yield block
+    if cut is not None:  # a crash or kill -9 while recording: everything before the cut is back
+        log.warning(
+            "%s: the recording ends in %s; replayed %d scans up to it", path, cut, state["n"]
+        )
+
+
+def _group_to_block(
+    group: dict[str, Any], parser: P.TelegramParser, meta: dict[str, Any], state: dict[str, Any]
+) -> ScanBlock | None:
+    block: ScanBlock | None = None
+    if TOPIC_TELEGRAM in group:
+        msg, _ = group[TOPIC_TELEGRAM]
+        tels = [t for t in parser.feed(bytes(msg.data)) if isinstance(t, P.Telegram)]
+        if tels and tels[-1].command == P.Reply.MEASUREMENT:
+            try:
+                m = P.decode_measurement(tels[-1], measuring_mode=int(msg.measuring_mode))
+                variant = P.VARIANT_BY_COUNT[m.n_values]
+            except (P.ProtocolError, KeyError) as err:
+                log.warning("%s: a recorded telegram does not decode: %s", meta.get("source"), err)
+            else:
+                block = scan_block(
+                    m,
+                    beam_layout(*variant),
+                    float(msg.t),
+                    {
+                        **meta,
+                        "units": m.units,
+                        "scan_index": int(msg.scan_index),
+                        "host_time": _seconds(msg.stamp),
+                        "status": m.status,
+                    },
+                )
+    if block is None and TOPIC_SCAN in group:
+        block = _laserscan_block(group[TOPIC_SCAN][0], meta)
+    if block is None:
+        return None
+    if TOPIC_JOINTS in group:
+        js = group[TOPIC_JOINTS][0]
+        pan, tilt = _pan_tilt(list(js.name), list(js.position))
+        block = block.replace(pan=np.array([pan]), tilt=np.array([tilt]))
+    if TOPIC_POSE in group:
+        block = block.replace(pose=_msg_to_pose(group[TOPIC_POSE][0])[None, :])
+    if not block.t[0] > state["last_t"]:
+        log.warning(
+            "%s: scan at t=%r does not follow t=%r; skipped",
+            meta.get("source"),
+            block.t[0],
+            state["last_t"],
+        )
+        return None
+    state["last_t"] = float(block.t[0])
+    state["n"] += 1
+    return block
+
+
+def _laserscan_block(
+    msg: Any, meta: dict[str, Any], *, pan: float = 0.0, tilt: float = 0.0
+) -> ScanBlock:
+    ranges = np.asarray(msg.ranges, dtype=np.float64)
+    n = ranges.size
+    bad = ~np.isfinite(ranges) | (ranges < msg.range_min) | (ranges > msg.range_max)
+    ranges = np.where(bad, np.nan, ranges)
+    angles = float(msg.angle_min) + np.arange(n) * float(msg.angle_increment)
+    return ScanBlock(
+        t=np.array([_seconds(msg.header.stamp)]),
+        ranges=ranges[None, :],
+        angles=angles,
+        pan=np.array([pan]),
+        tilt=np.array([tilt]),
+        beam_time=np.arange(n) * float(msg.time_increment),
+        meta={**meta, "frame_id": str(msg.header.frame_id)},
+    )
+
+
+def _pan_tilt(names: list[str], positions: list[float]) -> tuple[float, float]:
+    pan = tilt = 0.0
+    for name, pos in zip(names, positions, strict=False):
+        low = name.lower()
+        if "pan" in low or "yaw" in low:
+            pan = float(pos)
+        elif "tilt" in low or "pitch" in low or "nod" in low:
+            tilt = float(pos)
+    return pan, tilt
+
+
+# -- ROS bags ------------------------------------------------------------------------------
+
+
+def import_bag(path: str | Path, *, scan_topic: str | None = None) -> Iterator[ScanBlock]:
+    """LaserScan messages of a ROS 1 or ROS 2 bag as one-scan blocks; pan/tilt from JointState
+    (joints named like 'pan'/'yaw' and 'tilt'/'pitch'/'nod'), interpolated at each scan's stamp.
+
+    Ranges outside [range_min, range_max] and non-finite ones become NaN; scans whose stamp
+    does not increase are skipped (logged).
+    """
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
+    except (AnyReaderError, OSError, ValueError) as err:
+        msg = f"{path}: not a readable ROS bag: {err}"
+        raise RecordingError(msg) from err
+    try:
+        scans = [
+            c
+            for c in reader.connections
+            if c.msgtype == "sensor_msgs/msg/LaserScan"
+            and (scan_topic is None or c.topic == scan_topic)
+        ]
+        if not scans:
+            found = sorted({f"{c.topic} ({c.msgtype})" for c in reader.connections})
+            msg = f"{path}: no sensor_msgs/LaserScan topic{'' if scan_topic is None else ' ' + scan_topic} (topics: {', '.join(found) or 'none'})"
+            raise RecordingError(msg)
+        joints = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/JointState"]
+        jt: list[float] = []
+        jp: list[tuple[float, float]] = []
+        for conn, _, raw in reader.messages(connections=joints):
+            js = reader.deserialize(raw, conn.msgtype)
+            jt.append(_seconds(js.header.stamp))
+            jp.append(_pan_tilt(list(js.name), list(js.position)))
+        order = np.argsort(jt) if jt else np.zeros(0, int)
+        jt_arr = np.asarray(jt)[order]
+        jp_arr = np.asarray(jp).reshape(-1, 2)[order]
+        meta = {"source": str(path)}
+        last = -math.inf
+        skipped = 0
+        for conn, _, raw in reader.messages(connections=scans):
+            msg = reader.deserialize(raw, conn.msgtype)
+            t = _seconds(msg.header.stamp)
+            if not t > last:
+                skipped += 1
+                continue
+            last = t
+            pan = tilt = 0.0
+            if jt_arr.size:
+                pan = float(np.interp(t, jt_arr, jp_arr[:, 0]))
+                tilt = float(np.interp(t, jt_arr, jp_arr[:, 1]))
+            yield _laserscan_block(msg, {**meta, "topic": conn.topic}, pan=pan, tilt=tilt)
+        if skipped:
+            log.warning(
+                "%s: %d LaserScan messages with non-increasing stamps skipped", path, skipped
+            )
+    finally:
+        reader.close()
+
+
+@contextlib.contextmanager
+def _open_replay(target: str, query: dict[str, str]) -> Iterator[Iterator[ScanBlock]]:
+    if query:
+        msg = f"replay://{target}: takes no options, got {', '.join(sorted(query))}"
+        raise RecordingError(msg)
+    yield read_recording(target)
+
+
+register_scheme("replay", _open_replay)

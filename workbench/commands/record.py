@@ -1,0 +1,130 @@
+"""`workbench record`: an LMS2xx (or any scan source) to an MCAP recording, flushed every second."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+#: pyserial URL schemes and our LMS schemes: these ports are an LMS, everything else a source
+_LMS_SCHEMES = ("socket", "rfc2217", "loop", "lms", "lms+socket", "spy", "alt", "hwgrep")
+
+
+def _is_lms_port(url: str) -> bool:
+    if "://" not in url:
+        return not url.endswith((".npz", ".mcap", ".bag"))
+    return url.split("://", 1)[0] in _LMS_SCHEMES
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "record",
+        help="record an LMS2xx (or a scan source) to MCAP",
+        description="Record scans to an MCAP file with ROS 2 message encoding (opens in Foxglove "
+        "and ros2 bag): LaserScan on /lms/scan, the exact LMS telegrams with their host receive "
+        "time on /lms/telegram, JointState on /turret/joint_states and PoseStamped on /robot/pose "
+        "when the source knows them. The file is flushed every second; a recording cut by a "
+        "crash or kill -9 replays up to its last chunk. Stops after --count scans, --duration "
+        "seconds or Ctrl-C.",
+    )
+    p.add_argument(
+        "--port",
+        required=True,
+        metavar="URL",
+        help="an LMS: /dev/ttyUSB0, socket://host:port, lms://...; or a source: sim://scene.toml, npz://log.npz, replay://old.mcap",
+    )
+    p.add_argument(
+        "--out", "-o", type=Path, required=True, help="the new recording (.mcap; never overwritten)"
+    )
+    stop = p.add_mutually_exclusive_group()
+    stop.add_argument("--count", type=int, default=None, help="stop after N scans")
+    stop.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    p.add_argument(
+        "--baud",
+        type=int,
+        choices=(9600, 19200, 38400, 500000),
+        default=None,
+        help="LMS link speed to switch to",
+    )
+    p.add_argument(
+        "--clock",
+        choices=("device", "host"),
+        default="device",
+        help="LMS scan times: device scan index (default) or host receive time",
+    )
+    p.set_defaults(run=run)
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    import contextlib
+    import signal
+    import sys
+    import time
+
+    from tqdm import tqdm
+
+    from drivers.recording import Recorder
+    from workbench.cli import CommandError
+
+    if args.count is not None and args.count < 1:
+        msg = f"--count {args.count}: at least 1 scan"
+        raise CommandError(msg)
+    if args.duration is not None and args.duration <= 0:
+        msg = f"--duration {args.duration}: must be > 0 seconds"
+        raise CommandError(msg)
+    for sig in (signal.SIGTERM, signal.SIGINT):  # end the recording cleanly, also in the background
+        signal.signal(sig, _terminate)
+    deadline = None if args.duration is None else time.monotonic() + args.duration
+    written = 0
+    with contextlib.ExitStack() as stack:
+        if _is_lms_port(args.port):
+            from drivers.lms2xx.client import LMS2xx
+
+            lms = stack.enter_context(LMS2xx(args.port, baud=args.baud))
+            info = lms.info()
+            meta = {
+                "device": info.as_dict(),
+                "port": args.port,
+                "clock": args.clock,
+                "command": " ".join(sys.argv),
+            }
+            rec = stack.enter_context(Recorder(args.out, metadata=meta, joint_states=False))
+            scans = lms.stream(args.count, clock=args.clock)
+
+            def write(block: object) -> None:
+                rec.write(block, telegram=lms.last_telegram, measuring_mode=lms.measuring_mode)  # type: ignore[arg-type]
+
+        else:
+            from drivers.sources import open_source
+
+            scans = stack.enter_context(open_source(args.port))
+            rec = stack.enter_context(
+                Recorder(args.out, metadata={"source": args.port, "command": " ".join(sys.argv)})
+            )
+
+            def write(block: object) -> None:
+                rec.write(block)  # type: ignore[arg-type]
+
+        bar = stack.enter_context(
+            tqdm(total=args.count, unit="scan", file=sys.stderr, disable=None)
+        )
+        try:
+            for block in scans:
+                write(block)
+                written += block.n_scans
+                bar.update(block.n_scans)
+                if args.count is not None and written >= args.count:
+                    break
+                if deadline is not None and time.monotonic() >= deadline:
+                    break
+        except KeyboardInterrupt:
+            print("workbench record: interrupted, closing the recording", file=sys.stderr)
+        extra = ""
+        if _is_lms_port(args.port):
+            c = lms.counters
+            extra = f"; telegrams: {c.good} good, {c.crc_failures} CRC failures, {c.lost} lost"
+    print(f"{args.out}: {written} scans{extra}")
+    return 0
