@@ -258,7 +258,9 @@ def _num(value: float | None, unit: str = "") -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "—"
     mag = abs(value)
-    if mag >= 1e6:
+    if mag >= 1e9:
+        text = f"{value / 1e9:.3g} G"
+    elif mag >= 1e6:
         text = f"{value / 1e6:.3g} M"
     elif mag >= 1e4:
         text = f"{value / 1e3:.3g} k"
@@ -275,6 +277,14 @@ def _times(value: float | None) -> str:
     return f"{value:.3g}×" if value < 1000 else f"{value:,.0f}×"
 
 
+#: notes longer than this are cut in the printed table (bench.json keeps them whole)
+NOTE_WIDTH = 110
+
+
+def _short(note: str) -> str:
+    return note if len(note) <= NOTE_WIDTH else note[: NOTE_WIDTH - 1] + "…"
+
+
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """One Markdown table: name | median | unit | × sensor rate | × Open3D SOR | repeats | note."""
     head = ["name", "median", "unit", "× sensor rate", "× Open3D SOR", "repeats", "note"]
@@ -286,7 +296,7 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
             _times(r.get("x_sensor")),
             _times(r.get("x_sor")),
             str(r["repeats"]),
-            r["note"].replace("|", "/").replace("\n", " "),
+            _short(r["note"].replace("|", "/").replace("\n", " ")),
         ]
         for r in rows
     ]
