@@ -448,7 +448,8 @@ class Acquisition:
 
             with open_source(via) as raw:
                 yield self._rechunk(
-                    self._attach_all(self._until_done(raw), sim=False), scans_per_block
+                    self._attach_all(self._until_done(raw, rebase=True), sim=False),
+                    scans_per_block,
                 )
         else:
             msg = f"via must be 'inprocess', 'pty' or a device URL (lms://...), got {via!r}"
@@ -490,20 +491,20 @@ class Acquisition:
         if count:
             yield ScanBlock.concat(pending) if len(pending) > 1 else pending[0]
 
-    def _until_done(self, raw: Iterator[ScanBlock]) -> Iterator[ScanBlock]:
-        """Device scans with t (device clock from the stream's start) within the run."""
-        taken = 0
+    def _until_done(self, raw: Iterator[ScanBlock], *, rebase: bool) -> Iterator[ScanBlock]:
+        """The device's scans up to the end of the run (device clock t; `rebase`: counted from
+        the first scan received, for a real LMS whose counter started long ago)."""
+        t_end = (self.n_scans - 0.5) * self.layout.scan_period
         t_first = None
         for blk in raw:
-            if t_first is None:
-                t_first = float(blk.t[0])
-            blk = blk.replace(t=blk.t - t_first)
-            keep = min(blk.n_scans, self.n_scans - taken)
-            if keep <= 0:
-                break
-            yield blk.scans(slice(0, keep))
-            taken += keep
-            if taken >= self.n_scans:
+            if rebase:
+                if t_first is None:
+                    t_first = float(blk.t[0])
+                blk = blk.replace(t=blk.t - t_first)
+            keep = int(np.searchsorted(blk.t, t_end, side="right"))
+            if keep:
+                yield blk.scans(slice(0, keep)) if keep < blk.n_scans else blk
+            if keep < blk.n_scans:
                 break
 
     def _inprocess_blocks(self, chunk: int = 64) -> Iterator[ScanBlock]:
@@ -535,6 +536,8 @@ class Acquisition:
 
     @contextlib.contextmanager
     def _pty_blocks(self) -> Iterator[Iterator[ScanBlock]]:
+        """The virtual LMS291 (unpaced) serving this run's `SimSource` on a pseudo-terminal, read
+        by the real client: the bytes a real LMS291 would send, through the real decoder."""
         try:
             from drivers.lms2xx.client import LMS2xx
             from drivers.lms2xx.virtual import VirtualLMS291
@@ -545,15 +548,19 @@ class Acquisition:
             )
             raise AcquisitionError(msg) from err
         lms = self.robot_config.lms
-        device = VirtualLMS291(source=self.source, paced=False)
-        with device:
-            with LMS2xx(device.path) as client:
-                client.configure(
-                    fov_deg=lms.field_of_view_deg,
-                    resolution_deg=lms.resolution_deg,
-                    units=lms.units,
-                )
-                yield self._until_done(client.stream(clock="device"))
+        variant = (lms.field_of_view_deg, lms.resolution_deg)
+        with VirtualLMS291(source=self.source, paced=False, variant=variant, seed=self.seed) as dev:
+            path = dev.serve_pty()
+            client = LMS2xx(
+                path,
+                baud=lms.baud,
+                fov_deg=lms.field_of_view_deg,
+                res_deg=lms.resolution_deg,
+                units=lms.units,
+                scan_index_origin=0,  # the virtual device counts from its first continuous scan
+            )
+            with client:
+                yield self._until_done(client.stream(clock="device"), rebase=False)
 
     def _attach_all(self, blocks: Iterator[ScanBlock], *, sim: bool) -> Iterator[ScanBlock]:
         for blk in blocks:

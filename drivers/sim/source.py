@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import math
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,6 +101,8 @@ class SimSource:
         self.nthreads = nthreads
         self.n_beams_measured = 0
         self._truth: dict[int, TurnTruth] = {}
+        # the virtual LMS291 measures on its own thread while the acquisition reads the truth
+        self._lock = threading.Lock()
 
     # -- the RangeSource protocol --------------------------------------------------------------
     def measure(self, times: np.ndarray, angles: np.ndarray) -> Measurement:
@@ -138,19 +141,31 @@ class SimSource:
         )  # fmt: skip
         self.n_beams_measured += n
         if self.keep_truth:
-            for a, b in itertools.pairwise(bounds):
-                self._truth[int(turn[a])] = TurnTruth(
-                    times=times[a:b],
-                    angles=angles[a:b],
-                    ranges=readings.ranges[a:b],
-                    **{f: getattr(readings, f)[a:b] for f in _TRUTH_FIELDS},
-                )
+            with self._lock:
+                self._keep(turn, bounds, times, angles, readings)
         return Measurement(ranges=readings.ranges, codes=readings.codes, labels=readings.labels)
+
+    def _keep(
+        self,
+        turn: np.ndarray,
+        bounds: np.ndarray,
+        times: np.ndarray,
+        angles: np.ndarray,
+        readings: Any,
+    ) -> None:
+        for a, b in itertools.pairwise(bounds):
+            self._truth[int(turn[a])] = TurnTruth(
+                times=times[a:b],
+                angles=angles[a:b],
+                ranges=readings.ranges[a:b],
+                **{f: getattr(readings, f)[a:b] for f in _TRUTH_FIELDS},
+            )
 
     # -- what the protocol does not carry ------------------------------------------------------
     def turn_truth(self, turn: int) -> TurnTruth:
         try:
-            return self._truth[turn]
+            with self._lock:
+                return self._truth[turn]
         except KeyError:
             msg = f"no simulated readings kept for mirror turn {turn} (t = {turn / self.rotation_hz:.4f} s)"
             raise KeyError(msg) from None
@@ -198,8 +213,9 @@ class SimSource:
     def forget_before(self, t: float) -> None:
         """Drop the kept diagnostics of turns that ended before time t (s): bounded memory."""
         limit = math.floor(t * self.rotation_hz)
-        for turn in [k for k in self._truth if k < limit]:
-            del self._truth[turn]
+        with self._lock:
+            for turn in [k for k in self._truth if k < limit]:
+                del self._truth[turn]
 
 
 def _turret_fn(turret: Any) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:

@@ -228,3 +228,22 @@ def test_sim_source_url() -> None:
     with pytest.raises(SourceError, match=r"mode must be 'survey' or 'drive', got 'fly'"):
         with open_source("sim://configs/scenes/yard.toml?mode=fly"):
             pass
+
+
+@pytest.mark.parametrize("kind", ["survey", "drive"])
+def test_same_seed_same_data_through_the_pty_and_in_process(kind: str) -> None:
+    pytest.importorskip("drivers.lms2xx.virtual")
+
+    def make() -> Acquisition:
+        if kind == "survey":
+            return Acquisition.survey(
+                ROOM, plan_survey((-60.0, 60.0), (-20.0, 0.0)), seed=5, seconds=1.0
+            )
+        return Acquisition.drive(YARD, seed=5, seconds=1.0)
+
+    a = make().run("inprocess")
+    b = make().run("pty")
+    assert a.n_scans == b.n_scans == 38
+    for f in ("t", "ranges", "codes", "labels", "pan", "tilt", "pose", "beam_time", "angles"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    assert b.meta["mode"] == kind and b.meta["sensor"] == "SICK LMS291 (simulated)"
