@@ -143,12 +143,18 @@ class ScanAssembler:
         self._last_host: float | None = None
         self._last_t: float | None = None
         self._rebase = False
+        self._quiet = False
         self._warned = False
 
     @property
     def last_index(self) -> int | None:
         """The unwrapped scan index of the last scan delivered."""
         return self._last_idx
+
+    def resume(self) -> None:
+        """Continuous output was restarted: the scans sent while it was being stopped and
+        started again were discarded on purpose, so the next gap is not counted as lost."""
+        self._quiet = True
 
     def rebase(self) -> None:
         """The device may have restarted its counter (power cycle): the next scan continues
@@ -192,12 +198,13 @@ class ScanAssembler:
                 return None
             idx = last + delta + 256 * k
         lost_here = 0
-        if m.telegram_index is not None and self._last_tidx is not None and not self._rebase:
+        counting = not (self._rebase or self._quiet)
+        if m.telegram_index is not None and self._last_tidx is not None and counting:
             lost_here = (m.telegram_index - self._last_tidx - 1) % 256
             c.lost += lost_here
-        if last is not None and not self._rebase:
+        if last is not None and counting:
             c.skipped_by_device += max(0, idx - last - 1 - lost_here)
-        self._rebase = False
+        self._rebase = self._quiet = False
         self._last_raw = raw
         self._last_tidx = m.telegram_index
         return idx
@@ -1021,6 +1028,7 @@ class LMS2xx:
         started = not self._streaming
         if started:
             self.start_continuous()
+            asm.resume()
         delivered = 0
         last_scan = time.monotonic()
         try:

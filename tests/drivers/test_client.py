@@ -282,6 +282,9 @@ def test_assembler_counts_lost_telegrams_and_rejects_bad_ones() -> None:
     assert asm.push(P.parse_frame(P.reply(0xB0, bytes.fromhex("05 00 64 00"))), 0.0) is None
     assert asm.push(b0(4, 14, n=100), 0.0) is None  # no complete-scan variant has 100 values
     assert c.rejected == 2
+    asm.resume()  # a restarted stream: the scans discarded while stopping are no loss
+    assert asm.push(b0(9, 20), 0.0).t[0] == 9 * LAYOUT.scan_period
+    assert c.lost == 2 and c.skipped_by_device == 0
     host = ScanAssembler(clock="host")
     a, b = host.push(b0(0, 0), 100.0), host.push(b0(1, 1), 100.0)
     assert a.t[0] == 100.0 and b.t[0] > a.t[0]  # host clock, strictly increasing
