@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["CellFailure", "GridError", "cell_seed", "run_grid", "with_seeds"]
+__all__ = ["CellError", "CellFailure", "GridError", "cell_seed", "run_grid", "with_seeds"]
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +62,19 @@ def with_seeds(
     return out
 
 
+class CellError(Exception):
+    """A cell's exception as it crosses a process boundary: its type and message as text and
+    its traceback (some exceptions cannot be pickled back; this always can)."""
+
+    def __init__(self, message: str, remote_traceback: str = "") -> None:
+        super().__init__(message, remote_traceback)
+        self.message = message
+        self.remote_traceback = remote_traceback
+
+    def __str__(self) -> str:
+        return self.message
+
+
 def _call(fn: Callable[[dict], Any], index: int, cell: dict, record: bool) -> Any:
     try:
         return fn(cell)
@@ -69,6 +82,18 @@ def _call(fn: Callable[[dict], Any], index: int, cell: dict, record: bool) -> An
         if not record:
             raise
         return CellFailure(index, cell, f"{type(err).__name__}: {err}", traceback.format_exc())
+
+
+def _call_remote(fn: Callable[[dict], Any], index: int, cell: dict, record: bool) -> Any:
+    """`_call` in a worker process: a failure comes back as a picklable `CellError`."""
+    try:
+        return _call(fn, index, cell, record)
+    except Exception as err:
+        raise CellError(f"{type(err).__name__}: {err}", traceback.format_exc()) from None
+
+
+def _describe(err: BaseException) -> str:
+    return str(err) if isinstance(err, CellError) else f"{type(err).__name__}: {err}"
 
 
 def run_grid(
@@ -154,7 +179,9 @@ def _run_pool(cells: list[dict], fn: Callable, workers: int, record: bool, progr
     ctx = multiprocessing.get_context("forkserver")
     results: list[Any] = [None] * len(cells)
     with ProcessPoolExecutor(max_workers=min(workers, len(cells)), mp_context=ctx) as pool:
-        futures = {pool.submit(_call, fn, i, cell, record): i for i, cell in enumerate(cells)}
+        futures = {
+            pool.submit(_call_remote, fn, i, cell, record): i for i, cell in enumerate(cells)
+        }
         try:
             for future in _bar(as_completed(futures), progress, total=len(futures)):
                 i = futures[future]
@@ -163,7 +190,7 @@ def _run_pool(cells: list[dict], fn: Callable, workers: int, record: bool, progr
                 except Exception as err:
                     msg = (
                         f"grid cell {i} {json.dumps(cells[i], sort_keys=True, default=str)} "
-                        f"failed: {type(err).__name__}: {err}"
+                        f"failed: {_describe(err)}"
                     )
                     raise GridError(msg) from err
         except BaseException:
@@ -192,7 +219,7 @@ def _run_dask(cells: list[dict], fn: Callable, address: str, record: bool, progr
     results: list[Any] = [None] * len(cells)
     try:
         futures = [
-            client.submit(_call, fn, i, cell, record, key=f"grid-{token}-{i}", pure=False)
+            client.submit(_call_remote, fn, i, cell, record, key=f"grid-{token}-{i}", pure=False)
             for i, cell in enumerate(cells)
         ]
         index = {f.key: i for i, f in enumerate(futures)}
@@ -203,7 +230,7 @@ def _run_dask(cells: list[dict], fn: Callable, address: str, record: bool, progr
             except Exception as err:
                 msg = (
                     f"grid cell {i} {json.dumps(cells[i], sort_keys=True, default=str)} "
-                    f"failed on {address}: {type(err).__name__}: {err}"
+                    f"failed on {address}: {_describe(err)}"
                 )
                 if "deserializ" in str(err) or isinstance(err, ModuleNotFoundError):
                     msg += (

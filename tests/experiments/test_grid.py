@@ -27,6 +27,17 @@ def fails_on_three(cell: dict) -> int:
     return cell["i"] * 10
 
 
+class Unpicklable(ValueError):
+    """Like workbench.config.ConfigError: a constructor that pickle cannot call back."""
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        super().__init__(f"{source}: {key}: {message}")
+
+
+def raises_unpicklable(cell: dict) -> None:
+    raise Unpicklable("grid.toml", f"cells[{cell['i']}]", "bad value")
+
+
 CELLS = with_seeds([{"i": i, "mu": float(i)} for i in range(8)], base_seed=42)
 
 
@@ -98,3 +109,13 @@ def test_argument_errors() -> None:
         run_grid(CELLS, noisy_mean, workers=0)
     with pytest.raises(ValueError, match="scheduler must be None, 'processes', 'serial' or a Dask"):
         run_grid(CELLS, noisy_mean, scheduler=" ")
+
+
+def test_an_unpicklable_worker_error_is_reported_not_a_broken_pool() -> None:
+    with pytest.raises(GridError, match=r"failed: Unpicklable: grid.toml: cells\[0\]: bad value"):
+        run_grid([{"i": 0}], raises_unpicklable, workers=1)
+    out = run_grid([{"i": 0}, {"i": 1}], raises_unpicklable, workers=2, on_error="record")
+    assert [f.error for f in out] == [
+        "Unpicklable: grid.toml: cells[0]: bad value",
+        "Unpicklable: grid.toml: cells[1]: bad value",
+    ]
