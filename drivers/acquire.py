@@ -82,6 +82,8 @@ class SurveyPlanConfig:
     tilt_rate_deg_s: float = field(default=8.0, metadata=spec(lo=0.0, hi=90.0, lo_open=True))
     #: pan moves between stops; default the turret's cap
     pan_rate_deg_s: float | None = None
+    #: neighbouring scan fans overlap this much (the fan's edges never see the ground)
+    overlap_deg: float = field(default=60.0, metadata=spec(lo=0.0, hi=179.0))
 
     def __post_init__(self) -> None:
         if self.azimuth_min_deg >= self.azimuth_max_deg:
@@ -197,13 +199,18 @@ def plan_survey(
     *,
     tilt_rate_deg_s: float | None = None,
     pan_rate_deg_s: float | None = None,
+    overlap_deg: float = 60.0,
     turret: TurretConfig | None = None,
     lms: LMSConfig | None = None,
 ) -> SurveyPlan:
     """Plan tilt sweeps at pan stops that cover `azimuth_deg` × `tilt_deg`.
 
-    The scan fan covers pan ± fov/2 (±90° for the 180° variant), so ⌈width / fov⌉ stops spread
-    evenly suffice (two, at ±90°, for a full circle). Raises `drivers.turret.TurretError` naming
+    The scan fan covers pan ± fov/2 (±90° for the 180° variant). Near its edges (λ → ±90°)
+    the beams lie along the tilt axis and never reach the ground, which leaves a blind strip
+    beside the robot, so neighbouring fans overlap by `overlap_deg`: one stop when the width
+    fits in one fan, else ⌈(width − fov) / (fov − overlap)⌉ + 1 stops spread evenly; a full
+    circle takes ⌈360 / (fov − overlap)⌉ evenly spaced stops (three, at −120°, 0°, 120°, with
+    the defaults). Raises `drivers.turret.TurretError` naming
     the axis, the value and the limit when the request exceeds the turret.
     """
     from drivers.turret import TurretError
@@ -218,11 +225,19 @@ def plan_survey(
         msg = f"survey: azimuth range must be increasing, got {azimuth_deg!r}"
         raise ValueError(msg)
     fan = math.radians(lms.field_of_view_deg)
+    overlap = math.radians(overlap_deg)
+    if not 0.0 <= overlap < fan:
+        msg = f"survey: overlap_deg must be in [0, {lms.field_of_view_deg}), got {overlap_deg!r}"
+        raise ValueError(msg)
     width = a1 - a0
-    n_stops = max(1, math.ceil(width / fan - 1e-9))
-    if n_stops == 1:
+    if width >= 2 * math.pi - 1e-9:
+        n_stops = math.ceil(2 * math.pi / (fan - overlap) - 1e-9)
+        centre = 0.5 * (a0 + a1)
+        stops = list(centre + (np.arange(n_stops) - (n_stops - 1) / 2) * 2 * math.pi / n_stops)
+    elif width <= fan + 1e-9:
         stops = [0.5 * (a0 + a1)]
     else:
+        n_stops = math.ceil((width - fan) / (fan - overlap) - 1e-9) + 1
         stops = list(a0 + fan / 2 + np.arange(n_stops) * (width - fan) / (n_stops - 1))
     for s in stops:
         if s < lim.pan_min - 1e-9 or s > lim.pan_max + 1e-9:
@@ -271,6 +286,7 @@ def plan_from_config(cfg: SurveyPlanConfig | None, robot: RobotConfig) -> Survey
         (cfg.tilt_min_deg, cfg.tilt_max_deg),
         tilt_rate_deg_s=cfg.tilt_rate_deg_s,
         pan_rate_deg_s=cfg.pan_rate_deg_s,
+        overlap_deg=cfg.overlap_deg,
         turret=robot.turret,
         lms=robot.lms,
     )

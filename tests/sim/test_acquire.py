@@ -24,7 +24,7 @@ YARD = CONFIG_DIR / "scenes" / "yard.toml"
 @pytest.fixture(scope="module")
 def room_survey():
     """Both half circles of the room, tilt -30 ... 0 deg: 24 s of scans."""
-    plan = plan_survey((-180.0, 180.0), (-30.0, 0.0))
+    plan = plan_survey((-180.0, 180.0), (-30.0, 0.0), overlap_deg=0.0)  # stops at -90, 90
     acq = Acquisition.survey(
         ROOM,
         plan,
@@ -40,24 +40,27 @@ def _surface_distance(scene, points: np.ndarray) -> np.ndarray:
 
 def test_plan_covers_the_field_of_view_within_the_turret() -> None:
     full = plan_survey()
-    assert [math.degrees(p) for p in full.pan_stops] == pytest.approx([-90.0, 90.0])
+    # three fans of 180 deg overlapping by 60 deg
+    assert [math.degrees(p) for p in full.pan_stops] == pytest.approx([-120.0, 0.0, 120.0])
+    halves = plan_survey(overlap_deg=0.0)
+    assert [math.degrees(p) for p in halves.pan_stops] == pytest.approx([-90.0, 90.0])
     assert math.degrees(full.tilt_rate) == pytest.approx(8.0)
     assert math.degrees(full.line_spacing) == pytest.approx(8.0 * 2 / 75)
     assert full.n_scans == math.ceil(full.duration / (2 / 75))
     assert full.expected_readings == full.n_scans * 361
     text = full.describe()
-    assert (
-        "2 pan stop(s) at -90.0, 90.0 deg" in text
-        and "tilt -50.0 ... 15.0 deg at 8.00 deg/s" in text
-    )
-    # two tilt sweeps of 65 deg at 8 deg/s (0.2 s ramps) and the pan moves at 16 deg/s
+    assert "3 pan stop(s) at -120.0, 0.0, 120.0 deg" in text
+    assert "tilt -50.0 ... 15.0 deg at 8.00 deg/s" in text
+    # three tilt sweeps of 65 deg at 8 deg/s (0.2 s ramps) and the pan moves at 16 deg/s
     for t0, t1, _pan, a, b in full.sweeps:
         assert t1 - t0 == pytest.approx(0.4 + (65.0 - 1.6) / 8.0)
         assert sorted([math.degrees(a), math.degrees(b)]) == pytest.approx([-50.0, 15.0])
     front = plan_survey((-60.0, 60.0), (-20.0, 0.0), tilt_rate_deg_s=4.0)
     assert front.pan_stops == (0.0,)
-    wide = plan_survey((-240.0, 60.0), (-20.0, 0.0))  # 300 deg: two stops, at -150 and -30
+    wide = plan_survey((-240.0, 60.0), (-20.0, 0.0))  # 300 deg: (300 - 180) / 120 + 1 stops
     assert [math.degrees(p) for p in wide.pan_stops] == pytest.approx([-150.0, -30.0])
+    three = plan_survey((-200.0, 100.0), (-20.0, 0.0), overlap_deg=90.0)
+    assert [math.degrees(p) for p in three.pan_stops] == pytest.approx([-110.0, -50.0, 10.0])
 
 
 def test_plan_errors_name_axis_value_and_limit() -> None:

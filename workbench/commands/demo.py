@@ -1,0 +1,155 @@
+"""`workbench demo`: the main job end to end on the simulated yard, as a list of steps.
+
+Each step is a `Step(name, help, fn)` with `fn(ctx: DemoContext) -> dict` (the step's results,
+recorded in DIR/manifest.json). The acquisition steps come first; later steps (filter, map,
+exports, report) are appended to `STEPS` and read what earlier steps wrote through `ctx`
+(`ctx.out / "survey"`, `ctx.out / "drive"`, `ctx.results[...]`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+@dataclass
+class DemoContext:
+    """What a demo step sees: the run directory, the options and earlier steps' results."""
+
+    out: Path
+    quick: bool = False
+    via: str = "pty"
+    seed: int = 0
+    scene: Path | None = None
+    results: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def scene_path(self) -> Path:
+        from workbench.config import CONFIG_DIR
+
+        return self.scene or CONFIG_DIR / "scenes" / "yard.toml"
+
+
+@dataclass(frozen=True)
+class Step:
+    name: str
+    help: str
+    fn: Callable[[DemoContext], dict[str, Any]]
+
+
+def _survey(ctx: DemoContext) -> dict[str, Any]:
+    from drivers.acquire import Acquisition, load_plan
+    from workbench.commands._acquisition import acquire_and_write, print_summary
+    from workbench.config import CONFIG_DIR
+
+    plan = CONFIG_DIR / "plans" / ("quick.toml" if ctx.quick else "full.toml")
+    acq = Acquisition.survey(ctx.scene_path, load_plan(plan), seed=ctx.seed)
+    print(acq.describe())
+    out = ctx.out / "survey"
+    results = acquire_and_write(
+        acq,
+        out,
+        command="survey",
+        via=ctx.via,
+        inputs={"scene": str(ctx.scene_path), "plan": str(plan), "via": ctx.via},
+    )
+    print_summary(out, results)
+    return results
+
+
+def _drive(ctx: DemoContext) -> dict[str, Any]:
+    from drivers.acquire import Acquisition
+    from workbench.commands._acquisition import acquire_and_write, print_summary
+
+    acq = Acquisition.drive(ctx.scene_path, seed=ctx.seed, seconds=15.0 if ctx.quick else None)
+    print(acq.describe())
+    out = ctx.out / "drive"
+    results = acquire_and_write(
+        acq,
+        out,
+        command="drive",
+        via=ctx.via,
+        inputs={"scene": str(ctx.scene_path), "path": "default", "via": ctx.via},
+    )
+    print_summary(out, results)
+    return results
+
+
+#: the demo, in order; later issues append their steps here
+STEPS: list[Step] = [
+    Step("survey", "a turret survey of the yard from its station (DIR/survey)", _survey),
+    Step("drive", "a drive through the yard at 0.30 m/s, tilt -45 deg (DIR/drive)", _drive),
+]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="run the main job on the simulated yard, end to end",
+        description="Survey and drive through configs/scenes/yard.toml through the virtual "
+        "LMS291 on a pseudo-terminal (the real driver end to end), then every later step "
+        "(filters, maps, exports, report) that is installed. Steps: "
+        + "; ".join(f"{s.name}: {s.help}" for s in STEPS),
+    )
+    p.add_argument("--out", "-o", type=Path, required=True, help="run directory")
+    p.add_argument("--quick", action="store_true", help="a short survey and a 15 s drive")
+    p.add_argument(
+        "--via",
+        choices=("pty", "inprocess"),
+        default="pty",
+        help="pty: through the virtual LMS291 and the real client (default); inprocess: faster",
+    )
+    p.add_argument("--seed", type=int, default=0, help="simulator seed (0)")
+    p.add_argument("--scene", type=Path, default=None, help="scene TOML (default the yard)")
+    p.add_argument(
+        "--steps",
+        default=None,
+        metavar="A,B",
+        help="run only these steps (names: " + ", ".join(s.name for s in STEPS) + ")",
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    from workbench.cli import CommandError
+    from workbench.manifest import Manifest
+
+    steps = STEPS
+    if args.steps:
+        wanted = [s.strip() for s in args.steps.split(",") if s.strip()]
+        known = {s.name for s in STEPS}
+        unknown = [w for w in wanted if w not in known]
+        if unknown:
+            msg = (
+                f"--steps: unknown step {unknown[0]!r} (steps: {', '.join(s.name for s in STEPS)})"
+            )
+            raise CommandError(msg)
+        steps = [s for s in STEPS if s.name in wanted]
+    ctx = DemoContext(
+        out=args.out, quick=args.quick, via=args.via, seed=args.seed, scene=args.scene
+    )
+    ctx.out.mkdir(parents=True, exist_ok=True)
+    timings = {}
+    start = time.perf_counter()
+    for k, step in enumerate(steps, start=1):
+        print(f"[{k}/{len(steps)}] {step.name}: {step.help}")
+        t0 = time.perf_counter()
+        ctx.results[step.name] = step.fn(ctx)
+        timings[step.name] = round(time.perf_counter() - t0, 2)
+    manifest = Manifest(
+        ctx.out,
+        "demo",
+        inputs={"scene": str(ctx.scene_path), "via": ctx.via, "quick": ctx.quick},
+        seeds={"simulator": ctx.seed},
+    )
+    manifest.results.update(
+        {"steps": [s.name for s in steps], "step_seconds": timings, **ctx.results}
+    )
+    manifest.write()
+    print(f"demo: {len(steps)} steps in {time.perf_counter() - start:.1f} s -> {ctx.out}")
+    return 0

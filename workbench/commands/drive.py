@@ -1,0 +1,65 @@
+"""`workbench drive`: the robot drives a path with the laser at -45 deg → range log, cloud, truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from workbench.commands._acquisition import add_common_arguments
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "drive",
+        help="drive through a scene with the laser tilted down: range log, cloud, ground truth",
+        description="Drive the robot along a path (waypoints; default configs/paths/<scene>.toml) "
+        "at the paper's 0.20-0.35 m/s with the turret at tilt -45 deg, scanning the ground ahead "
+        "through the virtual LMS291 (or a real LMS with --port); write DIR/scans.npz (range log "
+        "with labels and odometry poses), DIR/cloud.ply (the accumulated world cloud), "
+        "DIR/ground_truth.npz and DIR/manifest.json.",
+    )
+    p.add_argument("--path", type=Path, default=None, help="path TOML (default: the scene's)")
+    p.add_argument(
+        "--speed", type=float, default=None, help="m/s (default the path's; paper 0.20-0.35)"
+    )
+    p.add_argument(
+        "--seconds", type=float, default=None, help="stop after this long (default: path end)"
+    )
+    p.add_argument(
+        "--tilt-deg", type=float, default=None, help="turret tilt (default the path's, -45)"
+    )
+    add_common_arguments(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from drivers.acquire import Acquisition, default_path, load_path, load_robot_config
+    from drivers.sim.scene import load_scene
+    from workbench.commands._acquisition import acquire_and_write, default_scene, print_summary
+
+    scene = load_scene(args.scene or default_scene())
+    path = load_path(args.path) if args.path else default_path(scene)
+    acq = Acquisition.drive(
+        scene,
+        path,
+        speed=args.speed,
+        seconds=args.seconds,
+        tilt_deg=args.tilt_deg,
+        robot=load_robot_config(args.robot),
+        seed=args.seed,
+    )
+    via = args.port or args.via
+    print(acq.describe())
+    results = acquire_and_write(
+        acq,
+        args.out,
+        command="drive",
+        via=via,
+        inputs={
+            "scene": scene.source,
+            "path": str(args.path) if args.path else f"default for {scene.name}",
+            "via": via,
+        },
+    )
+    print_summary(args.out, results)
+    return 0
