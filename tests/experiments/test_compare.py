@@ -1,0 +1,189 @@
+"""The comparative study: its config, the map scores against ground truth, an end-to-end run."""
+
+from __future__ import annotations
+
+import json
+import math
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.cli import main
+from workbench.compare import (
+    SCORE_KEYS,
+    grid_cells,
+    load_compare_config,
+    map_metrics,
+    run_compare,
+)
+from workbench.config import CONFIG_DIR, ConfigError
+from workbench.maplayers import MapLayers
+
+SHIPPED = CONFIG_DIR / "experiments" / "compare.toml"
+
+TINY = """
+description = "tiny"
+scenes = ["yard"]
+robot_speeds = [0.25]
+target_speeds = [1.0]
+seconds = 1.2
+seed = 7
+[[artifacts]]
+name = "harsh"
+model = { impulse_rate = 0.01 }
+[[filters]]
+method = "none"
+[[filters]]
+method = "daf"
+param = "sigma"
+values = [0.01, 0.05]
+"""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "compare.toml"
+    path.write_text(text)
+    return path
+
+
+def test_shipped_config_grid() -> None:
+    config = load_compare_config(SHIPPED)
+    drives, cells = grid_cells(config)
+    assert len(drives) == 2 * 2 * 2  # artifact levels x robot speeds x pedestrian speeds
+    n_settings = sum(max(len(f.values), 1) for f in config.filters)
+    assert len(cells) == len(drives) * n_settings
+    assert len({d["seed"] for d in drives}) == len(drives)
+    # seeds come from the config and the cell: the same grid again gives the same seeds
+    assert [d["seed"] for d in grid_cells(config)[0]] == [d["seed"] for d in drives]
+    labels = {c["label"] for c in cells}
+    assert {"none", "daf sigma=0.03", "daf+velocity sigma=0.03", "sor std_ratio=2.0"} <= labels
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        ('method = "none"', r"filters\[0\]\.method: unknown filter 'nope'"),
+        ("values = [0.01, 0.05]", r"filters\[1\]\.sigma: out of range: got -1\.0"),
+        ("impulse_rate = 0.01", r"artifacts\[0\]\.model\.warp: unknown beam model key"),
+        ('scenes = ["yard"]', r"scenes\[0\]: no scene 'atlantis'"),
+        ("robot_speeds = [0.25]", r"robot_speeds\[0\]: must be in \(0, 2\] m/s, got 9\.0"),
+        ('param = "sigma"', "values: param and values go together"),
+    ],
+)
+def test_config_errors_name_the_key(tmp_path: Path, edit: str, match: str) -> None:
+    bad = {
+        'method = "none"': 'method = "nope"',
+        "values = [0.01, 0.05]": "values = [0.01, -1.0]",
+        "impulse_rate = 0.01": "warp = 2.0",
+        'scenes = ["yard"]': 'scenes = ["atlantis"]',
+        "robot_speeds = [0.25]": "robot_speeds = [9.0]",
+        'param = "sigma"': 'param = ""',
+    }[edit]
+    with pytest.raises(ConfigError, match=match):
+        load_compare_config(_write(tmp_path, TINY.replace(edit, bad, 1)))
+
+
+def test_two_sweeps_of_one_method_need_names(tmp_path: Path) -> None:
+    text = TINY + '[[filters]]\nmethod = "daf"\n'
+    with pytest.raises(ConfigError, match="two \\[\\[filters\\]\\] share a name"):
+        load_compare_config(_write(tmp_path, text))
+    assert load_compare_config(_write(tmp_path, text + 'name = "daf-default"\n'))
+
+
+def _truth_map(scene, origin=(2.0, -2.0), shape=(120, 120), cell=0.03) -> MapLayers:
+    from workbench.terrain import gradient
+
+    gt = scene.ground_truth(np.asarray(origin), cell, shape)
+    inside = np.isfinite(gt.heights)
+    g = gradient(np.where(inside, gt.heights, np.nan))
+    return MapLayers(
+        origin=np.asarray(origin),
+        cell=cell,
+        quantum=0.02,
+        layers={
+            "height": gt.heights.copy(),
+            "hits": inside.astype(np.int32),
+            "memory": np.where(inside, (g > 0.04) * 2, -1).astype(np.int8),
+        },
+    )
+
+
+def test_map_metrics_of_the_truth_and_of_a_spoiled_map() -> None:
+    from drivers.sim.scene import load_scene
+
+    scene = load_scene(CONFIG_DIR / "scenes" / "yard.toml")
+    perfect = _truth_map(scene)
+    ok = map_metrics(perfect, scene)
+    assert ok["step_recall"] == 1.0 and ok["step_precision"] == 1.0
+    assert ok["false_obstacles"] == 0 and ok["height_rmse_m"] == 0.0
+    assert ok["objects_seen"] >= 1 and ok["object_recall"] == 1.0
+    spoiled = _truth_map(scene)
+    flat = np.argwhere(spoiled.layers["memory"] == 0)
+    far = flat[np.argmax(np.abs(flat - np.array(spoiled.shape) / 2).sum(axis=1))]
+    spoiled.layers["memory"][tuple(far)] = 3  # an obstacle cell far from anything
+    spoiled.layers["height"] += 0.01  # 1 cm too high everywhere
+    bad = map_metrics(spoiled, scene)
+    assert bad["false_obstacles"] == 1
+    assert bad["height_rmse_m"] == pytest.approx(0.01)
+    assert bad["step_precision"] < 1.0
+    blind = _truth_map(scene)
+    blind.layers["memory"][blind.layers["memory"] > 0] = 0  # nothing marked
+    none = map_metrics(blind, scene)
+    assert none["step_recall"] == 0.0 and none["object_recall"] == 0.0
+    assert math.isnan(none["step_precision"])
+
+
+class _Page(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.images: list[str] = []
+        self.links: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "img":
+            self.images.append(attrs["src"])
+        if tag == "a":
+            self.links.append(attrs["href"])
+
+
+def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
+    cfg = _write(tmp_path, TINY)
+    assert (
+        main(
+            ["compare", "--config", str(cfg), "--out", str(tmp_path / "a"), "--scheduler", "serial"]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "1 drives x 3 filter settings = 3 cells (0 failed)" in printed
+    a = json.loads((tmp_path / "a" / "results.json").read_text())
+    again = run_compare(load_compare_config(cfg), tmp_path / "b", scheduler="serial", render=False)
+    for ra, rb in zip(a["cells"], again["results"], strict=True):
+        assert ra["label"] == rb["label"]
+        for key in SCORE_KEYS:
+            va, vb = ra[key], rb[key]
+            assert (va is None and (vb is None or math.isnan(vb))) or va == vb, key
+    by_label = {r["label"]: r for r in a["cells"]}
+    assert by_label["none"]["valid_lost"] == 0.0 and by_label["none"]["impulse_removed"] == 0.0
+    assert by_label["daf sigma=0.01"]["impulse_removed"] > 0.5
+    assert by_label["daf sigma=0.01"]["valid_lost"] >= by_label["daf sigma=0.05"]["valid_lost"]
+    assert by_label["daf sigma=0.01"]["latency_scans"] == 1  # the DAF's one-scan delay
+    run = tmp_path / "a"
+    csv_head = (run / "results.csv").read_text().splitlines()[0]
+    assert csv_head.startswith("id,scene,artifacts,robot_speed,target_speed,seed,filter")
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert manifest["seeds"] == {"acq000": grid_cells(load_compare_config(cfg))[0][0]["seed"]}
+    assert sorted(p.name for p in (run / "figures").glob("*.png")) == [
+        "overview.png",
+        "sweep_daf.png",
+        "sweep_none.png",
+    ]
+    page = _Page()
+    page.feed((run / "report.html").read_text())
+    assert len(page.images) == 3 and all(
+        s.startswith("data:image/png;base64,") for s in page.images
+    )
+    assert all((run / link).exists() for link in page.links)

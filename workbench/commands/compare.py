@@ -1,0 +1,58 @@
+"""`workbench compare`: the comparative filter study over a grid of simulated drives."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="grid of simulated drives x filters x parameters: scores, sweeps, report",
+        description="Run the comparative filter study: simulate every drive of the grid (scenes "
+        "x artifact levels x robot and pedestrian speeds), run every filter setting on each, "
+        "score the readings against the simulator's labels and the maps against its ground "
+        "truth, and write results.csv, summary.md, cells.md, figures/ (removed-vs-lost sweeps), "
+        "report.html and manifest.json to --out. Seeds come from the config: a re-run gives "
+        "the same scores.",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="compare config TOML (default configs/experiments/compare.toml)",
+    )
+    p.add_argument("--out", "-o", type=Path, required=True, help="run directory")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="'processes' (default: a local pool), 'serial', or a Dask scheduler address "
+        "(tcp://HOST:8786)",
+    )
+    p.add_argument("--workers", type=int, default=2, help="local pool size (default 2)")
+    p.add_argument("--no-plots", action="store_true", help="tables and report without figures")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from workbench.compare import load_compare_config, run_compare
+    from workbench.config import CONFIG_DIR
+
+    path = args.config or CONFIG_DIR / "experiments" / "compare.toml"
+    config = load_compare_config(path)
+    done = run_compare(
+        config,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        config_path=path,
+        render=not args.no_plots,
+    )
+    print(done["summary_md"])
+    print(
+        f"\n{args.out}: {done['drives']} drives x {done['settings']} filter settings = "
+        f"{done['cells']} cells ({done['failed']} failed) in {done['seconds']:.0f} s; "
+        f"report {done['report']}"
+    )
+    return 0
