@@ -145,6 +145,7 @@ class ScanAssembler:
         self._rebase = False
         self._quiet = False
         self._warned = False
+        self._span_host: tuple[float, int] | None = None  # (host time, index) where the span starts
 
     @property
     def last_index(self) -> int | None:
@@ -191,8 +192,11 @@ class ScanAssembler:
             idx = last + max(1, round((host - (self._last_host or host)) / period))
         else:
             delta = (raw - self._last_raw) % 256
-            expected = (host - (self._last_host or host)) / period
-            k = max(0, round((expected - delta) / 256))
+            k = 0
+            if self._device_runs_at_wall_speed(period):
+                # a long gap (a pulled cable) may hide whole turns of the 8-bit counter
+                expected = (host - (self._last_host or host)) / period
+                k = max(0, round((expected - delta) / 256))
             if delta == 0 and k == 0:
                 c.duplicates += 1
                 return None
@@ -209,6 +213,19 @@ class ScanAssembler:
         self._last_tidx = m.telegram_index
         return idx
 
+    def _device_runs_at_wall_speed(self, period: float) -> bool:
+        """Whether scan indices have advanced with the host clock so far (a real LMS, a paced
+        virtual one): only then can host time tell how often the 8-bit index wrapped. An
+        unpaced virtual device only scans while it is read, so host time says nothing."""
+        if self._span_host is None or self._last_host is None or self._last_idx is None:
+            return False
+        host0, idx0 = self._span_host
+        elapsed = self._last_host - host0
+        if elapsed < 1.0 or self._last_idx - idx0 < 5:
+            return False
+        ratio = (self._last_idx - idx0) * period / elapsed
+        return 0.5 < ratio < 2.0
+
     def push(self, tel: P.Telegram, host_time: float) -> ScanBlock | None:
         """The scan in `tel`, or None when it is no usable scan (counted)."""
         c = self.counters
@@ -224,6 +241,7 @@ class ScanAssembler:
             return None
         if self._n is not None and self._n != m.n_values:
             self._rebase = True  # new variant: a new scan period
+            self._span_host = None
         self._n = m.n_values
         period = lay.scan_period
         idx = self._index(m, host_time, period)
@@ -237,6 +255,8 @@ class ScanAssembler:
         else:
             t = host_time if self._last_t is None else max(host_time, self._last_t + 1e-6)
         self._last_idx, self._last_host, self._last_t = idx, host_time, t
+        if self._span_host is None:
+            self._span_host = (host_time, idx)
         c.scans += 1
         meta = {
             **self.meta,

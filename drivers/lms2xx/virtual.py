@@ -842,7 +842,11 @@ class VirtualLMS291:
             if self._booting_until is not None and now >= self._booting_until:
                 self._booting_until = None
                 self._queue.append([now, self._power_on_telegram()])
-            if not down and (self.paced or (self._link is not None and len(self._queue) < 2)):
+            # unpaced, the mirror only turns when somebody listens (no racing ahead while silent)
+            listening = (
+                self._link is not None and len(self._queue) < 2 and now >= self._silent_until
+            )
+            if not down and (self.paced or listening):
                 for done, tel in self._produce(now):
                     self._enqueue(
                         tel, self._origin + done if self.paced and self._origin is not None else now

@@ -259,18 +259,23 @@ def test_assembler_unwraps_the_8_bit_scan_index_with_host_time() -> None:
     c = ClientCounters()
     asm = ScanAssembler(counters=c)
     period = LAYOUT.scan_period
-    seq = [
-        (250, 0, 0.0),
-        (255, 1, 5 * period),
-        (3, 2, 9 * period),
-        (3, 3, 265 * period),
-        (3, 4, 265.2 * period),
-    ]
-    got = [asm.push(b0(s, t), h) for s, t, h in seq]
-    idx = [g.meta["scan_index"] if g is not None else None for g in got]
-    assert idx == [0, 5, 9, 265, None]  # 256 scans later the index is the same: host time tells
-    assert c.duplicates == 1 and c.skipped_by_device == 4 + 3 + 255 and c.lost == 0
-    assert got[3].t[0] == 265 * period
+    # 45 scans at the mirror's pace (a real LMS), starting at raw index 250
+    got = [asm.push(b0((250 + i) % 256, i % 256), 1000.0 + i * period) for i in range(45)]
+    assert [g.meta["scan_index"] for g in got] == list(range(45))
+    # a pulled cable for 300 scans: the raw index moved 300 % 256 = 44; host time tells the rest
+    late = asm.push(b0((250 + 344) % 256, 45), 1000.0 + 344 * period)
+    assert late.meta["scan_index"] == 344 and late.t[0] == 344 * period
+    assert asm.push(b0((250 + 344) % 256, 46), 1000.0 + 344.2 * period) is None  # a repeat
+    assert c.duplicates == 1 and c.skipped_by_device == 299 and c.lost == 0
+
+
+def test_assembler_does_not_trust_host_time_for_an_unpaced_device() -> None:
+    """An unpaced virtual device only scans while read: a consumer's pause is no gap."""
+    asm = ScanAssembler()
+    for i in range(200):  # 200 scans in 0.2 s of host time: 27x faster than the mirror
+        asm.push(b0(i % 256, i % 256), 50.0 + i * 0.001)
+    later = asm.push(b0(200, 200), 60.0)  # the consumer was busy for 10 s
+    assert later.meta["scan_index"] == 200
 
 
 def test_assembler_counts_lost_telegrams_and_rejects_bad_ones() -> None:
@@ -290,3 +295,33 @@ def test_assembler_counts_lost_telegrams_and_rejects_bad_ones() -> None:
     assert a.t[0] == 100.0 and b.t[0] > a.t[0]  # host clock, strictly increasing
     with pytest.raises(ValueError, match=r"clock must be 'device' or 'host', got 'wall'"):
         ScanAssembler(clock="wall")
+
+
+def test_a_silent_device_is_queried_and_the_stream_goes_on() -> None:
+    with VirtualLMS291(paced=True) as dev:  # paced: only one telegram is ever in flight
+        path = dev.serve_pty()
+        with LMS2xx(path, baud=500000) as lms:
+            blocks = []
+            for block in lms.stream(12):
+                blocks.append(block)
+                if len(blocks) == 4:
+                    dev.silence(1.3)
+            c = lms.counters
+        assert c.silences == 1 and dev.counters.silenced > 0
+        idx = [b.meta["scan_index"] for b in blocks]
+        assert idx == sorted(set(idx)) and idx[4] - idx[3] > 30  # the silent second is a gap
+        for b in blocks:
+            np.testing.assert_array_equal(b.codes[0], dev.sent_words(b.meta["scan_index"]))
+
+
+def test_one_scan_on_request_and_the_lms_scheme(device: VirtualLMS291) -> None:
+    path = device.serve_pty()
+    with LMS2xx(path, baud=500000) as lms:
+        block = lms.scan()
+        np.testing.assert_array_equal(block.ranges[0], truth(0))
+        lms.start_continuous()
+        with pytest.raises(DriverError, match=r"scan\(\): the LMS is streaming"):
+            lms.scan()
+    with open_source(f"lms://{path}?baud=500000&count=3") as scans:
+        got = list(scans)
+    assert [b.t[0] for b in got] == [0.0, LAYOUT.scan_period, 2 * LAYOUT.scan_period]
