@@ -432,10 +432,11 @@ class TickHistory:
     """The cells one `HeightMap` update touched and their heights after each tick.
 
     cells : (c,) int64 — sorted keys of the touched cells.
-    before : (c,) float64 — their heights before the update (m, NaN unknown).
+    before : (c,) float64 — their heights before the update (m, NaN unknown), as terrain analysis
+        sees them (NaN while a cell holds fewer than the map's `min_hits` points).
     index : (c,) int64 — their flat indices in the map's tile pool (valid until the next update).
     group_cell, group_tick, group_height : (g,) — for every (cell, tick) with points, sorted by
-        cell then tick: the index into `cells`, the tick, the height after that tick.
+        cell then tick: the index into `cells`, the tick, the height after that tick (likewise).
     """
 
     def __init__(
@@ -532,6 +533,8 @@ class HeightMap:
         all-time max/mean.
     tile : int — cells per tile side (power of two).
     anchor : (2,) float — world (x, y) of the corner of cell (0, 0); fixed for the map's life.
+    min_hits : int — terrain analysis sees a cell once it holds this many points (`surface`):
+        the aggregate of one or two noisy points is not yet a height to compare steps with.
 
     Points are assumed to arrive in time order across calls of `add_points`; inside one call any
     order is fine (they are sorted by cell and time).
@@ -546,6 +549,7 @@ class HeightMap:
         revisit_gap: float = 1.0,
         tile: int = 64,
         anchor: tuple[float, float] = (0.0, 0.0),
+        min_hits: int = 1,
     ) -> None:
         if not (isinstance(cell, int | float) and math.isfinite(cell) and cell > 0):
             msg = f"HeightMap: cell must be a finite number > 0 (metres), got {cell!r}"
@@ -559,6 +563,10 @@ class HeightMap:
         if not revisit_gap > 0:
             msg = f"HeightMap: revisit_gap must be > 0 s (inf for never), got {revisit_gap!r}"
             raise ValueError(msg)
+        if isinstance(min_hits, bool) or not isinstance(min_hits, int) or min_hits < 1:
+            msg = f"HeightMap: min_hits must be an integer >= 1, got {min_hits!r}"
+            raise ValueError(msg)
+        self.min_hits = min_hits
         self.cell = float(cell)
         self.quantum = float(quantum)
         self.aggregate: Aggregate = aggregate
@@ -569,6 +577,8 @@ class HeightMap:
             "hits": (np.int32, 0),
             "last_hit": (np.float64, np.nan),
         }
+        if min_hits > 1:
+            fields["surface"] = (np.float64, np.nan)
         if aggregate == "mean":
             fields["zsum"] = (np.int64, 0)  # micrometres
             fields["vcount"] = (np.int32, 0)
@@ -695,9 +705,13 @@ class HeightMap:
                 running = _mean(run_sum, run_count)
                 data["zsum"][idx] = run_sum[ends - 1]
                 data["vcount"][idx] = run_count[ends - 1]
+        new_hits = old_hits + (ends - starts).astype(np.int32)
         data["height"][idx] = running[ends - 1]
-        data["hits"][idx] = old_hits + (ends - starts).astype(np.int32)
+        data["hits"][idx] = new_hits
         data["last_hit"][idx] = np.fmax(old_last, np.maximum.reduceat(ts, starts))
+        if self.min_hits > 1:
+            before = data["surface"][idx]
+            data["surface"][idx] = np.where(new_hits >= self.min_hits, running[ends - 1], np.nan)
         self.n_points += n_pts
         if tk is None:
             return TickHistory(cells, before, index=idx)
@@ -705,7 +719,12 @@ class HeightMap:
         last_of_group[-1] = True
         last_of_group[:-1] = new_cell[1:] | (tk[1:] != tk[:-1])
         g = np.flatnonzero(last_of_group)
-        return TickHistory(cells, before, cell_of_point[g], tk[g], running[g], idx)
+        after = running[g]
+        if self.min_hits > 1:
+            owner_g = cell_of_point[g]
+            hits_after = old_hits[owner_g] + (g - starts[owner_g] + 1)
+            after = np.where(hits_after >= self.min_hits, after, np.nan)
+        return TickHistory(cells, before, cell_of_point[g], tk[g], after, idx)
 
     # -- reading -----------------------------------------------------------------------------
     def bounds(self) -> tuple[int, int, int, int] | None:
@@ -732,6 +751,11 @@ class HeightMap:
     def heights_at(self, keys: np.ndarray) -> np.ndarray:
         """Heights (m; NaN unknown) at cell keys of any shape."""
         return self.grid.gather("height", keys)
+
+    @property
+    def surface_field(self) -> str:
+        """The pool field terrain analysis reads: heights of cells with >= min_hits points."""
+        return "surface" if self.min_hits > 1 else "height"
 
     @property
     def nbytes(self) -> int:

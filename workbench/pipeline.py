@@ -103,6 +103,9 @@ class TerrainConfig:
     update_period: float = field(
         default=0.04, metadata=spec(lo=0.0, hi=60.0, doc="s of data time per tick; 0 = per scan")
     )
+    min_hits: int = field(
+        default=2, metadata=spec(lo=1, hi=1000, doc="points before a cell enters eq. (12)")
+    )
 
 
 @dataclass(frozen=True)
@@ -148,6 +151,7 @@ def _height_map(cfg: MapConfig) -> HeightMap:
         aggregate=g.aggregate,
         revisit_gap=g.revisit_gap if g.revisit_gap > 0 else math.inf,
         tile=g.tile,
+        min_hits=cfg.terrain.min_hits,
     )
 
 
@@ -609,14 +613,18 @@ class MapPipeline:
         hist = hm.add_points_ticked(
             pts, times[rows][ok], np.broadcast_to(tick_of_row[:, None], ok.shape)[ok]
         )
-        n_obs = hist.group_cell.size
+        # a (cell, tick) is an observation once the cell holds min_hits points
+        observed = np.isfinite(hist.group_height)
+        n_obs = int(observed.sum())
         n_obst = 0
-        if n_obs:
+        if hist.group_cell.size:
             keys = hist.cells[hist.group_cell]
             nb = hm.grid.neighbour_index(keys, self._dm, self._dn)
-            patches = hist.replay(hm.grid.data["height"], nb)
+            patches = hist.replay(hm.grid.data[hm.surface_field], nb)
+        if n_obs:
+            keys = keys[observed]
             g = gradient_at(
-                patches.reshape(n_obs, self._patch, self._patch),
+                patches[observed].reshape(n_obs, self._patch, self._patch),
                 mode=cfg.mode,
                 quantum=hm.quantum,
                 radius=cfg.smoothing.radius,

@@ -14,7 +14,14 @@ from typing import Any, Literal
 import numpy as np
 from scipy import ndimage
 
-from workbench.heightmap import HeightMap, TileGrid, fill_gaps, gaussian_kernel, quantise
+from workbench.heightmap import (
+    HeightMap,
+    TileGrid,
+    fill_gaps,
+    gaussian_kernel,
+    quantise,
+    smooth,
+)
 from workbench.maplayers import MapLayers
 
 __all__ = [
@@ -404,14 +411,17 @@ def analyse(
     min_cells: int = 1,
     connectivity: Literal[4, 8] = 8,
     max_cells: int = 100_000_000,
+    min_hits: int | None = None,
 ) -> MapLayers:
     """Every layer of the map over `bounds` (default: all hit cells), with the obstacle list.
 
     height, height_smoothed, hits, last_hit, unknown come from `height_map.to_layers` (eq. 7, 11);
     gradient is eq. (12) on the gap-filled map (``metric``) or the quantised one (``paper``),
-    computed two cells beyond `bounds` so a window matches the whole map; memory is the
-    streaming `ObstacleMemory` when given, else a single observation of every hit cell
-    (the survey path: `increment` where g > threshold, 0 elsewhere, −1 unknown).
+    computed two cells beyond `bounds` so a window matches the whole map, on the cells with at
+    least `min_hits` points (default the height map's); memory is the
+    streaming `ObstacleMemory` when given, else a single observation of every cell with at least
+    `min_hits` points (the survey path: `increment` where g > threshold, 0 elsewhere, −1 for
+    the rest).
     """
     _check_mode(mode)
     if bounds is None:
@@ -427,20 +437,23 @@ def analyse(
         max_cells=max_cells,
     )
     crop = np.s_[pad : big.shape[0] - pad, pad : big.shape[1] - pad]
+    min_hits = height_map.min_hits if min_hits is None else int(min_hits)
+    seen = big.layers["hits"] >= min_hits
+    heights = np.where(seen, big.layers["height"], np.nan)
     if mode == "paper":
-        g = gradient(big.layers["height"], mode="paper", quantum=height_map.quantum)
+        g = gradient(heights, mode="paper", quantum=height_map.quantum)
     else:
-        surface = fill_gaps(big.layers["height"], big.layers["height_smoothed"])
-        g = gradient(surface, mode="metric", quantum=height_map.quantum)
+        smoothed = big.layers["height_smoothed"]
+        if min_hits > 1:
+            smoothed = smooth(heights, radius=radius, k=k, min_weight=min_weight)
+        g = gradient(fill_gaps(heights, smoothed), mode="metric", quantum=height_map.quantum)
     layers = {name: arr[crop] for name, arr in big.layers.items()}
     layers["gradient"] = g[crop]
     if memory is not None:
         layers["memory"] = memory.values((m0, m1, n0, n1))
     else:
         obst = is_obstacle(layers["gradient"], threshold, mode=mode, quantum=height_map.quantum)
-        layers["memory"] = np.where(layers["unknown"], -1, np.where(obst, increment, 0)).astype(
-            np.int8
-        )
+        layers["memory"] = np.where(seen[crop], np.where(obst, increment, 0), -1).astype(np.int8)
     origin = np.array(height_map.cell_corner(m0, n0))
     obstacles = segment_obstacles(
         layers["memory"],

@@ -188,8 +188,10 @@ def test_add_points_equals_slow_reference_in_any_chunking(seed, n, aggregate, ch
     )
 
 
-@pytest.mark.parametrize("aggregate", ["max", "mean", "last"])
-def test_ticked_history_equals_adding_tick_by_tick(aggregate):
+@pytest.mark.parametrize(
+    ("aggregate", "min_hits"), [("max", 1), ("mean", 1), ("last", 1), ("max", 3)]
+)
+def test_ticked_history_equals_adding_tick_by_tick(aggregate, min_hits):
     gen = np.random.default_rng(5)
     n = 400
     xyz = np.column_stack(
@@ -197,8 +199,8 @@ def test_ticked_history_equals_adding_tick_by_tick(aggregate):
     )
     t = np.sort(gen.uniform(0, 6, n))
     ticks = np.floor(t / 0.5).astype(np.int64)
-    one = HeightMap(aggregate=aggregate, tile=4)
-    pre = HeightMap(aggregate=aggregate, tile=4)
+    one = HeightMap(aggregate=aggregate, tile=4, min_hits=min_hits)
+    pre = HeightMap(aggregate=aggregate, tile=4, min_hits=min_hits)
     pre.add_points(xyz[:50], t[:50])
     one.add_points(xyz[:50], t[:50])
     hist = one.add_points_ticked(xyz[50:], t[50:], ticks[50:])
@@ -207,16 +209,20 @@ def test_ticked_history_equals_adding_tick_by_tick(aggregate):
     for k in np.unique(ticks[50:]):
         sel = np.flatnonzero(ticks[50:] == k) + 50
         pre.add_points(xyz[sel], t[sel])
-        want = pre.heights_at(probe)
-        got = hist.at(probe, np.full(probe.shape, k), one.heights_at(probe))
+        want = pre.grid.gather(pre.surface_field, probe)
+        got = hist.at(probe, np.full(probe.shape, k), one.grid.gather(one.surface_field, probe))
         assert np.array_equal(got, want, equal_nan=True), k
     # a tick before all of them gives the heights before the update
-    got = hist.at(probe, np.full(probe.shape, -5), one.heights_at(probe))
-    first = HeightMap(aggregate=aggregate, tile=4)
+    got = hist.at(probe, np.full(probe.shape, -5), one.grid.gather(one.surface_field, probe))
+    first = HeightMap(aggregate=aggregate, tile=4, min_hits=min_hits)
     first.add_points(xyz[:50], t[:50])
-    assert np.array_equal(got, first.heights_at(probe), equal_nan=True)
+    assert np.array_equal(got, first.grid.gather(first.surface_field, probe), equal_nan=True)
+    # replaying the ticks on the pool gives the same heights after each tick
+    nb = one.grid.neighbour_index(hist.cells[hist.group_cell], np.array([0]), np.array([0]))
+    replayed = hist.replay(one.grid.data[one.surface_field], nb)[:, 0]
+    assert np.array_equal(replayed, hist.group_height, equal_nan=True)
     # and the final state equals the one-by-one map's
-    for name in ("height", "hits", "last_hit"):
+    for name in (one.surface_field, "height", "hits", "last_hit"):
         assert np.array_equal(
             one.grid.gather(name, probe), pre.grid.gather(name, probe), equal_nan=True
         )

@@ -104,8 +104,9 @@ def test_boxes_of_5_and_20cm_are_obstacles_and_3cm_is_not(log):
     on_box = np.zeros(mem.shape, bool)
     for bx0, by0, bx1, by1, _ in BOXES:
         on_box |= (xx > bx0 - 0.06) & (xx < bx1 + 0.06) & (yy > by0 - 0.06) & (yy < by1 + 0.06)
-    ground = (layers.layers["hits"] > 0) & ~on_box
+    ground = (layers.layers["hits"] >= 2) & ~on_box  # min_hits = 2: observed cells
     assert (mem[ground] == 0).all()
+    assert (mem[layers.layers["hits"] < 2] == -1).all()
     assert np.abs(layers.layers["height"][ground]).max() < 0.02
 
 
@@ -226,3 +227,38 @@ def test_mount_from_robot_config():
 
     pipe = MapPipeline(load_robot())
     assert pipe.mount == Mount(0.80, 0.025, 0.075)
+
+
+def test_memory_forgets_on_the_data_clock_through_the_pipeline():
+    """A box seen for 1 s, then scans without returns: −1 per 10 s of scan time, whether the
+    scans keep coming or jump over the gap."""
+    seen = drive_log(n_scans=40, boxes=[(0.85, -0.2, 1.3, 0.2, 0.1)], seed=1)
+    t_seen = seen.t[-1]
+
+    def blank(t):
+        n = t.size
+        return seen.scans(slice(0, 1)).replace(
+            t=t,
+            ranges=np.full((n, seen.n_beams), np.nan),
+            pan=np.zeros(n),
+            tilt=np.full(n, seen.tilt[0]),
+            pose=np.tile(seen.pose[-1], (n, 1)),  # the robot stopped
+        )
+
+    def memory_after(later):
+        pipe = MapPipeline(None, MapConfig())
+        pipe.push(seen)
+        pipe.push(later)
+        pipe.finish()
+        return pipe.layers().layers["memory"]
+
+    start = memory_after(blank(np.array([t_seen + 0.5])))
+    assert start.max() == 9
+    period = seen.t[1] - seen.t[0]
+    steady = memory_after(blank(t_seen + period * np.arange(1, round(25.0 / period))))
+    jump = memory_after(blank(np.array([seen.t[0] + 25.0])))
+    # 25 s of data after the first scan: forgetting at 10 s and 20 s
+    assert np.array_equal(steady, jump)
+    marked = start >= 1
+    assert np.array_equal(steady[marked], np.maximum(start[marked] - 2, 0))
+    assert np.array_equal(steady[~marked], start[~marked])

@@ -244,3 +244,23 @@ def test_repeated_observations_in_one_call_equal_one_by_one():
     for m, n, o in zip(keys_m, keys_n, obst, strict=True):
         apart.observe(np.array([m]), np.array([n]), np.array([o]))
     assert np.array_equal(together.values((0, 6, 0, 3)), apart.values((0, 6, 0, 3)))
+
+
+def test_min_hits_keeps_a_lone_low_point_out_of_the_gradient():
+    gen = np.random.default_rng(4)
+    x, y = gen.uniform(0, 0.3, 3000), gen.uniform(0, 0.3, 3000)
+    ground = np.column_stack([x, y, np.full(x.size, 0.01)])
+    lone = np.array([[0.315, 0.15, -0.035]])  # one point 4.5 cm lower, in a new cell
+    for min_hits, expected in ((1, 1), (2, 0)):
+        hm = HeightMap(min_hits=min_hits)
+        hm.add_points(np.vstack([ground, lone]), 0.0)
+        layers = analyse(hm)
+        assert len(layers.obstacles) == expected, min_hits
+        assert layers.layers["memory"][10, 5] == (-1 if min_hits == 2 else 2)
+    hm = HeightMap(min_hits=2)
+    hm.add_points(
+        np.vstack([ground, lone, lone + np.array([[0.001, 0.0, 0.07]])]), 0.0
+    )  # a second point
+    assert len(analyse(hm).obstacles) == 0  # max of the two is 3.5 cm up: no 4 cm step
+    with pytest.raises(ValueError, match="min_hits must be an integer >= 1, got 0"):
+        HeightMap(min_hits=0)
