@@ -221,13 +221,9 @@ class Recorder:
             **{k: v if isinstance(v, str) else json.dumps(v) for k, v in (metadata or {}).items()},
         }
         self._writer.add_metadata("workbench", meta)
-        self._encoders = {}
+        self._serialize = serialize_dynamic
+        self._encoders: dict[str, Any] = {}
         self._channels: dict[str, int] = {}
-        for topic, datatype in _TOPIC_TYPES.items():
-            text = MSGDEFS[datatype]
-            self._encoders[topic] = serialize_dynamic(datatype, text)[datatype]
-            self._schema = self._writer.register_schema(datatype, "ros2msg", text.encode())
-            self._channels[topic] = self._writer.register_channel(topic, "cdr", self._schema)
         self._writer.flush()
         self._lock = threading.Lock()
         self._dirty = False
@@ -258,6 +254,12 @@ class Recorder:
                 self._dirty = False
 
     def _put(self, topic: str, message: dict[str, Any], log_ns: int, seq: int) -> None:
+        if topic not in self._channels:  # schema and channel go into the chunk before the message
+            datatype = _TOPIC_TYPES[topic]
+            text = MSGDEFS[datatype]
+            self._encoders[topic] = self._serialize(datatype, text)[datatype]
+            schema = self._writer.register_schema(datatype, "ros2msg", text.encode())
+            self._channels[topic] = self._writer.register_channel(topic, "cdr", schema)
         data = self._encoders[topic](message)
         self._writer.add_message(
             self._channels[topic], log_time=log_ns, data=data, publish_time=log_ns, sequence=seq
