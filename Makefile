@@ -6,11 +6,12 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 APT_PACKAGES := libusb-1.0-0 libgomp1 libvulkan1 mesa-vulkan-drivers
 
-.PHONY: help test lint format sysdeps install test-browser clean bench
+.PHONY: help test lint format sysdeps install test-browser clean bench demo
 
 help:
 	@echo "make test    run the test suite"
 	@echo "make lint    ruff check + format check"
+	@echo "make demo    the main job on the simulated yard through the virtual LMS291 -> runs/demo"
 	@echo "make bench   throughput table (medians, x sensor rate, x Open3D SOR) -> bench.json"
 
 sysdeps:
@@ -43,6 +44,9 @@ test: install
 
 bench: install
 	$(BIN)/python experiments/bench.py --out bench.json
+
+demo: install
+	$(BIN)/workbench demo --out runs/demo
 
 lint: install
 	$(BIN)/ruff check .

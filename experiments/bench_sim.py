@@ -1,0 +1,139 @@
+"""Benchmarks of the simulator: ray-cast LMS291 beams per second (with their footprint sub-rays)
+on one core, and the ratio to real time of a survey and a drive of the yard, in-process (one
+core) and through the virtual LMS291 on a pty with the real client.
+
+Run alone: ``.venv/bin/python experiments/bench_sim.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from drivers.acquire import Acquisition, load_plan
+from drivers.lms2xx.timing import beam_layout
+from drivers.sim.lidar import footprint_pattern
+from drivers.sim.scene import load_scene
+from drivers.sim.source import SimSource
+from drivers.turret import VirtualTurret
+from workbench.config import CONFIG_DIR
+
+SENSOR_READINGS_PER_S = 361 * 37.5
+YARD = CONFIG_DIR / "scenes" / "yard.toml"
+REPEATS = 5
+
+
+def bench_beams(quick: bool) -> dict:
+    """SimSource.measure over whole mirror turns, a turret sweeping tilt, one thread."""
+    scene = load_scene(YARD)
+    scene.build()
+    lay = beam_layout(180.0, 0.5)
+    turret = VirtualTurret(tilt=np.radians(-50.0))
+    turret.move_to(tilt=np.radians(15.0))
+    n_scans = 40 if quick else 300
+    order = np.argsort(lay.turn, kind="stable")
+    t = np.arange(n_scans) * lay.scan_period
+    times = (t[:, None] + lay.beam_time[order][None, :]).ravel()
+    angles = np.tile(lay.angles[order], n_scans)
+    k = len(footprint_pattern(1)[1])
+    runs = []
+    for rep in range(REPEATS):
+        src = SimSource(scene, turret=turret, seed=rep, nthreads=1, keep_truth=False)
+        t0 = time.process_time()  # CPU time of this (single-threaded) work: fair on a busy host
+        src.measure(times, angles)
+        runs.append(times.size / (time.process_time() - t0))
+    rate = float(statistics.median(runs))
+    return {
+        "name": f"simulated LMS291 beams ({k} sub-rays each, yard, one core, CPU time)",
+        "value": rate,
+        "unit": "beams/s",
+        "readings_per_s": rate,
+        "repeats": REPEATS,
+        "note": f"{rate * k / 1e6:.2f} M sub-rays/s; {rate / SENSOR_READINGS_PER_S:.0f}x the "
+        f"sensor's {SENSOR_READINGS_PER_S:.0f} readings/s",
+    }
+
+
+def _run_ratio(make, via: str, repeats: int) -> tuple[float, float, float, int]:
+    """Median (ratio to real time, readings/s, wall-clock ratio, scans). In-process runs on one
+    thread and is timed in CPU time (the host is shared); the pty run has the device's thread
+    and the client's, and is timed on the wall clock."""
+    ratios, rates, walls = [], [], []
+    n_scans = 0
+    for rep in range(repeats):
+        acq = make(rep)
+        acq.scene.build()
+        c0, w0 = time.process_time(), time.perf_counter()
+        block = acq.run(via)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        elapsed = cpu if via == "inprocess" else wall
+        n_scans = block.n_scans
+        data = block.n_scans * acq.layout.scan_period
+        ratios.append(data / elapsed)
+        rates.append(block.ranges.size / elapsed)
+        walls.append(data / wall)
+    return (
+        float(statistics.median(ratios)),
+        float(statistics.median(rates)),
+        float(statistics.median(walls)),
+        n_scans,
+    )
+
+
+def bench_acquisition(quick: bool, kind: str, via: str) -> dict:
+    plan = load_plan(CONFIG_DIR / "plans" / "full.toml")
+    seconds = 4.0 if quick else None
+    nthreads = 1 if via == "inprocess" else 0
+
+    def make(rep: int) -> Acquisition:
+        if kind == "survey":
+            return Acquisition.survey(YARD, plan, seed=rep, seconds=seconds, nthreads=nthreads)
+        return Acquisition.drive(YARD, seed=rep, seconds=seconds, nthreads=nthreads)
+
+    repeats = REPEATS if via == "inprocess" or quick else 3
+    ratio, rate, wall, n_scans = _run_ratio(make, via, repeats)
+    what = (
+        "full survey (3 stops, tilt -50 ... 15 deg)"
+        if kind == "survey"
+        else "drive (13 m at 0.30 m/s)"
+    )
+    return {
+        "name": f"{kind} of the yard, {via}" + (" (one core)" if via == "inprocess" else ""),
+        "value": ratio,
+        "unit": "x real time",
+        "readings_per_s": rate,
+        "repeats": repeats,
+        "note": f"{what}: {n_scans} scans; "
+        + (
+            f"CPU time ({wall:.1f}x on the wall clock of this host)"
+            if via == "inprocess"
+            else "virtual LMS291 on a pty, real client, unpaced; wall clock"
+        ),
+    }
+
+
+def bench(quick: bool = False) -> list[dict]:
+    out = [bench_beams(quick)]
+    for kind in ("survey", "drive"):
+        out.append(bench_acquisition(quick, kind, "inprocess"))
+    if not quick:
+        for kind in ("survey", "drive"):
+            out.append(bench_acquisition(quick, kind, "pty"))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    rows = bench(quick=args.quick)
+    width = max(len(r["name"]) for r in rows)
+    for r in rows:
+        print(f"{r['name']:<{width}}  {r['value']:>12,.1f} {r['unit']:<12} {r['note']}")
+
+
+if __name__ == "__main__":
+    main()
