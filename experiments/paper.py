@@ -21,7 +21,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -56,11 +56,19 @@ __all__ = [
 #: eq. (10)'s worked example (PAPER §4): ρ = 4 m, σ = 3 cm, pedestrians 1 m/s, robot 0.25 m/s
 EQ10 = {"rho": 4.0, "sigma": 0.03, "v_target": 1.0, "v_robot": 0.25, "period": 0.04}
 #: eq. (4) at the driving pose (PAPER §2): Δρ = 3 cm, Δλ = Δγp = 0.01°, |λ| ≤ 60°, tilt −45°
-EQ4 = {"d_range": 0.03, "d_angle_deg": 0.01, "d_tilt_deg": 0.01, "max_angle_deg": 60.0, "tilt_deg": -45.0}
+EQ4 = {
+    "d_range": 0.03,
+    "d_angle_deg": 0.01,
+    "d_tilt_deg": 0.01,
+    "max_angle_deg": 60.0,
+    "tilt_deg": -45.0,
+}
 #: Fig. 6: the yard drive at the ends of the paper's 20–35 cm/s
 FIG6_SPEEDS = (0.20, 0.35)
 FIG6_SCENE = CONFIG_DIR / "scenes" / "yard.toml"
 FIG6_FILTERS = CONFIG_DIR / "filters" / "paper-dynamic.toml"
+#: --quick drives 2.1 m from x = 0.9 m: the scan line (0.81 m ahead) passes the 3 and 5 cm boxes
+QUICK_START, QUICK_DISTANCE = 0.9, 2.1
 #: the serial link (PAPER §1): 500 kbaud, 8N1 = 10 bits on the wire per byte
 BAUD = 500_000
 BITS_PER_BYTE = 10
@@ -111,7 +119,13 @@ def eq10_worked_example() -> Row:
     """δ = σ(ρ) + (|v_target| + |v_robot|)·T with the paper's numbers."""
     p = EQ10
     delta = float(
-        threshold(p["rho"], sigma=p["sigma"], v_target=p["v_target"], v_robot=p["v_robot"], period=p["period"])
+        threshold(
+            p["rho"],
+            sigma=p["sigma"],
+            v_target=p["v_target"],
+            v_robot=p["v_robot"],
+            period=p["period"],
+        )
     )
     return Row(
         "eq10_delta",
@@ -248,7 +262,9 @@ def fig5_rows(seed: int, *, quick: bool, figures: Path | None = None) -> list[Ro
         keep = filters.apply_chain(block, [{"method": "daf", "sigma": 0.03}])
         counts = (block.labels == Label.IMPULSE).sum(axis=0)
         inner = np.abs(block.angles) <= np.deg2rad(30.0)
-        beams = sorted(np.flatnonzero(inner)[np.argsort(-counts[inner], kind="stable")[:3]].tolist())
+        beams = sorted(
+            np.flatnonzero(inner)[np.argsort(-counts[inner], kind="stable")[:3]].tolist()
+        )
         plot_range_time(
             block,
             figures / "fig5-range-time.png",
@@ -289,8 +305,9 @@ def _drive(speed: float, seed: int, quick: bool):
     scene = load_scene(FIG6_SCENE)
     path = default_path(scene)
     seconds = None
-    if quick:  # the stretch past the 3, 5 and 10 cm boxes only
-        seconds = 3.2 / speed
+    if quick:  # the stretch past the 3 and 5 cm boxes only
+        path = replace(path, waypoints=((QUICK_START, 0.0), path.waypoints[-1]))
+        seconds = QUICK_DISTANCE / speed
     acq = Acquisition.drive(scene, path, speed=speed, seconds=seconds, seed=seed, tilt_deg=-45.0)
     return acq, acq.run("inprocess")
 
@@ -308,7 +325,9 @@ def _truth(scene, layers, t: np.ndarray) -> dict[str, np.ndarray]:
             m0, m1 = np.searchsorted(xs, [x - r, x + r])
             n0, n1 = np.searchsorted(ys, [y - r, y + r])
             if m1 > m0 and n1 > n0:
-                trail[m0:m1, n0:n1] |= (xs[m0:m1, None] - x) ** 2 + (ys[None, n0:n1] - y) ** 2 <= r * r
+                trail[m0:m1, n0:n1] |= (xs[m0:m1, None] - x) ** 2 + (
+                    ys[None, n0:n1] - y
+                ) ** 2 <= r * r
     ring = ndimage.generate_binary_structure(2, 2)
     return {"gt": gt, "trail": ndimage.binary_dilation(trail, ring) if trail.any() else trail}
 
@@ -352,46 +371,81 @@ def _score_map(scene, layers, truth: dict[str, Any], *, threshold_m: float) -> d
     }
 
 
-def _fig6_figure(scene, layers, truth: dict[str, Any], path: Path, speed: float, chain_name: str) -> Path:
+def _fig6_figure(
+    scene, layers, truth: dict[str, Any], path: Path, speed: float, chain_name: str
+) -> Path:
     """(b) the filtered height map, (c) free / obstacle / unknown with the true objects."""
+    from matplotlib import colormaps
     from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import Patch, Rectangle
 
     from workbench.io.rasters import north_up
     from workbench.viz.plots import UNKNOWN_GREY, _figure, save_figure
 
     x0, x1, y0, y1 = layers.extent()
-    fig = _figure(11.0, 2.2 + 7.5 * (y1 - y0) / max(x1 - x0, 1e-9))
-    axes = fig.subplots(2, 1, sharex=True)
+    wide = (x1 - x0) >= (y1 - y0)
+    if wide:  # a long drive: the two panels one above the other
+        fig = _figure(11.0, 1.6 + 9.0 * (y1 - y0) / (x1 - x0))
+        axes = fig.subplots(2, 1, sharex=True)
+    else:
+        fig = _figure(11.0, 1.0 + 4.6 * (y1 - y0) / (x1 - x0))
+        axes = fig.subplots(1, 2, sharey=True)
+    extent = (x0, x1, y0, y1)
     h = np.ma.masked_invalid(north_up(np.asarray(layers.layers["height_smoothed"], np.float64)))
-    from matplotlib import colormaps
-
     cmap = colormaps["viridis"].with_extremes(bad=UNKNOWN_GREY)
-    im = axes[0].imshow(h, extent=(x0, x1, y0, y1), cmap=cmap, interpolation="nearest", vmin=-0.1, vmax=0.45)
-    fig.colorbar(im, ax=axes[0], label="height (m)", shrink=0.9)
-    axes[0].set_title(f"(b) filtered height map (eq. 7, 11), {chain_name}, {100 * speed:.0f} cm/s")
+    im = axes[0].imshow(h, extent=extent, cmap=cmap, interpolation="nearest", vmin=-0.1, vmax=0.45)
+    # one colour bar beside both panels keeps them the same size (the same x range)
+    fig.colorbar(im, ax=list(axes), label="(b) height (m)", shrink=0.6)
+    axes[0].set_title(
+        f"(b) filtered height map (eq. 7, 11), {chain_name}, {100 * speed:.0f} cm/s", fontsize=9
+    )
     memory = np.asarray(layers.layers["memory"], np.int64)
     seg = np.where(memory < 0, 0, np.where(memory >= 1, 2, 1))
-    seg_cmap = ListedColormap([UNKNOWN_GREY, "#e9f2df", "#c62828"])
-    axes[1].imshow(north_up(seg), extent=(x0, x1, y0, y1), cmap=seg_cmap, vmin=0, vmax=2, interpolation="nearest")
+    seg_cmap = ListedColormap([UNKNOWN_GREY, "#dcebc9", "#c62828"])
+    axes[1].imshow(
+        north_up(seg), extent=extent, cmap=seg_cmap, vmin=0, vmax=2, interpolation="nearest"
+    )
+    trail = north_up(truth["trail"])
+    if trail.any():
+        axes[1].imshow(
+            np.ma.masked_where(~trail, np.ones(trail.shape)),
+            extent=extent,
+            cmap=ListedColormap(["#7b1fa2"]),
+            alpha=0.35,
+            interpolation="nearest",
+        )
     for ob in scene.objects_truth():
-        if ob["moving"]:
+        if ob["moving"] or ob["kind"] == "wall":
             continue
         bx0, by0, bx1, by1 = ob["bbox"]
+        if bx1 < x0 or bx0 > x1 or by1 < y0 or by0 > y1:
+            continue
         axes[1].add_patch(
-            Rectangle((bx0, by0), bx1 - bx0, by1 - by0, fill=False, lw=0.8, ls="--", edgecolor="#1f3d7a")
+            Rectangle(
+                (bx0, by0), bx1 - bx0, by1 - by0, fill=False, lw=0.8, ls="--", edgecolor="#1f3d7a"
+            )
         )
-        if x0 <= bx0 <= x1 and ob["kind"] != "wall":
-            axes[1].annotate(ob["name"], (bx0, by1), fontsize=6, color="#1f3d7a", va="bottom")
-    trail = np.ma.masked_where(~truth["trail"], truth["trail"])
-    axes[1].imshow(north_up(trail), extent=(x0, x1, y0, y1), cmap=ListedColormap(["#7b1fa2"]), alpha=0.25, interpolation="nearest")
-    axes[1].set_title("(c) segmentation: free (green), obstacle (red), unknown (grey); true objects dashed, walker trail violet")
+        axes[1].annotate(ob["name"], (bx0, by1), fontsize=6, color="#1f3d7a", va="bottom")
+    axes[1].set_title("(c) free / obstacle segmentation (eq. 12, 13)", fontsize=9)
+    legend = [
+        Patch(color="#dcebc9", label="free"),
+        Patch(color="#c62828", label="obstacle (memory ≥ 1)"),
+        Patch(color=UNKNOWN_GREY, label="unknown"),
+        Patch(fill=False, ls="--", edgecolor="#1f3d7a", label="true object"),
+    ]
+    if trail.any():
+        legend.append(Patch(color="#7b1fa2", alpha=0.35, label="walker trail (not scored)"))
+    axes[1].legend(handles=legend, loc="lower right", fontsize=7, framealpha=0.9)
     for ax in axes:
         ax.set_aspect("equal")
-        ax.set_ylabel("y (m)")
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
-    axes[1].set_xlabel("x (m)")
+    axes[-1].set_xlabel("x (m)")
+    axes[0].set_ylabel("y (m)")
+    if wide:
+        axes[1].set_ylabel("y (m)")
+    else:
+        axes[0].set_xlabel("x (m)")
     return save_figure(fig, path)
 
 
@@ -414,16 +468,23 @@ def fig6_rows(seed: int, *, quick: bool, figures: Path | None = None) -> list[Ro
         runs.append(score)
         if figures is not None:
             _fig6_figure(
-                acq.scene, layers, truth, figures / f"fig6-drive-{round(100 * speed)}cm_s.png", speed, "DAF δ = 8 cm"
+                acq.scene,
+                layers,
+                truth,
+                figures / f"fig6-drive-{round(100 * speed)}cm_s.png",
+                speed,
+                "DAF δ = 8 cm",
             )
     how = (
         f"simulator yard ({FIG6_SCENE.relative_to(REPO)}) driven along its path at tilt −45°"
-        f"{' (quick: the first 3.2 m)' if quick else ''}, seed {seed}, "
+        f"{f' (quick: {QUICK_DISTANCE} m from x = {QUICK_START} m)' if quick else ''}, seed {seed}, "
         f"DAF {FIG6_FILTERS.relative_to(REPO)}, default map config; map vs the scene's ground truth"
     )
     found, discrimination, false, rmse = [], [], [], []
     for r in runs:
-        tall = [o for o in r["objects"] if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05]
+        tall = [
+            o for o in r["objects"] if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05
+        ]
         found.append(f"{sum(o['marked'] for o in tall)}/{len(tall)} at {100 * r['speed']:.0f} cm/s")
         small = {o["name"]: o for o in r["objects"] if o["seen"]}
         five = small.get("box-5cm")
@@ -436,8 +497,18 @@ def fig6_rows(seed: int, *, quick: bool, figures: Path | None = None) -> list[Ro
             f"{r['false_cells']} of {r['free_cells']} ({_pct(r['false_cells'] / max(r['free_cells'], 1), 3)}) at {100 * r['speed']:.0f} cm/s"
         )
         rmse.append(f"{100 * r['height_rmse_m']:.2f} cm at {100 * r['speed']:.0f} cm/s")
-    n_found = sum(sum(o["marked"] for o in r["objects"] if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05) for r in runs)
-    n_tall = sum(sum(1 for o in r["objects"] if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05) for r in runs)
+    n_found = sum(
+        sum(
+            o["marked"]
+            for o in r["objects"]
+            if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05
+        )
+        for r in runs
+    )
+    n_tall = sum(
+        sum(1 for o in r["objects"] if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05)
+        for r in runs
+    )
     return [
         Row(
             "fig6_objects",
@@ -562,7 +633,9 @@ def _eq4_figure(data: dict[str, np.ndarray], bound: float, path: Path) -> Path:
 
     fig = _figure(6.5, 3.4)
     ax = fig.add_subplot()
-    ax.plot(np.rad2deg(data["angles"]), 100 * data["dz"], color="#2b6cb0", label="|Δz| bound, eq. (4)")
+    ax.plot(
+        np.rad2deg(data["angles"]), 100 * data["dz"], color="#2b6cb0", label="|Δz| bound, eq. (4)"
+    )
     ax.axhline(2.2, color="#d62728", ls="--", lw=1, label="paper: 2.2 cm")
     ax.axhline(100 * bound, color="#2b6cb0", ls=":", lw=1, label=f"ours: max {100 * bound:.2f} cm")
     ax.set_xlabel("beam angle λ (°)")
@@ -573,7 +646,9 @@ def _eq4_figure(data: dict[str, np.ndarray], bound: float, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def run(out: str | Path, *, quick: bool = False, seed: int = 0, figures: bool = True) -> dict[str, Any]:
+def run(
+    out: str | Path, *, quick: bool = False, seed: int = 0, figures: bool = True
+) -> dict[str, Any]:
     """Measure every row, write paper.md, paper.json, figures/ and manifest.json to `out`."""
     from workbench.io._atomic import write_text_atomic
     from workbench.manifest import Manifest
@@ -603,9 +678,14 @@ def run(out: str | Path, *, quick: bool = False, seed: int = 0, figures: bool = 
     )
     md_path = write_text_atomic(out / "paper.md", head + table + "\n")
     data = {"quick": quick, "seed": seed, "seconds": seconds, "rows": [asdict(r) for r in rows]}
-    json_path = write_text_atomic(out / "paper.json", json.dumps(data, indent=2, default=float) + "\n")
+    json_path = write_text_atomic(
+        out / "paper.json", json.dumps(data, indent=2, default=float) + "\n"
+    )
     manifest = Manifest(
-        out, "experiments/paper.py", config={"quick": quick, "eq10": EQ10, "eq4": EQ4}, seeds={"seed": seed}
+        out,
+        "experiments/paper.py",
+        config={"quick": quick, "eq10": EQ10, "eq4": EQ4},
+        seeds={"seed": seed},
     )
     manifest.add_output(md_path, "table (Markdown)")
     manifest.add_output(json_path, "rows with measured values (JSON)")
@@ -613,7 +693,14 @@ def run(out: str | Path, *, quick: bool = False, seed: int = 0, figures: bool = 
         manifest.add_output(png, "figure")
     manifest.results["paper"] = {r.key: r.value for r in rows}
     manifest.write()
-    return {"rows": rows, "table": table, "markdown": md_path, "json": json_path, "figures": sorted(fig_dir.glob("*.png")), "seconds": seconds}
+    return {
+        "rows": rows,
+        "table": table,
+        "markdown": md_path,
+        "json": json_path,
+        "figures": sorted(fig_dir.glob("*.png")),
+        "seconds": seconds,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
