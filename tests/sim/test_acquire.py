@@ -250,3 +250,21 @@ def test_same_seed_same_data_through_the_pty_and_in_process(kind: str) -> None:
     for f in ("t", "ranges", "codes", "labels", "pan", "tilt", "pose", "beam_time", "angles"):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
     assert b.meta["mode"] == kind and b.meta["sensor"] == "SICK LMS291 (simulated)"
+
+
+def test_a_device_url_runs_the_plan_against_a_real_lms() -> None:
+    # an LMS on a serial-to-Ethernet converter (here the virtual one with its built-in room):
+    # the scans come from the device, the turret angles and the pose from the acquisition
+    virtual = pytest.importorskip("drivers.lms2xx.virtual")
+    plan = plan_survey((-60.0, 60.0), (-20.0, 0.0))
+    with virtual.VirtualLMS291(paced=False) as dev:
+        host, port = dev.serve_tcp()
+        acq = Acquisition.survey(ROOM, plan, seconds=0.5)
+        blk = acq.run(f"lms+socket://{host}:{port}?baud=500000")
+    assert blk.n_scans == 19 and blk.labels is None
+    np.testing.assert_allclose(blk.t, np.arange(19) * 2 / 75)
+    pan, tilt = acq.turret.encoder_at(blk.t)
+    np.testing.assert_array_equal(blk.pan, pan)
+    np.testing.assert_array_equal(blk.tilt, tilt)
+    assert blk.tilt[-1] < blk.tilt[0]  # moving down to the first sweep's start
+    assert np.isfinite(blk.ranges).mean() > 0.5 and blk.meta["mode"] == "survey"
