@@ -12,6 +12,7 @@ object. Per-beam times, turret encoder angles and robot poses are attached to ev
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import math
 from collections.abc import Callable, Iterator
@@ -276,7 +277,7 @@ def plan_survey(
         (t0, t1, s, *((t_lo, t_hi) if k % 2 == 0 else (t_hi, t_lo)))
         for k, ((t0, t1), s) in enumerate(zip(intervals, plan.pan_stops, strict=True))
     )
-    return SurveyPlan(**{**plan.__dict__, "sweeps": sweeps, "duration": vt.busy_until})
+    return dataclasses.replace(plan, sweeps=sweeps, duration=vt.busy_until)
 
 
 def plan_from_config(cfg: SurveyPlanConfig | None, robot: RobotConfig) -> SurveyPlan:
@@ -337,8 +338,7 @@ class Acquisition:
         self.layout: BeamLayout = beam_layout(
             float(lms.field_of_view_deg), float(lms.resolution_deg), lms.scan_rate_hz
         )
-        if model.units != lms.units:
-            model = BeamModel(**{**model.__dict__, "units": lms.units})
+        # the device's units are the beam model's: the robot's lms.units unless overridden
         self.model = model
         self.duration = float(duration)
         self.n_scans = max(1, math.ceil(self.duration / self.layout.scan_period - 1e-9))
@@ -389,7 +389,7 @@ class Acquisition:
             robot_config=robot,
             duration=plan.duration if seconds is None else seconds,
             seed=seed,
-            model=_model(scene, model),
+            model=_model(scene, model, robot),
             plan=plan,
             nthreads=nthreads,
             truth_fields=truth_fields,
@@ -435,7 +435,7 @@ class Acquisition:
             robot_config=robot,
             duration=duration,
             seed=seed,
-            model=_model(scene, model),
+            model=_model(scene, model, robot),
             path=path,
             nthreads=nthreads,
             truth_fields=truth_fields,
@@ -572,7 +572,7 @@ class Acquisition:
                 baud=lms.baud,
                 fov_deg=lms.field_of_view_deg,
                 res_deg=lms.resolution_deg,
-                units=lms.units,
+                units=self.model.units,
                 scan_index_origin=0,  # the virtual device counts from its first continuous scan
             )
             with client:
@@ -659,10 +659,10 @@ class Acquisition:
         return out
 
 
-def _model(scene: Scene, model: BeamModel | dict | None) -> BeamModel:
+def _model(scene: Scene, model: BeamModel | dict | None, robot: RobotConfig) -> BeamModel:
     if isinstance(model, BeamModel):
         return model
-    return beam_model_for(scene, model)
+    return beam_model_for(scene, model, defaults={"units": robot.lms.units})
 
 
 # -- the functions of the issue ----------------------------------------------------------------

@@ -454,6 +454,7 @@ class Scene:
         self._noise: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._formula = _Formula(config.ground.formula) if config.ground.formula else None
         self._built: dict[str, Any] | None = None
+        self._ground_only: tuple[Any, float] | None = None
         self._walkers = {
             k + 1: _Walker(o) for k, o in enumerate(objects) if isinstance(o, PedestrianSpec)
         }
@@ -698,8 +699,8 @@ class Scene:
 
     # -- building the ray-casting scene --------------------------------------------------------
     def build(self) -> dict[str, Any]:
-        """Build (once) the Open3D scenes: `static` (ground, pits, static objects) and `ground`
-        (the intact ground only, for mesh grounds). Returns the cached parts."""
+        """Build (once) the Open3D scene of the static geometry (ground, pits, static objects)
+        and the tables from geometry id to object id and reflectivity. Returns the cached parts."""
         if self._built is not None:
             return self._built
         import open3d as o3d
@@ -718,10 +719,6 @@ class Scene:
             )
 
         gv, gf, pits = self._ground_mesh()
-        ground_only = None
-        if self.config.ground.kind == "mesh":
-            ground_only = o3d.t.geometry.RaycastingScene()
-            add(ground_only, gv, gf)
         gid = add(static, gv, gf)
         table = {gid: (GROUND_ID, self.config.ground.reflectivity)}
         for oid, pv, pf in pits:
@@ -744,7 +741,6 @@ class Scene:
         )
         self._built = {
             "static": static,
-            "ground": ground_only,
             "ids": ids,
             "refl": refl,
             "invalid": int(o3d.t.geometry.RaycastingScene.INVALID_ID),
@@ -875,18 +871,34 @@ class Scene:
         hit = np.isfinite(t_hit)
         return sel[hit], t_hit[hit], cos[hit]
 
+    def _ground_scene(self) -> tuple[Any, float]:
+        """A mesh ground on its own (objects stand on it, so it is built before them)."""
+        if self._ground_only is None:
+            import open3d as o3d
+
+            gv, gf, _ = self._ground_mesh()
+            scene = o3d.t.geometry.RaycastingScene()
+            scene.add_triangles(
+                o3d.core.Tensor(np.ascontiguousarray(gv, np.float32)),
+                o3d.core.Tensor(np.ascontiguousarray(gf, np.uint32)),
+            )
+            self._ground_only = (scene, float(gv[:, 2].max()) + 1.0)
+        return self._ground_only
+
     def _cast_down(
         self, x: np.ndarray, y: np.ndarray, *, which: str = "static", t: float | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        built = self.build()
         shape = np.broadcast(x, y).shape
         xf = np.broadcast_to(x, shape).ravel()
         yf = np.broadcast_to(y, shape).ravel()
-        z0 = built["z_top"]
+        if which == "ground":
+            scene, z0 = self._ground_scene()
+        else:
+            z0 = self.build()["z_top"]
         o = np.column_stack([xf, yf, np.full(xf.size, z0)])
         d = np.tile([0.0, 0.0, -1.0], (xf.size, 1))
         if which == "ground":
-            res = built["ground"].cast_rays(np.concatenate([o, d], 1).astype(np.float32))
+            res = scene.cast_rays(np.concatenate([o, d], 1).astype(np.float32))
             th = res["t_hit"].numpy().astype(np.float64)
             ids = np.where(np.isfinite(th), GROUND_ID, NO_SURFACE).astype(np.int32)
         else:

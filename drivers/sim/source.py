@@ -11,9 +11,11 @@ grouped. Labels and true ranges do not travel over the LMS protocol: the source 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import itertools
 import math
 import threading
+import tomllib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +30,7 @@ from drivers.sources import SourceError, register_scheme
 from workbench.config import from_mapping
 from workbench.geometry import Mount
 
-__all__ = ["SimSource", "TurnTruth", "beam_model_for"]
+__all__ = ["SimSource", "TurnTruth", "beam_model_for", "parse_value"]
 
 #: diagnostics kept per turn (see lidar.Readings)
 _TRUTH_FIELDS = ("labels", "true_range", "object_id", "fg", "bg", "fg_object", "bg_object", "sigma")
@@ -51,9 +53,12 @@ class TurnTruth:
     sigma: np.ndarray
 
 
-def beam_model_for(scene, overrides: dict[str, Any] | None = None) -> BeamModel:
-    """The scene's `[lidar]` table (validated), then `overrides`, over the defaults."""
-    data = {**scene.config.lidar, **(overrides or {})}
+def beam_model_for(
+    scene, overrides: dict[str, Any] | None = None, *, defaults: dict[str, Any] | None = None
+) -> BeamModel:
+    """The beam model: `overrides` over the scene's `[lidar]` table over `defaults` (e.g. the
+    robot's units) over the BeamModel defaults, validated (errors name the scene file)."""
+    data = {**(defaults or {}), **scene.config.lidar, **(overrides or {})}
     return from_mapping(data, BeamModel, source=scene.source, prefix="lidar")
 
 
@@ -258,6 +263,15 @@ _QUERY_KEYS = {
 }
 
 
+def parse_value(text: str) -> Any:
+    """A command-line or URL value as TOML reads it: 0.01 → float, 2 → int, true → bool, cm →
+    the string 'cm'."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
 def _resolve(target: str) -> Path:
     from workbench.config import CONFIG_DIR
 
@@ -275,10 +289,13 @@ def _open_sim(target: str, query: dict[str, str]) -> Iterator[Iterator[Any]]:
     via=inprocess|pty, robot=TOML)."""
     from drivers import acquire
 
-    unknown = sorted(set(query) - _QUERY_KEYS)
+    model_keys = {f.name for f in dataclasses.fields(BeamModel)}
+    unknown = sorted(set(query) - _QUERY_KEYS - model_keys)
     if unknown:
-        msg = f"sim://{target}: unknown option {unknown[0]!r} (known: {', '.join(sorted(_QUERY_KEYS))})"
+        known = ", ".join(sorted(_QUERY_KEYS))
+        msg = f"sim://{target}: unknown option {unknown[0]!r} (known: {known} and the beam model's fields)"
         raise SourceError(msg)
+    overrides = {k: parse_value(v) for k, v in query.items() if k in model_keys}
     mode = query.get("mode", "drive")
     if mode not in ("survey", "drive"):
         msg = f"sim://{target}: mode must be 'survey' or 'drive', got {mode!r}"
@@ -298,7 +315,7 @@ def _open_sim(target: str, query: dict[str, str]) -> Iterator[Iterator[Any]]:
     if mode == "survey":
         plan_cfg = acquire.load_plan(_resolve(query["plan"])) if "plan" in query else None
         run = acquire.Acquisition.survey(
-            scene, plan_cfg, robot=robot_cfg, seed=seed, seconds=seconds
+            scene, plan_cfg, robot=robot_cfg, seed=seed, seconds=seconds, model=overrides
         )
     else:
         path_cfg = (
@@ -314,6 +331,7 @@ def _open_sim(target: str, query: dict[str, str]) -> Iterator[Iterator[Any]]:
             tilt_deg=tilt_deg,
             robot=robot_cfg,
             seed=seed,
+            model=overrides,
         )
     with run.stream(via=via, scans_per_block=scans) as blocks:
         yield blocks

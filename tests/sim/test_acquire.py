@@ -233,8 +233,8 @@ def test_sim_source_url() -> None:
             pass
 
 
-@pytest.mark.parametrize("kind", ["survey", "drive"])
-def test_same_seed_same_data_through_the_pty_and_in_process(kind: str) -> None:
+@pytest.mark.parametrize(("kind", "units"), [("survey", "cm"), ("drive", "cm"), ("drive", "mm")])
+def test_same_seed_same_data_through_the_pty_and_in_process(kind: str, units: str) -> None:
     pytest.importorskip("drivers.lms2xx.virtual")
 
     def make() -> Acquisition:
@@ -242,11 +242,18 @@ def test_same_seed_same_data_through_the_pty_and_in_process(kind: str) -> None:
             return Acquisition.survey(
                 ROOM, plan_survey((-60.0, 60.0), (-20.0, 0.0)), seed=5, seconds=1.0
             )
-        return Acquisition.drive(YARD, seed=5, seconds=1.0)
+        return Acquisition.drive(YARD, seed=5, seconds=1.0, model={"units": units})
 
     a = make().run("inprocess")
     b = make().run("pty")
     assert a.n_scans == b.n_scans == 38
+    assert a.meta["units"] == b.meta["units"] == units
+    # mm: every range is a whole number of millimetres, and some are not whole centimetres
+    scale = 100 if units == "cm" else 1000
+    finite = b.ranges[np.isfinite(b.ranges)]
+    np.testing.assert_array_equal(np.rint(finite * scale) / scale, finite)
+    if units == "mm":
+        assert (np.rint(finite * 100) / 100 != finite).mean() > 0.5
     for f in ("t", "ranges", "codes", "labels", "pan", "tilt", "pose", "beam_time", "angles"):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
     assert b.meta["mode"] == kind and b.meta["sensor"] == "SICK LMS291 (simulated)"
@@ -268,3 +275,13 @@ def test_a_device_url_runs_the_plan_against_a_real_lms() -> None:
     np.testing.assert_array_equal(blk.tilt, tilt)
     assert blk.tilt[-1] < blk.tilt[0]  # moving down to the first sweep's start
     assert np.isfinite(blk.ranges).mean() > 0.5 and blk.meta["mode"] == "survey"
+
+
+def test_sim_url_beam_model_overrides() -> None:
+    url = "sim://configs/scenes/yard.toml?mode=drive&seconds=0.5&scans=19&impulse_rate=0.2&seed=2"
+    with open_source(url) as blocks:
+        blk = next(iter(blocks))
+    assert (blk.labels == Label.IMPULSE).mean() == pytest.approx(0.2, abs=0.02)
+    with pytest.raises(Exception, match=r"lidar\.impulse_rate: out of range: got 2\.0"):
+        with open_source("sim://configs/scenes/yard.toml?impulse_rate=2.0"):
+            pass

@@ -171,3 +171,27 @@ def test_heightfield_follows_its_formula() -> None:
     np.testing.assert_array_equal(
         z, again.ground_level(*np.meshgrid(np.linspace(-4, 4, 50), np.linspace(-4, 4, 50)))
     )
+
+
+def test_mesh_ground_from_a_file(tmp_path: Path) -> None:
+    import trimesh
+
+    # a 4 x 4 m plane tilted 0.1 m per metre along x, written as PLY beside the scene
+    verts = np.array([[-2.0, -2.0, -0.2], [2.0, -2.0, 0.2], [2.0, 2.0, 0.2], [-2.0, 2.0, -0.2]])
+    trimesh.Trimesh(vertices=verts, faces=[[0, 1, 2], [0, 2, 3]]).export(tmp_path / "ground.ply")
+    (tmp_path / "s.toml").write_text(
+        'name = "m"\n[ground]\nkind = "mesh"\nmesh = "ground.ply"\nextent = [-2.0, 2.0, -2.0, 2.0]\n'
+        '[[objects]]\nkind = "box"\ncenter = [1.0, 0.0]\nsize = [0.2, 0.2, 0.3]\n'
+    )
+    scene = load_scene(tmp_path / "s.toml")
+    x = np.array([-1.5, 0.0, 0.5])
+    np.testing.assert_allclose(scene.ground_level(x, np.zeros(3)), 0.1 * x, atol=1e-5)
+    # the box stands on the lowest ground under its footprint (x = 0.9: 0.09 m)
+    assert scene.height_at(np.array([1.0]), np.array([0.0]))[0] == pytest.approx(
+        0.09 + 0.3, abs=1e-5
+    )
+    (tmp_path / "bad.toml").write_text(
+        'name = "m"\n[ground]\nkind = "mesh"\nmesh = "nothere.ply"\n'
+    )
+    with pytest.raises(ConfigError, match=r"bad\.toml: ground\.mesh: cannot read"):
+        load_scene(tmp_path / "bad.toml").build()

@@ -44,8 +44,31 @@ def add_common_arguments(p: argparse.ArgumentParser) -> None:
         "lms+socket://host:port); the turret is the virtual one (no labels, no ground truth)",
     )
     p.add_argument("--seed", type=int, default=0, help="simulator seed (0)")
+    p.add_argument(
+        "--lidar",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a beam-model knob (repeatable), e.g. impulse_rate=0.01, mixed_prob=0.5, "
+        "footprint_scale=2, dropout_rate=0.02, units=mm",
+    )
     p.add_argument("--robot", type=Path, default=None, help="robot TOML (default morcs1)")
     p.add_argument("--out", "-o", type=Path, required=True, help="run directory to write")
+
+
+def lidar_overrides(items: list[str]) -> dict[str, Any]:
+    """`--lidar KEY=VALUE` options as a dict (validated later against BeamModel)."""
+    from drivers.sim.source import parse_value
+    from workbench.cli import CommandError
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            msg = f"--lidar expects KEY=VALUE, got {item!r}"
+            raise CommandError(msg)
+        out[key.strip()] = parse_value(value.strip())
+    return out
 
 
 def default_scene() -> Path:

@@ -35,7 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from drivers.acquire import Acquisition, default_path, load_path, load_robot_config
     from drivers.sim.scene import load_scene
-    from workbench.commands._acquisition import acquire_and_write, default_scene, print_summary
+    from workbench.commands._acquisition import (
+        acquire_and_write,
+        default_scene,
+        lidar_overrides,
+        print_summary,
+    )
 
     scene = load_scene(args.scene or default_scene())
     path = load_path(args.path) if args.path else default_path(scene)
@@ -47,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         tilt_deg=args.tilt_deg,
         robot=load_robot_config(args.robot),
         seed=args.seed,
+        model=lidar_overrides(args.lidar),
     )
     via = args.port or args.via
     print(acq.describe())

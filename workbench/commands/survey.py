@@ -30,13 +30,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from drivers.acquire import Acquisition, load_plan, load_robot_config
-    from workbench.commands._acquisition import acquire_and_write, default_scene, print_summary
+    from workbench.commands._acquisition import (
+        acquire_and_write,
+        default_scene,
+        lidar_overrides,
+        print_summary,
+    )
     from workbench.config import CONFIG_DIR
 
     scene_path = args.scene or default_scene()
     plan_path = args.plan or CONFIG_DIR / "plans" / "full.toml"
     robot = load_robot_config(args.robot)
-    acq = Acquisition.survey(scene_path, load_plan(plan_path), robot=robot, seed=args.seed)
+    acq = Acquisition.survey(
+        scene_path,
+        load_plan(plan_path),
+        robot=robot,
+        seed=args.seed,
+        model=lidar_overrides(args.lidar),
+    )
     via = args.port or args.via
     print(acq.describe())
     results = acquire_and_write(
