@@ -267,9 +267,9 @@ def parse_objects(tables: tuple[Mapping[str, Any], ...], source: str) -> tuple[O
     for i, table in enumerate(tables):
         where = f"{source}: {_object_label(i, table)}"
         kind = table.get("kind")
-        if kind not in OBJECT_KINDS:
+        if not isinstance(kind, str) or kind not in OBJECT_KINDS:
             known = ", ".join(repr(k) for k in OBJECT_KINDS)
-            got = "missing" if kind is None else f"got {kind!r}"
+            got = "missing" if kind is None else f"got {kind!r} ({type(kind).__name__})"
             raise ConfigError(where, "kind", f"expected one of {known}, {got}")
         out.append(from_mapping(table, OBJECT_KINDS[kind], source=where))
     return tuple(out)

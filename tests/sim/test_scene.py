@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from drivers.sim.scene import load_scene, scene_from_mapping
 from workbench.config import CONFIG_DIR, ConfigError
@@ -49,7 +51,7 @@ def test_bad_scalar_and_kind(tmp_path: Path) -> None:
         load_scene(_scene_file(tmp_path, cyl))
     with pytest.raises(
         ConfigError,
-        match=r"yard\.toml: objects\[2\] \(cone\): kind: expected one of 'box', .* got 'cone'",
+        match=r"yard\.toml: objects\[2\] \(cone\): kind: expected one of 'box', .* got 'cone' \(str\)",
     ):
         load_scene(_scene_file(tmp_path, '[[objects]]\nkind = "cone"\n'))
     ped = (
@@ -195,3 +197,38 @@ def test_mesh_ground_from_a_file(tmp_path: Path) -> None:
     )
     with pytest.raises(ConfigError, match=r"bad\.toml: ground\.mesh: cannot read"):
         load_scene(tmp_path / "bad.toml").build()
+
+
+_VALUES = st.one_of(
+    st.floats(-5, 5, allow_nan=False),
+    st.integers(-3, 3),
+    st.text(max_size=4),
+    st.booleans(),
+    st.lists(st.floats(-3, 3, allow_nan=False), max_size=4),
+)
+_KEYS = st.sampled_from(
+    ["kind", "name", "center", "size", "radius", "height", "start", "end", "waypoints",
+     "yaw_deg", "z", "reflectivity", "speed_m_s", "colour", "thickness", "mode"]
+)  # fmt: skip
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    kind=st.sampled_from(
+        ["box", "step", "cylinder", "sphere", "ramp", "wall", "hole", "pedestrian", "cone"]
+    ),
+    table=st.dictionaries(_KEYS, _VALUES, max_size=6),
+)
+def test_any_object_table_loads_or_names_the_object_and_key(kind: str, table: dict) -> None:
+    data = {
+        "name": "p",
+        "ground": {"extent": [-5.0, 5.0, -5.0, 5.0]},
+        "objects": [{"kind": kind, **table}],
+    }
+    try:
+        scene = scene_from_mapping(data, source="p.toml")
+    except ConfigError as err:
+        assert str(err).startswith("p.toml: objects[0] (")
+        assert ": " in str(err)[len("p.toml: objects[0] (") :]
+    else:
+        assert len(scene.objects) == 1 and scene.objects[0].kind in (kind, table.get("kind"))
