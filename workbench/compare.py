@@ -309,7 +309,14 @@ def acquire_cell(cell: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _latency_scans(spec_: Any, params: Any, block: Any, mount: Any, probe: int = 8) -> int:
+#: single-scan pushes used to measure a streaming filter's delay; a filter still holding all of
+#: them is offline or windowed ("≥" in the tables)
+LATENCY_PROBE = 8
+
+
+def _latency_scans(
+    spec_: Any, params: Any, block: Any, mount: Any, probe: int = LATENCY_PROBE
+) -> int:
     """Scans held back by the streaming form after `probe` single-scan pushes (its delay)."""
     stream = spec_.stream(params, mount=mount)
     emitted = 0
@@ -493,6 +500,7 @@ def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {k: rows[0][k] for k in SETTING_KEYS}
         for key in (*SCORE_KEYS, "readings_per_s", "latency_s", "false_obstacles"):
             row[key] = _mean([r.get(key) for r in rows])
+        row["latency_capped"] = any(r.get("latency_scans") == LATENCY_PROBE for r in rows)
         row["cells"] = len(rows)
         out.append(row)
     return out
@@ -540,7 +548,7 @@ def markdown_summary(summary: list[dict[str, Any]]) -> str:
             _pct(r["false_obstacle_fraction"]),
             _pct(r["object_recall"]),
             _scaled(r["readings_per_s"], 1e-6, ".3g"),
-            _scaled(r["latency_s"], 1000, ".0f"),
+            ("≥ " if r.get("latency_capped") else "") + _scaled(r["latency_s"], 1000, ".0f"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
