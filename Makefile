@@ -6,13 +6,14 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 APT_PACKAGES := libusb-1.0-0 libgomp1 libvulkan1 mesa-vulkan-drivers
 
-.PHONY: help test lint format sysdeps install test-browser clean bench demo
+.PHONY: help test lint format sysdeps install test-browser clean bench paper demo
 
 help:
 	@echo "make test    run the test suite"
 	@echo "make lint    ruff check + format check"
 	@echo "make demo    the main job on the simulated yard through the virtual LMS291 -> runs/demo"
 	@echo "make bench   throughput table (medians, x sensor rate, x Open3D SOR) -> bench.json"
+	@echo "make paper   the paper's results beside ours (table + figures in runs/paper)"
 
 sysdeps:
 	@missing=""; for p in $(APT_PACKAGES); do \
@@ -47,6 +48,9 @@ bench: install
 
 demo: install
 	$(BIN)/workbench demo --out runs/demo
+
+paper: install
+	$(BIN)/python experiments/paper.py --out runs/paper
 
 lint: install
 	$(BIN)/ruff check .
