@@ -547,7 +547,7 @@ def markdown_summary(summary: list[dict[str, Any]]) -> str:
             _pct(r["step_precision"]),
             _pct(r["false_obstacle_fraction"]),
             _pct(r["object_recall"]),
-            _scaled(r["readings_per_s"], 1e-6, ".3g"),
+            _scaled(r["readings_per_s"], 1e-6, ".4g"),
             ("≥ " if r.get("latency_capped") else "") + _scaled(r["latency_s"], 1000, ".0f"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
@@ -621,13 +621,15 @@ def plot_sweeps(results: list[dict[str, Any]], folder: Path) -> list[Path]:
     def point(rows: list[dict[str, Any]], key: str) -> tuple[float, float]:
         return _mean([r["valid_lost"] for r in rows]), _mean([r[key] for r in rows])
 
+    # dropouts have no range: every filter "removes" them, a flat line at 1 that says nothing
+    plotted = [a for a in ARTIFACTS if a != "dropout"]
     for curve in dict.fromkeys(r["filter"] for r in ok):
         rows = [r for r in ok if r["filter"] == curve]
         settings = list(dict.fromkeys(r["label"] for r in rows))
         param = rows[0]["param"]
         fig = _figure(6.4, 4.8)
         ax = fig.add_subplot()
-        for art in ARTIFACTS:
+        for art in plotted:
             key = f"{art}_removed"
             if not any(_finite(r.get(key)) for r in rows):
                 continue
