@@ -63,7 +63,10 @@ SCORE_KEYS = (
     "step_precision",
     "false_obstacle_fraction",
     "object_recall",
+    "object_precision",
 )
+#: measured, not reproduced: kept out of results.csv / results.json (they go to timings.csv)
+TIMING_KEYS = ("readings_per_s", "filter_seconds", "map_seconds")
 ARTIFACTS = ("mixed", "impulse", "garbled", "dropout")
 CELL_KEYS = ("id", "scene", "artifacts", "robot_speed", "target_speed", "seed")
 SETTING_KEYS = ("filter", "param", "value", "label")
@@ -392,7 +395,9 @@ def map_metrics(
     an obstacle cell within one cell) and `step_precision` (obstacle cells within one cell of a
     true step or obstacle); `false_obstacles` / `false_obstacle_fraction` (obstacle cells on
     observed flat ground); `object_recall` over the static obstacle objects seen (≥ 3 observed
-    cells), `objects_seen`, `objects_found`; `observed_cells`, `obstacle_cells`.
+    cells), `objects_seen`, `objects_found`; `object_precision` over the `obstacle_regions`
+    (8-connected obstacle cells) — the share touching a true step, obstacle or the pedestrian's
+    trail; `observed_cells`, `obstacle_cells`.
     """
     from scipy import ndimage
 
@@ -408,6 +413,7 @@ def map_metrics(
     objects = gt.object_ids > 0
     flat = observed & inside & (gt.object_ids == 0)
     flat &= ~ndimage.binary_dilation(true_step | objects, ring, iterations=2)
+    walker_zone = None
     if times is not None and len(times):
         trail = np.zeros(layers.shape, bool)
         for positions in scene.pedestrian_positions(np.asarray(times)[::8]).values():
@@ -417,12 +423,19 @@ def map_metrics(
             trail[m[ok], n[ok]] = True
         # a pedestrian is ~0.5 m across: its cells and a margin
         if trail.any():
-            flat &= ~ndimage.binary_dilation(
+            walker_zone = ndimage.binary_dilation(
                 trail, ring, iterations=max(1, round(0.5 / layers.cell))
             )
+            flat &= ~walker_zone
     steps_seen = true_step & observed
     near_marked = ndimage.binary_dilation(marked, ring, iterations=1)
     near_true = ndimage.binary_dilation(true_any, ring, iterations=1)
+    # object level: connected obstacle regions (8-connected, as the segmentation) that touch a
+    # true step or obstacle, or the pedestrian's trail (a moving obstacle seen), are right
+    regions, n_regions = ndimage.label(marked, structure=ring)
+    right_zone = near_true | (walker_zone if walker_zone is not None else False)
+    right = np.unique(regions[right_zone & marked])
+    n_right = int((right > 0).sum())
     out: dict[str, Any] = {
         "observed_cells": int(observed.sum()),
         "obstacle_cells": int(marked.sum()),
@@ -430,6 +443,8 @@ def map_metrics(
         "step_precision": _frac(int((marked & near_true).sum()), int(marked.sum())),
         "false_obstacles": int((marked & flat).sum()),
         "false_obstacle_fraction": _frac(int((marked & flat).sum()), int(flat.sum())),
+        "obstacle_regions": int(n_regions),
+        "object_precision": _frac(n_right, int(n_regions)),
     }
     err = np.asarray(layers.layers["height"])[flat] - gt.heights[flat]
     err = err[np.isfinite(err)]
@@ -473,13 +488,13 @@ CSV_COLUMNS = (
     "objects_seen",
     "objects_found",
     "object_recall",
-    "readings_per_s",
+    "obstacle_regions",
+    "object_precision",
     "latency_scans",
     "latency_s",
-    "filter_seconds",
-    "map_seconds",
     "error",
 )
+TIMING_COLUMNS = ("id", "label", *TIMING_KEYS)
 
 
 def _finite(v: Any) -> bool:
@@ -527,8 +542,9 @@ def markdown_summary(summary: list[dict[str, Any]]) -> str:
         "height RMSE (cm)",
         "step recall",
         "step precision",
-        "false obstacles",
+        "false obstacles (cells/drive)",
         "objects found",
+        "object precision",
         "M readings/s",
         "latency (ms)",
     ]
@@ -545,8 +561,9 @@ def markdown_summary(summary: list[dict[str, Any]]) -> str:
             _scaled(r["height_rmse_m"], 100, ".2f"),
             _pct(r["step_recall"]),
             _pct(r["step_precision"]),
-            _pct(r["false_obstacle_fraction"]),
+            f"{_pct(r['false_obstacle_fraction'])} ({_scaled(r['false_obstacles'], 1, '.1f')})",
             _pct(r["object_recall"]),
+            _pct(r["object_precision"]),
             _scaled(r["readings_per_s"], 1e-6, ".4g"),
             ("≥ " if r.get("latency_capped") else "") + _scaled(r["latency_s"], 1000, ".0f"),
         ]
@@ -735,7 +752,8 @@ pre{{background:#f6f6f6;padding:1em;font-size:12px}}</style>
 <p>{meta["drives"]} simulated drives × {meta["settings"]} filter settings = {meta["cells"]} cells,
 {meta["failed"]} failed; {meta["seconds"]:.0f} s on {meta["workers"]} workers
 ({html.escape(str(meta["scheduler"]))}). Scores are means over the drives; every cell is in
-<a href="results.csv">results.csv</a> and <a href="cells.md">cells.md</a>.</p>
+<a href="results.csv">results.csv</a> and <a href="cells.md">cells.md</a>, the timings in
+<a href="timings.csv">timings.csv</a>.</p>
 <h2>Summary</h2>
 {"".join(table)}
 <h2>Removed vs lost, per filter and artifact class</h2>
@@ -745,6 +763,17 @@ pre{{background:#f6f6f6;padding:1em;font-size:12px}}</style>
 </body></html>
 """
     return _write_text(out / "report.html", doc)
+
+
+def _write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> Path:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
+    tmp.replace(path)
+    return path
 
 
 def _write_text(path: Path, text: str) -> Path:
@@ -812,15 +841,25 @@ def run_compare(
         config=_jsonable(dataclasses.asdict(config)),
         seeds={a["id"]: a["seed"] for a in acquisitions},
     )
-    tmp = out / ".results.csv.tmp"
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS, extrasaction="ignore")
-        writer.writeheader()
-        for r in results:
-            writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_COLUMNS})
-    tmp.replace(out / "results.csv")
+    _write_csv(out / "results.csv", CSV_COLUMNS, results)
     manifest.add_output(out / "results.csv", "table")
-    document = {"drives": drives, "cells": results, "summary": summary}
+    timings = [
+        *(
+            {"id": d["id"], "label": "(simulation)", "filter_seconds": d["sim_seconds"]}
+            for d in drives
+        ),
+        *results,
+    ]
+    _write_csv(out / "timings.csv", TIMING_COLUMNS, timings)
+    manifest.add_output(out / "timings.csv", "table")
+    # results.json holds what a re-run reproduces: no timings, no paths of this run
+    document = {
+        "drives": [
+            {k: v for k, v in d.items() if k not in ("sim_seconds", "log", "truth")} for d in drives
+        ],
+        "cells": [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in results],
+        "summary": [{k: v for k, v in r.items() if k != "readings_per_s"} for r in summary],
+    }
     manifest.add_output(
         _write_text(out / "results.json", json.dumps(_jsonable(document), indent=1) + "\n"),
         "table",

@@ -119,6 +119,7 @@ def test_map_metrics_of_the_truth_and_of_a_spoiled_map() -> None:
     assert ok["step_recall"] == 1.0 and ok["step_precision"] == 1.0
     assert ok["false_obstacles"] == 0 and ok["height_rmse_m"] == 0.0
     assert ok["objects_seen"] >= 1 and ok["object_recall"] == 1.0
+    assert ok["obstacle_regions"] >= 1 and ok["object_precision"] == 1.0
     spoiled = _truth_map(scene)
     flat = np.argwhere(spoiled.layers["memory"] == 0)
     far = flat[np.argmax(np.abs(flat - np.array(spoiled.shape) / 2).sum(axis=1))]
@@ -126,6 +127,11 @@ def test_map_metrics_of_the_truth_and_of_a_spoiled_map() -> None:
     spoiled.layers["height"] += 0.01  # 1 cm too high everywhere
     bad = map_metrics(spoiled, scene)
     assert bad["false_obstacles"] == 1
+    # the stray cell is one more region, and a wrong one
+    assert bad["obstacle_regions"] == ok["obstacle_regions"] + 1
+    assert bad["object_precision"] == pytest.approx(
+        ok["obstacle_regions"] / bad["obstacle_regions"]
+    )
     assert bad["height_rmse_m"] == pytest.approx(0.01)
     assert bad["step_precision"] < 1.0
     blind = _truth_map(scene)
@@ -160,12 +166,15 @@ def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
     printed = capsys.readouterr().out
     assert "1 drives x 3 filter settings = 3 cells (0 failed)" in printed
     a = json.loads((tmp_path / "a" / "results.json").read_text())
-    again = run_compare(load_compare_config(cfg), tmp_path / "b", scheduler="serial", render=False)
-    for ra, rb in zip(a["cells"], again["results"], strict=True):
-        assert ra["label"] == rb["label"]
-        for key in SCORE_KEYS:
-            va, vb = ra[key], rb[key]
-            assert (va is None and (vb is None or math.isnan(vb))) or va == vb, key
+    run_compare(load_compare_config(cfg), tmp_path / "b", scheduler="serial", render=False)
+    # a re-run reproduces every score byte for byte; the timings live apart
+    for name in ("results.csv", "results.json", "cells.md"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert set(SCORE_KEYS) <= set(a["cells"][0])
+    assert "readings_per_s" not in a["cells"][0]
+    timings = (tmp_path / "a" / "timings.csv").read_text().splitlines()
+    assert timings[0] == "id,label,readings_per_s,filter_seconds,map_seconds"
+    assert timings[1].startswith("acq000,(simulation),") and len(timings) == 1 + 1 + 3
     by_label = {r["label"]: r for r in a["cells"]}
     assert by_label["none"]["valid_lost"] == 0.0 and by_label["none"]["impulse_removed"] == 0.0
     assert by_label["daf sigma=0.01"]["impulse_removed"] > 0.5
@@ -187,3 +196,4 @@ def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
         s.startswith("data:image/png;base64,") for s in page.images
     )
     assert all((run / link).exists() for link in page.links)
+    assert {"results.csv", "cells.md", "timings.csv"} <= set(page.links)
