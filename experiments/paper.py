@@ -385,7 +385,7 @@ def _fig6_figure(
     x0, x1, y0, y1 = layers.extent()
     wide = (x1 - x0) >= (y1 - y0)
     if wide:  # a long drive: the two panels one above the other
-        fig = _figure(11.0, 1.6 + 9.0 * (y1 - y0) / (x1 - x0))
+        fig = _figure(11.0, 1.4 + 2 * 8.6 * (y1 - y0) / (x1 - x0))
         axes = fig.subplots(2, 1, sharex=True)
     else:
         fig = _figure(11.0, 1.0 + 4.6 * (y1 - y0) / (x1 - x0))
