@@ -78,10 +78,45 @@ def _drive(ctx: DemoContext) -> dict[str, Any]:
     return results
 
 
+def _cli(argv: list[str]) -> None:
+    """Run one `workbench` command as a step: the demo composes the commands a user would run."""
+    from workbench.cli import CommandError, main
+
+    print("  $ workbench " + " ".join(argv))
+    status = main(argv)
+    if status != 0:
+        msg = f"demo step failed: workbench {' '.join(argv)} exited with {status}"
+        raise CommandError(msg)
+
+
+def _sub_results(run_dir: Path, key: str) -> dict[str, Any]:
+    from workbench.manifest import load_manifest
+
+    return load_manifest(run_dir).get("results", {}).get(key, {})
+
+
+def _filter(ctx: DemoContext) -> dict[str, Any]:
+    drive = ctx.out / "drive"
+    out = drive / "filtered-daf.npz"
+    _cli(["filter", "--method", "daf", "--input", str(drive / "scans.npz"), "--output", str(out)])
+    return {"output": str(out.relative_to(ctx.out))}
+
+
+def _map(ctx: DemoContext) -> dict[str, Any]:
+    results = {}
+    for name, src in (("map", ctx.out / "drive"), ("survey-map", ctx.out / "survey")):
+        run_dir = ctx.out / name
+        _cli(["map", "--input", str(src / "scans.npz"), "--out", str(run_dir), "--filter", "daf"])
+        results[name] = _sub_results(run_dir, "map")
+    return results
+
+
 #: the demo, in order; later issues append their steps here
 STEPS: list[Step] = [
     Step("survey", "a turret survey of the yard from its station (DIR/survey)", _survey),
     Step("drive", "a drive through the yard at 0.30 m/s, tilt -45 deg (DIR/drive)", _drive),
+    Step("filter", "the DAF on the drive's scans, scored against the labels", _filter),
+    Step("map", "height map, terrain and obstacle memory of the drive and the survey", _map),
 ]
 
 
