@@ -85,6 +85,12 @@ def test_demo_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for step in ("survey", "drive"):
         assert (out / step / "scans.npz").exists() and (out / step / "manifest.json").exists()
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["results"]["steps"] == ["survey", "drive"]
+    from workbench.commands.demo import STEPS
+
+    assert manifest["results"]["steps"] == [s.name for s in STEPS]
     assert manifest["results"]["drive"]["scans"] == 563  # 15 s at 37.5 scans/s
-    assert "demo: 2 steps" in capsys.readouterr().out
+    assert f"demo: {len(STEPS)} steps" in capsys.readouterr().out
+    # the later steps read what the acquisition wrote
+    assert (out / "drive" / "filtered-daf.npz").exists()
+    assert (out / "map" / "map.npz").exists() and (out / "survey-map" / "map.npz").exists()
+    assert manifest["results"]["map"]["map"]["scans"] == 563
