@@ -64,3 +64,37 @@ def layers() -> MapLayers:
 def cloud() -> dict[str, np.ndarray]:
     block = make_block(6, 61, seed=3, full=True)
     return block_to_cloud(block, Mount())
+
+
+def scene_cloud(seed: int = 4, n_ground: int = 6000) -> dict[str, np.ndarray]:
+    """A labelled survey-like cloud: ground, a box, mixed pixels trailing from the box's edges,
+    impulse noise; `keep` removes most artifacts and a few valid points (like a real filter)."""
+    gen = np.random.default_rng(seed)
+    gx, gy = gen.uniform(0.5, 4.5, n_ground), gen.uniform(-2.0, 2.0, n_ground)
+    gz = 0.02 * gen.standard_normal(n_ground) + 0.03 * gx
+    inside = (np.abs(gx - 2.5) < 0.4) & (np.abs(gy - 0.3) < 0.3)
+    gz[inside] = 0.45 + 0.003 * gen.standard_normal(inside.sum())
+    n_mix, n_imp = 150, 60
+    t = gen.uniform(0, 1, n_mix)  # between the box top edge and the ground behind it
+    mx = 2.9 + 0.6 * t
+    my = gen.uniform(0.0, 0.6, n_mix)
+    mz = 0.45 * (1 - t)
+    ix, iy = gen.uniform(0.5, 4.5, n_imp), gen.uniform(-2, 2, n_imp)
+    iz = gen.uniform(0.1, 1.5, n_imp)
+    x = np.concatenate([gx, mx, ix])
+    y = np.concatenate([gy, my, iy])
+    z = np.concatenate([gz, mz, iz])
+    label = np.concatenate([np.zeros(n_ground), np.ones(n_mix), np.full(n_imp, 2)]).astype(np.uint8)
+    keep = np.where(label == 0, gen.random(label.size) > 0.01, gen.random(label.size) > 0.9)
+    n = x.size
+    return {
+        "x": x,
+        "y": y,
+        "z": z,
+        "time": np.linspace(0, 10, n),
+        "range": np.hypot(x, y).astype(np.float32),
+        "scan": (np.arange(n) // 100).astype(np.int32),
+        "beam": (np.arange(n) % 100).astype(np.int32),
+        "label": label,
+        "keep": keep.astype(np.uint8),
+    }
