@@ -357,6 +357,65 @@ def carmen_angles(n_beams: int, resolution_deg: float | None = None) -> np.ndarr
     return np.deg2rad(-90.0 + resolution_deg * np.arange(n_beams))
 
 
+CARMEN_MESSAGES = ("FLASER", "RLASER", "ROBOTLASER1")
+_Parsed = tuple[
+    np.ndarray,
+    tuple[float, float, float],
+    tuple[float, float, float],
+    float,
+    tuple[float, float, float] | None,
+]
+
+
+def _numbers(words: list[str], where: str) -> list[float]:
+    try:
+        return [float(w) for w in words]
+    except ValueError as err:
+        msg = f"{where}: {err}"
+        raise CarmenError(msg) from err
+
+
+def _parse_flaser(words: list[str], where: str) -> _Parsed:
+    """`FLASER n r_1..r_n x y θ odom_x odom_y odom_θ ipc_timestamp host logger_timestamp`."""
+    try:
+        n = int(words[1])
+    except (IndexError, ValueError) as err:
+        msg = f"{where} must start with the beam count, got {' '.join(words)[:60]!r}"
+        raise CarmenError(msg) from err
+    if len(words) != n + 11:
+        msg = (
+            f"{where} with {n} beams needs {n + 11} fields (n, ranges, x y θ, odom x y θ, "
+            f"ipc_timestamp, host, logger_timestamp), got {len(words)}"
+        )
+        raise CarmenError(msg)
+    ranges = np.array(_numbers(words[2 : 2 + n], where))
+    nums = _numbers(words[2 + n : 2 + n + 7], where)
+    return ranges, (nums[0], nums[1], nums[2]), (nums[3], nums[4], nums[5]), nums[6], None
+
+
+def _parse_robotlaser(words: list[str], where: str) -> _Parsed:
+    """`ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r_1..r_n
+    m e_1..e_m laser_x laser_y laser_θ robot_x robot_y robot_θ tv rv forward_safety
+    side_safety turn_axis ipc_timestamp host logger_timestamp` (angles in radians)."""
+    head = _numbers(words[1:9], where) if len(words) >= 9 else None
+    if head is None:
+        msg = f"{where}: too short ({len(words)} fields)"
+        raise CarmenError(msg)
+    n = int(head[7])
+    if len(words) < 10 + n:
+        msg = f"{where} with {n} beams is cut short: {len(words)} fields"
+        raise CarmenError(msg)
+    m = int(_numbers([words[9 + n]], where)[0])
+    expect = 9 + n + 1 + m + 14
+    if len(words) != expect:
+        msg = f"{where} with {n} beams and {m} remissions needs {expect} fields, got {len(words)}"
+        raise CarmenError(msg)
+    ranges = np.array(_numbers(words[9 : 9 + n], where))
+    tail = _numbers(words[10 + n + m : 10 + n + m + 12], where)
+    layout = (head[1], head[3], head[4])  # start angle, resolution (rad), max range (m)
+    return ranges, (tail[0], tail[1], tail[2]), (tail[3], tail[4], tail[5]), tail[11], layout
+
+
 @contextlib.contextmanager
 def _open_text(path: Path) -> Iterator[io.TextIOBase]:
     try:
@@ -383,15 +442,20 @@ def load_carmen_log(
 
     A line `FLASER n r_1 … r_n x y θ odom_x odom_y odom_θ ipc_timestamp host logger_timestamp`
     is one scan: ranges in metres, the laser's pose (x, y, θ) and the odometry pose, time in
-    seconds. `ODOM`, `PARAM`, `NEFF`, `SYNC` and comment lines are skipped.
+    seconds. The newer `ROBOTLASER1` lines carry their own start angle, resolution and maximum
+    range, which are then used instead of the assumptions below. `ODOM`, `PARAM`, `NEFF`, `SYNC`
+    and comment lines are skipped.
 
     Parameters
     ----------
     path : the `.log` or `.log.gz` file.
     max_scans : stop after this many scans (None: all).
-    message : {'FLASER', 'RLASER'} — the front or the rear laser.
-    pose_fields : {'laser', 'odom'} — which pose triple becomes `pose` (x, y, 0, θ, 0, 0).
-    resolution_deg : beam step; None infers it from the beam count (see `carmen_angles`).
+    message : {'FLASER', 'RLASER', 'ROBOTLASER1'} — the front or the rear laser (old format),
+        or the new format's laser message.
+    pose_fields : {'laser', 'odom'} — which pose triple becomes `pose` (x, y, 0, θ, 0, 0)
+        (ROBOTLASER1: the laser pose or the robot pose).
+    resolution_deg : beam step; None infers it from the beam count (see `carmen_angles`) or
+        takes it from the ROBOTLASER1 line.
     max_range : metres; readings at or above it are no return (NaN). None: readings >= 81.83 m
         (the LMS's cm-mode codes) and, if the log's largest reading repeats (>= 0.1 % of readings),
         everything within 6 cm of it (the logger's "no return" value, e.g. 50.00 m) is NaN.
@@ -404,8 +468,10 @@ def load_carmen_log(
     `codes (n_scans, n_beams)` uint16 — the reading in cm as the LMS reports it.
     """
     path = Path(path)
-    if message not in ("FLASER", "RLASER"):
-        msg = f"load_carmen_log: message must be 'FLASER' or 'RLASER', got {message!r}"
+    if message not in CARMEN_MESSAGES:
+        msg = (
+            f"load_carmen_log: message must be one of {', '.join(CARMEN_MESSAGES)}, got {message!r}"
+        )
         raise CarmenError(msg)
     if pose_fields not in ("laser", "odom"):
         msg = f"load_carmen_log: pose_fields must be 'laser' or 'odom', got {pose_fields!r}"
@@ -417,6 +483,8 @@ def load_carmen_log(
     poses: list[tuple[float, float, float]] = []
     times: list[float] = []
     n_beams: int | None = None
+    layout: tuple[float, float, float] | None = None  # ROBOTLASER1: start, step, max range
+    parse = _parse_robotlaser if message == "ROBOTLASER1" else _parse_flaser
     with _open_text(path) as fh:
         for number, line in enumerate(fh, start=1):
             if not line.startswith(message):
@@ -424,33 +492,19 @@ def load_carmen_log(
             words = line.split()
             if words[0] != message:
                 continue
-            try:
-                n = int(words[1])
-            except (IndexError, ValueError) as err:
-                msg = (
-                    f"{path}:{number}: {message} must start with the beam count, got {line[:60]!r}"
-                )
-                raise CarmenError(msg) from err
-            if len(words) != n + 11:
-                msg = (
-                    f"{path}:{number}: {message} with {n} beams needs {n + 11} fields "
-                    f"(n, ranges, x y θ, odom x y θ, ipc_timestamp, host, logger_timestamp), got {len(words)}"
-                )
-                raise CarmenError(msg)
+            where = f"{path}:{number}: {message}"
+            ranges, laser, odom, stamp, this_layout = parse(words, where)
             if n_beams is None:
-                n_beams = n
-            elif n != n_beams:
-                msg = f"{path}:{number}: {message} has {n} beams, earlier scans {n_beams}"
+                n_beams, layout = ranges.size, this_layout
+            elif ranges.size != n_beams:
+                msg = f"{where} has {ranges.size} beams, earlier scans {n_beams}"
                 raise CarmenError(msg)
-            try:
-                ranges = np.array(words[2 : 2 + n], dtype=np.float64)
-                nums = [float(w) for w in words[2 + n : 2 + n + 7]]
-            except ValueError as err:
-                msg = f"{path}:{number}: {message}: {err}"
-                raise CarmenError(msg) from err
+            elif this_layout != layout:
+                msg = f"{where}: beam layout {this_layout} differs from the first scan's {layout}"
+                raise CarmenError(msg)
             rows.append(ranges)
-            poses.append(tuple(nums[0:3]) if pose_fields == "laser" else tuple(nums[3:6]))
-            times.append(nums[6])
+            poses.append(laser if pose_fields == "laser" else odom)
+            times.append(stamp)
             if max_scans is not None and len(rows) >= max_scans:
                 break
     if not rows:
@@ -463,6 +517,8 @@ def load_carmen_log(
     codes = np.clip(np.round(raw * 100.0), 0, 65535).astype(np.uint16)
     no_return = (raw <= 0) | (raw >= SICK_CM_CODE_MIN_M - 1e-9)
     threshold: float | None = max_range
+    if threshold is None and layout is not None and layout[2] > 0:
+        threshold = layout[2]  # ROBOTLASER1 states its maximum range
     if threshold is None:
         rest = raw[~no_return]
         if rest.size:
@@ -488,7 +544,10 @@ def load_carmen_log(
     pose = np.zeros((t.size, 6))
     p3 = np.array(poses)
     pose[:, 0], pose[:, 1], pose[:, 3] = p3[:, 0], p3[:, 1], p3[:, 2]
-    angles = carmen_angles(n_beams, resolution_deg)
+    if layout is not None and resolution_deg is None:
+        angles = layout[0] + layout[1] * np.arange(n_beams)
+    else:
+        angles = carmen_angles(n_beams, resolution_deg)
     meta = {
         "sensor": "SICK LMS (CARMEN log)",
         "source": str(path),
@@ -496,7 +555,7 @@ def load_carmen_log(
         "units": "m (codes: cm)",
         "pose_fields": pose_fields,
         "resolution_deg": float(np.degrees(angles[1] - angles[0])),
-        "angles_assumed": resolution_deg is None,
+        "angles_assumed": resolution_deg is None and layout is None,
         "no_return_threshold_m": threshold if threshold is not None else SICK_CM_CODE_MIN_M,
         "n_no_return": int(no_return.sum()),
         "timestamps_repaired": repaired,

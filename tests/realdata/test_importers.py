@@ -293,6 +293,52 @@ def test_carmen_angles_and_errors(tmp_path: Path) -> None:
         load_carmen_log(log, pose_fields="gps")
 
 
+ONE_DEGREE = math.radians(1.0)
+
+
+def _robotlaser(
+    ranges, laser, robot, t, *, start=-math.pi / 2, res=ONE_DEGREE, max_range=50.0
+) -> str:
+    rs = " ".join(f"{r:.2f}" for r in ranges)
+    return (
+        f"ROBOTLASER1 0 {start} {math.pi} {res} {max_range} 0.01 0 {len(ranges)} {rs} 2 0.5 0.6 "
+        f"{laser[0]} {laser[1]} {laser[2]} {robot[0]} {robot[1]} {robot[2]} 0.1 0.0 0.5 0.5 1.0 "
+        f"{t} nohost {t + 0.01}\n"
+    )
+
+
+def test_carmen_robotlaser1_takes_angles_and_max_range_from_the_line(tmp_path: Path) -> None:
+    r = np.linspace(0.5, 10.0, 91)
+    r[3] = 50.0  # at the stated maximum range: no return
+    lines = [
+        _robotlaser(
+            r, (1.0, 2.0, 0.3), (0.9, 2.0, 0.3), 5.0, start=-math.pi / 4, res=math.radians(1.0)
+        ),
+        _robotlaser(
+            r, (1.5, 2.0, 0.3), (1.4, 2.0, 0.3), 5.5, start=-math.pi / 4, res=math.radians(1.0)
+        ),
+    ]
+    log = _write_log(tmp_path / "r.log", lines, gz=False)
+    block = load_carmen_log(log, message="ROBOTLASER1")
+    assert (block.n_scans, block.n_beams) == (2, 91)
+    np.testing.assert_allclose(np.degrees(block.angles[[0, -1]]), [-45.0, 45.0], atol=1e-9)
+    assert np.isnan(block.ranges[0, 3]) and block.meta["no_return_threshold_m"] == 50.0
+    assert block.meta["angles_assumed"] is False
+    np.testing.assert_allclose(block.t, [5.0, 5.5])
+    np.testing.assert_allclose(block.pose[1, [0, 1, 3]], [1.5, 2.0, 0.3])
+    robot = load_carmen_log(log, message="ROBOTLASER1", pose_fields="odom")
+    np.testing.assert_allclose(robot.pose[1, [0, 1, 3]], [1.4, 2.0, 0.3])
+    # the FLASER reader ignores these lines, and a cut line is an error naming it
+    with pytest.raises(CarmenError, match="no FLASER lines"):
+        load_carmen_log(log)
+    (tmp_path / "cut.log").write_text(lines[0].rsplit(" ", 3)[0] + "\n")
+    with pytest.raises(
+        CarmenError,
+        match=r"cut\.log:1: ROBOTLASER1 with 91 beams and 2 remissions needs 117 fields, got 114",
+    ):
+        load_carmen_log(tmp_path / "cut.log", message="ROBOTLASER1")
+
+
 @settings(max_examples=30, deadline=None)
 @given(
     st.integers(1, 6),

@@ -23,7 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", "-o", type=Path, required=True, help="output range log (.npz)")
     p.add_argument("--max-scans", type=int, default=None, help="carmen: read at most N scans")
     p.add_argument(
-        "--message", choices=("FLASER", "RLASER"), default="FLASER", help="carmen: which laser"
+        "--message",
+        choices=("FLASER", "RLASER", "ROBOTLASER1"),
+        default="FLASER",
+        help="carmen: which laser message (default FLASER)",
     )
     p.add_argument(
         "--resolution-deg",
