@@ -153,3 +153,38 @@ def test_daf_rejections_concentrate_at_depth_edges_on_the_3dtk_scan() -> None:
     res = realdata.run_cell({**desc, "variant": "daf", "chain": [{"method": "daf"}]})
     assert res["valid"] == 81360 - 1481  # every LMS special code is NaN, nothing else
     assert res["edge_rejected_frac"] > res["elsewhere_rejected_frac"]
+
+
+def test_3d_views_render_the_scan_by_height_and_by_decision(tmp_path: Path, monkeypatch) -> None:
+    import workbench.viz.renders as renders
+
+    data = tmp_path / "real"
+    _write_small_recordings(data)
+    calls = []
+
+    def fake_render(cloud, path, *, color, view, title, **kw):
+        calls.append((Path(path).name, color, view, int(np.asarray(cloud["keep"]).sum()), title))
+        Path(path).write_bytes(b"png")
+        return Path(path)
+
+    monkeypatch.setattr(renders, "render_cloud", fake_render)
+    desc = realdata.datasets(data)[0]
+    results = [
+        realdata.run_cell({**desc, "variant": v, "chain": c})
+        for v, c in (
+            ("daf δ=3cm", [{"method": "daf", "sigma": 0.03}]),
+            ("sor", [{"method": "sor"}]),
+        )
+    ]
+    paths = realdata.render_3d_views(desc, results, tmp_path)
+    assert [p.name for p in paths] == [
+        "3dtk_scan000_height.png",
+        "3dtk_scan000_daf_3cm.png",
+        "3dtk_scan000_sor.png",
+    ]
+    block = load_3dtk_scan(data / "3dtk-nodding-sick" / "scan000.3d")
+    n_valid = int(np.isfinite(block.ranges).sum())
+    assert calls[0][1:4] == ("height", "iso", n_valid)  # no filter: every point kept
+    for (_, color, _, kept, title), res in zip(calls[1:], results, strict=True):
+        assert color == "keep" and kept == res["valid"] - res["rejected"]
+        assert f"{res['rejected_frac']:.1%} rejected" in title
