@@ -241,6 +241,38 @@ def run_module(path: Path, *, quick: bool) -> list[dict[str, Any]]:
     return checked
 
 
+#: default per-module time limits (s) when modules run in their own process
+TIMEOUT_FULL, TIMEOUT_QUICK = 1200.0, 180.0
+
+
+def run_module_isolated(path: Path, *, quick: bool, timeout: float) -> list[dict[str, Any]]:
+    """`run_module` in a child process with a time limit: a module that hangs or crashes the
+    interpreter (a segfault in native code) becomes an error row too."""
+    module = path.stem
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "rows.json"
+        cmd = [
+            sys.executable,
+            str(HERE / "bench.py"),
+            "--child",
+            str(path),
+            "--child-out",
+            str(out),
+        ]
+        if quick:
+            cmd.append("--quick")
+        try:
+            proc = subprocess.run(
+                cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO, check=False
+            )
+        except subprocess.TimeoutExpired:
+            return [_error_row(module, f"timed out after {timeout:g} s")]
+        if not out.exists():
+            tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or ["no output"]
+            return [_error_row(module, f"exit status {proc.returncode}: {tail[0][:200]}")]
+        return json.loads(out.read_text())
+
+
 def _ratio(rps: float | None, base: float | None) -> float | None:
     if rps is None or base is None or not base > 0 or not math.isfinite(rps):
         return None
@@ -377,8 +409,12 @@ def run_bench(
     directory: Path = HERE,
     only: str | None = None,
     progress: Callable[[str], None] | None = None,
+    timeout: float | None = None,
 ) -> dict[str, Any]:
-    """Run the reference and every bench module; returns the bench.json document."""
+    """Run the reference and every bench module; returns the bench.json document.
+
+    `timeout` (s) runs each module in its own process with that limit (None: the defaults,
+    20 min full / 3 min quick); 0 runs them in this process."""
     started = _dt.datetime.now(_dt.UTC)
     try:
         if progress:
@@ -389,10 +425,14 @@ def run_bench(
         reference = _error_row("reference", f"{type(err).__name__}: {err}")
     sor_rps = reference.get("readings_per_s")
     rows = [reference]
+    limit = (TIMEOUT_QUICK if quick else TIMEOUT_FULL) if timeout is None else timeout
     for path in discover(directory, only):
         if progress:
             progress(path.stem)
-        rows.extend(run_module(path, quick=quick))
+        if limit > 0:
+            rows.extend(run_module_isolated(path, quick=quick, timeout=limit))
+        else:
+            rows.extend(run_module(path, quick=quick))
     add_ratios(rows, sor_rps)
     return {
         "format": "workbench-bench/1",
@@ -433,12 +473,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--dir", type=Path, default=HERE, help="where the bench_*.py modules are")
     parser.add_argument("--only", default=None, help="run only modules whose name contains this")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help="seconds per module, each in its own process (default 1200, quick 180; 0 = all in "
+        "this process, no limit)",
+    )
+    parser.add_argument("--child", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--child-out", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.child:  # one module for a parent harness: its rows as JSON
+        rows = run_module(args.child, quick=args.quick)
+        args.child_out.write_text(json.dumps(_jsonable(rows)))
+        return 0
     document = run_bench(
         quick=args.quick,
         directory=args.dir,
         only=args.only,
         progress=lambda name: print(f"bench: {name} ...", file=sys.stderr, flush=True),
+        timeout=args.timeout,
     )
     print(format_table(document["rows"]))
     ref = document["reference"]

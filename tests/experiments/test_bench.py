@@ -123,3 +123,18 @@ def test_runs_as_a_script(bench_dir: Path, tmp_path: Path) -> None:
         cwd=tmp_path,
     )
     assert "| fake decode" in out.stdout and "b.json: 3 rows, 0 failed" in out.stdout
+
+
+def test_a_hanging_or_crashing_module_is_a_row(tmp_path: Path) -> None:
+    d = tmp_path / "experiments"
+    d.mkdir()
+    hang = tmp_path / "bench_hang.py"
+    hang.write_text("import time\n\ndef bench(quick=False):\n    time.sleep(60)\n")
+    (d / "bench_crash.py").write_text("import os\n\ndef bench(quick=False):\n    os._exit(3)\n")
+    (d / "bench_fake.py").write_text(FAKE)
+    doc = bench.run_bench(quick=True, directory=d, timeout=20)
+    rows = {r["name"]: r for r in doc["rows"]}
+    assert rows["bench_crash: FAILED"]["error"].startswith("exit status 3")
+    assert rows["fake decode"]["x_sensor"] == pytest.approx(2.0)  # isolated rows come back whole
+    hung = bench.run_module_isolated(hang, quick=True, timeout=2)
+    assert hung[0]["error"] == "timed out after 2 s"
