@@ -159,16 +159,29 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
         )
     )
 
-    none = MapConfig(terrain=TerrainConfig(update_period=60.0))
-    sec, _ = measure(lambda: build_map(block, filters=DAF, config=none), repeats=repeats)
+    from workbench.filters import apply_chain
+    from workbench.geometry import scan_to_world
+
+    mount = Mount()
+
+    def height_map_only() -> None:
+        keep = apply_chain(block, DAF, mount=mount)
+        hm = HeightMap()
+        for a in range(0, n_scans, 256):
+            part = block.scans(slice(a, a + 256))
+            xyz = scan_to_world(part, mount)
+            ok = keep[a : a + 256] & np.isfinite(part.ranges)
+            hm.add_points(xyz[ok], part.beam_times()[ok])
+
+    sec, _ = measure(height_map_only, repeats=repeats)
     rows.append(
         _row(
-            "maps end to end, offline, height map only",
+            "DAF + geometry + height map (no terrain)",
             n_scans / sec,
             "scans/s",
             n_scans * BEAMS / sec,
             repeats,
-            "DAF + geometry + height map with one terrain update per minute of data",
+            "DAF batch, scan_to_world and HeightMap.add_points in blocks of 256 scans",
         )
     )
 

@@ -16,8 +16,10 @@ Writes `results.json`, `table.md` and the drive's range log (reused on a second 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -222,6 +224,7 @@ def run(
     seed: int = 0,
     filters: list[str] | None = None,
     park: float = 100.0,
+    timeout: float = 600.0,
 ) -> dict[str, Any]:
     """The drive (plus `park` seconds standing at its end, so the data clock runs on and the
     memory forgets), mapped with every filter; writes results.json and table.md to `out`."""
@@ -256,12 +259,16 @@ def run(
             results["filters"][name] = {"skipped": "filter not registered"}
             continue
         runs.append((name, block, chain))
-    runs.append(("daf, true poses", block.replace(pose=true_pose), FILTERS["daf"]))
+    if "daf" in wanted:
+        runs.insert(1, ("daf, true poses", block.replace(pose=true_pose), FILTERS["daf"]))
     for name, blk, chain in runs:
         try:
-            layers, ever, secs = _map(blk, mount, chain, config)
+            with _time_limit(timeout):
+                layers, ever, secs = _map(blk, mount, chain, config)
         except Exception as err:  # a baseline that cannot run here must not hide the others
             results["filters"][name] = {"error": f"{type(err).__name__}: {err}"}
+            print(f"{name:<16} {results['filters'][name]['error']}", flush=True)
+            _write(out, results)
             continue
         walker, walker_last = _walker_trail(scene, layers, blk.t[::4])
         robot_m, robot_n = np.floor((blk.pose[-1, :2] - layers.origin) / layers.cell).astype(int)
@@ -284,9 +291,34 @@ def run(
         res["obstacles"] = len(layers.obstacles)
         results["filters"][name] = res
         print(_line(name, res), flush=True)
+        _write(out, results)  # after every filter: a slow baseline cannot lose the others
+    _write(out, results)
+    return results
+
+
+def _write(out: Path, results: dict[str, Any]) -> None:
     (out / "results.json").write_text(json.dumps(results, indent=2, default=float) + "\n")
     (out / "table.md").write_text(table(results) + "\n")
-    return results
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float):
+    """Raise TimeoutError in the main thread after `seconds` (Unix; no limit elsewhere)."""
+    if not hasattr(signal, "SIGALRM") or seconds <= 0:
+        yield
+        return
+
+    def expire(signum: int, frame: Any) -> None:
+        msg = f"took longer than {seconds:g} s"
+        raise TimeoutError(msg)
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def _pct(v: float) -> str:
@@ -340,9 +372,19 @@ def main(argv: list[str] | None = None) -> int:
         "--park", type=float, default=100.0, help="seconds standing at the end of the path (100)"
     )
     parser.add_argument("--filters", help="comma-separated subset of " + ", ".join(FILTERS))
+    parser.add_argument(
+        "--timeout", type=float, default=600.0, help="seconds per filter before giving up (600)"
+    )
     args = parser.parse_args(argv)
     wanted = args.filters.split(",") if args.filters else None
-    results = run(args.out, quick=args.quick, seed=args.seed, filters=wanted, park=args.park)
+    results = run(
+        args.out,
+        quick=args.quick,
+        seed=args.seed,
+        filters=wanted,
+        park=args.park,
+        timeout=args.timeout,
+    )
     print(table(results))
     return 0
 

@@ -499,7 +499,7 @@ class MapPipeline:
 
     def _map_scans(self, block: ScanBlock, count: int, info: UpdateInfo, *, final: bool) -> None:
         """Map the first `count` scans of `block` (absolute indices from self._f0): whole ticks,
-        in geometry chunks of up to _GEOMETRY_CHUNK scans."""
+        about _GEOMETRY_CHUNK scans at a time."""
         k = self._f0 - self._k0
         ticks = self._ktick[k : k + count]
         cuts = np.flatnonzero(np.diff(ticks)) + 1
@@ -513,8 +513,8 @@ class MapPipeline:
             ):
                 last += 1
             a, b = int(tick_starts[first]), int(tick_ends[last - 1])
-            xyz, times, valid = self._geometry(block, a, b, final=final and b == count)
-            self._update(xyz, times, valid, a, tick_ends[first:last], info)
+            pts, times, rows = self._geometry(block, a, b, final=final and b == count)
+            self._update(pts, times, rows, a, tick_ends[first:last], info)
             first = last
         info.scans_mapped += count
         self.stats.scans_mapped += count
@@ -522,7 +522,20 @@ class MapPipeline:
     def _geometry(
         self, block: ScanBlock, a: int, b: int, *, final: bool
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World points, beam times and the mapped-reading mask of scans [a, b) of `block`."""
+        """The mapped readings of scans [a, b) of `block`: world points (k, 3), beam times (k,)
+        and scan rows (k,) counted from a, in scan order; in pieces of _GEOMETRY_CHUNK scans
+        (a long tick must not build huge per-beam pose matrices)."""
+        parts = []
+        for s in range(a, b, _GEOMETRY_CHUNK):
+            e = min(s + _GEOMETRY_CHUNK, b)
+            parts.append(self._geometry_piece(block, s, e, final=final and e == b, base=a))
+        if len(parts) == 1:
+            return parts[0]
+        return tuple(np.concatenate(arrays) for arrays in zip(*parts, strict=True))  # type: ignore[return-value]
+
+    def _geometry_piece(
+        self, block: ScanBlock, a: int, b: int, *, final: bool, base: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ka = self._f0 + a - self._k0  # index of scan a in the kinematics buffer
         kb = self._f0 + b - self._k0
         nxt = kb if kb < self._kt.size and not final else None
@@ -553,19 +566,20 @@ class MapPipeline:
             with np.errstate(invalid="ignore"):
                 valid &= ranges <= self._range_max
         offset = self._beam_time if self._beam_time is not None else np.zeros(block.n_beams)
-        times = self._kt[ka:kb, None] + offset[None, :]
-        return xyz, times, valid
+        rows, beams = np.nonzero(valid)
+        times = self._kt[ka + rows] + offset[beams]
+        return xyz[rows, beams], times, rows + (a - base)
 
     def _update(
         self,
-        xyz: np.ndarray,
+        pts: np.ndarray,
         times: np.ndarray,
-        valid: np.ndarray,
+        rows: np.ndarray,
         a: int,
         tick_ends: np.ndarray,
         info: UpdateInfo,
     ) -> None:
-        """Map updates for the ticks of scans a … (xyz rows 0 …), ending at `tick_ends`.
+        """Map updates for the ticks of scans a … ending at `tick_ends` (`rows` counted from a).
 
         Equal to running the ticks one by one: the height map returns each touched cell's
         height after every tick, g is taken on those, and the memory is updated in closed form;
@@ -586,33 +600,31 @@ class MapPipeline:
         bounds = [0, *events.tolist(), len(tick_ends)]
         row_end = np.asarray(tick_ends) - a
         row_start = np.concatenate(([0], row_end[:-1]))
-        for lo, hi in itertools.pairwise(bounds):
+        # the points of each tick: rows are in scan order
+        tick_of_point = np.searchsorted(row_end, rows, side="right")
+        point_bounds = np.searchsorted(rows, [*row_start[bounds[:-1]].tolist(), row_end[-1]])
+        for (lo, hi), p0, p1 in zip(
+            itertools.pairwise(bounds), point_bounds[:-1], point_bounds[1:], strict=True
+        ):
             if lo in events:
                 mem.advance(float(t_tick[lo]), (int(cells_m[lo]), int(cells_n[lo])))
             if hi > lo:
                 self._update_ticks(
-                    xyz, times, valid, row_start[lo:hi], row_end[lo:hi], t_tick[lo:hi], info
+                    pts[p0:p1], times[p0:p1], tick_of_point[p0:p1], hi - lo, t_tick[hi - 1], info
                 )
 
     def _update_ticks(
         self,
-        xyz: np.ndarray,
+        pts: np.ndarray,
         times: np.ndarray,
-        valid: np.ndarray,
-        row_start: np.ndarray,
-        row_end: np.ndarray,
-        t_tick: np.ndarray,
+        ticks: np.ndarray,
+        n_ticks: int,
+        t_last: float,
         info: UpdateInfo,
     ) -> None:
         cfg = self.config
         hm = self.height_map
-        rows = slice(int(row_start[0]), int(row_end[-1]))
-        tick_of_row = np.repeat(np.arange(row_start.size), row_end - row_start)
-        ok = valid[rows]
-        pts = xyz[rows][ok]
-        hist = hm.add_points_ticked(
-            pts, times[rows][ok], np.broadcast_to(tick_of_row[:, None], ok.shape)[ok]
-        )
+        hist = hm.add_points_ticked(pts, times, ticks)
         # a (cell, tick) is an observation once the cell holds min_hits points
         observed = np.isfinite(hist.group_height)
         n_obs = int(observed.sum())
@@ -635,11 +647,11 @@ class MapPipeline:
             self.memory.observe_keys(keys, obst)  # sorted by cell, then tick: in order
             n_obst = int(obst.sum())
         for target in (info, self.stats):
-            target.ticks += int(row_start.size)
+            target.ticks += n_ticks
             target.points += int(pts.shape[0])
             target.cells_observed += n_obs
             target.obstacle_cells += n_obst
-            target.t_data = float(t_tick[-1])
+            target.t_data = float(t_last)
 
 
 # -- one-call forms -----------------------------------------------------------------------------
