@@ -439,7 +439,7 @@ def _compose(image: np.ndarray, legend: Legend, title: str | None, backend: str)
     draw.text((pad * 2, y0 + pad // 2), lines[0], fill=(30, 30, 30), font=small)
     y = y0 + pad // 2 + line_h
     for text, colour in legend.swatches:
-        c = tuple(int(round(v * 255)) for v in colour)
+        c = tuple(round(float(v) * 255) for v in colour)
         draw.rectangle(
             (pad * 2, y + 3, pad * 2 + round(14 * scale), y + 3 + round(12 * scale)), fill=c
         )

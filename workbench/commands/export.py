@@ -1,0 +1,162 @@
+"""`workbench export`: a range log, cloud, map or run directory in any format of DESIGN §8."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export",
+        help="write clouds, maps, obstacle maps and meshes for other tools",
+        description="Export INPUT (a range log .npz, a cloud .ply/.pcd/.las, a map .npz or a run "
+        "directory) as FMT: clouds ply pcd las; range log rangelog; maps map geotiff asc png16 "
+        "height-png obstacles-png nav2 nav2-raw nav2-scale obstacles-json geojson; meshes mesh-ply "
+        "obj stl glb (terrain mesh from a map, surface mesh from a cloud). The format defaults to "
+        "the suffix of --out. '--format all' writes the whole bundle into the folder --out. "
+        "manifest.json beside the output lists every file with its hash.",
+    )
+    p.add_argument("input", type=Path, nargs="?", help="range log, cloud, map or run directory")
+    p.add_argument("--out", "-o", type=Path, help="output file (a folder for --format all)")
+    p.add_argument("--format", "-f", dest="fmt", default=None, help="format name, or 'all'")
+    p.add_argument("--list", action="store_true", help="list the formats and exit")
+    p.add_argument(
+        "--layer", default=None, help="map layer for asc/png16/height-png (default height)"
+    )
+    p.add_argument("--layers", default=None, help="comma-separated GeoTIFF bands (default height)")
+    p.add_argument("--voxel", type=float, default=None, help="down-sample clouds to this voxel (m)")
+    p.add_argument("--normals", type=float, default=None, help="add normals, search radius (m)")
+    p.add_argument("--ascii", action="store_true", help="PCD with DATA ascii")
+    p.add_argument("--organized", action="store_true", help="PCD in the range image's layout")
+    p.add_argument(
+        "--method",
+        choices=("poisson", "ball-pivoting"),
+        default=None,
+        help="surface mesh from the cloud instead of the terrain mesh from the map",
+    )
+    p.add_argument("--depth", type=int, default=None, help="Poisson octree depth (default 8)")
+    p.add_argument("--robot", type=Path, default=None, help="robot config TOML (mount offsets)")
+    p.set_defaults(run=run)
+
+
+def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    if args.layer and "layer" in fmt.options:
+        opts["layer"] = args.layer
+    if args.layers and "layer_names" in fmt.options:
+        opts["layer_names"] = tuple(s.strip() for s in args.layers.split(",") if s.strip())
+    if fmt.kind == "cloud":
+        opts["voxel"] = args.voxel
+        opts["normals"] = args.normals
+    if fmt.name == "pcd":
+        opts["data"] = "ascii" if args.ascii else "binary"
+        opts["organized"] = args.organized
+    if fmt.kind == "mesh":
+        opts["method"] = args.method
+        opts["depth"] = args.depth
+        opts["voxel"] = args.voxel
+    return opts
+
+
+def run(args: argparse.Namespace) -> int:
+    from workbench.cli import CommandError
+    from workbench.io import formats
+    from workbench.io.formats import export, format_for, load
+    from workbench.io.runs import export_bundle, find_run
+    from workbench.manifest import Manifest
+
+    if args.list:
+        for f in formats().values():
+            print(f"{f.name:15s} {' '.join(f.suffixes):12s} {f.kind:6s} {f.description}")
+        return 0
+    if args.input is None or args.out is None:
+        msg = "export needs INPUT and --out (or --list)"
+        raise CommandError(msg)
+    if not args.input.exists():
+        msg = f"{args.input}: no such file or directory"
+        raise CommandError(msg)
+    mount = None
+    if args.robot is not None:
+        from workbench.config import load_robot
+
+        mount = load_robot(args.robot).mount.to_mount()
+    out = args.out
+    if args.fmt == "all":
+        if not args.input.is_dir():
+            msg = "--format all needs a run directory as INPUT"
+            raise CommandError(msg)
+        results = export_bundle(args.input, out, mount=mount)
+        if not results:
+            msg = f"{args.input}: nothing to export (no range log, cloud or map found)"
+            raise CommandError(msg)
+    else:
+        if args.input.is_dir():
+            run_dir = find_run(args.input)
+            fmt = format_for(out, None, args.fmt)
+            if fmt.kind == "mesh" and args.method is None:
+                obj = run_dir.load_map()
+            elif fmt.kind == "block":
+                obj = run_dir.load_block()
+            elif fmt.kind == "map":
+                obj = run_dir.load_map()
+            else:
+                obj = run_dir.load_cloud(mount)
+            if obj is None:
+                msg = f"{args.input}: the run has no input for format {fmt.name} (a {fmt.kind})"
+                raise CommandError(msg)
+        else:
+            obj = load(args.input)
+            fmt = format_for(out, _kind(obj, args), args.fmt)
+        if fmt.kind == "mesh" and args.method is not None and hasattr(obj, "layers"):
+            msg = "--method builds a surface mesh from a cloud; INPUT is a map (drop --method for the terrain mesh)"
+            raise CommandError(msg)
+        opts = _options(args, fmt)
+        if mount is not None:
+            opts["mount"] = mount
+        results = [export(obj, out, fmt.name, **opts)]
+    run_dir_path = _manifest_dir(args.input, out, args.fmt == "all")
+    manifest = Manifest(
+        run_dir_path,
+        "export",
+        inputs={"input": str(args.input)},
+        config={"format": args.fmt, "out": str(out)},
+    )
+    for res in results:
+        for k, path in enumerate(res.paths):
+            info = dict(res.info) if k == 0 else {}
+            manifest.add_output(path, "export", format=res.format, **_jsonable(info))
+            print(f"{path}  ({res.format})")
+    manifest.write()
+    return 0
+
+
+def _kind(obj: Any, args: argparse.Namespace) -> str:
+    from workbench.io.formats import kind_of
+
+    return kind_of(obj)
+
+
+def _manifest_dir(input_path: Path, out: Path, bundle: bool) -> Path:
+    """The run directory whose manifest records the export: INPUT when it is a run directory
+    holding the output, else the output's folder."""
+    target = (out if bundle else out.parent).resolve()
+    if input_path.is_dir():
+        root = input_path.resolve()
+        if target == root or root in target.parents:
+            return root
+    return target
+
+
+def _jsonable(info: dict[str, Any]) -> dict[str, Any]:
+    import numpy as np
+
+    out = {}
+    for k, v in info.items():
+        if isinstance(v, np.generic):
+            v = v.item()
+        elif isinstance(v, tuple):
+            v = list(v)
+        out[k] = v
+    return out

@@ -1,0 +1,175 @@
+"""An interactive Open3D window on a run: the cloud with kept/removed and class toggles, and the
+map layers (height surface, obstacle memory) beside it. Needs a display; `render` does not.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ViewerState", "display_available", "view"]
+
+log = logging.getLogger(__name__)
+
+HELP = """workbench view keys:
+  K  points: all -> kept only -> removed only
+  C  colour: height -> keep -> label -> class
+  M  map layer: off -> height surface -> obstacle memory
+  H  this help        Q / Esc  quit"""
+
+
+def display_available() -> bool:
+    """True when an X11 or Wayland display is set for this process."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class ViewerState:
+    """What the window shows; the key handlers only change this and redraw (testable alone)."""
+
+    SUBSETS = ("all", "kept", "removed")
+    COLOURS = ("height", "keep", "label", "class")
+    LAYERS = ("off", "height", "memory")
+
+    def __init__(self, cloud: dict[str, np.ndarray] | None, layers: Any = None) -> None:
+        self.cloud = cloud
+        self.layers = layers
+        self.subset = 0
+        self.colour = 0
+        self.layer = 1 if cloud is None and layers is not None else 0
+
+    def next_subset(self) -> str:
+        self.subset = (self.subset + 1) % len(self.SUBSETS)
+        return self.SUBSETS[self.subset]
+
+    def next_colour(self) -> str:
+        for _ in self.COLOURS:
+            self.colour = (self.colour + 1) % len(self.COLOURS)
+            if self._colour_ok(self.COLOURS[self.colour]):
+                break
+        return self.COLOURS[self.colour]
+
+    def next_layer(self) -> str:
+        self.layer = (self.layer + 1) % len(self.LAYERS)
+        if self.layers is None:
+            self.layer = 0
+        return self.LAYERS[self.layer]
+
+    def _colour_ok(self, mode: str) -> bool:
+        c = self.cloud or {}
+        if mode == "keep":
+            return "keep" in c
+        if mode == "label":
+            return "label" in c and bool((np.asarray(c["label"]) != 255).any())
+        if mode == "class":
+            return "class" in c or (self.layers is not None and "memory" in self.layers.layers)
+        return True
+
+    def points(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 3) xyz and (n, 3) rgb of the points currently shown."""
+        from workbench.viz.renders import cloud_colours
+
+        if self.cloud is None:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        c = self.cloud
+        xyz = np.column_stack([c["x"], c["y"], c["z"]])
+        rgb, _, _ = cloud_colours(c, self.COLOURS[self.colour], layers=self.layers)
+        sel = np.ones(len(xyz), bool)
+        if "keep" in c and self.SUBSETS[self.subset] != "all":
+            kept = np.asarray(c["keep"]) != 0
+            sel = kept if self.SUBSETS[self.subset] == "kept" else ~kept
+        return xyz[sel], rgb[sel]
+
+    def surface(self) -> Any:
+        """The map layer as a trimesh mesh (height ramp or memory colours), or None."""
+        if self.layers is None or self.LAYERS[self.layer] == "off":
+            return None
+        from workbench.io.meshes import terrain_mesh
+
+        mesh = terrain_mesh(self.layers)
+        if self.LAYERS[self.layer] == "memory":
+            mem = np.asarray(mesh.vertex_attributes["memory"], np.int64)
+            from matplotlib import colormaps
+
+            rgba = (colormaps["YlOrRd"](np.clip(mem, 0, 9) / 9.0) * 255).astype(np.uint8)
+            rgba[mem == 0] = (225, 232, 215, 255)
+            rgba[mem < 0] = (200, 200, 200, 255)
+            mesh.visual.vertex_colors = rgba
+        return mesh
+
+
+def _load(path: Path, robot: Path | None) -> tuple[dict[str, np.ndarray] | None, Any]:
+    from workbench.io.formats import convert, kind_of, load
+    from workbench.io.runs import find_run
+
+    mount = None
+    if robot is not None:
+        from workbench.config import load_robot
+
+        mount = load_robot(robot).mount.to_mount()
+    if path.is_dir():
+        run = find_run(path)
+        return run.load_cloud(mount), run.load_map()
+    obj = load(path)
+    kind = kind_of(obj)
+    if kind == "map":
+        return None, obj
+    if kind == "block":
+        return convert(obj, "cloud", mount=mount), None
+    if kind == "cloud":
+        return obj, None
+    verts = np.asarray(obj.vertices)
+    return {"x": verts[:, 0], "y": verts[:, 1], "z": verts[:, 2]}, None
+
+
+def view(path: str | Path, *, robot: Path | None = None) -> None:
+    """Open the window (blocks until it is closed)."""
+    import open3d as o3d
+
+    cloud, layers = _load(Path(path), robot)
+    state = ViewerState(cloud, layers)
+    vis = o3d.visualization.VisualizerWithKeyCallback()
+    vis.create_window(window_name=f"workbench view — {path}", width=1280, height=900)
+    pcd = o3d.geometry.PointCloud()
+    mesh_geom = o3d.geometry.TriangleMesh()
+
+    def redraw(first: bool = False) -> None:
+        xyz, rgb = state.points()
+        pcd.points = o3d.utility.Vector3dVector(xyz)
+        pcd.colors = o3d.utility.Vector3dVector(rgb)
+        surface = state.surface()
+        if surface is not None:
+            mesh_geom.vertices = o3d.utility.Vector3dVector(np.asarray(surface.vertices))
+            mesh_geom.triangles = o3d.utility.Vector3iVector(np.asarray(surface.faces, np.int32))
+            mesh_geom.vertex_colors = o3d.utility.Vector3dVector(
+                np.asarray(surface.visual.vertex_colors)[:, :3] / 255.0
+            )
+            mesh_geom.compute_vertex_normals()
+        else:
+            mesh_geom.clear()
+        if first:
+            vis.add_geometry(pcd)
+            vis.add_geometry(mesh_geom)
+        else:
+            vis.update_geometry(pcd)
+            vis.update_geometry(mesh_geom)
+
+    def key(action: Any) -> Any:
+        def handler(_vis: Any) -> bool:
+            print(f"workbench view: {action()}")
+            redraw()
+            return True
+
+        return handler
+
+    redraw(first=True)
+    vis.register_key_callback(ord("K"), key(lambda: f"points: {state.next_subset()}"))
+    vis.register_key_callback(ord("C"), key(lambda: f"colour: {state.next_colour()}"))
+    vis.register_key_callback(ord("M"), key(lambda: f"map layer: {state.next_layer()}"))
+    vis.register_key_callback(ord("H"), key(lambda: HELP))
+    print(HELP)
+    vis.run()
+    vis.destroy_window()
