@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -134,6 +135,11 @@ def test_probe_finds_a_device_left_streaming_at_500k(device: VirtualLMS291) -> N
     crashed = LMS2xx(path, baud=500000)
     crashed.connect()
     crashed.start_continuous()
+    # the device starts its stream right after the A0 it sent; under load its thread may not
+    # have got there yet when the client has read the A0
+    deadline = time.monotonic() + 5.0
+    while not device.streaming and time.monotonic() < deadline:
+        time.sleep(0.005)
     crashed._close_port()  # the program died without stopping the stream
     assert device.streaming and device.baud == 500000
     with LMS2xx(path, probe=(9600, 38400, 500000)) as lms:  # no baud given: probe
