@@ -118,3 +118,15 @@ def test_range_time_plot_and_other_plots(tmp_path) -> None:
     assert _pixels(bars).std() > 10
     with pytest.raises(ValueError, match=r"beam 99 out of range 0 … 60"):
         plot_range_time(block, tmp_path / "x.png", beams=[99])
+
+
+def test_a_render_that_takes_too_long_falls_back_with_a_warning(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("WORKBENCH_RENDERER", "open3d")
+    monkeypatch.setenv("WORKBENCH_RENDER_TIMEOUT", "0.001")
+    monkeypatch.setattr(renders, "_BROKEN", [])
+    with pytest.warns(
+        renders.RenderWarning, match=r"did not finish a frame in 0.001 s; drawing with matplotlib"
+    ):
+        path = renders.render_cloud(scene_cloud(n_ground=500), tmp_path / "t.png", size=SIZE)
+    _check(path)
+    assert renders._BROKEN  # the rest of the run draws with matplotlib straight away

@@ -282,31 +282,41 @@ def _quiet_native_output() -> Iterator[None]:
         os.close(devnull)
 
 
-def _render_open3d(
-    geometries: list[tuple[str, Any, str, float]], camera: Camera, size: tuple[int, int]
+def _draw_open3d(
+    geometries: list[tuple[str, np.ndarray, np.ndarray, np.ndarray | None, float]],
+    camera: Camera,
+    size: tuple[int, int],
 ) -> np.ndarray:
-    """geometries: (name, o3d geometry, shader, point size). Returns (h, w, 3) uint8."""
+    """Draw in this process. geometries: (name, vertices (n, 3), colours (n, 3), faces (k, 3)
+    or None for points, point size). Returns (h, w, 3) uint8."""
+    import open3d as o3d
     import open3d.visualization.rendering as rendering
 
     with _quiet_native_output():
         renderer = rendering.OffscreenRenderer(*size)
-    scene = renderer.scene
-    with _quiet_native_output():
-        scene.clear_geometry()
+        scene = renderer.scene
         scene.set_background([*BACKGROUND, 1.0])
         # no tone mapping / colour grading: the legend's colours are the picture's colours
         scene.view.set_post_processing(False)
-        for name, geom, shader, point_size in geometries:
+        for name, vertices, colours, faces, point_size in geometries:
+            if faces is None:
+                geom = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(vertices))
+                geom.colors = o3d.utility.Vector3dVector(colours)
+            else:
+                geom = o3d.geometry.TriangleMesh(
+                    o3d.utility.Vector3dVector(vertices),
+                    o3d.utility.Vector3iVector(faces.astype(np.int32)),
+                )
+                geom.vertex_colors = o3d.utility.Vector3dVector(colours)
             mat = rendering.MaterialRecord()
-            mat.shader = shader
+            mat.shader = "defaultUnlit"
             mat.point_size = float(point_size)
             scene.add_geometry(name, geom, mat)
-        cam = scene.camera
         if camera.ortho is not None:
             left, right, bottom, top = camera.ortho
             renderer.setup_camera(60.0, camera.centre, camera.eye, camera.up)
             far = float(np.linalg.norm(camera.eye - camera.centre)) * 4
-            cam.set_projection(
+            scene.camera.set_projection(
                 rendering.Camera.Projection.Ortho, left, right, bottom, top, 0.01, far
             )
         else:
@@ -314,6 +324,80 @@ def _render_open3d(
         image = np.asarray(renderer.render_to_image())[..., :3].copy()
         del scene, renderer
     return image
+
+
+def _worker_main(conn: Any) -> None:  # pragma: no cover - runs in the render worker
+    while True:
+        try:
+            job = conn.recv()
+        except EOFError:
+            return
+        try:
+            conn.send(("ok", _draw_open3d(*job)))
+        except Exception as err:
+            conn.send(("error", f"{type(err).__name__}: {err}"))
+
+
+class _Worker:
+    """One Open3D render process per workbench process, fed through a pipe.
+
+    A software rasteriser on a busy machine can take minutes over a frame (or never finish);
+    the worker is killed after `WORKBENCH_RENDER_TIMEOUT` seconds (default 180) and the picture
+    drawn with matplotlib instead, so a report or a demo never hangs on a render.
+    """
+
+    def __init__(self) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.proc.start()
+        child.close()
+
+    def render(self, job: tuple, timeout: float) -> np.ndarray:
+        self.conn.send(job)
+        if not self.conn.poll(timeout):
+            self.close()
+            msg = f"the Open3D renderer did not finish a frame in {timeout:g} s"
+            raise TimeoutError(msg)
+        try:
+            status, value = self.conn.recv()
+        except EOFError as err:
+            self.close()
+            msg = "the Open3D render process died"
+            raise RuntimeError(msg) from err
+        if status != "ok":
+            raise RuntimeError(value)
+        return value
+
+    def close(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(5)
+        self.conn.close()
+
+
+_WORKER: list[_Worker] = []
+_BROKEN: list[str] = []
+
+
+def _render_open3d(
+    geometries: list[tuple[str, np.ndarray, np.ndarray, np.ndarray | None, float]],
+    camera: Camera,
+    size: tuple[int, int],
+) -> np.ndarray:
+    """Draw through the render worker; raises if it times out or fails (caller falls back)."""
+    if os.environ.get("WORKBENCH_RENDER_INPROCESS"):
+        return _draw_open3d(geometries, camera, size)
+    timeout = float(os.environ.get("WORKBENCH_RENDER_TIMEOUT", "180"))
+    if not _WORKER or not _WORKER[0].proc.is_alive():
+        _WORKER[:] = [_Worker()]
+    try:
+        return _WORKER[0].render((geometries, camera, size), timeout)
+    except (TimeoutError, RuntimeError, OSError) as err:
+        _WORKER.clear()
+        raise RuntimeError(str(err)) from err
 
 
 def _mpl_canvas(size: tuple[int, int]) -> Any:
@@ -470,7 +554,26 @@ def _save(img: Any, path: str | Path) -> Path:
     return path
 
 
+def _try_open3d(geoms: list, camera: Camera, size: tuple[int, int]) -> tuple[Any, str]:
+    """(image, 'open3d'), or (None, 'matplotlib') with a warning when the renderer fails; after
+    one failure the process stops trying (a second timeout would only cost time)."""
+    if _BROKEN:
+        return None, "matplotlib"
+    try:
+        return _render_open3d(geoms, camera, size), "open3d"
+    except RuntimeError as err:
+        _BROKEN.append(str(err))
+        warnings.warn(
+            f"{err}; drawing with matplotlib instead (and for the rest of this run)",
+            RenderWarning,
+            stacklevel=3,
+        )
+        return None, "matplotlib"
+
+
 def _backend_or_warn() -> str:
+    if _BROKEN:
+        return "matplotlib"
     backend = renderer_backend()
     if backend == "matplotlib" and os.environ.get("WORKBENCH_RENDERER", "auto") == "auto":
         warnings.warn(
@@ -505,8 +608,6 @@ def render_cloud(
     view : {'iso', 'front', 'side', 'oblique', 'top'} — camera preset from the cloud's bounds.
     point_size : pixels (default 2 per 1024 px of width; highlighted points twice that).
     """
-    import open3d as o3d
-
     xyz = np.column_stack([cloud["x"], cloud["y"], cloud["z"]]).astype(np.float64)
     if xyz.shape[0] == 0:
         msg = "render_cloud: the cloud has no points"
@@ -514,16 +615,16 @@ def render_cloud(
     rgb, highlight, legend = cloud_colours(cloud, color, layers=layers)
     camera = camera_for(xyz, view, size)
     backend = _backend_or_warn()
+    image = None
     if backend == "open3d":
         ps = point_size or max(1.0, round(3.0 * size[0] / 1024))
-        geoms = []
-        for name, sel, s in (("base", ~highlight, ps), ("highlight", highlight, 2 * ps)):
-            if sel.any():
-                pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz[sel]))
-                pcd.colors = o3d.utility.Vector3dVector(rgb[sel])
-                geoms.append((name, pcd, "defaultUnlit", s))
-        image = _render_open3d(geoms, camera, size)
-    else:
+        geoms = [
+            (name, xyz[sel], rgb[sel], None, s)
+            for name, sel, s in (("base", ~highlight, ps), ("highlight", highlight, 2 * ps))
+            if sel.any()
+        ]
+        image, backend = _try_open3d(geoms, camera, size)
+    if image is None:
         image = _render_mpl_points(xyz, rgb, highlight, camera, size)
     return _save(_compose(image, legend, title, backend), path)
 
@@ -569,9 +670,7 @@ def render_mesh(
     title: str | None = None,
     legend: Legend | None = None,
 ) -> Path:
-    """Render a trimesh mesh (its vertex colours, else a height ramp), lit, to a PNG."""
-    import open3d as o3d
-
+    """Render a trimesh mesh (its vertex colours, else a height ramp), hill-shaded, to a PNG."""
     vertices, faces, colours = _mesh_arrays(mesh)
     camera = camera_for(vertices, view, size)
     if legend is None:
@@ -580,14 +679,11 @@ def render_mesh(
             "colour: height z", ramp=("viridis", float(z.min()), float(z.max()), "z (m)")
         )
     backend = _backend_or_warn()
-    colours = colours * _hillshade(vertices, faces)[:, None]
+    colours = np.clip(colours * _hillshade(vertices, faces)[:, None], 0, 1)
+    image = None
     if backend == "open3d":
-        tm = o3d.geometry.TriangleMesh(
-            o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces.astype(np.int32))
-        )
-        tm.vertex_colors = o3d.utility.Vector3dVector(np.clip(colours, 0, 1))
-        image = _render_open3d([("mesh", tm, "defaultUnlit", 1.0)], camera, size)
-    else:
+        image, backend = _try_open3d([("mesh", vertices, colours, faces, 1.0)], camera, size)
+    if image is None:
         image = _render_mpl_mesh(vertices, faces, colours, camera, size)
     return _save(_compose(image, legend, title, backend), path)
 
