@@ -1,9 +1,11 @@
 """Shared by `workbench survey`, `workbench drive` and `workbench demo`: run an acquisition with
-a progress bar and write its run directory (range log, cloud, ground truth, manifest)."""
+a progress bar and write its run directory (range log, cloud, ground truth, manifest), optionally
+mapping it live (`LiveMap`: every block into a `workbench.pipeline.MapPipeline` as it arrives)."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -18,6 +20,9 @@ OUTPUTS = {
     "cloud.ply": "world points with time range angle pan tilt beam scan label keep",
     "ground_truth.npz": "true height field, obstacle cells (+1/-1), object ids on a 0.03 m grid "
     "over the observed area; true ranges and poses per scan",
+    "map.npz": "live map (drive): height, height_smoothed, gradient, memory, hits, last_hit, "
+    "unknown (workbench-map/1)",
+    "obstacles.json": "live map (drive): the segmented obstacles",
     "manifest.json": "inputs, config, versions, seeds, outputs (sha256), results",
 }
 
@@ -77,6 +82,156 @@ def default_scene() -> Path:
     return CONFIG_DIR / "scenes" / "yard.toml"
 
 
+def add_map_arguments(p: argparse.ArgumentParser) -> None:
+    """`--filter/--filters`, `--map-config`, `--no-map`: the live map of an acquisition."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument(
+        "--filter",
+        "-f",
+        default=None,
+        metavar="NAME",
+        help="filter of the live map, default parameters (default: daf; 'none' maps every reading)",
+    )
+    group.add_argument(
+        "--filters", type=Path, metavar="TOML", help="filter chain of the live map: [[filters]]"
+    )
+    p.add_argument(
+        "--map-config",
+        type=Path,
+        default=None,
+        metavar="TOML",
+        help="map config of the live map (default configs/maps/default.toml)",
+    )
+    p.add_argument(
+        "--no-map",
+        action="store_true",
+        help="no live map (no DIR/map.npz, DIR/obstacles.json)",
+    )
+
+
+class LiveMap:
+    """The map of an acquisition built while it runs: `push` every block as it arrives, `write`
+    DIR/map.npz and DIR/obstacles.json at the end (the writers of `workbench map`, so
+    `workbench map --input DIR/scans.npz` with the same filter gives the same layers).
+
+    Parameters
+    ----------
+    robot : RobotConfig — the mount for the per-beam geometry.
+    config : path of a map config TOML, or None (the defaults).
+    filter_name : one filter with its default parameters (default ``daf``), or
+    filters_path : a filter chain TOML (``[[filters]]``); wins over `filter_name`.
+    """
+
+    #: seconds of wall time between two segmentations for the progress bar
+    SEGMENT_EVERY = 1.0
+
+    def __init__(
+        self,
+        robot: Any,
+        config: Path | None = None,
+        *,
+        filter_name: str | None = None,
+        filters_path: Path | None = None,
+    ) -> None:
+        from workbench.cli import CommandError
+        from workbench.pipeline import MapPipeline, load_map_config
+
+        self.robot = robot
+        self.config_path = config
+        self.config = load_map_config(config)
+        if filters_path is not None:
+            from workbench.filters import load_chain
+
+            chain: Any = load_chain(filters_path)
+        else:
+            chain = [{"method": filter_name or "daf"}]
+        try:
+            self.pipe = MapPipeline(robot, self.config, chain)
+        except ValueError as err:
+            raise CommandError(str(err)) from err
+        self.seconds = 0.0
+        self.obstacles = 0
+        self.summary: dict[str, Any] | None = None
+        self.paths: tuple[Path, Path] | None = None
+        self._segmented_at = -math.inf
+
+    def push(self, block: Any) -> None:
+        start = time.perf_counter()
+        self.pipe.push(block)
+        self.seconds += time.perf_counter() - start
+
+    def obstacle_cells(self) -> int:
+        """Cells whose memory (eq. 13) is at least the obstacle threshold, now."""
+        import numpy as np
+
+        memory = self.pipe.memory.grid.data["memory"]
+        return int(np.count_nonzero(memory >= self.config.obstacles.min_memory))
+
+    def postfix(self) -> dict[str, int]:
+        """What the progress bar shows: obstacle cells (every block) and segmented obstacles
+        (at most every SEGMENT_EVERY s of wall time: a labelling of the memory)."""
+        now = time.perf_counter()
+        if now - self._segmented_at >= self.SEGMENT_EVERY:
+            self._segmented_at = now
+            self.obstacles = self._count_obstacles()
+        return {"obstacles": self.obstacles, "obstacle_cells": self.obstacle_cells()}
+
+    def _count_obstacles(self) -> int:
+        import numpy as np
+        from scipy import ndimage
+
+        bounds = self.pipe.height_map.bounds()
+        if bounds is None:
+            return 0
+        obst = self.pipe.memory.values(bounds) >= self.config.obstacles.min_memory
+        eight = self.config.obstacles.connectivity == 8
+        labels, count = ndimage.label(obst, structure=np.ones((3, 3)) if eight else None)
+        if count == 0 or self.config.obstacles.min_cells <= 1:
+            return int(count)
+        sizes = np.bincount(labels.ravel())[1:]
+        return int((sizes >= self.config.obstacles.min_cells).sum())
+
+    def write(self, out_dir: Path, manifest: Any, *, source: str) -> dict[str, Any]:
+        """Finish the map, write DIR/map.npz and DIR/obstacles.json, record them in `manifest`
+        and return the summary (also put in ``manifest.results["map"]``)."""
+        from workbench.io.mapfile import save_map
+        from workbench.io.obstacles import write_obstacles_json
+
+        start = time.perf_counter()
+        layers = self.pipe.finish()
+        self.seconds += time.perf_counter() - start
+        stats = self.pipe.stats
+        layers.meta.update({"input": source, "robot": self.robot.name, "live": True})
+        map_path = save_map(Path(out_dir) / "map.npz", layers)
+        obstacles_path = write_obstacles_json(Path(out_dir) / "obstacles.json", layers)
+        manifest.add_output(map_path, "height map (workbench-map/1 .npz)")
+        manifest.add_output(obstacles_path, "obstacle list (JSON)")
+        manifest.config["map"] = {
+            "config": self.config.to_dict(),
+            "config_file": None if self.config_path is None else str(self.config_path),
+            "filters": layers.meta.get("filters"),
+        }
+        summary = {
+            "live": True,
+            "filters": " + ".join(f.get("method", "?") for f in layers.meta.get("filters", []))
+            or "none",
+            "scans": stats.scans_mapped,
+            "points": stats.points,
+            "ticks": stats.ticks,
+            "cells": list(layers.shape),
+            "cells_known": int((~layers.layers["unknown"]).sum()),
+            "obstacle_cells": int(
+                (layers.layers["memory"] >= self.config.obstacles.min_memory).sum()
+            ),
+            "obstacles": len(layers.obstacles),
+            "seconds": round(self.seconds, 3),
+            "scans_per_s": round(stats.scans_mapped / self.seconds, 1) if self.seconds else None,
+        }
+        manifest.results["map"] = summary
+        self.summary, self.paths = summary, (map_path, obstacles_path)
+        return summary
+
+
 def _save_npz_atomic(path: Path, arrays: dict[str, Any]) -> Path:
     import numpy as np
 
@@ -103,9 +258,14 @@ def acquire_and_write(
     via: str,
     inputs: dict[str, str],
     quiet: bool = False,
+    live_map: LiveMap | None = None,
 ) -> dict[str, Any]:
     """Run `acq` (a `drivers.acquire.Acquisition`) via `via`, write the run directory, return
-    the results recorded in the manifest."""
+    the results recorded in the manifest.
+
+    With `live_map`, every block the acquisition yields is mapped as it arrives (the bar shows
+    the obstacles so far); DIR/map.npz and DIR/obstacles.json are written at the end and the
+    map's summary is ``manifest.results["map"]`` (and `live_map.summary`)."""
     import numpy as np
     from tqdm import tqdm
 
@@ -126,9 +286,17 @@ def acquire_and_write(
         disable=quiet,
         leave=False,
     )
+    on_block = None
+    if live_map is not None:
+
+        def on_block(blk: Any) -> None:
+            live_map.push(blk)
+            if not quiet:
+                bar.set_postfix(live_map.postfix(), refresh=False)
+
     start = time.perf_counter()
     try:
-        block = acq.run(via, progress=bar.update)
+        block = acq.run(via, on_block=on_block, progress=bar.update)
     finally:
         bar.close()
     elapsed = time.perf_counter() - start
@@ -179,6 +347,8 @@ def acquire_and_write(
             "obstacle_cells": int((truth["obstacle"] == 1).sum()),
             "negative_cells": int((truth["obstacle"] == -1).sum()),
         }
+    if live_map is not None:
+        live_map.write(out_dir, manifest, source=f"live {command} ({via})")
     manifest.results.update({command: results})
     manifest.write()
     return results
@@ -201,3 +371,19 @@ def print_summary(out_dir: Path, results: dict[str, Any]) -> None:
     for name in OUTPUTS:
         if (Path(out_dir) / name).exists():
             print(f"  {name}")
+
+
+def print_map_summary(live_map: LiveMap) -> None:
+    """The live map's line: cells, obstacles, filters and the pipeline's own time."""
+    summary = live_map.summary
+    if summary is None:
+        return
+    n_x, n_y = summary["cells"]
+    names = summary["filters"]
+    rate = summary["scans_per_s"]
+    print(
+        f"  live map ({names}): {n_x} x {n_y} cells, {summary['cells_known']} known, "
+        f"{summary['obstacle_cells']} obstacle cells, {summary['obstacles']} obstacles; "
+        f"{summary['scans']} scans mapped in {summary['seconds']:.2f} s"
+        + (f" ({rate:,.0f} scans/s)" if rate else "")
+    )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from workbench.commands._acquisition import add_common_arguments
+from workbench.commands._acquisition import add_common_arguments, add_map_arguments
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,7 +16,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "at the paper's 0.20-0.35 m/s with the turret at tilt -45 deg, scanning the ground ahead "
         "through the virtual LMS291 (or a real LMS with --port); write DIR/scans.npz (range log "
         "with labels and odometry poses), DIR/cloud.ply (the accumulated world cloud), "
-        "DIR/ground_truth.npz and DIR/manifest.json.",
+        "DIR/ground_truth.npz and DIR/manifest.json. Unless --no-map, every block is mapped live "
+        "as it arrives (filter chain, per-beam geometry, height map, terrain, obstacle memory; the "
+        "progress bar shows the obstacles so far): DIR/map.npz and DIR/obstacles.json, the same "
+        "as `workbench map --input DIR/scans.npz` with the same filter and map config.",
     )
     p.add_argument("--path", type=Path, default=None, help="path TOML (default: the scene's)")
     p.add_argument(
@@ -29,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--tilt-deg", type=float, default=None, help="turret tilt (default the path's, -45)"
     )
     add_common_arguments(p)
+    add_map_arguments(p)
     p.set_defaults(run=run)
 
 
@@ -36,25 +40,36 @@ def run(args: argparse.Namespace) -> int:
     from drivers.acquire import Acquisition, default_path, load_path, load_robot_config
     from drivers.sim.scene import load_scene
     from workbench.commands._acquisition import (
+        LiveMap,
         acquire_and_write,
         default_scene,
         lidar_overrides,
+        print_map_summary,
         print_summary,
     )
 
     scene = load_scene(args.scene or default_scene())
     path = load_path(args.path) if args.path else default_path(scene)
+    robot = load_robot_config(args.robot)
     acq = Acquisition.drive(
         scene,
         path,
         speed=args.speed,
         seconds=args.seconds,
         tilt_deg=args.tilt_deg,
-        robot=load_robot_config(args.robot),
+        robot=robot,
         seed=args.seed,
         model=lidar_overrides(args.lidar),
     )
     via = args.port or args.via
+    live_map = None
+    if not getattr(args, "no_map", True):
+        live_map = LiveMap(
+            robot,
+            args.map_config,
+            filter_name=args.filter,
+            filters_path=args.filters,
+        )
     print(acq.describe())
     results = acquire_and_write(
         acq,
@@ -66,6 +81,9 @@ def run(args: argparse.Namespace) -> int:
             "path": str(args.path) if args.path else f"default for {scene.name}",
             "via": via,
         },
+        live_map=live_map,
     )
     print_summary(args.out, results)
+    if live_map is not None:
+        print_map_summary(live_map)
     return 0
