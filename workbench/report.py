@@ -33,7 +33,7 @@ border:1px solid #ddd;padding:.3rem}figure img{max-width:540px;height:auto;displ
 figcaption{font-size:.82rem;color:#555;max-width:540px;margin-top:.2rem}
 code,pre{font-family:ui-monospace,Menlo,Consolas,monospace;font-size:.82rem}
 pre{background:#fff;border:1px solid #ddd;padding:.5rem;overflow:auto;max-height:22rem}
-.muted{color:#777}
+.muted{color:#777}.metrics{display:flex;flex-wrap:wrap;gap:0 1.4rem;align-items:flex-start}
 """
 
 
@@ -309,6 +309,8 @@ def write_report(
                 rows = []
                 for rel, info in sorted(outputs.items()):
                     target = (sec / rel).resolve()
+                    if info.get("kind") == "report":
+                        continue  # the report itself (or an older one)
                     try:
                         href = target.relative_to(out.parent.resolve()).as_posix()
                     except ValueError:

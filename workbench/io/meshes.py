@@ -54,12 +54,22 @@ def slope_deg(height: np.ndarray, cell: float) -> np.ndarray:
     return np.where(np.isfinite(h), slope, np.nan)
 
 
+def height_range(height: np.ndarray) -> tuple[float, float]:
+    """(lo, hi) of the colour ramp: the 1st and 99th percentiles, so a few tall cells (walls)
+    do not flatten the ground into one colour."""
+    h = np.asarray(height, np.float64)
+    if not np.isfinite(h).any():
+        return 0.0, 1.0
+    lo, hi = (float(v) for v in np.nanpercentile(h, [1, 99]))
+    return lo, (hi if hi > lo else lo + 1e-3)
+
+
 def height_colours(height: np.ndarray, memory: np.ndarray | None = None) -> np.ndarray:
     """(n, 4) uint8 RGBA: a perceptual ramp over the height range, obstacles (memory ≥ 1) red."""
     from matplotlib import colormaps
 
     h = np.asarray(height, np.float64)
-    lo, hi = (np.nanmin(h), np.nanmax(h)) if np.isfinite(h).any() else (0.0, 1.0)
+    lo, hi = height_range(h)
     t = np.clip((h - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
     rgba = (colormaps["viridis"](np.nan_to_num(t)) * 255).astype(np.uint8)
     if memory is not None:

@@ -698,15 +698,40 @@ def render_map(
 ) -> Path:
     """The height map as a lit terrain surface (height ramp, obstacle cells red); 'top' looks
     straight down, north up. Unknown cells have no surface (background)."""
-    from workbench.io.meshes import terrain_mesh
+    from workbench.io.meshes import height_range, terrain_mesh
 
     mesh = terrain_mesh(layers)
-    z = np.asarray(mesh.vertex_attributes["height"], np.float64)
-    lo, hi = float(np.nanmin(z)), float(np.nanmax(z))
+    lo, hi = height_range(mesh.vertex_attributes["height"])
     n_obst = len({int(o.get("id", k)) for k, o in enumerate(layers.obstacles)})
     swatches = [("obstacle cell (memory ≥ 1)", (220 / 255, 40 / 255, 40 / 255))]
     if n_obst:
         swatches[0] = (f"obstacle cell, {n_obst} obstacles", swatches[0][1])
     swatches.append(("unknown: no surface", BACKGROUND))
     legend = Legend("height map", tuple(swatches), ramp=("viridis", lo, hi, "height (m)"))
-    return render_mesh(mesh, path, view=view, size=size, title=title, legend=legend)
+    vertices, faces, colours = _mesh_arrays(mesh)
+    colours = np.clip(colours * _hillshade(vertices, faces)[:, None], 0, 1)
+    camera = camera_for(vertices, view, size)
+    backend = _backend_or_warn()
+    image = None
+    if backend == "open3d":
+        # one square point per cell, sized to cover it: a software rasteriser draws points in a
+        # fraction of the time it needs for the same surface as triangles
+        image, backend = _try_open3d(
+            [("cells", vertices, colours, None, _cell_pixels(camera, size, layers.cell))],
+            camera,
+            size,
+        )
+    if image is None:
+        image = _render_mpl_mesh(vertices, faces, colours, camera, size)
+    return _save(_compose(image, legend, title, backend), path)
+
+
+def _cell_pixels(camera: Camera, size: tuple[int, int], cell: float) -> float:
+    """Point size (px) that covers one map cell at the scene's centre."""
+    if camera.ortho is not None:
+        left, right, _, _ = camera.ortho
+        px_per_m = size[0] / (right - left)
+    else:
+        focal = (size[1] / 2) / np.tan(np.deg2rad(camera.fov_deg / 2))
+        px_per_m = focal / float(np.linalg.norm(camera.eye - camera.centre))
+    return float(max(1.0, np.ceil(1.5 * cell * px_per_m)))
