@@ -28,7 +28,7 @@ from typing import Any, Literal
 import numpy as np
 
 from workbench.config import CONFIG_DIR, ConfigValueError, RobotConfig, load_config, spec
-from workbench.geometry import Mount, robot_to_world, scan_to_robot
+from workbench.geometry import Mount, corrected_roll, robot_to_world, scan_to_robot
 from workbench.heightmap import HeightMap
 from workbench.maplayers import MapLayers
 from workbench.scan import ScanBlock
@@ -199,6 +199,7 @@ def deskewed_points(
     tilt_prev: float | None = None,
     pose_prev: np.ndarray | None = None,
     mount: Mount,
+    select: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """World points of consecutive scans, each beam at its own time (eq. 1–6).
 
@@ -212,15 +213,18 @@ def deskewed_points(
     ----------
     ranges : (n_scans, n_beams) float64 — metres, NaN no echo. angles : (n_beams,) rad.
     beam_time : (n_beams,) s or None. t, pan, tilt : (n_scans,). pose : (n_scans, 6).
+    select : optional (rows (k,), beams (k,)) int — compute only these readings.
 
     Returns
     -------
-    (n_scans, n_beams, 3) float64 — metres, world frame; NaN for NaN ranges.
+    (n_scans, n_beams, 3) float64 — metres, world frame; NaN for NaN ranges; (k, 3) with
+    `select`.
     """
     n = t.size
     if beam_time is None or not np.any(beam_time):
         robot = scan_to_robot(ranges, angles, pan, tilt, mount)
-        return robot_to_world(robot, pose)
+        world = robot_to_world(robot, pose)
+        return world if select is None else world[select[0], select[1]]
     # extended sequence [previous?] + scans + [next?]; scan i uses (i, i + 1) when it exists,
     # else (i − 1, i) (the end of a stream), else it is held (a lone scan)
     has_prev, has_next = t_prev is not None, t_next is not None
@@ -243,17 +247,58 @@ def deskewed_points(
     pan1, pan2, tilt1, tilt2 = pane[lo], pane[hi], tilte[lo], tilte[hi]
     pose1, pose2 = posee[lo], posee[hi]
     span = np.where(hold, 1.0, t2 - t1)
-    times = t[:, None] + beam_time[None, :]
-    w = np.where(hold[:, None], 0.0, (times - t1[:, None]) / span[:, None])
-    pan_b = pan1[:, None] * (1 - w) + pan2[:, None] * w
-    tilt_b = tilt1[:, None] * (1 - w) + tilt2[:, None] * w
-    robot = scan_to_robot(ranges, angles, pan_b, tilt_b, mount)
-    if not (pose1.any() or pose2.any()):
-        return robot_to_world(robot, np.zeros(6))
-    pose2 = pose2.copy()
-    pose2[:, 3] = pose1[:, 3] + _wrap(pose2[:, 3] - pose1[:, 3])
-    pose_b = pose1[:, None, :] * (1 - w[..., None]) + pose2[:, None, :] * w[..., None]
-    return robot_to_world(robot, pose_b)
+    if select is None:
+        shape = ranges.shape
+        rows = np.repeat(np.arange(n), shape[1])
+        beams = np.tile(np.arange(shape[1]), n)
+    else:
+        shape = None
+        rows, beams = (np.asarray(a, dtype=np.intp) for a in select)
+    # every reading as its own "scan" of one beam: the same arithmetic, element by element
+    times = t[rows] + beam_time[beams]
+    w = np.where(hold[rows], 0.0, (times - t1[rows]) / span[rows])
+    pan_b = pan1[rows] * (1 - w) + pan2[rows] * w
+    tilt_b = tilt1[rows] * (1 - w) + tilt2[rows] * w
+    robot = scan_to_robot(
+        ranges[rows, beams][None, :], angles[beams], pan_b[None, :], tilt_b[None, :], mount
+    )[0]
+    if pose1.any() or pose2.any():
+        pose2 = pose2.copy()
+        pose2[:, 3] = pose1[:, 3] + _wrap(pose2[:, 3] - pose1[:, 3])
+        world = _pose_apply(robot, pose1[rows], pose2[rows], w)
+    else:
+        world = robot_to_world(robot, np.zeros(6))
+    return world if shape is None else world.reshape(*shape, 3)
+
+
+def _pose_apply(
+    robot: np.ndarray, pose1: np.ndarray, pose2: np.ndarray, w: np.ndarray
+) -> np.ndarray:
+    """`robot_to_world(robot, pose1·(1 − w) + pose2·w)` for (k, 3) points and (k, 6) poses,
+    element by element (no (k, 4, 4) matrices); eq. (5)–(6) as `workbench.geometry.pose_matrix`
+    writes them, the rotation terms in the same order. A level robot (pitch and roll 0 in every
+    pose) skips the terms that vanish."""
+    v = 1 - w
+    x = pose1[:, 0] * v + pose2[:, 0] * w
+    y = pose1[:, 1] * v + pose2[:, 1] * w
+    z = pose1[:, 2] * v + pose2[:, 2] * w
+    th = pose1[:, 3] * v + pose2[:, 3] * w
+    ct, st = np.cos(th), np.sin(th)
+    px, py, pz = robot[:, 0], robot[:, 1], robot[:, 2]
+    out = np.empty_like(robot)
+    if not (pose1[:, 4:].any() or pose2[:, 4:].any()):
+        out[:, 0] = ct * px + (-st) * py + x
+        out[:, 1] = st * px + ct * py + y
+        out[:, 2] = pz + z
+        return out
+    a = pose1[:, 4] * v + pose2[:, 4] * w
+    ph = corrected_roll(a, pose1[:, 5] * v + pose2[:, 5] * w)
+    ca, sa, cf, sf = np.cos(a), np.sin(a), np.cos(ph), np.sin(ph)
+    # summed as numpy's einsum sums the 3-term rows ((first + third) + second): bit-identical
+    out[:, 0] = ct * ca * px + (-ct * sa * cf + st * sf) * pz + (-ct * sa * sf - st * cf) * py + x
+    out[:, 1] = st * ca * px + (-st * sa * cf - ct * sf) * pz + (-st * sa * sf + ct * cf) * py + y
+    out[:, 2] = sa * px + ca * cf * pz + ca * sf * py + z
+    return out
 
 
 # -- the pipeline ------------------------------------------------------------------------------
@@ -541,6 +586,13 @@ class MapPipeline:
         nxt = kb if kb < self._kt.size and not final else None
         prv = ka - 1 if ka >= 1 else None
         ranges = block.ranges[a:b]
+        valid = np.isfinite(ranges)
+        if block.keep is not None:
+            valid &= block.keep[a:b]
+        if self._range_max < math.inf:
+            with np.errstate(invalid="ignore"):
+                valid &= ranges <= self._range_max
+        rows, beams = np.nonzero(valid)
         xyz = deskewed_points(
             ranges,
             block.angles,
@@ -558,17 +610,11 @@ class MapPipeline:
             tilt_prev=None if prv is None else float(self._ktilt[prv]),
             pose_prev=None if prv is None else self._kpose[prv],
             mount=self.mount,
+            select=(rows, beams),
         )
-        valid = np.isfinite(ranges)
-        if block.keep is not None:
-            valid &= block.keep[a:b]
-        if self._range_max < math.inf:
-            with np.errstate(invalid="ignore"):
-                valid &= ranges <= self._range_max
         offset = self._beam_time if self._beam_time is not None else np.zeros(block.n_beams)
-        rows, beams = np.nonzero(valid)
         times = self._kt[ka + rows] + offset[beams]
-        return xyz[rows, beams], times, rows + (a - base)
+        return xyz, times, rows + (a - base)
 
     def _update(
         self,
