@@ -459,7 +459,14 @@ class TickHistory:
     def empty(cls) -> TickHistory:
         return cls(np.empty(0, np.int64), np.empty(0))
 
-    def replay(self, heights: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
+    def replay(
+        self,
+        heights: np.ndarray,
+        neighbours: np.ndarray,
+        *,
+        per_cell: bool = False,
+        select: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Heights at `neighbours` of every (cell, tick) group, as they were after its tick.
 
         Rewinds the touched cells of the pool array `heights` to `before`, then replays the
@@ -467,25 +474,38 @@ class TickHistory:
         right after its tick; `heights` ends in the final state again.
 
         heights : the map's flat height pool (written in place). neighbours : (g, p) int64 pool
-        indices (−1: no tile, NaN). Returns (g, p) float64.
+        indices (−1: no tile, NaN), one row per group, or with `per_cell` (c, p), one row per
+        touched cell (`cells`; a cell's groups share its neighbours). select : optional (g,)
+        bool — gather only for these groups. Returns (g, p) float64, or (selected, p) in group
+        order.
         """
-        out = np.empty(neighbours.shape)
-        if self.group_cell.size == 0:
+        n_groups = self.group_cell.size
+        rows = np.arange(n_groups) if select is None else np.flatnonzero(select)
+        out = np.empty((rows.size, neighbours.shape[1]))
+        if n_groups == 0:
             return out
-        heights[self.index] = self.before
+        # the groups and the gathered rows, each sorted by tick (stable: cell order inside)
         order = np.argsort(self.group_tick, kind="stable")
         ticks = self.group_tick[order]
         cuts = np.flatnonzero(ticks[1:] != ticks[:-1]) + 1
-        target = self.index[self.group_cell]
-        for s, e in zip(
-            np.concatenate(([0], cuts)).tolist(),
-            np.concatenate((cuts, [order.size])).tolist(),
-            strict=True,
-        ):
-            g = order[s:e]
-            heights[target[g]] = self.group_height[g]
-            out[g] = heights[neighbours[g]]
-        out[neighbours < 0] = np.nan
+        starts = np.concatenate(([0], cuts))
+        set_ends = np.concatenate((cuts, [order.size])).tolist()
+        target = self.index[self.group_cell[order]]
+        value = self.group_height[order]
+        row_tick = self.group_tick[rows]
+        row_order = np.argsort(row_tick, kind="stable")
+        nb = neighbours[self.group_cell[rows[row_order]] if per_cell else rows[row_order]]
+        get_ends = np.searchsorted(row_tick[row_order], ticks[starts], side="right").tolist()
+        gathered = np.empty(out.shape)
+        heights[self.index] = self.before
+        s = g0 = 0
+        for e, g1 in zip(set_ends, get_ends, strict=True):
+            heights[target[s:e]] = value[s:e]
+            if g1 > g0:
+                gathered[g0:g1] = heights[nb[g0:g1]]
+            s, g0 = e, g1
+        gathered[nb < 0] = np.nan
+        out[row_order] = gathered
         return out
 
     def at(self, keys: np.ndarray, ticks: np.ndarray, current: np.ndarray) -> np.ndarray:

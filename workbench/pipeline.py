@@ -675,14 +675,15 @@ class MapPipeline:
         observed = np.isfinite(hist.group_height)
         n_obs = int(observed.sum())
         n_obst = 0
-        if hist.group_cell.size:
-            keys = hist.cells[hist.group_cell]
-            nb = hm.grid.neighbour_index(keys, self._dm, self._dn)
-            patches = hist.replay(hm.grid.data[hm.surface_field], nb)
         if n_obs:
-            keys = keys[observed]
+            # neighbours once per touched cell; heights only for the observed (cell, tick)s
+            nb = hm.grid.neighbour_index(hist.cells, self._dm, self._dn)
+            patches = hist.replay(
+                hm.grid.data[hm.surface_field], nb, per_cell=True, select=observed
+            )
+            keys = hist.cells[hist.group_cell[observed]]
             g = gradient_at(
-                patches[observed].reshape(n_obs, self._patch, self._patch),
+                patches.reshape(n_obs, self._patch, self._patch),
                 mode=cfg.mode,
                 quantum=hm.quantum,
                 radius=cfg.smoothing.radius,

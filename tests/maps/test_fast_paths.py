@@ -8,6 +8,7 @@ import pytest
 
 from drivers.lms2xx.timing import beam_layout
 from workbench.geometry import Mount, robot_to_world
+from workbench.heightmap import HeightMap
 from workbench.pipeline import _pose_apply, deskewed_points
 
 
@@ -65,3 +66,36 @@ def test_deskewed_points_of_selected_readings_equal_the_full_computation(ends):
     assert got.shape == (rows.size, 3)
     assert np.array_equal(got, full[rows, beams])
     assert np.isnan(full[np.isnan(ranges)]).all()
+
+
+@pytest.mark.parametrize("min_hits", [1, 2])
+def test_replay_per_cell_of_selected_groups_equals_the_history_lookup(min_hits):
+    gen = np.random.default_rng(13)
+    n = 3000
+    xyz = np.column_stack(
+        [gen.uniform(-0.5, 0.5, n), gen.uniform(-0.5, 0.5, n), gen.normal(0, 0.1, n)]
+    )
+    t = np.sort(gen.uniform(0, 4, n))
+    hm = HeightMap(tile=8, min_hits=min_hits)
+    hm.add_points(xyz[:500], t[:500])
+    hist = hm.add_points_ticked(xyz[500:], t[500:], np.floor(t[500:] / 0.04).astype(np.int64))
+    off = np.arange(5) - 2
+    dm, dn = np.repeat(off, 5), np.tile(off, 5)
+    select = gen.random(hist.group_cell.size) < 0.6
+    pool = hm.grid.data[hm.surface_field]
+    final = pool.copy()
+    got = hist.replay(
+        pool, hm.grid.neighbour_index(hist.cells, dm, dn), per_cell=True, select=select
+    )
+    assert np.array_equal(pool, final, equal_nan=True)  # the pool ends as it was
+    # the slow form: every neighbour's height after the group's tick, looked up one by one
+    m, n_ = hm.grid.cells(hist.cells[hist.group_cell[select]])
+    keys = hm.grid.keys(m[:, None] + dm, n_[:, None] + dn)
+    ticks = np.broadcast_to(hist.group_tick[select][:, None], keys.shape)
+    want = hist.at(keys, ticks, hm.grid.gather(hm.surface_field, keys))
+    assert got.shape == (int(select.sum()), 25)
+    assert np.array_equal(got, want, equal_nan=True)
+    per_group = hist.replay(
+        pool, hm.grid.neighbour_index(hist.cells[hist.group_cell], dm, dn), select=select
+    )
+    assert np.array_equal(per_group, got, equal_nan=True)
