@@ -95,20 +95,89 @@ def _sub_results(run_dir: Path, key: str) -> dict[str, Any]:
     return load_manifest(run_dir).get("results", {}).get(key, {})
 
 
+def _chain(name: str) -> str:
+    from workbench.config import CONFIG_DIR
+
+    return str(CONFIG_DIR / "filters" / name)
+
+
+#: the DAF as the paper uses it in motion: δ = σ(ρ) + (|v_target| + |v_robot|)·T, with the
+#: σ(ρ) table, pedestrians at 1 m/s and the robot's speed from its poses; a survey's turret
+#: sweep is the paper's Fig. 5 case (δ = 3 cm)
+DRIVE_CHAIN, SURVEY_CHAIN = "daf-pose-sigma-table.toml", "paper-turret.toml"
+
+
 def _filter(ctx: DemoContext) -> dict[str, Any]:
     drive = ctx.out / "drive"
     out = drive / "filtered-daf.npz"
-    _cli(["filter", "--method", "daf", "--input", str(drive / "scans.npz"), "--output", str(out)])
-    return {"output": str(out.relative_to(ctx.out))}
+    _cli(
+        [
+            *("filter", "--config", _chain(DRIVE_CHAIN)),
+            *("--input", str(drive / "scans.npz"), "--output", str(out)),
+        ]
+    )
+    return {"output": str(out.relative_to(ctx.out)), "chain": DRIVE_CHAIN}
 
 
 def _map(ctx: DemoContext) -> dict[str, Any]:
     results = {}
-    for name, src in (("map", ctx.out / "drive"), ("survey-map", ctx.out / "survey")):
+    for name, src, chain in (
+        ("map", ctx.out / "drive", DRIVE_CHAIN),
+        ("survey-map", ctx.out / "survey", SURVEY_CHAIN),
+    ):
         run_dir = ctx.out / name
-        _cli(["map", "--input", str(src / "scans.npz"), "--out", str(run_dir), "--filter", "daf"])
+        _cli(
+            [
+                *("map", "--input", str(src / "scans.npz")),
+                *("--out", str(run_dir), "--filters", _chain(chain)),
+            ]
+        )
         results[name] = _sub_results(run_dir, "map")
     return results
+
+
+def _exports(ctx: DemoContext) -> dict[str, Any]:
+    """Every planner/GIS/3D format of the maps and clouds (each bundle lists its files)."""
+    written = {}
+    for name in ("map", "survey-map", "survey", "drive"):
+        _cli(
+            [
+                "export",
+                str(ctx.out / name),
+                "--format",
+                "all",
+                "--out",
+                str(ctx.out / name / "exports"),
+            ]
+        )
+        written[name] = sorted(p.name for p in (ctx.out / name / "exports").iterdir())
+    mesh = ctx.out / "survey" / "exports" / "surface-poisson.ply"
+    _cli(
+        ["export", str(ctx.out / "survey" / "cloud.ply"), "--method", "poisson", "--out", str(mesh)]
+    )
+    written["survey-surface"] = [mesh.name]
+    return written
+
+
+def _renders(ctx: DemoContext) -> dict[str, Any]:
+    shots = {
+        "survey/render-height.png": [str(ctx.out / "survey" / "cloud.ply"), "--color", "height"],
+        "drive/render-keep.png": [str(ctx.out / "drive" / "filtered-daf.npz"), "--color", "keep"],
+        "map/render-map.png": [str(ctx.out / "map" / "map.npz")],
+    }
+    for target, argv in shots.items():
+        _cli(["render", *argv, "--out", str(ctx.out / target)])
+    return {"renders": sorted(shots)}
+
+
+def _report(ctx: DemoContext) -> dict[str, Any]:
+    from workbench.report import write_report
+
+    # the demo's own manifest is written after the steps; write a provisional one so the
+    # report sees the run's steps, then the final one below keeps the report as an output
+    path = write_report(ctx.out)
+    print(f"report: {path}")
+    return {"report": str(path.relative_to(ctx.out))}
 
 
 #: the demo, in order; later issues append their steps here
@@ -117,6 +186,11 @@ STEPS: list[Step] = [
     Step("drive", "a drive through the yard at 0.30 m/s, tilt -45 deg (DIR/drive)", _drive),
     Step("filter", "the DAF on the drive's scans, scored against the labels", _filter),
     Step("map", "height map, terrain and obstacle memory of the drive and the survey", _map),
+    Step("exports", "GeoTIFF, ASCII grid, PNGs, Nav2 map, obstacles, meshes, PCD, LAS", _exports),
+    Step(
+        "renders", "Open3D renders of the survey cloud, the filter decision and the map", _renders
+    ),
+    Step("report", "one self-contained HTML report of the whole run (DIR/report.html)", _report),
 ]
 
 
