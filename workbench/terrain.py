@@ -8,6 +8,7 @@ heights (unknown = 0) against 2 quanta. Pure numpy/scipy.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, Literal
 
@@ -142,28 +143,87 @@ def gradient_at(
         a = np.nan_to_num(quantise(inner, quantum), nan=0.0)
         g = np.abs(a - a[:, 4:5]).max(axis=1) * quantum
     else:
-        holes_u, holes_p = np.nonzero(np.isnan(inner))
-        if holes_u.size:
-            # eq. (11) normalised over the known cells, only at the holes of the 3×3
-            w = gaussian_kernel(r, k).ravel()
-            taps = ((np.arange(2 * r + 1)[:, None] - r) * size + np.arange(2 * r + 1) - r).ravel()
-            base = holes_u * (size * size) + pos[holes_p]
-            num = np.zeros(holes_u.size)
-            den = np.zeros(holes_u.size)
-            values = patches.reshape(-1)
-            for tap, weight in zip(taps.tolist(), w.tolist(), strict=True):
-                v = values[base + tap]
-                known = ~np.isnan(v)
-                num += np.where(known, v, 0.0) * weight
-                den += known * weight
+        holes = np.isnan(inner)
+        rows = np.flatnonzero(holes.any(axis=1))
+        if rows.size:
+            # eq. (11) normalised over the known cells at the holes of the 3×3, over the patches
+            # that have holes: the weighted sum of the known heights around each of the 9 cells
+            # as one matrix product; the known weight tap by tap as before, or (R = 1) looked up
+            # from the known pattern (9 bits, an exact matrix product in float)
+            ops = _fill_operators(r, float(k), size)
+            known = ~np.isnan(flat[rows])
+            num = _matmul_one_thread(np.where(known, flat[rows], 0.0), ops["weights"])
+            if "bits" in ops:
+                pattern = _matmul_one_thread(known.astype(np.float64), ops["bits"])
+                den = ops["pattern_weight"][pattern.astype(np.intp)]
+            else:  # tap by tap, in the same order as the table
+                den = np.zeros(num.shape)
+                for cols, weight in zip(ops["columns"], ops["w"].tolist(), strict=True):
+                    den += known[:, cols] * weight
             fill = np.full(num.shape, np.nan)
-            np.divide(num, den, out=fill, where=(den >= min_weight * w.sum()) & (den > 0))
+            np.divide(num, den, out=fill, where=(den >= min_weight * ops["total"]) & (den > 0))
             inner = inner.copy()
-            inner[holes_u, holes_p] = fill
+            inner[rows] = np.where(holes[rows], fill, inner[rows])
         with np.errstate(invalid="ignore"):
             g = np.fmax.reduce(np.abs(inner - centre), axis=1)
     g[np.isnan(centre[:, 0])] = np.nan
     return g
+
+
+#: multiply-adds per matrix product below which OpenBLAS stays on one thread (its GEMM
+#: threshold is 65,536 × 4): a second thread costs a scheduler wake-up per call on a busy machine,
+#: far more than these skinny products take
+_ONE_THREAD_MACS = 200_000
+
+
+def _matmul_one_thread(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b for a tall (n, k) `a` and a small (k, m) `b`, in row blocks small enough for BLAS
+    to run each on the calling thread (the same numbers: every row is its own dot products)."""
+    out = np.empty((a.shape[0], b.shape[1]))
+    step = max(16, _ONE_THREAD_MACS // max(1, b.shape[0] * b.shape[1]))
+    for s in range(0, a.shape[0], step):
+        np.matmul(a[s : s + step], b, out=out[s : s + step])
+    return out
+
+
+#: known patterns up to this many taps get their weight from a table (R = 1: 9 taps, 512 rows)
+_PATTERN_TAPS = 9
+
+
+@functools.lru_cache(maxsize=16)
+def _fill_operators(radius: int, k: float, size: int) -> dict[str, Any]:
+    """For `gradient_at`'s gap filling on flat (size²) patches: `weights` (size², 9), eq. (11)'s
+    weights around each cell of the central 3×3; `total`, the kernel's weight; `columns` (taps, 9),
+    the flat patch position of every tap around each of the 9 cells, and `w` the tap weights; for
+    small kernels `bits` (size², 9), tap bit 2^tap at each position, and `pattern_weight`, the
+    weight of every known pattern summed tap by tap."""
+    kernel = gaussian_kernel(radius, k)
+    w = kernel.ravel()
+    span = np.arange(2 * radius + 1) - radius
+    taps = (span[:, None] * size + span[None, :]).ravel()
+    pos = ((np.arange(3)[:, None] + radius) * size + np.arange(3)[None, :] + radius).ravel()
+    weights = np.zeros((size * size, 9))
+    for q, centre in enumerate(pos.tolist()):
+        weights[centre + taps, q] = w
+    out: dict[str, Any] = {
+        "weights": weights,
+        "total": w.sum(),
+        "columns": pos[None, :] + taps[:, None],
+        "w": w,
+    }
+    if taps.size <= _PATTERN_TAPS:
+        bits = np.zeros((size * size, 9))
+        for q, centre in enumerate(pos.tolist()):
+            bits[centre + taps, q] = 2.0 ** np.arange(taps.size)
+        patterns = np.arange(1 << taps.size)
+        pattern_weight = np.zeros(patterns.size)
+        for tap, weight in enumerate(w.tolist()):
+            pattern_weight += ((patterns >> tap) & 1) * weight
+        out["bits"], out["pattern_weight"] = bits, pattern_weight
+    for array in out.values():
+        if isinstance(array, np.ndarray):
+            array.setflags(write=False)
+    return out
 
 
 class ObstacleMemory:

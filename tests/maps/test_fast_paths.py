@@ -8,8 +8,9 @@ import pytest
 
 from drivers.lms2xx.timing import beam_layout
 from workbench.geometry import Mount, robot_to_world
-from workbench.heightmap import HeightMap
+from workbench.heightmap import HeightMap, gaussian_kernel
 from workbench.pipeline import _pose_apply, deskewed_points
+from workbench.terrain import gradient_at, is_obstacle
 
 
 @pytest.mark.parametrize("level", [True, False])
@@ -99,3 +100,51 @@ def test_replay_per_cell_of_selected_groups_equals_the_history_lookup(min_hits):
         pool, hm.grid.neighbour_index(hist.cells[hist.group_cell], dm, dn), select=select
     )
     assert np.array_equal(per_group, got, equal_nan=True)
+
+
+def _gradient_at_tap_by_tap(patches, *, radius, k, min_weight):
+    """The metric gradient_at as first written: the gap filling tap by tap at each hole."""
+    u, size, _ = patches.shape
+    r = radius
+    flat = patches.reshape(u, size * size)
+    pos = ((np.arange(3)[:, None] + r) * size + np.arange(3)[None, :] + r).ravel()
+    inner = flat[:, pos].copy()
+    centre = inner[:, 4:5].copy()
+    holes_u, holes_p = np.nonzero(np.isnan(inner))
+    w = gaussian_kernel(r, k).ravel()
+    taps = ((np.arange(2 * r + 1)[:, None] - r) * size + np.arange(2 * r + 1) - r).ravel()
+    base = holes_u * (size * size) + pos[holes_p]
+    num = np.zeros(holes_u.size)
+    den = np.zeros(holes_u.size)
+    values = patches.reshape(-1)
+    for tap, weight in zip(taps.tolist(), w.tolist(), strict=True):
+        v = values[base + tap]
+        known = ~np.isnan(v)
+        num += np.where(known, v, 0.0) * weight
+        den += known * weight
+    fill = np.full(num.shape, np.nan)
+    np.divide(num, den, out=fill, where=(den >= min_weight * w.sum()) & (den > 0))
+    inner[holes_u, holes_p] = fill
+    with np.errstate(invalid="ignore"):
+        g = np.fmax.reduce(np.abs(inner - centre), axis=1)
+    g[np.isnan(centre[:, 0])] = np.nan
+    return g
+
+
+@pytest.mark.parametrize(
+    ("radius", "k", "min_weight", "unknown"),
+    [(1, 1.0, 0.4, 0.5), (1, 0.3, 0.2, 0.3), (1, 2.0, 0.6, 0.8), (2, 1.0, 0.4, 0.5)],
+)
+def test_gradient_at_gap_filling_equals_the_tap_by_tap_form(radius, k, min_weight, unknown):
+    gen = np.random.default_rng(14)
+    size = 2 * radius + 3
+    patches = gen.normal(0.0, 0.03, (5000, size, size))
+    patches[gen.random(patches.shape) < unknown] = np.nan
+    patches[:50] = np.nan  # wholly unknown patches
+    patches[50:100] = gen.normal(0.0, 0.03, (50, size, size))  # no holes
+    got = gradient_at(patches, radius=radius, k=k, min_weight=min_weight)
+    want = _gradient_at_tap_by_tap(patches, radius=radius, k=k, min_weight=min_weight)
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+    assert np.allclose(got, want, rtol=0, atol=1e-15, equal_nan=True)
+    assert np.array_equal(is_obstacle(got, 0.04), is_obstacle(want, 0.04))
+    assert np.isfinite(got).sum() > 1000
