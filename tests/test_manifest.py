@@ -16,4 +16,10 @@ def test_manifest_records_outputs_with_hashes_and_merges_runs(tmp_path: Path) ->
     assert set(got["outputs"]) == {"a.txt", "b.txt"}
     assert got["outputs"]["a.txt"]["sha256"] == file_sha256(tmp_path / "a.txt")
     assert got["seeds"] == {"scene": 1, "noise": 2}
-    assert got["command"] == "drive" and got["history"][0]["command"] == "survey"
+    # the run keeps the command that made it; later ones are history, their settings nested
+    assert got["command"] == "survey" and got["history"][0]["command"] == "drive"
+    m3 = Manifest(tmp_path, "render", config={"color": "height"})
+    m3.write()
+    got = load_manifest(tmp_path)
+    assert got["config"]["render"] == {"color": "height"} and "color" not in got["config"]
+    assert [h["command"] for h in got["history"]] == ["drive", "render"]

@@ -70,14 +70,22 @@ class Manifest:
                 old = json.loads(existing.read_text())
             except (OSError, json.JSONDecodeError):
                 old = {}
+            first = old.get("command")
+            later = first is not None and first != self.command
             for key in ("inputs", "config", "seeds", "outputs", "results"):
                 merged = dict(old.get(key, {}))
-                merged.update(getattr(self, key))
+                mine = getattr(self, key)
+                if later and key in ("inputs", "config") and mine:
+                    # a later command adding to a run (export, render, report …): the run keeps
+                    # the command that made it, and the newcomer's settings go under its name
+                    merged[self.command] = mine
+                else:
+                    merged.update(mine)
                 setattr(self, key, merged)
-            self._history = [
-                *old.get("history", []),
-                {"command": old.get("command"), "started": old.get("started")},
-            ]
+            entry = {"command": self.command, "started": self.started}
+            self._history = [*old.get("history", []), entry] if later else old.get("history", [])
+            if later:
+                self.command, self.started = first, old.get("started", self.started)
         else:
             self._history = []
 

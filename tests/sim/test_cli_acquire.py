@@ -94,3 +94,5 @@ def test_demo_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert (out / "drive" / "filtered-daf.npz").exists()
     assert (out / "map" / "map.npz").exists() and (out / "survey-map" / "map.npz").exists()
     assert manifest["results"]["map"]["map"]["scans"] == 563
+    assert 0.0 <= manifest["results"]["filter"]["metrics"]["impulse_removed"] <= 1.0
+    assert (out / "report.html").exists() and "report.html" in manifest["outputs"]

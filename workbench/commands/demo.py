@@ -116,7 +116,16 @@ def _filter(ctx: DemoContext) -> dict[str, Any]:
             *("--input", str(drive / "scans.npz"), "--output", str(out)),
         ]
     )
-    return {"output": str(out.relative_to(ctx.out)), "chain": DRIVE_CHAIN}
+    from workbench.io import load_range_log
+    from workbench.metrics import reading_metrics
+
+    block = load_range_log(out)
+    scores = reading_metrics(block.labels, block.keep)
+    return {
+        "output": str(out.relative_to(ctx.out)),
+        "chain": DRIVE_CHAIN,
+        "metrics": {k: v for k, v in scores.items() if isinstance(v, int | float)},
+    }
 
 
 def _map(ctx: DemoContext) -> dict[str, Any]:
@@ -173,8 +182,6 @@ def _renders(ctx: DemoContext) -> dict[str, Any]:
 def _report(ctx: DemoContext) -> dict[str, Any]:
     from workbench.report import write_report
 
-    # the demo's own manifest is written after the steps; write a provisional one so the
-    # report sees the run's steps, then the final one below keeps the report as an output
     path = write_report(ctx.out)
     print(f"report: {path}")
     return {"report": str(path.relative_to(ctx.out))}
@@ -243,22 +250,30 @@ def run(args: argparse.Namespace) -> int:
         out=args.out, quick=args.quick, via=args.via, seed=args.seed, scene=args.scene
     )
     ctx.out.mkdir(parents=True, exist_ok=True)
-    timings = {}
+    timings: dict[str, float] = {}
+
+    def record() -> None:
+        # after every step, so a later step (the report) and an interrupted demo see what ran
+        manifest = Manifest(
+            ctx.out,
+            "demo",
+            inputs={"scene": str(ctx.scene_path), "via": ctx.via, "quick": ctx.quick},
+            seeds={"simulator": ctx.seed},
+        )
+        manifest.results.update(
+            {"steps": [s.name for s in steps], "step_seconds": timings, **ctx.results}
+        )
+        report = ctx.out / "report.html"
+        if report.exists():
+            manifest.add_output(report, "report")
+        manifest.write()
+
     start = time.perf_counter()
     for k, step in enumerate(steps, start=1):
         print(f"[{k}/{len(steps)}] {step.name}: {step.help}")
         t0 = time.perf_counter()
         ctx.results[step.name] = step.fn(ctx)
         timings[step.name] = round(time.perf_counter() - t0, 2)
-    manifest = Manifest(
-        ctx.out,
-        "demo",
-        inputs={"scene": str(ctx.scene_path), "via": ctx.via, "quick": ctx.quick},
-        seeds={"simulator": ctx.seed},
-    )
-    manifest.results.update(
-        {"steps": [s.name for s in steps], "step_seconds": timings, **ctx.results}
-    )
-    manifest.write()
+        record()
     print(f"demo: {len(steps)} steps in {time.perf_counter() - start:.1f} s -> {ctx.out}")
     return 0
