@@ -501,8 +501,8 @@ class TickHistory:
         s = g0 = 0
         for e, g1 in zip(set_ends, get_ends, strict=True):
             heights[target[s:e]] = value[s:e]
-            if g1 > g0:
-                gathered[g0:g1] = heights[nb[g0:g1]]
+            if g1 > g0:  # −1 (no tile) reads any cell: overwritten below
+                np.take(heights, nb[g0:g1], out=gathered[g0:g1], mode="clip")
             s, g0 = e, g1
         gathered[nb < 0] = np.nan
         out[row_order] = gathered

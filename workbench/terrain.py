@@ -144,26 +144,29 @@ def gradient_at(
         g = np.abs(a - a[:, 4:5]).max(axis=1) * quantum
     else:
         holes = np.isnan(inner)
-        rows = np.flatnonzero(holes.any(axis=1))
-        if rows.size:
-            # eq. (11) normalised over the known cells at the holes of the 3×3, over the patches
-            # that have holes: the weighted sum of the known heights around each of the 9 cells
-            # as one matrix product; the known weight tap by tap as before, or (R = 1) looked up
-            # from the known pattern (9 bits, an exact matrix product in float)
+        if holes.any():
+            # eq. (11) normalised over the known cells at the holes of the 3×3, in blocks of
+            # patches (cache-sized): the weighted sum of the known heights around each of the 9
+            # cells as one matrix product; the known weight tap by tap as first written, or
+            # (R = 1) looked up from the known pattern (9 bits, an exact matrix product)
             ops = _fill_operators(r, float(k), size)
-            known = ~np.isnan(flat[rows])
-            num = _matmul_one_thread(np.where(known, flat[rows], 0.0), ops["weights"])
-            if "bits" in ops:
-                pattern = _matmul_one_thread(known.astype(np.float64), ops["bits"])
-                den = ops["pattern_weight"][pattern.astype(np.intp)]
-            else:  # tap by tap, in the same order as the table
-                den = np.zeros(num.shape)
-                for cols, weight in zip(ops["columns"], ops["w"].tolist(), strict=True):
-                    den += known[:, cols] * weight
-            fill = np.full(num.shape, np.nan)
-            np.divide(num, den, out=fill, where=(den >= min_weight * ops["total"]) & (den > 0))
+            least = min_weight * ops["total"]
             inner = inner.copy()
-            inner[rows] = np.where(holes[rows], fill, inner[rows])
+            for s in range(0, u, _FILL_BLOCK):
+                part = flat[s : s + _FILL_BLOCK]
+                known = ~np.isnan(part)
+                num = _matmul_one_thread(np.where(known, part, 0.0), ops["weights"])
+                if "bits" in ops:
+                    pattern = _matmul_one_thread(known.astype(np.float64), ops["bits"])
+                    den = ops["pattern_weight"][pattern.astype(np.intp)]
+                else:
+                    den = np.zeros(num.shape)
+                    for cols, weight in zip(ops["columns"], ops["w"].tolist(), strict=True):
+                        den += known[:, cols] * weight
+                fill = np.full(num.shape, np.nan)
+                np.divide(num, den, out=fill, where=(den >= least) & (den > 0))
+                block = inner[s : s + _FILL_BLOCK]
+                np.copyto(block, fill, where=holes[s : s + _FILL_BLOCK])
         with np.errstate(invalid="ignore"):
             g = np.fmax.reduce(np.abs(inner - centre), axis=1)
     g[np.isnan(centre[:, 0])] = np.nan
@@ -174,6 +177,10 @@ def gradient_at(
 #: threshold is 65,536 × 4): a second thread costs a scheduler wake-up per call on a busy machine,
 #: far more than these skinny products take
 _ONE_THREAD_MACS = 200_000
+
+
+#: patches per block of `gradient_at`'s gap filling (its temporaries stay in cache)
+_FILL_BLOCK = 4096
 
 
 def _matmul_one_thread(a: np.ndarray, b: np.ndarray) -> np.ndarray:
