@@ -428,6 +428,21 @@ def _mean(total: np.ndarray, count: np.ndarray) -> np.ndarray:
     return total / (count * _MEAN_SCALE)
 
 
+def _running_max(values: np.ndarray, run: np.ndarray) -> np.ndarray:
+    """The running maximum of `values` within each run of equal `run` labels (runs contiguous):
+    a doubling scan, x[i] = max(x[i], x[i − d]) for d = 1, 2, 4, … while i − d is in the same
+    run — ⌈log2(longest run)⌉ vectorised steps, exact."""
+    out = values.copy()
+    step = 1
+    while step < out.size:
+        same = run[step:] == run[:-step]
+        if not same.any():
+            break
+        np.copyto(out[step:], np.maximum(out[step:], out[:-step]), where=same)
+        step *= 2
+    return out
+
+
 class TickHistory:
     """The cells one `HeightMap` update touched and their heights after each tick.
 
@@ -701,12 +716,7 @@ class HeightMap:
                 ends_s = np.append(starts_s[1:], n_pts) - 1
                 seg_max = np.maximum.reduceat(zs, starts_s)
                 seg_visit = visit[starts_s]
-                n_seg = starts_s.size
-                by_z = np.argsort(seg_max, kind="stable")
-                rank = np.empty(n_seg, np.int64)
-                rank[by_z] = np.arange(n_seg)
-                run_rank = np.maximum.accumulate(seg_visit * n_seg + rank) - seg_visit * n_seg
-                seg_running = seg_max[by_z][run_rank]
+                seg_running = _running_max(seg_max, seg_visit)
                 seg_cont = cont[starts_s]
                 seg_running[seg_cont] = np.fmax(
                     seg_running[seg_cont], before[cell_of_point[starts_s[seg_cont]]]

@@ -8,7 +8,7 @@ import pytest
 
 from drivers.lms2xx.timing import beam_layout
 from workbench.geometry import Mount, robot_to_world
-from workbench.heightmap import HeightMap, gaussian_kernel
+from workbench.heightmap import HeightMap, _running_max, gaussian_kernel
 from workbench.pipeline import _pose_apply, deskewed_points
 from workbench.terrain import gradient_at, is_obstacle
 
@@ -148,3 +148,22 @@ def test_gradient_at_gap_filling_equals_the_tap_by_tap_form(radius, k, min_weigh
     assert np.allclose(got, want, rtol=0, atol=1e-15, equal_nan=True)
     assert np.array_equal(is_obstacle(got, 0.04), is_obstacle(want, 0.04))
     assert np.isfinite(got).sum() > 1000
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_running_max_equals_the_rank_form(seed):
+    gen = np.random.default_rng(seed)
+    lengths = gen.integers(1, [2, 9, 300][seed], 400)
+    run = np.repeat(np.arange(lengths.size), lengths) * 3  # labels need not be consecutive
+    values = np.round(gen.normal(0.0, 1.0, run.size), 2)  # ties too
+    # the rank form it replaced: ranks offset by run, accumulated
+    n = values.size
+    by_z = np.argsort(values, kind="stable")
+    rank = np.empty(n, np.int64)
+    rank[by_z] = np.arange(n)
+    want = values[by_z][np.maximum.accumulate(run * n + rank) - run * n]
+    got = _running_max(values, run)
+    assert np.array_equal(got, want)
+    for label in np.unique(run)[:20]:  # and by definition
+        sel = run == label
+        assert np.array_equal(got[sel], np.maximum.accumulate(values[sel]))
