@@ -428,6 +428,14 @@ def _mean(total: np.ndarray, count: np.ndarray) -> np.ndarray:
     return total / (count * _MEAN_SCALE)
 
 
+def _stable_order(ticks: np.ndarray) -> np.ndarray:
+    """`np.argsort(ticks, kind="stable")`; as 16-bit offsets when the ticks span fewer than
+    32,768 (numpy sorts those by radix, in linear time: the same permutation)."""
+    if ticks.size and int(ticks.max()) - int(ticks.min()) < (1 << 15):
+        return np.argsort((ticks - ticks.min()).astype(np.int16), kind="stable")
+    return np.argsort(ticks, kind="stable")
+
+
 def _running_max(values: np.ndarray, run: np.ndarray) -> np.ndarray:
     """The running maximum of `values` within each run of equal `run` labels (runs contiguous):
     a doubling scan, x[i] = max(x[i], x[i − d]) for d = 1, 2, 4, … while i − d is in the same
@@ -500,7 +508,7 @@ class TickHistory:
         if n_groups == 0:
             return out
         # the groups and the gathered rows, each sorted by tick (stable: cell order inside)
-        order = np.argsort(self.group_tick, kind="stable")
+        order = _stable_order(self.group_tick)
         ticks = self.group_tick[order]
         cuts = np.flatnonzero(ticks[1:] != ticks[:-1]) + 1
         starts = np.concatenate(([0], cuts))
@@ -508,7 +516,7 @@ class TickHistory:
         target = self.index[self.group_cell[order]]
         value = self.group_height[order]
         row_tick = self.group_tick[rows]
-        row_order = np.argsort(row_tick, kind="stable")
+        row_order = _stable_order(row_tick)
         nb = neighbours[self.group_cell[rows[row_order]] if per_cell else rows[row_order]]
         get_ends = np.searchsorted(row_tick[row_order], ticks[starts], side="right").tolist()
         gathered = np.empty(out.shape)

@@ -8,7 +8,7 @@ import pytest
 
 from drivers.lms2xx.timing import beam_layout
 from workbench.geometry import Mount, robot_to_world
-from workbench.heightmap import HeightMap, _running_max, gaussian_kernel
+from workbench.heightmap import HeightMap, _running_max, _stable_order, gaussian_kernel
 from workbench.pipeline import _pose_apply, deskewed_points
 from workbench.terrain import gradient_at, is_obstacle
 
@@ -167,3 +167,12 @@ def test_running_max_equals_the_rank_form(seed):
     for label in np.unique(run)[:20]:  # and by definition
         sel = run == label
         assert np.array_equal(got[sel], np.maximum.accumulate(values[sel]))
+
+
+@pytest.mark.parametrize("span", [1, 100, 32_767, 32_768, 10**9])
+def test_stable_order_equals_a_stable_argsort(span):
+    gen = np.random.default_rng(span % 1000)
+    ticks = gen.integers(-5, span - 5, 5000, endpoint=True).astype(np.int64)
+    ticks[:2] = -5, span - 5  # the whole span
+    assert np.array_equal(_stable_order(ticks), np.argsort(ticks, kind="stable"))
+    assert _stable_order(np.empty(0, np.int64)).size == 0
