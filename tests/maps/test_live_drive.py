@@ -30,7 +30,9 @@ def _same_layers(a, b) -> None:
 @pytest.mark.parametrize(
     ("live_args", "map_args"),
     [
-        ([], ["--filter", "daf"]),  # the default live filter is the DAF
+        ([], []),  # both default to the DAF in motion (σ(ρ) table, v from poses)
+        ([], ["--filters", str(CONFIG_DIR / "filters" / "daf-pose-sigma-table.toml")]),
+        (["--filter", "daf"], ["--filter", "daf"]),
         (
             ["--filters", str(CONFIG_DIR / "filters" / "daf-shadow.toml"), "--map-config",
              str(CONFIG_DIR / "maps" / "paper.toml")],
@@ -38,7 +40,7 @@ def _same_layers(a, b) -> None:
              str(CONFIG_DIR / "maps" / "paper.toml")],
         ),
     ],
-    ids=["daf", "chain-paper"],
+    ids=["default", "default-is-motion-chain", "daf", "chain-paper"],
 )  # fmt: skip
 def test_live_map_equals_the_offline_map_of_the_range_log(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], live_args, map_args

@@ -90,7 +90,8 @@ def add_map_arguments(p: argparse.ArgumentParser) -> None:
         "-f",
         default=None,
         metavar="NAME",
-        help="filter of the live map, default parameters (default: daf; 'none' maps every reading)",
+        help="filter of the live map with its default parameters; 'none' maps every reading "
+        "(default: the DAF in motion, configs/filters/daf-pose-sigma-table.toml)",
     )
     group.add_argument(
         "--filters", type=Path, metavar="TOML", help="filter chain of the live map: [[filters]]"
@@ -144,7 +145,9 @@ class LiveMap:
 
             chain: Any = load_chain(filters_path)
         else:
-            chain = [{"method": filter_name or "daf"}]
+            from workbench.filters import default_motion_chain
+
+            chain = [{"method": filter_name}] if filter_name else default_motion_chain()
         try:
             self.pipe = MapPipeline(robot, self.config, chain)
         except ValueError as err:

@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "-f",
         default=None,
         metavar="NAME",
-        help="one filter with its default parameters (default: daf); 'none' maps every reading",
+        help="one filter with its default parameters; 'none' maps every reading (default: the "
+        "DAF in motion, configs/filters/daf-pose-sigma-table.toml)",
     )
     group.add_argument(
         "--filters", type=Path, metavar="TOML", help="a filter chain: [[filters]] tables"
@@ -85,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
 
         chain = load_chain(args.filters)
     else:
-        chain = [{"method": args.filter or "daf"}]
+        from workbench.filters import default_motion_chain
+
+        chain = [{"method": args.filter}] if args.filter else default_motion_chain()
     try:
         pipe = MapPipeline(robot, config, chain)
     except ValueError as err:

@@ -35,6 +35,7 @@ __all__ = [
     "Stream",
     "apply_chain",
     "build_chain",
+    "default_motion_chain",
     "get",
     "load_chain",
     "load_sigma_table",
@@ -183,6 +184,19 @@ def build_chain(
         _member(entry, source=source, prefix=f"filters[{i}]") for i, entry in enumerate(chain)
     ]
     return FilterChain(members, mount=mount)
+
+
+#: the chain `workbench map` and `workbench drive` use when none is given: the DAF as the paper
+#: runs it on a moving robot, δ = σ(ρ) + (|v_target| + |v_robot|)·T with the LMS291 σ(ρ) table,
+#: pedestrians at 1 m/s and the robot's speed from its poses (configs/filters/)
+DEFAULT_MOTION_CHAIN = "daf-pose-sigma-table.toml"
+
+
+def default_motion_chain() -> list[dict[str, Any]]:
+    """The default chain for data from a moving robot (`DEFAULT_MOTION_CHAIN`)."""
+    from workbench.config import CONFIG_DIR
+
+    return load_chain(CONFIG_DIR / "filters" / DEFAULT_MOTION_CHAIN)
 
 
 def load_chain(path: str | Path) -> list[dict[str, Any]]:
