@@ -265,24 +265,33 @@ def deskewed_points(
     if pose1.any() or pose2.any():
         pose2 = pose2.copy()
         pose2[:, 3] = pose1[:, 3] + _wrap(pose2[:, 3] - pose1[:, 3])
-        world = _pose_apply(robot, pose1[rows], pose2[rows], w)
+        world = _pose_apply(robot, pose1, pose2, w, rows)
     else:
         world = robot_to_world(robot, np.zeros(6))
     return world if shape is None else world.reshape(*shape, 3)
 
 
 def _pose_apply(
-    robot: np.ndarray, pose1: np.ndarray, pose2: np.ndarray, w: np.ndarray
+    robot: np.ndarray,
+    pose1: np.ndarray,
+    pose2: np.ndarray,
+    w: np.ndarray,
+    rows: np.ndarray | None = None,
 ) -> np.ndarray:
     """`robot_to_world(robot, pose1·(1 − w) + pose2·w)` for (k, 3) points and (k, 6) poses,
     element by element (no (k, 4, 4) matrices); eq. (5)–(6) as `workbench.geometry.pose_matrix`
     writes them, the rotation terms in the same order. A level robot (pitch and roll 0 in every
-    pose) skips the terms that vanish."""
+    pose) skips the terms that vanish. With `rows` (k,), the poses are per scan and reading i
+    uses scan rows[i] (one component at a time: no (k, 6) copies)."""
+
+    def at(pose: np.ndarray, c: int) -> np.ndarray:
+        return pose[:, c] if rows is None else np.ascontiguousarray(pose[:, c])[rows]
+
     v = 1 - w
-    x = pose1[:, 0] * v + pose2[:, 0] * w
-    y = pose1[:, 1] * v + pose2[:, 1] * w
-    z = pose1[:, 2] * v + pose2[:, 2] * w
-    th = pose1[:, 3] * v + pose2[:, 3] * w
+    x = at(pose1, 0) * v + at(pose2, 0) * w
+    y = at(pose1, 1) * v + at(pose2, 1) * w
+    z = at(pose1, 2) * v + at(pose2, 2) * w
+    th = at(pose1, 3) * v + at(pose2, 3) * w
     ct, st = np.cos(th), np.sin(th)
     px, py, pz = robot[:, 0], robot[:, 1], robot[:, 2]
     out = np.empty_like(robot)
@@ -291,8 +300,8 @@ def _pose_apply(
         out[:, 1] = st * px + ct * py + y
         out[:, 2] = pz + z
         return out
-    a = pose1[:, 4] * v + pose2[:, 4] * w
-    ph = corrected_roll(a, pose1[:, 5] * v + pose2[:, 5] * w)
+    a = at(pose1, 4) * v + at(pose2, 4) * w
+    ph = corrected_roll(a, at(pose1, 5) * v + at(pose2, 5) * w)
     ca, sa, cf, sf = np.cos(a), np.sin(a), np.cos(ph), np.sin(ph)
     # summed as numpy's einsum sums the 3-term rows ((first + third) + second): bit-identical
     out[:, 0] = ct * ca * px + (-ct * sa * cf + st * sf) * pz + (-ct * sa * sf - st * cf) * py + x

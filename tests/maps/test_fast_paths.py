@@ -29,6 +29,10 @@ def test_pose_apply_equals_robot_to_world_of_the_interpolated_pose(level):
     want = robot_to_world(robot, pose_b)
     got = _pose_apply(robot, pose1, pose2, w)
     assert np.allclose(got, want, rtol=0, atol=1e-12)
+    # per-scan poses picked by rows: the same numbers
+    rows = gen.integers(0, 50, k)
+    by_row = _pose_apply(robot, pose1[:50], pose2[:50], w, rows)
+    assert np.array_equal(by_row, _pose_apply(robot, pose1[rows], pose2[rows], w))
 
 
 def test_pose_apply_rejects_an_unphysical_inclinometer_pair():
