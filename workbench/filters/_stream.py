@@ -5,13 +5,15 @@ streaming result equals the batch result on the same data. Internal; the filters
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from workbench.geometry import Mount
 from workbench.scan import ScanBlock, ScanBlockError
 
-__all__ = ["ChunkStream", "ScanWindowStream", "chunked_batch", "with_keep"]
+__all__ = ["ChunkStream", "ChunkedFilter", "ScanWindowStream", "chunked_batch", "with_keep"]
 
 _PER_SCAN = ("t", "ranges", "pan", "tilt", "pose", "codes", "labels", "keep")
 _ALL = (*_PER_SCAN, "angles", "beam_time", "meta")
@@ -285,3 +287,35 @@ def _join_outputs(outs: list[ScanBlock]) -> ScanBlock | None:
     if not outs:
         return None
     return _concat(outs)
+
+
+class ChunkedFilter:
+    """Base of the streaming classes of the window-decided filters (cas, sor, ror): parameters
+    from a params dataclass (plus keyword overrides), a mount, and a `ChunkStream` over the
+    subclass's `decide(block) -> keep`. Subclasses set `name` and `params_type`."""
+
+    name: str = ""
+    params_type: type = object
+
+    def __init__(
+        self, params: object | None = None, *, mount: object | None = None, **overrides: object
+    ) -> None:
+        params = params or self.params_type()
+        self.params = dataclasses.replace(params, **overrides) if overrides else params
+        self.mount = mount or Mount()
+        self._stream = ChunkStream(
+            self.decide, window=self.params.window, margin=self.params.margin
+        )
+
+    def decide(self, block: ScanBlock) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    @property
+    def latency_scans(self) -> int | None:
+        return self._stream.latency_scans
+
+    def push(self, block: ScanBlock) -> ScanBlock | None:
+        return self._stream.push(block)
+
+    def flush(self) -> ScanBlock | None:
+        return self._stream.flush()

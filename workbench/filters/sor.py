@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from workbench.config import spec
 from workbench.filters._cloud import scatter_keep, world_points
 from workbench.filters._registry import FilterSpec
-from workbench.filters._stream import ChunkStream, chunked_batch
+from workbench.filters._stream import ChunkedFilter, chunked_batch
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
 
@@ -80,33 +79,15 @@ def sor_filter(
     )
 
 
-class StatisticalOutlierFilter:
+class StatisticalOutlierFilter(ChunkedFilter):
     """Streaming SOR: each window of scans is decided once `margin` later scans are in
     (latency window + margin − 1 scans); window 0 decides the whole stream at `flush()`."""
 
     name = "sor"
+    params_type = SorParams
 
-    def __init__(
-        self, params: SorParams | None = None, *, mount: Mount | None = None, **overrides: Any
-    ) -> None:
-        params = params or SorParams()
-        self.params = dataclasses.replace(params, **overrides) if overrides else params
-        self.mount = mount or Mount()
-        self._stream = ChunkStream(
-            lambda b: _decide(b, self.params, self.mount),
-            window=self.params.window,
-            margin=self.params.margin,
-        )
-
-    @property
-    def latency_scans(self) -> int | None:
-        return self._stream.latency_scans
-
-    def push(self, block: ScanBlock) -> ScanBlock | None:
-        return self._stream.push(block)
-
-    def flush(self) -> ScanBlock | None:
-        return self._stream.flush()
+    def decide(self, block: ScanBlock) -> np.ndarray:
+        return _decide(block, self.params, self.mount)
 
 
 SPEC = FilterSpec(
