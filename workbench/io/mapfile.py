@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from workbench.io._atomic import atomic_path
 from workbench.maplayers import LAYER_DTYPES, MapLayers, MapLayersError
 
 __all__ = ["MapFileError", "load_map", "save_map"]
@@ -29,15 +28,8 @@ def save_map(path: str | Path, layers: MapLayers) -> Path:
     arrays["quantum"] = np.array(layers.quantum)
     arrays["obstacles"] = np.array(json.dumps(layers.obstacles))
     arrays["meta"] = np.array(json.dumps({"format": FORMAT, **layers.meta}, sort_keys=True))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        np.savez_compressed(fh, **arrays)
     return path
 
 

@@ -7,11 +7,11 @@ Open3D reads x/y/z (and colours, normals) of these files; the extra per-point pr
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from workbench.io._atomic import atomic_path
 
 __all__ = ["PlyError", "read_ply", "write_ply"]
 
@@ -82,16 +82,9 @@ def write_ply(
     header.append(f"element vertex {n}")
     header += [f"property {_PLY_TYPES[code[1:]]} {name}" for name, code, _ in cols]
     header.append("end_header")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(("\n".join(header) + "\n").encode("ascii"))
-            fh.write(table.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        fh.write(("\n".join(header) + "\n").encode("ascii"))
+        fh.write(table.tobytes())
     return path
 
 

@@ -8,14 +8,13 @@ file, then rename), so an interrupted save never clobbers an existing log.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from workbench.io._atomic import atomic_path
 from workbench.scan import ScanBlock, ScanBlockError
 
 __all__ = ["RangeLogError", "load_range_log", "save_range_log"]
@@ -43,15 +42,8 @@ def save_range_log(path: str | Path, block: ScanBlock, *, compress: bool = True)
     except TypeError as err:
         msg = f"{path}: meta is not JSON-serialisable: {err}"
         raise RangeLogError(msg) from err
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            (np.savez_compressed if compress else np.savez)(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        (np.savez_compressed if compress else np.savez)(fh, **arrays)
     return path
 
 
