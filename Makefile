@@ -62,7 +62,7 @@ format: install
 
 test-browser: install
 	@command -v chromium >/dev/null || { apt-get update -qq && apt-get install -y -qq chromium; }
-	$(BIN)/python -m pytest tests -k browser
+	$(BIN)/python -m pytest tests -k chromium -rs
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache
