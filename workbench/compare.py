@@ -28,7 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from workbench.config import CONFIG_DIR, ConfigError, ConfigValueError, from_mapping, spec
+from workbench.config import (
+    CONFIG_DIR,
+    ConfigError,
+    ConfigValueError,
+    from_mapping,
+    read_toml,
+    spec,
+)
 
 __all__ = [
     "SCORE_KEYS",
@@ -154,12 +161,7 @@ def load_compare_config(path: str | Path) -> CompareConfig:
 
     path = Path(path)
     source = str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError as err:
-        raise ConfigError(source, "", "file not found") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(source, "", f"not valid TOML: {err}") from err
+    data = read_toml(path)
     config = from_mapping(data, CompareConfig, source=source)
     for i, sweep in enumerate(config.filters):
         prefix = f"filters[{i}]"

@@ -29,6 +29,7 @@ __all__ = [
     "from_mapping",
     "load_config",
     "load_robot",
+    "read_toml",
     "spec",
 ]
 
@@ -177,17 +178,23 @@ def from_mapping(
         raise ConfigError(source, dotted(err.key), str(err)) from err
 
 
-def load_config(path: str | Path, cls: type[T], *, table: str | None = None) -> T:
-    """Read TOML file `path` (optionally one top-level `table` of it) into dataclass `cls`."""
-    path = Path(path)
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The parsed TOML file `path`; a missing or malformed file is a ConfigError naming it."""
     source = str(path)
     try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
+        with Path(path).open("rb") as fh:
+            return tomllib.load(fh)
     except FileNotFoundError as err:
         raise ConfigError(source, "", "file not found") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(source, "", f"not valid TOML: {err}") from err
+
+
+def load_config(path: str | Path, cls: type[T], *, table: str | None = None) -> T:
+    """Read TOML file `path` (optionally one top-level `table` of it) into dataclass `cls`."""
+    path = Path(path)
+    source = str(path)
+    data = read_toml(path)
     if table is not None:
         if table not in data:
             raise ConfigError(source, table, "missing table (required)")

@@ -13,7 +13,6 @@ from __future__ import annotations
 import ast
 import dataclasses
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
-from workbench.config import ConfigError, ConfigValueError, from_mapping, spec
+from workbench.config import ConfigError, ConfigValueError, from_mapping, read_toml, spec
 
 __all__ = [
     "OBJECT_KINDS",
@@ -1033,14 +1032,7 @@ def load_scene(path: str | Path) -> Scene:
     acquisition"). Errors name the file, the object and the key."""
     path = Path(path)
     source = str(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError as err:
-        raise ConfigError(source, "", "file not found") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(source, "", f"not valid TOML: {err}") from err
-    return scene_from_mapping(data, source=source, base_dir=path.parent)
+    return scene_from_mapping(read_toml(path), source=source, base_dir=path.parent)
 
 
 def scene_from_mapping(

@@ -62,20 +62,13 @@ def parse_param(text: str) -> tuple[str, Any]:
 
 
 def _chain_from_args(args: argparse.Namespace) -> list[dict[str, Any]]:
-    import tomllib
-
     from workbench.cli import CommandError
-    from workbench.config import ConfigError
+    from workbench.config import ConfigError, read_toml
     from workbench.filters import REGISTRY, load_chain
 
     params = dict(parse_param(p) for p in args.param)
     if args.config is not None:
-        try:
-            data = tomllib.loads(args.config.read_text())
-        except FileNotFoundError as err:
-            raise ConfigError(str(args.config), "", "file not found") from err
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(str(args.config), "", f"not valid TOML: {err}") from err
+        data = read_toml(args.config)
         if "filters" in data:
             if args.method or params:
                 msg = f"{args.config} holds a [[filters]] chain: do not also give --method/--param"

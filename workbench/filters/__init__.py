@@ -9,14 +9,13 @@ does not import Open3D (only `sor` / `ror` do, when they run).
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from workbench.config import ConfigError
+from workbench.config import ConfigError, read_toml
 from workbench.filters import cas, daf, median, none, ror, shadow, sor, speckle, temporal_median
 from workbench.filters._registry import FilterSpec, Stream, params_to_dict
 from workbench.filters._stream import _concat, _slice, with_keep
@@ -205,12 +204,7 @@ def load_chain(path: str | Path) -> list[dict[str, Any]]:
     e.g. ``filters[1].sigma``); a relative σ-table path is taken relative to the file."""
     path = Path(path)
     source = str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError as err:
-        raise ConfigError(source, "", "file not found") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(source, "", f"not valid TOML: {err}") from err
+    data = read_toml(path)
     if "filters" not in data:
         raise ConfigError(source, "filters", "missing array of tables [[filters]] (required)")
     unknown = sorted(set(data) - {"filters", "description"})
