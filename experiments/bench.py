@@ -37,6 +37,8 @@ if (
 ):  # run as a script: make `workbench`, `drivers`, `experiments` importable
     sys.path.insert(0, str(REPO))
 
+from workbench.manifest import jsonable  # noqa: E402
+
 #: the LMS291's reading rate at 0.5°: 361 beams per scan, 37.5 scans/s (two interlaced 75 Hz turns)
 SENSOR_READINGS_PER_S = 361 * 37.5
 #: a survey: pan over 300° at the turret's 16°/s cap = 18.75 s of scans at 37.5 Hz
@@ -391,18 +393,6 @@ def machine_info() -> dict[str, Any]:
     }
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return _jsonable(value.item())
-    return value
-
-
 def run_bench(
     *,
     quick: bool = False,
@@ -456,7 +446,7 @@ def write_json(path: Path, document: dict[str, Any]) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(_jsonable(document), fh, indent=2, allow_nan=False)
+            json.dump(jsonable(document), fh, indent=2, allow_nan=False)
             fh.write("\n")
         os.replace(tmp, path)
     except BaseException:
@@ -485,7 +475,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.child:  # one module for a parent harness: its rows as JSON
         rows = run_module(args.child, quick=args.quick)
-        args.child_out.write_text(json.dumps(_jsonable(rows)))
+        args.child_out.write_text(json.dumps(jsonable(rows)))
         return 0
     document = run_bench(
         quick=args.quick,

@@ -37,6 +37,8 @@ from drivers.importers import (  # noqa: E402
     load_carmen_log,
 )
 from workbench.geometry import Mount, scan_to_world  # noqa: E402
+from workbench.io._atomic import write_text_atomic  # noqa: E402
+from workbench.manifest import jsonable  # noqa: E402
 from workbench.scan import ScanBlock  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -551,7 +553,7 @@ def run(
         },
     )
     table = markdown_table(results)
-    _write_text(out / "results.md", f"# Filters on real recordings\n\n{table}\n")
+    write_text_atomic(out / "results.md", f"# Filters on real recordings\n\n{table}\n")
     manifest.add_output(out / "results.md", "table")
     with (out / ".results.csv.tmp").open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
@@ -561,7 +563,7 @@ def run(
     (out / ".results.csv.tmp").replace(out / "results.csv")
     manifest.add_output(out / "results.csv", "table")
     plain = [{k: v for k, v in r.items() if k not in ("keep_packed",)} for r in results]
-    _write_text(out / "results.json", json.dumps(_jsonable(plain), indent=1) + "\n")
+    write_text_atomic(out / "results.json", json.dumps(jsonable(plain), indent=1) + "\n")
     manifest.add_output(out / "results.json", "table")
     figures: list[Path] = []
     if render and ok:
@@ -601,24 +603,6 @@ def run(
     manifest.results.update({"cells": len(cells), "failed": len(results) - len(ok)})
     manifest.write()
     return {"results": results, "table": table, "figures": figures, "out": out}
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return _jsonable(value.item())
-    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:

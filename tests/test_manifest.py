@@ -23,3 +23,15 @@ def test_manifest_records_outputs_with_hashes_and_merges_runs(tmp_path: Path) ->
     got = load_manifest(tmp_path)
     assert got["config"]["render"] == {"color": "height"} and "color" not in got["config"]
     assert [h["command"] for h in got["history"]] == ["drive", "render"]
+
+
+def test_jsonable_gives_standard_json() -> None:
+    import json
+
+    import numpy as np
+
+    from workbench.manifest import jsonable
+
+    value = {1: np.float32(0.5), "a": (np.int64(3), float("nan")), "b": np.array([1.0, np.inf])}
+    assert jsonable(value) == {"1": 0.5, "a": [3, None], "b": [1.0, None]}
+    json.dumps(jsonable(value), allow_nan=False)

@@ -36,6 +36,8 @@ from workbench.config import (
     read_toml,
     spec,
 )
+from workbench.io._atomic import write_text_atomic
+from workbench.manifest import jsonable
 
 __all__ = [
     "SCORE_KEYS",
@@ -205,18 +207,6 @@ def _scene_path(scene: str) -> Path:
     if p.suffix == ".toml":
         return p if p.is_absolute() or p.exists() else CONFIG_DIR.parent / p
     return CONFIG_DIR / "scenes" / f"{scene}.toml"
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return _jsonable(value.item())
-    return value
 
 
 # -- the grid ------------------------------------------------------------------------------------
@@ -739,7 +729,7 @@ def write_report(
             f'<figure><img alt="{name}" src="data:image/png;base64,{data}">'
             f"<figcaption>{name}</figcaption></figure>"
         )
-    cfg = html.escape(json.dumps(_jsonable(dataclasses.asdict(config)), indent=1))
+    cfg = html.escape(json.dumps(jsonable(dataclasses.asdict(config)), indent=1))
     doc = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>workbench compare</title>
 <style>body{{font-family:sans-serif;margin:2em;max-width:1400px}}
@@ -764,7 +754,7 @@ pre{{background:#f6f6f6;padding:1em;font-size:12px}}</style>
 <pre>{cfg}</pre>
 </body></html>
 """
-    return _write_text(out / "report.html", doc)
+    return write_text_atomic(out / "report.html", doc)
 
 
 def _write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> Path:
@@ -774,13 +764,6 @@ def _write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]])
         writer.writeheader()
         for r in rows:
             writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
-    tmp.replace(path)
-    return path
-
-
-def _write_text(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
     tmp.replace(path)
     return path
 
@@ -840,7 +823,7 @@ def run_compare(
             "config": str(config_path) if config_path else None,
             "scenes": [str(_scene_path(s)) for s in config.scenes],
         },
-        config=_jsonable(dataclasses.asdict(config)),
+        config=jsonable(dataclasses.asdict(config)),
         seeds={a["id"]: a["seed"] for a in acquisitions},
     )
     _write_csv(out / "results.csv", CSV_COLUMNS, results)
@@ -863,14 +846,17 @@ def run_compare(
         "summary": [{k: v for k, v in r.items() if k != "readings_per_s"} for r in summary],
     }
     manifest.add_output(
-        _write_text(out / "results.json", json.dumps(_jsonable(document), indent=1) + "\n"),
+        write_text_atomic(out / "results.json", json.dumps(jsonable(document), indent=1) + "\n"),
         "table",
     )
     summary_md = markdown_summary(summary)
     manifest.add_output(
-        _write_text(out / "summary.md", f"# Comparative filter study\n\n{summary_md}\n"), "table"
+        write_text_atomic(out / "summary.md", f"# Comparative filter study\n\n{summary_md}\n"),
+        "table",
     )
-    manifest.add_output(_write_text(out / "cells.md", markdown_cells(results) + "\n"), "table")
+    manifest.add_output(
+        write_text_atomic(out / "cells.md", markdown_cells(results) + "\n"), "table"
+    )
     figures: list[Path] = []
     if render and summary:
         figures.append(plot_overview(summary, out / "figures" / "overview.png"))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import platform
 import sys
@@ -17,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Manifest", "file_sha256", "load_manifest"]
+__all__ = ["Manifest", "file_sha256", "jsonable", "load_manifest"]
 
 
 def file_sha256(path: str | Path) -> str:
@@ -26,6 +27,21 @@ def file_sha256(path: str | Path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def jsonable(value: Any) -> Any:
+    """`value` with numpy scalars and arrays turned into Python values, tuples into lists, dict
+    keys into strings and non-finite floats into None, so `json.dumps(..., allow_nan=False)`
+    writes it as standard JSON."""
+    if hasattr(value, "tolist") and hasattr(value, "dtype"):  # numpy array or scalar
+        return jsonable(value.tolist())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    return value
 
 
 def _versions() -> dict[str, str]:

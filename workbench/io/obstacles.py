@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from workbench.io._atomic import write_text_atomic
+from workbench.manifest import jsonable
 
 __all__ = [
     "cell_footprint",
@@ -131,23 +132,9 @@ def obstacle_records(layers: Any) -> list[dict[str, Any]]:
         for key, value in given.get(ob_id, {}).items():
             if key == "cells" and isinstance(value, list | tuple):
                 continue  # the index list stays in the map file; the JSON carries the count
-            rec[key] = _jsonable(value)
+            rec[key] = jsonable(value)
         records.append(rec)
     return records
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    return value
 
 
 def cell_footprint(
