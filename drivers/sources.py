@@ -58,10 +58,9 @@ def split_url(url: str) -> tuple[str, str, dict[str, str]]:
 def open_source(url: str) -> contextlib.AbstractContextManager[Iterator[ScanBlock]]:
     scheme, target, query = split_url(url)
     if scheme not in _SCHEMES and scheme in _LAZY:
-        with contextlib.suppress(ModuleNotFoundError):
-            importlib.import_module(_LAZY[scheme])
+        importlib.import_module(_LAZY[scheme])  # a broken import is reported, not hidden
     if scheme not in _SCHEMES:
-        known = ", ".join(sorted(set(_SCHEMES) | {"npz"}))
+        known = ", ".join(sorted(set(_SCHEMES) | set(_LAZY)))
         msg = f"source {url!r}: unknown scheme {scheme!r} (known: {known})"
         raise SourceError(msg)
     return _SCHEMES[scheme](target, query)
