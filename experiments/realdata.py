@@ -513,8 +513,8 @@ def run(
 
     `render` draws the matplotlib figures; `render_3d` adds the Open3D renders of one 3DTK scan
     (a few seconds each with software Vulkan)."""
-    from workbench.grid import CellFailure, run_grid
     from workbench.manifest import Manifest
+    from workbench.study.grid import CellFailure, run_grid
 
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)

@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.compare import (
+from workbench.config import CONFIG_DIR, ConfigError
+from workbench.maplayers import MapLayers
+from workbench.study.compare import (
     SCORE_KEYS,
     grid_cells,
     load_compare_config,
     map_metrics,
     run_compare,
 )
-from workbench.config import CONFIG_DIR, ConfigError
-from workbench.maplayers import MapLayers
 
 SHIPPED = CONFIG_DIR / "experiments" / "compare.toml"
 
@@ -197,3 +197,13 @@ def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
     )
     assert all((run / link).exists() for link in page.links)
     assert {"results.csv", "cells.md", "timings.csv"} <= set(page.links)
+
+
+def test_the_old_import_paths_re_export_the_study() -> None:
+    import workbench.compare
+    import workbench.grid
+    from workbench.study import grid
+
+    assert workbench.compare.run_compare is run_compare
+    assert workbench.compare.map_metrics is map_metrics
+    assert workbench.grid.run_grid is grid.run_grid and workbench.grid.cell_seed is grid.cell_seed

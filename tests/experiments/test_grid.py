@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from workbench.grid import CellFailure, GridError, cell_seed, run_grid, with_seeds
+from workbench.study.grid import CellFailure, GridError, cell_seed, run_grid, with_seeds
 
 
 def noisy_mean(cell: dict) -> dict:
@@ -76,7 +76,7 @@ def test_cell_seed_is_stable_across_processes_and_key_order() -> None:
     assert cell_seed(cell, 1) != cell_seed(cell, 2)
     assert 0 <= cell_seed(cell) < 2**63
     code = (
-        "from workbench.grid import cell_seed;"
+        "from workbench.study.grid import cell_seed;"
         "print(cell_seed({'filter': 'daf', 'delta': 0.03, 'scene': 'yard'}))"
     )
     other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

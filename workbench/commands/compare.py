@@ -36,8 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from workbench.compare import load_compare_config, run_compare
     from workbench.config import CONFIG_DIR
+    from workbench.study.compare import load_compare_config, run_compare
 
     path = args.config or CONFIG_DIR / "experiments" / "compare.toml"
     config = load_compare_config(path)

@@ -1,0 +1,290 @@
+"""The cells of the comparative study: one simulated drive per acquisition cell (stored as a
+labelled range log and its truth), one filter setting on one drive per evaluation cell (reading
+scores, map scores against the simulator's ground truth, throughput and streaming latency).
+Every random number comes from the cell's seed, so a re-run gives the same scores."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.study.config import CompareConfig, scene_for
+
+__all__ = [
+    "ARTIFACTS",
+    "CELL_KEYS",
+    "LATENCY_PROBE",
+    "SCORE_KEYS",
+    "SETTING_KEYS",
+    "TIMING_KEYS",
+    "acquire_cell",
+    "evaluate_cell",
+    "grid_cells",
+    "map_metrics",
+]
+
+#: the scores a re-run must reproduce exactly (timings are measured, not reproduced)
+SCORE_KEYS = (
+    "mixed_removed",
+    "impulse_removed",
+    "garbled_removed",
+    "dropout_removed",
+    "valid_lost",
+    "valid_lost_obstacle",
+    "valid_lost_ground",
+    "precision",
+    "recall",
+    "f1",
+    "height_rmse_m",
+    "step_recall",
+    "step_precision",
+    "false_obstacle_fraction",
+    "object_recall",
+    "object_precision",
+)
+#: measured, not reproduced: kept out of results.csv / results.json (they go to timings.csv)
+TIMING_KEYS = ("readings_per_s", "filter_seconds", "map_seconds")
+ARTIFACTS = ("mixed", "impulse", "garbled", "dropout")
+CELL_KEYS = ("id", "scene", "artifacts", "robot_speed", "target_speed", "seed")
+SETTING_KEYS = ("filter", "param", "value", "label")
+
+
+def grid_cells(config: CompareConfig) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The acquisition cells (one simulated drive each) and the evaluation cells (a drive × a
+    filter setting), both JSON-able, with seeds derived from the config's seed and the cell."""
+    from workbench.study.grid import cell_seed
+
+    target_speeds: tuple[float | None, ...] = config.target_speeds or (None,)
+    acquisitions = []
+    for scene, level, v_robot, v_target, rep in itertools.product(
+        config.scenes, config.artifacts, config.robot_speeds, target_speeds, range(config.repeats)
+    ):
+        cell = {
+            "scene": scene,
+            "artifacts": level.name,
+            "model": dict(level.model),
+            "robot_speed": float(v_robot),
+            "target_speed": None if v_target is None else float(v_target),
+            "seconds": config.seconds,
+            "tilt_deg": config.tilt_deg,
+            "repeat": rep,
+        }
+        cell["seed"] = cell_seed(cell, config.seed) % (2**31)
+        cell["id"] = f"acq{len(acquisitions):03d}"
+        acquisitions.append(cell)
+    settings = []
+    for sweep in config.filters:
+        for value in sweep.values or (None,):
+            params = dict(sweep.fixed)
+            if sweep.param:
+                params[sweep.param] = value
+            label = sweep.name if not sweep.param else f"{sweep.name} {sweep.param}={value}"
+            settings.append(
+                {
+                    "filter": sweep.name,
+                    "method": sweep.method,
+                    "param": sweep.param or None,
+                    "value": value,
+                    "params": params,
+                    "label": label,
+                }
+            )
+    evaluations = [{**{k: a[k] for k in CELL_KEYS}, **s} for a in acquisitions for s in settings]
+    return acquisitions, evaluations
+
+
+def acquire_cell(cell: dict[str, Any]) -> dict[str, Any]:
+    """Simulate one drive and store it in ``cell["log_dir"]``: `<id>.npz` (the labelled range
+    log) and `<id>-truth.npz` (object id of every reading and whether it is an obstacle)."""
+    from drivers.acquire import Acquisition
+    from workbench.io import save_range_log
+
+    out = Path(cell["log_dir"])
+    log_path = out / f"{cell['id']}.npz"
+    truth_path = out / f"{cell['id']}-truth.npz"
+    start = time.perf_counter()
+    acq = Acquisition.drive(
+        scene_for(cell),
+        speed=cell["robot_speed"],
+        seconds=cell["seconds"],
+        tilt_deg=cell["tilt_deg"],
+        seed=cell["seed"],
+        model=cell["model"] or None,
+        truth_fields=("true_range", "object_id"),
+    )
+    block = acq.run("inprocess")
+    object_id = acq.truth("object_id")
+    flags = np.array([False, *(bool(getattr(o, "obstacle", True)) for o in acq.scene.objects)])
+    obstacle = (object_id >= 1) & flags[np.clip(object_id, 0, len(flags) - 1).astype(int)]
+    block.meta.update({"compare_cell": {k: v for k, v in cell.items() if k != "log_dir"}})
+    save_range_log(log_path, block)
+    np.savez_compressed(truth_path, object_id=object_id, obstacle=obstacle)
+    counts = np.bincount(block.labels.ravel(), minlength=5) if block.labels is not None else []
+    return {
+        "id": cell["id"],
+        "log": str(log_path),
+        "truth": str(truth_path),
+        "scans": block.n_scans,
+        "readings": int(block.ranges.size),
+        "labels": [int(c) for c in counts],
+        "sim_seconds": time.perf_counter() - start,
+    }
+
+
+#: single-scan pushes used to measure a streaming filter's delay; a filter still holding all of
+#: them is offline or windowed ("≥" in the tables)
+LATENCY_PROBE = 8
+
+
+def _latency_scans(
+    spec_: Any, params: Any, block: Any, mount: Any, probe: int = LATENCY_PROBE
+) -> int:
+    """Scans held back by the streaming form after `probe` single-scan pushes (its delay)."""
+    stream = spec_.stream(params, mount=mount)
+    emitted = 0
+    n = min(probe, block.n_scans)
+    for i in range(n):
+        out = stream.push(block.scans(slice(i, i + 1)))
+        if out is not None:
+            emitted += out.n_scans
+    return n - emitted
+
+
+def evaluate_cell(cell: dict[str, Any]) -> dict[str, Any]:
+    """One filter setting on one stored drive: reading scores, map scores, throughput, latency."""
+    from workbench import filters as registry
+    from workbench.config import load_robot
+    from workbench.io import load_range_log
+    from workbench.metrics import reading_metrics
+    from workbench.pipeline import MapConfig, build_map, load_map_config
+
+    block = load_range_log(cell["log"])
+    truth = np.load(cell["truth"])
+    mount = load_robot().mount.to_mount()
+    spec_ = registry.get(cell["method"])
+    params = spec_.make_params(cell["params"], source=f"compare cell {cell['label']}")
+    start = time.perf_counter()
+    keep = spec_.batch(block, params, mount=mount)
+    filter_s = time.perf_counter() - start
+    finite = np.isfinite(block.ranges)
+    scores = reading_metrics(block.labels, keep, valid_mask=finite, obstacle_mask=truth["obstacle"])
+    # the dropouts are readings with no range: scored over every reading, not only finite ones
+    dropouts = block.labels == 3
+    scores["n_dropout"] = int(dropouts.sum())
+    scores["dropout_removed"] = float((~keep[dropouts]).mean()) if dropouts.any() else math.nan
+    latency = _latency_scans(spec_, params, block, mount)
+    scan_period = float(np.median(np.diff(block.t))) if block.n_scans > 1 else math.nan
+    config = load_map_config(cell["map_config"]) if cell.get("map_config") else MapConfig()
+    start = time.perf_counter()
+    layers = build_map(
+        block.replace(keep=keep), mount=mount, filters=[{"method": "none"}], config=config
+    )
+    map_s = time.perf_counter() - start
+    scene = scene_for(cell)
+    maps = map_metrics(layers, scene, times=block.t, threshold=config.terrain.threshold)
+    return {
+        **{k: cell[k] for k in CELL_KEYS},
+        **{k: cell[k] for k in SETTING_KEYS},
+        "params": cell["params"],
+        **{k: v for k, v in scores.items() if not k.startswith("_")},
+        **maps,
+        "filter_seconds": filter_s,
+        "readings_per_s": block.ranges.size / filter_s if filter_s > 0 else math.nan,
+        "latency_scans": latency,
+        "latency_s": latency * scan_period,
+        "map_seconds": map_s,
+    }
+
+
+# -- map scores ----------------------------------------------------------------------------------
+def map_metrics(
+    layers: Any,
+    scene: Any,
+    *,
+    times: np.ndarray | None = None,
+    threshold: float = 0.04,
+) -> dict[str, Any]:
+    """A map against the scene's ground truth (cells of `layers`; the pedestrians' trail, when
+    `times` are given, is left out of the free-ground scores).
+
+    Returns
+    -------
+    dict — `height_rmse_m` / `height_bias_m` on observed free ground away from objects; the true
+    steps (eq. 12 on the true height field > `threshold`): `step_recall` (observed true steps with
+    an obstacle cell within one cell) and `step_precision` (obstacle cells within one cell of a
+    true step or obstacle); `false_obstacles` / `false_obstacle_fraction` (obstacle cells on
+    observed flat ground); `object_recall` over the static obstacle objects seen (≥ 3 observed
+    cells), `objects_seen`, `objects_found`; `object_precision` over the `obstacle_regions`
+    (8-connected obstacle cells) — the share touching a true step, obstacle or the pedestrian's
+    trail; `observed_cells`, `obstacle_cells`.
+    """
+    from scipy import ndimage
+
+    from workbench.terrain import gradient
+
+    gt = scene.ground_truth(layers.origin, layers.cell, layers.shape)
+    observed = np.asarray(layers.layers["hits"]) > 0
+    marked = (np.asarray(layers.layers["memory"]) >= 1) & observed
+    inside = np.isfinite(gt.heights)
+    ring = ndimage.generate_binary_structure(2, 2)
+    true_step = inside & (gradient(np.where(inside, gt.heights, np.nan)) > threshold)
+    true_any = true_step | (gt.obstacle != 0)
+    objects = gt.object_ids > 0
+    flat = observed & inside & (gt.object_ids == 0)
+    flat &= ~ndimage.binary_dilation(true_step | objects, ring, iterations=2)
+    walker_zone = None
+    if times is not None and len(times):
+        trail = np.zeros(layers.shape, bool)
+        for positions in scene.pedestrian_positions(np.asarray(times)[::8]).values():
+            m = np.floor((positions[:, 0] - layers.origin[0]) / layers.cell).astype(int)
+            n = np.floor((positions[:, 1] - layers.origin[1]) / layers.cell).astype(int)
+            ok = (m >= 0) & (m < layers.shape[0]) & (n >= 0) & (n < layers.shape[1])
+            trail[m[ok], n[ok]] = True
+        # a pedestrian is ~0.5 m across: its cells and a margin
+        if trail.any():
+            walker_zone = ndimage.binary_dilation(
+                trail, ring, iterations=max(1, round(0.5 / layers.cell))
+            )
+            flat &= ~walker_zone
+    steps_seen = true_step & observed
+    near_marked = ndimage.binary_dilation(marked, ring, iterations=1)
+    near_true = ndimage.binary_dilation(true_any, ring, iterations=1)
+    # object level: connected obstacle regions (8-connected, as the segmentation) that touch a
+    # true step or obstacle, or the pedestrian's trail (a moving obstacle seen), are right
+    regions, n_regions = ndimage.label(marked, structure=ring)
+    right_zone = near_true | (walker_zone if walker_zone is not None else False)
+    right = np.unique(regions[right_zone & marked])
+    n_right = int((right > 0).sum())
+    out: dict[str, Any] = {
+        "observed_cells": int(observed.sum()),
+        "obstacle_cells": int(marked.sum()),
+        "step_recall": _frac(int((steps_seen & near_marked).sum()), int(steps_seen.sum())),
+        "step_precision": _frac(int((marked & near_true).sum()), int(marked.sum())),
+        "false_obstacles": int((marked & flat).sum()),
+        "false_obstacle_fraction": _frac(int((marked & flat).sum()), int(flat.sum())),
+        "obstacle_regions": int(n_regions),
+        "object_precision": _frac(n_right, int(n_regions)),
+    }
+    err = np.asarray(layers.layers["height"])[flat] - gt.heights[flat]
+    err = err[np.isfinite(err)]
+    out["height_rmse_m"] = float(np.sqrt(np.mean(err**2))) if err.size else math.nan
+    out["height_bias_m"] = float(np.mean(err)) if err.size else math.nan
+    seen = found = 0
+    for ob in scene.objects_truth():
+        if ob["moving"] or not ob["obstacle"]:
+            continue
+        region = ndimage.binary_dilation(gt.object_ids == ob["id"], ring, iterations=1)
+        if (region & observed).sum() >= 3:
+            seen += 1
+            found += bool((region & marked).any())
+    out.update(objects_seen=seen, objects_found=found, object_recall=_frac(found, seen))
+    return out
+
+
+def _frac(num: int, den: int) -> float:
+    return num / den if den else math.nan

@@ -1,0 +1,175 @@
+"""The comparative study's pictures and page: removed-versus-lost curves per filter and for every
+filter at once (matplotlib, imported lazily), and one self-contained HTML report."""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+from workbench.io._atomic import write_text_atomic
+from workbench.manifest import jsonable
+from workbench.study.cells import ARTIFACTS
+from workbench.study.config import CompareConfig
+from workbench.study.tables import _finite, _mean
+
+__all__ = ["plot_overview", "plot_sweeps", "write_report"]
+
+
+def _figure(width: float, height: float) -> Any:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Any, path: Path) -> Path:
+    tmp = path.with_name(f".{path.name}.tmp")
+    fig.savefig(tmp, format="png", metadata={"Software": None})
+    tmp.replace(path)
+    return path
+
+
+def plot_sweeps(results: list[dict[str, Any]], folder: Path) -> list[Path]:
+    """One figure per filter curve: removed-vs-lost along its parameter sweep, one curve per
+    artifact class, averaged over the drives (faint: each artifact level on its own)."""
+    from matplotlib import colormaps
+
+    ok = [r for r in results if "error" not in r]
+    colours = {a: colormaps["tab10"](i) for i, a in enumerate(ARTIFACTS)}
+    levels = list(dict.fromkeys(r["artifacts"] for r in ok))
+    paths = []
+
+    def point(rows: list[dict[str, Any]], key: str) -> tuple[float, float]:
+        return _mean([r["valid_lost"] for r in rows]), _mean([r[key] for r in rows])
+
+    # dropouts have no range: every filter "removes" them, a flat line at 1 that says nothing
+    plotted = [a for a in ARTIFACTS if a != "dropout"]
+    for curve in dict.fromkeys(r["filter"] for r in ok):
+        rows = [r for r in ok if r["filter"] == curve]
+        settings = list(dict.fromkeys(r["label"] for r in rows))
+        param = rows[0]["param"]
+        fig = _figure(6.4, 4.8)
+        ax = fig.add_subplot()
+        for art in plotted:
+            key = f"{art}_removed"
+            if not any(_finite(r.get(key)) for r in rows):
+                continue
+            for level in levels if len(levels) > 1 else ():
+                pts = [
+                    point([r for r in rows if r["label"] == s and r["artifacts"] == level], key)
+                    for s in settings
+                ]
+                ax.plot(*zip(*pts, strict=True), color=colours[art], alpha=0.3, lw=1, marker=".")
+            pts = [point([r for r in rows if r["label"] == s], key) for s in settings]
+            ax.plot(*zip(*pts, strict=True), color=colours[art], lw=2, marker="o", label=art)
+            if param:
+                for s, (x, y) in zip(settings, pts, strict=True):
+                    if _finite(x) and _finite(y):
+                        ax.annotate(
+                            s.split("=", 1)[-1],
+                            (x, y),
+                            fontsize=7,
+                            xytext=(3, 3),
+                            textcoords="offset points",
+                        )
+        ax.set_xscale("symlog", linthresh=1e-3)
+        ax.set_xlim(left=0)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("valid readings lost (fraction, symlog)")
+        ax.set_ylabel("artifact readings removed (fraction)")
+        sweep = f"sweep of {param}" if param else "one setting"
+        ax.set_title(
+            f"{curve}: removed vs lost, {sweep}\n"
+            "(bold: mean over drives; faint: per artifact level)",
+            fontsize=10,
+        )
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="lower right")
+        slug = "".join(c if c.isalnum() or c in "-_" else "_" for c in curve)
+        paths.append(_save(fig, folder / f"sweep_{slug}.png"))
+    return paths
+
+
+def plot_overview(summary: list[dict[str, Any]], path: Path) -> Path:
+    """Every filter curve: mixed-pixel and impulse removal against the valid loss (means)."""
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10"]
+    fig = _figure(11.0, 4.6)
+    curves = list(dict.fromkeys(r["filter"] for r in summary))
+    for k, art in enumerate(("mixed", "impulse")):
+        ax = fig.add_subplot(1, 2, k + 1)
+        for i, curve in enumerate(curves):
+            rows = [r for r in summary if r["filter"] == curve]
+            xs = [r["valid_lost"] for r in rows]
+            ys = [r[f"{art}_removed"] for r in rows]
+            ax.plot(xs, ys, marker="o", color=cmap(i % 10), label=curve, lw=1.5)
+        ax.set_xscale("symlog", linthresh=1e-3)
+        ax.set_xlim(left=0)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("valid readings lost (symlog)")
+        ax.set_ylabel(f"{art} readings removed")
+        ax.set_title(f"{art}: every filter's sweep (mean over drives)", fontsize=10)
+        ax.grid(alpha=0.3)
+    fig.axes[0].legend(fontsize=7, loc="lower right")
+    return _save(fig, path)
+
+
+def write_report(
+    out: Path,
+    *,
+    config: CompareConfig,
+    summary_md: str,
+    figures: list[Path],
+    meta: dict[str, Any],
+) -> Path:
+    """A self-contained HTML page: the configuration, the summary table, every figure inline."""
+    table = ["<table>"]
+    for i, line in enumerate(summary_md.splitlines()):
+        if i == 1:
+            continue
+        cells = [html.escape(c.strip()) for c in line.strip().strip("|").split("|")]
+        tag = "th" if i == 0 else "td"
+        table.append("<tr>" + "".join(f"<{tag}>{c}</{tag}>" for c in cells) + "</tr>")
+    table.append("</table>")
+    imgs = []
+    for fig in figures:
+        data = base64.b64encode(Path(fig).read_bytes()).decode()
+        name = html.escape(Path(fig).name)
+        imgs.append(
+            f'<figure><img alt="{name}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{name}</figcaption></figure>"
+        )
+    cfg = html.escape(json.dumps(jsonable(dataclasses.asdict(config)), indent=1))
+    doc = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>workbench compare</title>
+<style>body{{font-family:sans-serif;margin:2em;max-width:1400px}}
+table{{border-collapse:collapse;font-size:13px}}
+td,th{{border:1px solid #ccc;padding:3px 6px;text-align:right}}
+td:first-child,th:first-child{{text-align:left}}
+figure{{display:inline-block;margin:1em}}img{{max-width:640px}}
+pre{{background:#f6f6f6;padding:1em;font-size:12px}}</style>
+</head><body>
+<h1>Comparative filter study</h1>
+<p>{html.escape(config.description)}</p>
+<p>{meta["drives"]} simulated drives × {meta["settings"]} filter settings = {meta["cells"]} cells,
+{meta["failed"]} failed; {meta["seconds"]:.0f} s on {meta["workers"]} workers
+({html.escape(str(meta["scheduler"]))}). Scores are means over the drives; every cell is in
+<a href="results.csv">results.csv</a> and <a href="cells.md">cells.md</a>, the timings in
+<a href="timings.csv">timings.csv</a>.</p>
+<h2>Summary</h2>
+{"".join(table)}
+<h2>Removed vs lost, per filter and artifact class</h2>
+{"".join(imgs)}
+<h2>Configuration</h2>
+<pre>{cfg}</pre>
+</body></html>
+"""
+    return write_text_atomic(out / "report.html", doc)
