@@ -117,10 +117,10 @@ def _filter(ctx: DemoContext) -> dict[str, Any]:
         ]
     )
     from workbench.io import load_range_log
-    from workbench.metrics import reading_metrics
+    from workbench.metrics import score_readings
 
-    block = load_range_log(out)
-    scores = reading_metrics(block.labels, block.keep)
+    # the scorer `workbench filter` prints: over the readings with a range (dropouts apart)
+    scores = score_readings(load_range_log(out))
     return {
         "output": str(out.relative_to(ctx.out)),
         "chain": DRIVE_CHAIN,

@@ -160,7 +160,7 @@ def evaluate_cell(cell: dict[str, Any]) -> dict[str, Any]:
     from workbench import filters as registry
     from workbench.config import load_robot
     from workbench.io import load_range_log
-    from workbench.metrics import reading_metrics
+    from workbench.metrics import score_readings
     from workbench.pipeline import MapConfig, build_map, load_map_config
 
     block = load_range_log(cell["log"])
@@ -171,12 +171,7 @@ def evaluate_cell(cell: dict[str, Any]) -> dict[str, Any]:
     start = time.perf_counter()
     keep = spec_.batch(block, params, mount=mount)
     filter_s = time.perf_counter() - start
-    finite = np.isfinite(block.ranges)
-    scores = reading_metrics(block.labels, keep, valid_mask=finite, obstacle_mask=truth["obstacle"])
-    # the dropouts are readings with no range: scored over every reading, not only finite ones
-    dropouts = block.labels == 3
-    scores["n_dropout"] = int(dropouts.sum())
-    scores["dropout_removed"] = float((~keep[dropouts]).mean()) if dropouts.any() else math.nan
+    scores = score_readings(block, keep, obstacle_mask=truth["obstacle"])
     latency = _latency_scans(spec_, params, block, mount)
     scan_period = float(np.median(np.diff(block.t))) if block.n_scans > 1 else math.nan
     config = load_map_config(cell["map_config"]) if cell.get("map_config") else MapConfig()
