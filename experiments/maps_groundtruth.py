@@ -1,9 +1,10 @@
 """The maps against the simulator's ground truth: a drive through `configs/scenes/yard.toml` at
 0.25 m/s with the laser at −45°, mapped through the DAF, `none` and every baseline filter.
 
-Per filter: object-level recall of the objects ≥ 5 cm (high or deep) that the scans saw; cell
-recall and precision of the obstacle cells against the true steps (eq. 12 applied to the true
-height field) and against the true obstacle footprints; false obstacle cells on flat ground as a
+Per filter, all from `workbench.metrics.map_metrics`: object-level recall of the objects ≥ 5 cm
+(high or deep) that the scans saw, lenient (any marked cell) and strict (half of the object's true
+obstacle cells marked); cell recall and precision of the obstacle cells against the true steps
+(eq. 12 applied to the true height field); false obstacle cells on flat ground as a
 fraction of the observed free ground cells (target ≤ 0.1 %); the height RMSE on observed ground
 cells; and what the walking pedestrian leaves behind. Obstacle cells are counted twice: in the
 final map (after forgetting) and "ever" (any obstacle observation during the drive).
@@ -18,10 +19,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import signal
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +36,9 @@ if str(REPO) not in sys.path:  # run as a script
 from scipy import ndimage  # noqa: E402
 
 from workbench.maplayers import MapLayers  # noqa: E402
+from workbench.metrics import map_metrics, map_truth  # noqa: E402
 from workbench.pipeline import MapConfig, MapPipeline  # noqa: E402
 from workbench.scan import ScanBlock  # noqa: E402
-from workbench.terrain import gradient  # noqa: E402
 
 __all__ = ["evaluate", "main", "run"]
 
@@ -136,72 +137,54 @@ def evaluate(
     window: np.ndarray | None = None,
     threshold: float = 0.04,
 ) -> dict[str, Any]:
-    """Every figure of the module docstring for one map."""
-    gt = scene.ground_truth(layers.origin, layers.cell, layers.shape)
-    objects = scene.objects_truth()
-    observed = layers.layers["hits"] > 0
-    final = layers.layers["memory"] >= 1
+    """Every figure of the module docstring for one map: `workbench.metrics.map_metrics` of the
+    final map and of every cell ever marked, and what the walker left behind."""
+    truth = map_truth(scene, layers)
     ring = ndimage.generate_binary_structure(2, 2)
-    inside = np.isfinite(gt.heights)
-    # the true steps: eq. (12) on the true height field
-    true_g = gradient(np.where(inside, gt.heights, np.nan))
-    true_step = inside & (true_g > threshold)
-    near_step = ndimage.binary_dilation(true_step, ring, iterations=1)
-    footprint = gt.obstacle != 0
-    object_cells = gt.object_ids > 0
-    near_object = ndimage.binary_dilation(object_cells | true_step, ring, iterations=2)
-    ground = (gt.object_ids == 0) & inside
     if walker is not None:
-        ground &= ~ndimage.binary_dilation(walker, ring, iterations=2)
-    flat = ground & ~near_object & observed
-    out: dict[str, Any] = {"observed_cells": int(observed.sum())}
-    for name, marked in (("final", final), ("ever", ever)):
-        on_steps = true_step & observed
-        out[f"step_recall_{name}"] = float((marked & on_steps).sum() / max(on_steps.sum(), 1))
-        out[f"step_precision_{name}"] = float(
-            (marked & near_step).sum() / max((marked & observed).sum(), 1)
+        truth = replace(truth, moving=ndimage.binary_dilation(walker, ring))
+    scores = {
+        name: map_metrics(
+            layers, truth, threshold=threshold, min_height=MIN_OBJECT_HEIGHT, marked=marked
         )
-        seen_fp = footprint & observed
-        out[f"footprint_recall_{name}"] = float((marked & seen_fp).sum() / max(seen_fp.sum(), 1))
-        tol = ndimage.binary_dilation(footprint | true_step, ring, iterations=1)
-        out[f"footprint_precision_{name}"] = float(
-            (marked & tol).sum() / max((marked & observed).sum(), 1)
+        for name, marked in (("final", None), ("ever", ever))
+    }
+    out: dict[str, Any] = {"observed_cells": scores["final"]["observed_cells"]}
+    for name, m in scores.items():
+        out[f"step_recall_{name}"] = m["step_recall"]
+        out[f"step_precision_{name}"] = m["step_precision"]
+        out[f"false_flat_{name}"] = m["false_obstacles"]
+        out[f"false_flat_fraction_{name}"] = m["false_obstacle_fraction"]
+        out[f"object_recall_{name}"] = m["object_recall"]
+        out[f"object_recall_strict_{name}"] = m["object_recall_strict"]
+    out["flat_observed_cells"] = scores["final"]["free_cells"]
+    per_object = [
+        {
+            "name": ever_rec["name"],
+            "height": ever_rec["height"],
+            "seen": ever_rec["seen"],
+            "found_final": final_rec["found"],
+            "found_ever": ever_rec["found"],
+            "found_strict_ever": ever_rec["found_strict"],
+            "footprint_fraction_ever": ever_rec["footprint_fraction"],
+            "counts": ever_rec["counts"],
+        }
+        for final_rec, ever_rec in zip(
+            scores["final"]["objects"], scores["ever"]["objects"], strict=True
         )
-        out[f"false_flat_{name}"] = int((marked & flat).sum())
-        out[f"false_flat_fraction_{name}"] = float((marked & flat).sum() / max(flat.sum(), 1))
-    out["flat_observed_cells"] = int(flat.sum())
-    # objects: seen (≥ 3 observed cells of the footprint or its rim), found (a marked cell there)
-    per_object = []
-    for k, ob in enumerate(objects, start=1):
-        if ob["kind"] == "pedestrian":
-            continue
-        region = ndimage.binary_dilation(gt.object_ids == k, ring, iterations=1)
-        per_object.append(
-            {
-                "name": ob["name"],
-                "height": ob["height"],
-                "seen": bool((region & observed).sum() >= 3),
-                "found_final": bool((region & final).any()),
-                "found_ever": bool((region & ever).any()),
-                # the recall counts the scene's obstacles of 5 cm or more (high or deep)
-                "counts": bool(ob.get("obstacle", True) and abs(ob["height"]) >= MIN_OBJECT_HEIGHT),
-            }
-        )
+    ]
     counted = [o for o in per_object if o["counts"] and o["seen"]]
     out["objects"] = per_object
-    out["object_recall_final"] = float(
-        sum(o["found_final"] for o in counted) / max(len(counted), 1)
-    )
-    out["object_recall_ever"] = float(sum(o["found_ever"] for o in counted) / max(len(counted), 1))
     out["objects_counted"] = len(counted)
     small = [o for o in per_object if not o["counts"] and o["seen"]]
     out["other_objects_marked"] = [o["name"] for o in small if o["found_ever"]]
     out["objects_missed"] = [o["name"] for o in counted if not o["found_ever"]]
-    # height RMSE on observed ground cells away from objects and steps
-    err = layers.layers["height"][flat] - gt.heights[flat]
-    out["height_rmse_m"] = float(np.sqrt(np.mean(err**2))) if err.size else math.nan
-    out["height_bias_m"] = float(np.mean(err)) if err.size else math.nan
+    out["height_rmse_m"] = scores["final"]["height_rmse_m"]
+    out["height_bias_m"] = scores["final"]["height_bias_m"]
     if walker is not None:
+        final = layers.layers["memory"] >= 1
+        observed = layers.layers["hits"] > 0
+        object_cells = truth.object_ids > 0
         trail = walker & ~ndimage.binary_dilation(object_cells, ring, iterations=2)
         out["walker_cells_seen"] = int((trail & observed).sum())
         out["walker_marked_ever"] = int((trail & ever).sum())
@@ -337,8 +320,8 @@ def table(results: dict[str, Any]) -> str:
     """The side-by-side Markdown table."""
     head = (
         "| filter | objects ≥ 5 cm found (ever / final) | step cells recall / precision | "
-        "footprint recall / precision | false obstacle cells on flat ground (ever / final) | "
-        "height RMSE on ground | pedestrian trail marked ever / still marked |\n"
+        "objects found strict (ever / final) | false obstacle cells on flat ground (ever / final) | "
+        "height RMSE on known cells off steps | pedestrian trail marked ever / still marked |\n"
         "|---|---|---|---|---|---|---|"
     )
     rows = [head]
@@ -351,7 +334,7 @@ def table(results: dict[str, Any]) -> str:
             f"| {name} | {round(r['object_recall_ever'] * n)}/{n} / "
             f"{round(r['object_recall_final'] * n)}/{n} | "
             f"{_pct(r['step_recall_ever'])} / {_pct(r['step_precision_ever'])} | "
-            f"{_pct(r['footprint_recall_ever'])} / {_pct(r['footprint_precision_ever'])} | "
+            f"{_pct(r['object_recall_strict_ever'])} / {_pct(r['object_recall_strict_final'])} | "
             f"{r['false_flat_ever']} = {100 * r['false_flat_fraction_ever']:.3f} % / "
             f"{r['false_flat_final']} = {100 * r['false_flat_fraction_final']:.3f} % | "
             f"{100 * r['height_rmse_m']:.2f} cm (bias {100 * r['height_bias_m']:+.2f}) | "

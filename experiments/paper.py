@@ -312,68 +312,7 @@ def _drive(speed: float, seed: int, quick: bool):
     return acq, acq.run("inprocess")
 
 
-def _truth(scene, layers, t: np.ndarray) -> dict[str, np.ndarray]:
-    """Ground truth on the map's own grid, and the cells the walker crossed (left out)."""
-    from scipy import ndimage
-
-    gt = scene.ground_truth(layers.origin, layers.cell, layers.shape)
-    xs, ys = layers.cell_centres()
-    trail = np.zeros(layers.shape, bool)
-    for pid, pos in scene.pedestrian_positions(t).items():
-        r = float(scene.objects[pid - 1].radius) + layers.cell
-        for x, y in np.unique(np.round(pos, 2), axis=0):
-            m0, m1 = np.searchsorted(xs, [x - r, x + r])
-            n0, n1 = np.searchsorted(ys, [y - r, y + r])
-            if m1 > m0 and n1 > n0:
-                trail[m0:m1, n0:n1] |= (xs[m0:m1, None] - x) ** 2 + (
-                    ys[None, n0:n1] - y
-                ) ** 2 <= r * r
-    ring = ndimage.generate_binary_structure(2, 2)
-    return {"gt": gt, "trail": ndimage.binary_dilation(trail, ring) if trail.any() else trail}
-
-
-def _score_map(scene, layers, truth: dict[str, Any], *, threshold_m: float) -> dict[str, Any]:
-    """Objects found, false obstacle cells and height RMSE of one drive's map (PAPER §7)."""
-    from scipy import ndimage
-
-    from workbench.terrain import gradient
-
-    gt, trail = truth["gt"], truth["trail"]
-    ring = ndimage.generate_binary_structure(2, 2)
-    observed = layers.layers["hits"] > 0
-    marked = layers.layers["memory"] >= 1
-    step = np.nan_to_num(gradient(gt.heights.astype(np.float64)), nan=0.0) > threshold_m
-    near = ndimage.binary_dilation(step | (gt.obstacle != 0), ring)
-    free = observed & ~near & ~trail & (gt.object_ids == 0)
-    objects = []
-    for ob in scene.objects_truth():
-        if ob["moving"] or ob["kind"] == "wall":
-            continue
-        region = ndimage.binary_dilation(gt.object_ids == ob["id"], ring)
-        objects.append(
-            {
-                "name": ob["name"],
-                "height_m": ob["height"],
-                "obstacle": ob["obstacle"],
-                "seen": bool((region & observed).sum() >= 3),
-                "marked": bool((region & marked).any()),
-            }
-        )
-    off_steps = observed & ~trail & ~ndimage.binary_dilation(step, ring) & np.isfinite(gt.heights)
-    err = (layers.layers["height"] - gt.heights)[off_steps]
-    err = err[np.isfinite(err)]
-    return {
-        "objects": objects,
-        "false_cells": int((marked & free).sum()),
-        "free_cells": int(free.sum()),
-        "height_rmse_m": float(np.sqrt(np.mean(err**2))) if err.size else math.nan,
-        "obstacles": len(layers.obstacles),
-    }
-
-
-def _fig6_figure(
-    scene, layers, truth: dict[str, Any], path: Path, speed: float, chain_name: str
-) -> Path:
+def _fig6_figure(scene, layers, truth: Any, path: Path, speed: float, chain_name: str) -> Path:
     """(b) the filtered height map, (c) free / obstacle / unknown with the true objects."""
     from matplotlib import colormaps
     from matplotlib.colors import ListedColormap
@@ -405,7 +344,7 @@ def _fig6_figure(
     axes[1].imshow(
         north_up(seg), extent=extent, cmap=seg_cmap, vmin=0, vmax=2, interpolation="nearest"
     )
-    trail = north_up(truth["trail"])
+    trail = north_up(truth.moving)
     if trail.any():
         axes[1].imshow(
             np.ma.masked_where(~trail, np.ones(trail.shape)),
@@ -453,6 +392,7 @@ def fig6_rows(seed: int, *, quick: bool, figures: Path | None = None) -> list[Ro
     """Fig. 6: drives at 0.20 and 0.35 m/s at tilt −45° through the DAF (the worked example's
     δ = 8 cm) and the map pipeline; objects found, 5 cm discrimination, false cells, RMSE."""
     from workbench.filters import load_chain
+    from workbench.metrics import map_metrics, map_truth
     from workbench.pipeline import MapConfig, build_map
 
     chain = load_chain(FIG6_FILTERS)
@@ -462,9 +402,10 @@ def fig6_rows(seed: int, *, quick: bool, figures: Path | None = None) -> list[Ro
         started = time.perf_counter()
         acq, block = _drive(speed, seed, quick)
         layers = build_map(block, mount=acq.mount, filters=chain, config=config)
-        truth = _truth(acq.scene, layers, block.t)
-        score = _score_map(acq.scene, layers, truth, threshold_m=config.terrain.threshold)
+        truth = map_truth(acq.scene, layers, times=block.t)
+        score = map_metrics(layers, truth, threshold=config.terrain.threshold)
         score.update(speed=speed, scans=block.n_scans, seconds=time.perf_counter() - started)
+        score["obstacles"] = len(layers.obstacles)
         runs.append(score)
         if figures is not None:
             _fig6_figure(
@@ -482,42 +423,47 @@ def fig6_rows(seed: int, *, quick: bool, figures: Path | None = None) -> list[Ro
     )
     found, discrimination, false, rmse = [], [], [], []
     for r in runs:
-        tall = [
-            o for o in r["objects"] if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05
-        ]
-        found.append(f"{sum(o['marked'] for o in tall)}/{len(tall)} at {100 * r['speed']:.0f} cm/s")
-        small = {o["name"]: o for o in r["objects"] if o["seen"]}
-        five = small.get("box-5cm")
-        three = small.get("box-3cm")
+        at = f"at {100 * r['speed']:.0f} cm/s"
+        found.append(
+            f"{r['objects_found']}/{r['objects_seen']} (strict: {r['objects_found_strict']}"
+            f"/{r['objects_seen']}) {at}"
+        )
+        seen = {o["name"]: o for o in r["objects"] if o["seen"]}
+
+        def marked(name: str, seen=seen) -> str:
+            return (
+                "not seen"
+                if name not in seen
+                else "marked"
+                if seen[name]["found"]
+                else "not marked"
+            )
+
         discrimination.append(
-            f"{100 * r['speed']:.0f} cm/s: 5 cm box {'marked' if five and five['marked'] else 'not marked' if five else 'not seen'}, "
-            f"3 cm box {'marked' if three and three['marked'] else 'not marked' if three else 'not seen'}"
+            f"{100 * r['speed']:.0f} cm/s: 5 cm box {marked('box-5cm')}, 3 cm box {marked('box-3cm')}"
         )
         false.append(
-            f"{r['false_cells']} of {r['free_cells']} ({_pct(r['false_cells'] / max(r['free_cells'], 1), 3)}) at {100 * r['speed']:.0f} cm/s"
+            f"{r['false_obstacles']} of {r['free_cells']} "
+            f"({_pct(r['false_obstacles'] / max(r['free_cells'], 1), 3)}) {at}"
         )
-        rmse.append(f"{100 * r['height_rmse_m']:.2f} cm at {100 * r['speed']:.0f} cm/s")
-    n_found = sum(
-        sum(
-            o["marked"]
-            for o in r["objects"]
-            if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05
-        )
-        for r in runs
-    )
-    n_tall = sum(
-        sum(1 for o in r["objects"] if o["seen"] and o["obstacle"] and abs(o["height_m"]) >= 0.05)
-        for r in runs
-    )
+        rmse.append(f"{100 * r['height_rmse_m']:.2f} cm {at}")
+    n_found = sum(r["objects_found"] for r in runs)
+    n_tall = sum(r["objects_seen"] for r in runs)
     return [
         Row(
             "fig6_objects",
             "Fig. 6: obstacles ≥ 5 cm detected while driving at −45°, 20–35 cm/s",
             "all detected (a), segmented for avoidance (c)",
             "; ".join(found),
-            how + "; an object is found when a marked cell (memory ≥ 1) touches its footprint",
+            how + "; `workbench.metrics.map_metrics`: an object is found when a marked cell "
+            "(memory ≥ 1) touches its footprint; strict: ≥ 50 % of its true obstacle cells marked",
             n_found / n_tall if n_tall else math.nan,
-            {"runs": runs},
+            {
+                "runs": runs,
+                "strict": sum(r["objects_found_strict"] for r in runs) / n_tall
+                if n_tall
+                else math.nan,
+            },
         ),
         Row(
             "fig6_discrimination",
@@ -532,15 +478,17 @@ def fig6_rows(seed: int, *, quick: bool, figures: Path | None = None) -> list[Ro
             "false obstacle cells on observed free ground",
             "not given",
             "; ".join(false),
-            "same drives: marked cells farther than one cell from a true step or obstacle, walker trail left out",
-            sum(r["false_cells"] for r in runs) / max(sum(r["free_cells"] for r in runs), 1),
+            "same drives: marked cells on observed ground two cells or more from any object or "
+            "true step, walker trail left out",
+            sum(r["false_obstacles"] for r in runs) / max(sum(r["free_cells"] for r in runs), 1),
         ),
         Row(
             "fig6_height_rmse",
             "height map error on observed cells off the steps",
             "|Δz| ≤ 2.2 cm (eq. 4 estimate)",
             "; ".join(rmse),
-            "same drives: map `height` (max per cell) against the true surface",
+            "same drives: map `height` (max per cell) against the true surface on the known "
+            "cells off the true steps",
             float(np.nanmean([r["height_rmse_m"] for r in runs])),
         ),
     ]

@@ -15,7 +15,9 @@ known cells, step-cell recall and precision. Pure numpy and scipy.ndimage.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -24,8 +26,11 @@ from workbench.scan import LABEL_NAMES, Label
 
 __all__ = [
     "ARTIFACT_CLASSES",
+    "MapTruth",
     "format_comparison",
     "format_metrics",
+    "map_metrics",
+    "map_truth",
     "reading_metrics",
     "score_readings",
 ]
@@ -163,6 +168,194 @@ def score_readings(
     return reading_metrics(
         block.labels, keep, valid_mask=np.isfinite(block.ranges), obstacle_mask=obstacle_mask
     )
+
+
+# -- maps -----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MapTruth:
+    """The truth a map is scored against, on the map's own grid (axis 0 = world x, axis 1 = y).
+
+    heights : (n_x, n_y) float64 — metres, the true top surface; NaN outside the scene.
+    obstacle : (n_x, n_y) int8 — +1 positive obstacle, −1 negative, 0 free.
+    object_ids : (n_x, n_y) int32 — 0 ground, k ≥ 1 the object of id k, −1 no surface.
+    objects : records of the objects (``id name kind height obstacle moving``, as
+        `Scene.objects_truth`); moving ones are not scored as objects.
+    moving : (n_x, n_y) bool — cells a moving object crossed (and a margin): left out of the
+        free ground, and an obstacle region there counts as right.
+    """
+
+    heights: np.ndarray
+    obstacle: np.ndarray
+    object_ids: np.ndarray
+    objects: tuple[dict[str, Any], ...] = ()
+    moving: np.ndarray | None = field(default=None)
+
+
+def map_truth(scene: Any, layers: Any, *, times: np.ndarray | None = None) -> MapTruth:
+    """The `MapTruth` of a simulated scene on `layers`' grid; with `times` (s) the cells its
+    pedestrians covered then (their disc plus one cell, grown by one cell) are `moving`.
+
+    `scene` is anything with the simulator's ``ground_truth(origin, cell, shape)``,
+    ``objects_truth()`` and ``pedestrian_positions(times)`` (the core does not import it).
+    """
+    from scipy import ndimage
+
+    gt = scene.ground_truth(layers.origin, layers.cell, layers.shape)
+    objects = tuple(scene.objects_truth())
+    moving = np.zeros(layers.shape, bool)
+    if times is not None and len(times):
+        xs, ys = layers.cell_centres()
+        radius = {o["id"]: 0.5 * (o["bbox"][2] - o["bbox"][0]) for o in objects}
+        for pid, positions in scene.pedestrian_positions(np.asarray(times, float)).items():
+            r = radius[pid] + layers.cell
+            for x, y in np.unique(np.round(positions, 2), axis=0):
+                m0, m1 = np.searchsorted(xs, [x - r, x + r])
+                n0, n1 = np.searchsorted(ys, [y - r, y + r])
+                if m1 > m0 and n1 > n0:
+                    disc = (xs[m0:m1, None] - x) ** 2 + (ys[None, n0:n1] - y) ** 2 <= r * r
+                    moving[m0:m1, n0:n1] |= disc
+        if moving.any():
+            moving = ndimage.binary_dilation(moving, _RING)
+    return MapTruth(gt.heights, gt.obstacle, gt.object_ids, objects, moving)
+
+
+_RING = np.ones((3, 3), bool)  # 8-connected, as the segmentation and eq. (12)'s 3 x 3
+
+
+def map_metrics(
+    layers: Any,
+    truth: MapTruth,
+    *,
+    threshold: float = 0.04,
+    min_height: float = 0.05,
+    strict_fraction: float = 0.5,
+    marked: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """A height map and obstacle memory against the truth (eq. 7, 12, 13).
+
+    Parameters
+    ----------
+    layers : `MapLayers` with ``hits`` (observed where > 0), ``memory`` (obstacle where ≥ 1)
+        and ``height`` (metres, NaN unknown).
+    truth : `MapTruth` on the same grid (`map_truth` builds it from a simulated scene).
+    threshold : float — metres; eq. (12) on the true heights above it is a true step.
+    min_height : float — metres; objects at least this high (or deep) and flagged ``obstacle``
+        are the ones a map must find.
+    strict_fraction : float — the strict criterion: the share of an object's true obstacle
+        cells (its true step cells within one cell of its footprint: what a perfect map marks)
+        seen by the scans that must be marked.
+    marked : (n_x, n_y) bool, optional — the cells to score as obstacles instead of
+        ``memory ≥ 1`` (e.g. every cell ever marked during a drive).
+
+    Returns
+    -------
+    dict — ``observed_cells``, ``obstacle_cells``;
+    ``objects`` (one record per static object: name, kind, height, obstacle, ``counts`` (an
+    obstacle ≥ `min_height`), ``seen`` (≥ 3 observed cells on or next to it), ``found`` (lenient:
+    a marked cell on or next to it), ``footprint_fraction``, ``found_strict``);
+    ``objects_seen``, ``objects_found``, ``objects_found_strict``, ``object_recall``,
+    ``object_recall_strict`` over the counted objects seen;
+    ``free_cells`` (observed ground at least two cells from any object, step or moving object),
+    ``false_obstacles`` and ``false_obstacle_fraction`` (marked free cells);
+    ``height_rmse_m`` / ``height_bias_m`` of the map height on the known cells (observed, a
+    height in map and truth) off the true steps and moving objects;
+    ``step_recall`` (observed true step cells with a marked cell within one cell),
+    ``step_precision`` (marked cells within one cell of a true step or obstacle);
+    ``obstacle_regions`` (8-connected marked regions) and ``object_precision`` (the share of
+    them touching a true step, obstacle or moving object). A fraction over nothing is NaN.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.maplayers import MapLayers
+    >>> heights = np.zeros((9, 9)); heights[3:6, 3:6] = 0.2  # a 20 cm box
+    >>> ids = np.zeros((9, 9), np.int32); ids[3:6, 3:6] = 1
+    >>> box = {"id": 1, "name": "box", "kind": "box", "height": 0.2, "obstacle": True,
+    ...        "moving": False}
+    >>> truth = MapTruth(heights, (ids > 0).astype(np.int8), ids, (box,))
+    >>> memory = np.zeros((9, 9), np.int8); memory[2, 2:7] = 2  # one side of its outline
+    >>> layers = MapLayers(origin=np.zeros(2), cell=0.03, quantum=0.02, layers={
+    ...     "height": heights.copy(), "hits": np.ones((9, 9), np.int32), "memory": memory})
+    >>> m = map_metrics(layers, truth)
+    >>> m["objects_found"], m["objects_found_strict"], round(m["objects"][0]["footprint_fraction"], 2)
+    (1, 0, 0.21)
+    >>> layers.layers["memory"][2:7, 2:7] = 2  # its whole outline (5 of 24 cells before)
+    >>> map_metrics(layers, truth)["object_recall_strict"]
+    1.0
+    """
+    from scipy import ndimage
+
+    from workbench.terrain import gradient
+
+    observed = np.asarray(layers.layers["hits"]) > 0
+    memory_marked = np.asarray(layers.layers["memory"]) >= 1
+    marked = (memory_marked if marked is None else np.asarray(marked, bool)) & observed
+    heights = np.asarray(truth.heights, np.float64)
+    inside = np.isfinite(heights)
+    moving = np.zeros(heights.shape, bool) if truth.moving is None else truth.moving
+    true_step = inside & (gradient(np.where(inside, heights, np.nan)) > threshold)
+    true_any = true_step | (truth.obstacle != 0)
+    on_objects = truth.object_ids > 0
+    free = observed & inside & (truth.object_ids == 0) & ~moving
+    free &= ~ndimage.binary_dilation(true_step | on_objects, _RING, iterations=2)
+    near_marked = ndimage.binary_dilation(marked, _RING)
+    near_true = ndimage.binary_dilation(true_any, _RING)
+    steps_seen = true_step & observed
+    regions, n_regions = ndimage.label(marked, structure=_RING)
+    right = np.unique(regions[(near_true | moving) & marked])
+    out: dict[str, Any] = {
+        "observed_cells": int(observed.sum()),
+        "obstacle_cells": int(marked.sum()),
+        "step_recall": _frac(int((steps_seen & near_marked).sum()), int(steps_seen.sum())),
+        "step_precision": _frac(int((marked & near_true).sum()), int(marked.sum())),
+        "free_cells": int(free.sum()),
+        "false_obstacles": int((marked & free).sum()),
+        "false_obstacle_fraction": _frac(int((marked & free).sum()), int(free.sum())),
+        "obstacle_regions": int(n_regions),
+        "object_precision": _frac(int((right > 0).sum()), int(n_regions)),
+    }
+    height = np.asarray(layers.layers["height"], np.float64)
+    known = observed & inside & np.isfinite(height) & ~moving
+    known &= ~ndimage.binary_dilation(true_step, _RING)
+    err = height[known] - heights[known]
+    out["height_rmse_m"] = float(np.sqrt(np.mean(err**2))) if err.size else math.nan
+    out["height_bias_m"] = float(np.mean(err)) if err.size else math.nan
+    records = []
+    for ob in truth.objects:
+        if ob.get("moving"):
+            continue
+        region = ndimage.binary_dilation(truth.object_ids == ob["id"], _RING)
+        outline = region & true_step & observed
+        fraction = _frac(int((outline & marked).sum()), int(outline.sum()))
+        records.append(
+            {
+                "name": ob["name"],
+                "kind": ob.get("kind", ""),
+                "height": float(ob["height"]),
+                "obstacle": bool(ob.get("obstacle", True)),
+                "counts": bool(ob.get("obstacle", True) and abs(ob["height"]) >= min_height),
+                "seen": bool((region & observed).sum() >= 3),
+                "found": bool((region & marked).any()),
+                "footprint_fraction": fraction,
+                "found_strict": bool(math.isfinite(fraction) and fraction >= strict_fraction),
+            }
+        )
+    counted = [r for r in records if r["counts"] and r["seen"]]
+    found = sum(r["found"] for r in counted)
+    strict = sum(r["found_strict"] for r in counted)
+    out.update(
+        objects=records,
+        objects_seen=len(counted),
+        objects_found=found,
+        objects_found_strict=strict,
+        object_recall=_frac(found, len(counted)),
+        object_recall_strict=_frac(strict, len(counted)),
+    )
+    return out
+
+
+def _frac(num: int, den: int) -> float:
+    return num / den if den else math.nan
 
 
 def _pct(value: float) -> str:

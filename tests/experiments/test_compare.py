@@ -119,6 +119,7 @@ def test_map_metrics_of_the_truth_and_of_a_spoiled_map() -> None:
     assert ok["step_recall"] == 1.0 and ok["step_precision"] == 1.0
     assert ok["false_obstacles"] == 0 and ok["height_rmse_m"] == 0.0
     assert ok["objects_seen"] >= 1 and ok["object_recall"] == 1.0
+    assert ok["object_recall_strict"] == 1.0  # every true obstacle cell of every object marked
     assert ok["obstacle_regions"] >= 1 and ok["object_precision"] == 1.0
     spoiled = _truth_map(scene)
     flat = np.argwhere(spoiled.layers["memory"] == 0)
@@ -138,6 +139,7 @@ def test_map_metrics_of_the_truth_and_of_a_spoiled_map() -> None:
     blind.layers["memory"][blind.layers["memory"] > 0] = 0  # nothing marked
     none = map_metrics(blind, scene)
     assert none["step_recall"] == 0.0 and none["object_recall"] == 0.0
+    assert none["object_recall_strict"] == 0.0
     assert math.isnan(none["step_precision"])
 
 

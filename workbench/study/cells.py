@@ -45,6 +45,7 @@ SCORE_KEYS = (
     "step_precision",
     "false_obstacle_fraction",
     "object_recall",
+    "object_recall_strict",
     "object_precision",
 )
 #: measured, not reproduced: kept out of results.csv / results.json (they go to timings.csv)
@@ -181,7 +182,7 @@ def evaluate_cell(cell: dict[str, Any]) -> dict[str, Any]:
     )
     map_s = time.perf_counter() - start
     scene = scene_for(cell)
-    maps = map_metrics(layers, scene, times=block.t, threshold=config.terrain.threshold)
+    maps = map_metrics(layers, scene, times=block.t[::8], threshold=config.terrain.threshold)
     return {
         **{k: cell[k] for k in CELL_KEYS},
         **{k: cell[k] for k in SETTING_KEYS},
@@ -204,82 +205,10 @@ def map_metrics(
     times: np.ndarray | None = None,
     threshold: float = 0.04,
 ) -> dict[str, Any]:
-    """A map against the scene's ground truth (cells of `layers`; the pedestrians' trail, when
-    `times` are given, is left out of the free-ground scores).
+    """`workbench.metrics.map_metrics` of a map against a simulated scene's truth (the
+    pedestrians' cells at `times` left out of the free ground), without the per-object records."""
+    from workbench import metrics
 
-    Returns
-    -------
-    dict — `height_rmse_m` / `height_bias_m` on observed free ground away from objects; the true
-    steps (eq. 12 on the true height field > `threshold`): `step_recall` (observed true steps with
-    an obstacle cell within one cell) and `step_precision` (obstacle cells within one cell of a
-    true step or obstacle); `false_obstacles` / `false_obstacle_fraction` (obstacle cells on
-    observed flat ground); `object_recall` over the static obstacle objects seen (≥ 3 observed
-    cells), `objects_seen`, `objects_found`; `object_precision` over the `obstacle_regions`
-    (8-connected obstacle cells) — the share touching a true step, obstacle or the pedestrian's
-    trail; `observed_cells`, `obstacle_cells`.
-    """
-    from scipy import ndimage
-
-    from workbench.terrain import gradient
-
-    gt = scene.ground_truth(layers.origin, layers.cell, layers.shape)
-    observed = np.asarray(layers.layers["hits"]) > 0
-    marked = (np.asarray(layers.layers["memory"]) >= 1) & observed
-    inside = np.isfinite(gt.heights)
-    ring = ndimage.generate_binary_structure(2, 2)
-    true_step = inside & (gradient(np.where(inside, gt.heights, np.nan)) > threshold)
-    true_any = true_step | (gt.obstacle != 0)
-    objects = gt.object_ids > 0
-    flat = observed & inside & (gt.object_ids == 0)
-    flat &= ~ndimage.binary_dilation(true_step | objects, ring, iterations=2)
-    walker_zone = None
-    if times is not None and len(times):
-        trail = np.zeros(layers.shape, bool)
-        for positions in scene.pedestrian_positions(np.asarray(times)[::8]).values():
-            m = np.floor((positions[:, 0] - layers.origin[0]) / layers.cell).astype(int)
-            n = np.floor((positions[:, 1] - layers.origin[1]) / layers.cell).astype(int)
-            ok = (m >= 0) & (m < layers.shape[0]) & (n >= 0) & (n < layers.shape[1])
-            trail[m[ok], n[ok]] = True
-        # a pedestrian is ~0.5 m across: its cells and a margin
-        if trail.any():
-            walker_zone = ndimage.binary_dilation(
-                trail, ring, iterations=max(1, round(0.5 / layers.cell))
-            )
-            flat &= ~walker_zone
-    steps_seen = true_step & observed
-    near_marked = ndimage.binary_dilation(marked, ring, iterations=1)
-    near_true = ndimage.binary_dilation(true_any, ring, iterations=1)
-    # object level: connected obstacle regions (8-connected, as the segmentation) that touch a
-    # true step or obstacle, or the pedestrian's trail (a moving obstacle seen), are right
-    regions, n_regions = ndimage.label(marked, structure=ring)
-    right_zone = near_true | (walker_zone if walker_zone is not None else False)
-    right = np.unique(regions[right_zone & marked])
-    n_right = int((right > 0).sum())
-    out: dict[str, Any] = {
-        "observed_cells": int(observed.sum()),
-        "obstacle_cells": int(marked.sum()),
-        "step_recall": _frac(int((steps_seen & near_marked).sum()), int(steps_seen.sum())),
-        "step_precision": _frac(int((marked & near_true).sum()), int(marked.sum())),
-        "false_obstacles": int((marked & flat).sum()),
-        "false_obstacle_fraction": _frac(int((marked & flat).sum()), int(flat.sum())),
-        "obstacle_regions": int(n_regions),
-        "object_precision": _frac(n_right, int(n_regions)),
-    }
-    err = np.asarray(layers.layers["height"])[flat] - gt.heights[flat]
-    err = err[np.isfinite(err)]
-    out["height_rmse_m"] = float(np.sqrt(np.mean(err**2))) if err.size else math.nan
-    out["height_bias_m"] = float(np.mean(err)) if err.size else math.nan
-    seen = found = 0
-    for ob in scene.objects_truth():
-        if ob["moving"] or not ob["obstacle"]:
-            continue
-        region = ndimage.binary_dilation(gt.object_ids == ob["id"], ring, iterations=1)
-        if (region & observed).sum() >= 3:
-            seen += 1
-            found += bool((region & marked).any())
-    out.update(objects_seen=seen, objects_found=found, object_recall=_frac(found, seen))
-    return out
-
-
-def _frac(num: int, den: int) -> float:
-    return num / den if den else math.nan
+    truth = metrics.map_truth(scene, layers, times=times)
+    scores = metrics.map_metrics(layers, truth, threshold=threshold)
+    return {k: v for k, v in scores.items() if k != "objects"}
