@@ -44,13 +44,13 @@ test: install
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing on purpose"; fi; exit $$rc
 
 bench: install
-	$(BIN)/python experiments/bench.py --out bench.json
+	$(BIN)/python -m experiments.bench --out bench.json
 
 demo: install
 	$(BIN)/workbench demo --out runs/demo
 
 paper: install
-	$(BIN)/python experiments/paper.py --out runs/paper
+	$(BIN)/python -m experiments.paper --out runs/paper
 
 lint: install
 	$(BIN)/ruff check .

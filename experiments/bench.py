@@ -6,7 +6,7 @@ std_ratio=2.0) on a survey-sized cloud as the reference. Each row is shown as a 
 ratio to the LMS291's data rate (361 beams × 37.5 scans/s at 0.5°) and to that reference.
 Writes `bench.json` (machine, date, git commit, every row) for tracking over time.
 
-    python experiments/bench.py [--quick] [--out bench.json] [--dir experiments] [--only daf]
+    python -m experiments.bench [--quick] [--out bench.json] [--dir experiments] [--only daf]
 """
 
 from __future__ import annotations
@@ -30,14 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from workbench.manifest import jsonable
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-if (
-    str(REPO) not in sys.path
-):  # run as a script: make `workbench`, `drivers`, `experiments` importable
-    sys.path.insert(0, str(REPO))
-
-from workbench.manifest import jsonable  # noqa: E402
 
 #: the LMS291's reading rate at 0.5°: 361 beams per scan, 37.5 scans/s (two interlaced 75 Hz turns)
 SENSOR_READINGS_PER_S = 361 * 37.5
@@ -167,8 +163,6 @@ def _load(path: Path) -> Any:
         # the repository's own modules: a package import, so `from experiments.bench import
         # measure` and relative imports work
         return importlib.import_module(f"experiments.{path.stem}")
-    if str(path.parent.parent) not in sys.path:
-        sys.path.insert(0, str(path.parent.parent))
     name = f"_bench_modules.{path.stem}"
     spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:
@@ -255,7 +249,8 @@ def run_module_isolated(path: Path, *, quick: bool, timeout: float) -> list[dict
         out = Path(tmp) / "rows.json"
         cmd = [
             sys.executable,
-            str(HERE / "bench.py"),
+            "-m",
+            "experiments.bench",
             "--child",
             str(path),
             "--child-out",

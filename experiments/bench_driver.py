@@ -2,7 +2,7 @@
 pseudo-terminal at 500 kbaud (paced by the virtual mirror, and unpaced), and the fate of 100,000
 telegrams with the paper's 0.9 % garbling (injected, rejected, delivered, undetected).
 
-Run alone: ``.venv/bin/python experiments/bench_driver.py [--quick]``.
+Run alone: ``.venv/bin/python -m experiments.bench_driver [--quick]``.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ DAF against Open3D's statistical outlier removal on that survey, as a ratio from
 Rows for `make bench` (experiments/bench.py). Every figure is a median over ≥ 5 repeats on one
 process; numpy runs these kernels on one core (Open3D may use more: see the notes).
 
-    python experiments/bench_filters.py [--quick]
+    python -m experiments.bench_filters [--quick]
 """
 
 from __future__ import annotations
@@ -16,16 +16,14 @@ from typing import Any
 
 import numpy as np
 
+from experiments.bench import measure, survey_block
+from workbench import filters
+from workbench.filters.daf import DynamicAdaptiveFilter, daf
+from workbench.geometry import Mount
+from workbench.scan import ScanBlock
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-if str(REPO) not in sys.path:  # run as a script
-    sys.path.insert(0, str(REPO))
-
-from experiments.bench import measure, survey_block  # noqa: E402
-from workbench import filters  # noqa: E402
-from workbench.filters.daf import DynamicAdaptiveFilter, daf  # noqa: E402
-from workbench.geometry import Mount  # noqa: E402
-from workbench.scan import ScanBlock  # noqa: E402
 
 __all__ = ["bench", "main"]
 

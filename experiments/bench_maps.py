@@ -6,7 +6,7 @@ Rows for `make bench` (experiments/bench.py); medians over ≥ 5 repeats, one pr
 one core). The drive is analytic (flat ground seen at tilt −45°, 5 mm range noise, per-beam times
 of the 0.5° interlaced LMS291), so the figures do not depend on the simulator.
 
-    python experiments/bench_maps.py [--quick]
+    python -m experiments.bench_maps [--quick]
 """
 
 from __future__ import annotations
@@ -19,17 +19,15 @@ from typing import Any
 
 import numpy as np
 
+from drivers.lms2xx.timing import beam_layout
+from experiments.bench import measure
+from workbench.geometry import Mount, ground_ranges
+from workbench.heightmap import HeightMap
+from workbench.pipeline import MapConfig, MapPipeline, TerrainConfig, build_map
+from workbench.scan import ScanBlock
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-if str(REPO) not in sys.path:  # run as a script
-    sys.path.insert(0, str(REPO))
-
-from drivers.lms2xx.timing import beam_layout  # noqa: E402
-from experiments.bench import measure  # noqa: E402
-from workbench.geometry import Mount, ground_ranges  # noqa: E402
-from workbench.heightmap import HeightMap  # noqa: E402
-from workbench.pipeline import MapConfig, MapPipeline, TerrainConfig, build_map  # noqa: E402
-from workbench.scan import ScanBlock  # noqa: E402
 
 __all__ = ["bench", "drive_block", "main"]
 

@@ -2,7 +2,7 @@
 on one core, and the ratio to real time of a survey and a drive of the yard, in-process (one
 core) and through the virtual LMS291 on a pty with the real client.
 
-Run alone: ``.venv/bin/python experiments/bench_sim.py [--quick]``.
+Run alone: ``.venv/bin/python -m experiments.bench_sim [--quick]``.
 """
 
 from __future__ import annotations

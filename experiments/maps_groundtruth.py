@@ -9,7 +9,7 @@ fraction of the observed free ground cells (target ≤ 0.1 %); the height RMSE o
 cells; and what the walking pedestrian leaves behind. Obstacle cells are counted twice: in the
 final map (after forgetting) and "ever" (any obstacle observation during the drive).
 
-    python experiments/maps_groundtruth.py [--quick] [--out runs/maps_groundtruth] [--seed 0]
+    python -m experiments.maps_groundtruth [--quick] [--out runs/maps_groundtruth] [--seed 0]
 
 Writes `results.json`, `table.md` and the drive's range log (reused on a second run) to --out.
 """
@@ -27,18 +27,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
+
+from workbench.maplayers import MapLayers
+from workbench.metrics import map_metrics, map_truth
+from workbench.pipeline import MapConfig, MapPipeline
+from workbench.scan import ScanBlock
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-if str(REPO) not in sys.path:  # run as a script
-    sys.path.insert(0, str(REPO))
-
-from scipy import ndimage  # noqa: E402
-
-from workbench.maplayers import MapLayers  # noqa: E402
-from workbench.metrics import map_metrics, map_truth  # noqa: E402
-from workbench.pipeline import MapConfig, MapPipeline  # noqa: E402
-from workbench.scan import ScanBlock  # noqa: E402
 
 __all__ = ["evaluate", "main", "run"]
 

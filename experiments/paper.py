@@ -8,7 +8,7 @@ pipeline (eq. 7, 11–13) and scoring the map against the scene's ground truth; 
 through the driver's parser (`experiments/bench_driver.py`); the 732-byte telegram with the
 driver's encoder.
 
-    python experiments/paper.py [--quick] [--out runs/paper] [--seed 0]      (make paper)
+    python -m experiments.paper [--quick] [--out runs/paper] [--seed 0]      (make paper)
 
 Writes ``paper.md`` (the table), ``paper.json`` (rows with the measured values),
 ``figures/*.png`` and ``manifest.json`` to --out.
@@ -27,14 +27,12 @@ from typing import Any
 
 import numpy as np
 
+from workbench.config import CONFIG_DIR, load_robot
+from workbench.filters import threshold
+from workbench.geometry import Mount, ground_ranges, height_error
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-if str(REPO) not in sys.path:  # run as a script
-    sys.path.insert(0, str(REPO))
-
-from workbench.config import CONFIG_DIR, load_robot  # noqa: E402
-from workbench.filters import threshold  # noqa: E402
-from workbench.geometry import Mount, ground_ranges, height_error  # noqa: E402
 
 __all__ = [
     "EQ4",

@@ -6,7 +6,7 @@ live (PAPER §4, Fig. 4) — and the rest. Inputs: the 3DTK nodding-SICK scans (
 range image: scan lines 0.517° apart) and CARMEN FLASER logs (2D scans, one per pose node).
 Outputs: results.csv/.md/.json, pictures of the clouds and maps, manifest.json.
 
-    python experiments/realdata.py --out runs/realdata [--data ../shared/data/real] [--quick]
+    python -m experiments.realdata --out runs/realdata [--data ../shared/data/real] [--quick]
 """
 
 from __future__ import annotations
@@ -25,21 +25,19 @@ from typing import Any
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parent
-if str(REPO) not in sys.path:  # run as a script
-    sys.path.insert(0, str(REPO))
-
-from drivers.importers import (  # noqa: E402
+from drivers.importers import (
     CARMEN_MOUNT,
     THREEDTK_MOUNT,
     load_3dtk_scan,
     load_carmen_log,
 )
-from workbench.geometry import Mount, scan_to_world  # noqa: E402
-from workbench.io._atomic import write_text_atomic  # noqa: E402
-from workbench.manifest import jsonable  # noqa: E402
-from workbench.scan import ScanBlock  # noqa: E402
+from workbench.geometry import Mount, scan_to_world
+from workbench.io._atomic import write_text_atomic
+from workbench.manifest import jsonable
+from workbench.scan import ScanBlock
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
 
 log = logging.getLogger(__name__)
 

@@ -11,10 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ..conftest import REPO
-
-sys.path.insert(0, str(REPO))
 from experiments import bench
+
+from ..conftest import REPO
 
 FAKE = """
 def bench(quick=False):
@@ -103,12 +102,13 @@ def test_survey_block_is_deterministic_and_labelled() -> None:
     assert 0.3 <= valid.min() and valid.max() < 15.0  # inside the 10 m x 8 m yard
 
 
-def test_runs_as_a_script(bench_dir: Path, tmp_path: Path) -> None:
+def test_runs_as_a_module(bench_dir: Path, tmp_path: Path) -> None:
     (bench_dir / "bench_broken.py").unlink()
     out = subprocess.run(
         [
             sys.executable,
-            str(REPO / "experiments" / "bench.py"),
+            "-m",
+            "experiments.bench",
             "--quick",
             "--dir",
             str(bench_dir),
@@ -120,7 +120,7 @@ def test_runs_as_a_script(bench_dir: Path, tmp_path: Path) -> None:
         capture_output=True,
         text=True,
         check=True,
-        cwd=tmp_path,
+        cwd=REPO,  # `python -m experiments.bench` from the repository, as `make bench` runs it
     )
     assert "| fake decode" in out.stdout and "b.json: 3 rows, 0 failed" in out.stdout
 

@@ -4,19 +4,16 @@ from __future__ import annotations
 
 import gzip
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from drivers.importers import load_3dtk_scan, save_3dtk_scan
+from experiments import realdata
 from workbench.scan import ScanBlock
 
-from ..conftest import REPO, SHARED_DATA
-
-sys.path.insert(0, str(REPO))
-from experiments import realdata
+from ..conftest import SHARED_DATA
 
 
 def test_depth_edges_known_answer() -> None:
