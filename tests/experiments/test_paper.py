@@ -78,10 +78,23 @@ def test_markdown_escapes_pipes_and_has_one_line_per_row() -> None:
     assert lines[2] == "| \\|λ\\| ≤ 60° | 1 | 2 | x \\| y |"
 
 
-@pytest.mark.slow
-def test_quick_run_writes_every_row_with_measured_values(tmp_path) -> None:
+def test_filter_rows_report_the_study_figures(monkeypatch: pytest.MonkeyPatch) -> None:
     from experiments import filters_paper
 
+    figures = {"mixed_removed": 0.98, "n_mixed": 50, "lambda_2deg_removed": 0.5}
+    figures["valid_lost"] = 0.0123
+    study = {"figures": figures, "scans": 40}
+    monkeypatch.setattr(filters_paper, "fig4_static_mixed", lambda seed, quick: study)
+    rows = {r.key: r for r in paper.fig4_rows(3, quick=True)}
+    assert [rows[k].value for k in ("fig4_mixed_removed", "fig4_valid_lost")] == [0.98, 0.0123]
+    assert rows["fig4_mixed_removed"].ours == "98.0 % of 50"
+    assert rows["fig4_lambda2_removed"].ours == "50.0 %"
+    assert rows["fig4_valid_lost"].ours == "1.23 %"
+    assert "40 scans, seed 3" in rows["fig4_mixed_removed"].how
+
+
+@pytest.mark.slow
+def test_quick_run_writes_every_row_with_measured_values(tmp_path) -> None:
     result = paper.run(tmp_path, quick=True, seed=0)
     rows = result["rows"]
     assert [r.key for r in rows] == list(paper.ROW_KEYS)
@@ -94,11 +107,10 @@ def test_quick_run_writes_every_row_with_measured_values(tmp_path) -> None:
     assert [r["key"] for r in saved["rows"]] == list(paper.ROW_KEYS)
     assert saved["quick"] is True
 
-    # the filter rows are the filter study's numbers on the same seed
-    fig4 = filters_paper.fig4_static_mixed(0, quick=True)["figures"]
-    assert by_key["fig4_mixed_removed"].value == fig4["mixed_removed"]
-    assert by_key["fig4_valid_lost"].value == fig4["valid_lost"]
+    # the filter rows: measured on the filter study's scenes (their mapping: the known answer
+    # of test_filter_rows_report_the_study_figures)
     assert 0.9 < by_key["fig4_mixed_removed"].value <= 1.0
+    assert 0.0 <= by_key["fig4_valid_lost"].value < 0.5
     assert by_key["fig5_impulse_removed"].value > 0.9
 
     # the link: garbling was injected and none got through
@@ -115,7 +127,8 @@ def test_quick_run_writes_every_row_with_measured_values(tmp_path) -> None:
         assert "box-5cm" in names and "box-3cm" in names  # the quick stretch passes both
         assert run["free_cells"] > 1000
         assert 0.0 < run["height_rmse_m"] < 0.05
-    assert 0.0 <= by_key["fig6_objects"].value <= 1.0
+        assert run["objects_found_strict"] <= run["objects_found"] <= run["objects_seen"]
+    assert 0.0 <= by_key["fig6_objects"].extra["strict"] <= by_key["fig6_objects"].value <= 1.0
 
     figures = {p.name for p in result["figures"]}
     assert {

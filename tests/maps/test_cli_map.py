@@ -52,7 +52,6 @@ def test_map_writes_layers_obstacles_and_manifest(log_path, tmp_path, capsys, ho
 
 
 def test_map_with_the_paper_config_and_the_daf(log_path, tmp_path, capsys):
-    pytest.importorskip("workbench.filters")
     from workbench.config import CONFIG_DIR
 
     out = tmp_path / "paper"

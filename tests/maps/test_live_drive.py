@@ -12,8 +12,6 @@ from workbench.cli import main
 from workbench.config import CONFIG_DIR
 from workbench.io.mapfile import load_map
 
-pytest.importorskip("workbench.filters")
-
 DRIVE = ["drive", "--seconds", "1.5", "--speed", "0.3", "--via", "inprocess", "--seed", "4"]
 
 

@@ -55,7 +55,6 @@ def test_streaming_and_offline_maps_of_the_same_log_are_identical(log, update_pe
 
 
 def test_streaming_equals_offline_through_the_daf_and_a_range_log(log, tmp_path):
-    pytest.importorskip("workbench.filters")
     path = save_range_log(tmp_path / "drive.npz", log)
     chain = [{"method": "daf", "sigma": 0.02, "v_target": 1.0, "v_robot": 0.25}]
     offline = build_map(log, filters=chain)
@@ -67,7 +66,6 @@ def test_streaming_equals_offline_through_the_daf_and_a_range_log(log, tmp_path)
 
 
 def test_the_daf_delay_is_honoured_and_none_holds_one_scan_for_the_deskew(log):
-    pytest.importorskip("workbench.filters")
     cfg = MapConfig(terrain=TerrainConfig(update_period=0.0))
     pipe = MapPipeline(None, cfg, "daf")
     held = [pipe.push(scan).held for scan in log.scans(slice(0, 5))]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import open3d as o3d
 import pytest
 
 from workbench.io import export, read_ply
@@ -16,8 +17,6 @@ from workbench.io.clouds import (
     write_las,
     write_pcd,
 )
-
-o3d = pytest.importorskip("open3d")
 
 
 def _o3d_points(path) -> np.ndarray:
@@ -122,7 +121,8 @@ def test_pcd_reader_errors_name_the_problem(tmp_path) -> None:
 
 
 def test_las_read_by_laspy(tmp_path, cloud) -> None:
-    laspy = pytest.importorskip("laspy")
+    import laspy
+
     cloud = dict(cloud, **{"class": np.arange(cloud["x"].size, dtype=np.uint8) % 3})
     path = write_las(tmp_path / "c.las", cloud)
     las = laspy.read(str(path))

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 
 from workbench.io import export, load
 from workbench.io.meshes import MeshError, slope_deg, surface_mesh, terrain_mesh, write_mesh
-
-trimesh = pytest.importorskip("trimesh")
 
 
 def _expected_vertices(layers) -> int:

@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+import rasterio
 
 from tests.outputs.conftest import CELL, N_X, N_Y, ORIGIN
 from workbench.io import export, load
@@ -18,8 +19,6 @@ from workbench.io.rasters import (
     write_geotiff,
     write_png16,
 )
-
-rasterio = pytest.importorskip("rasterio")
 
 #: world points inside known cells of the synthetic map (away from cell edges)
 PROBES = [(3, 2), (6, 4), (39, 26), (0, 0), (25, 15), (12, 19)]

@@ -235,8 +235,6 @@ def test_sim_source_url() -> None:
 
 @pytest.mark.parametrize(("kind", "units"), [("survey", "cm"), ("drive", "cm"), ("drive", "mm")])
 def test_same_seed_same_data_through_the_pty_and_in_process(kind: str, units: str) -> None:
-    pytest.importorskip("drivers.lms2xx.virtual")
-
     def make() -> Acquisition:
         if kind == "survey":
             return Acquisition.survey(
@@ -262,7 +260,8 @@ def test_same_seed_same_data_through_the_pty_and_in_process(kind: str, units: st
 def test_a_device_url_runs_the_plan_against_a_real_lms() -> None:
     # an LMS on a serial-to-Ethernet converter (here the virtual one with its built-in room):
     # the scans come from the device, the turret angles and the pose from the acquisition
-    virtual = pytest.importorskip("drivers.lms2xx.virtual")
+    from drivers.lms2xx import virtual
+
     plan = plan_survey((-60.0, 60.0), (-20.0, 0.0))
     with virtual.VirtualLMS291(paced=False) as dev:
         host, port = dev.serve_tcp()
