@@ -1,20 +1,39 @@
-"""Scoring a filter's decision against ground-truth labels (simulator or hand-labelled data).
+"""The one reading scorer and the one map scorer: every figure of demo, report, compare, paper
+and the experiments comes from here, so two of them can never disagree on the same run.
 
-Per artifact class (mixed pixel, impulse, dropout, garbled) the fraction removed; the fraction of
-valid readings lost, split by readings on obstacles and on the ground (losing an obstacle's
-points is the costly error); precision / recall / F1 of "reject". Pure numpy.
+Readings (`score_readings`, `reading_metrics`): a filter's decision against ground-truth labels
+(simulator or hand-labelled data), always over the readings that have a range. Per artifact class
+(mixed pixel, impulse, dropout, garbled) the fraction removed; the fraction of valid readings
+lost, split by readings on obstacles and on the ground (losing an obstacle's points is the costly
+error); precision / recall / F1 of "reject".
+
+Maps (`map_metrics`): a height map and obstacle memory (eq. 7, 12, 13) against the true height
+field and objects: objects found (lenient: any marked cell on or next to the object; strict: a
+fraction of its seen footprint cells marked), false obstacle cells on free ground, height RMSE on
+known cells, step-cell recall and precision. Pure numpy and scipy.ndimage.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from workbench.scan import LABEL_NAMES, Label
 
-__all__ = ["ARTIFACT_CLASSES", "format_comparison", "format_metrics", "reading_metrics"]
+__all__ = [
+    "ARTIFACT_CLASSES",
+    "MapTruth",
+    "format_comparison",
+    "format_metrics",
+    "map_metrics",
+    "map_truth",
+    "reading_metrics",
+    "score_readings",
+]
 
 #: label values of the artifacts a filter should remove
 ARTIFACT_CLASSES = {
@@ -44,25 +63,28 @@ def reading_metrics(
     labels: np.ndarray,
     keep: np.ndarray,
     *,
-    valid_mask: np.ndarray | None = None,
+    valid_mask: np.ndarray,
     obstacle_mask: np.ndarray | None = None,
 ) -> dict[str, float | int]:
-    """Score `keep` against `labels`.
+    """Score `keep` against `labels` over the readings of `valid_mask` (see `score_readings`,
+    which takes the mask from the block's ranges).
 
     Parameters
     ----------
     labels : (n_scans, n_beams) uint8 — 0 valid, 1 mixed, 2 impulse, 3 dropout, 4 garbled.
     keep : (n_scans, n_beams) bool — the filter's decision (True = kept).
-    valid_mask : (n_scans, n_beams) bool, optional — the readings to score, e.g.
-        ``np.isfinite(ranges)`` so that readings with no range (which no filter can keep) do not
-        inflate the scores; default: every reading.
+    valid_mask : (n_scans, n_beams) bool — the readings to score: ``np.isfinite(ranges)``, so
+        that readings with no range (which no filter can keep) do not count as correct
+        rejections. Required: scoring every reading inflates precision and F1.
     obstacle_mask : (n_scans, n_beams) bool, optional — readings whose true hit is on an
         obstacle (the rest count as ground); adds the valid-loss split.
 
     Returns
     -------
     dict with ``n_scored``, ``kept``; per class c in mixed / impulse / dropout / garbled
-    ``n_<c>`` and ``<c>_removed`` (fraction of them removed); ``n_valid`` and ``valid_lost``
+    ``n_<c>`` and ``<c>_removed`` (fraction of them removed; dropouts are readings without a
+    range, so they are counted over every reading, inside the mask or not, and a filter removes
+    them all unless it invents a range); ``n_valid`` and ``valid_lost``
     (fraction of valid readings removed); with an obstacle mask ``n_valid_obstacle``,
     ``valid_lost_obstacle``, ``n_valid_ground``, ``valid_lost_ground``; and for "reject" (the
     positive class: any artifact) ``tp fp fn tn precision recall f1``. A fraction over no
@@ -73,11 +95,7 @@ def reading_metrics(
         msg = f"reading_metrics: labels must be (n_scans, n_beams), got shape {labels.shape}"
         raise ValueError(msg)
     keep = _mask("keep", keep, labels.shape)
-    scored = (
-        np.ones(labels.shape, bool)
-        if valid_mask is None
-        else _mask("valid_mask", valid_mask, labels.shape)
-    )
+    scored = _mask("valid_mask", valid_mask, labels.shape)
     unknown = np.setdiff1d(np.unique(labels), list(LABEL_NAMES))
     if unknown.size:
         msg = (
@@ -90,9 +108,10 @@ def reading_metrics(
         "kept": _fraction(int((scored & keep).sum()), int(scored.sum())),
     }
     for name, value in ARTIFACT_CLASSES.items():
-        members = scored & (labels == value)
+        # a dropout has no range, so it is outside any valid mask: counted over every reading
+        members = (labels == value) if value == Label.DROPOUT else scored & (labels == value)
         out[f"n_{name}"] = int(members.sum())
-        out[f"{name}_removed"] = _fraction(int((members & removed).sum()), int(members.sum()))
+        out[f"{name}_removed"] = _fraction(int((members & ~keep).sum()), int(members.sum()))
     valid = scored & (labels == Label.VALID)
     out["n_valid"] = int(valid.sum())
     out["valid_lost"] = _fraction(int((valid & removed).sum()), int(valid.sum()))
@@ -118,6 +137,225 @@ def reading_metrics(
     )
     out.update(tp=tp, fp=fp, fn=fn, tn=tn, precision=precision, recall=recall, f1=f1)
     return out
+
+
+def score_readings(
+    block: Any, keep: np.ndarray | None = None, *, obstacle_mask: np.ndarray | None = None
+) -> dict[str, float | int]:
+    """`reading_metrics` of a labelled `ScanBlock`: its labels, `keep` (default the block's own
+    decision) and the valid mask ``np.isfinite(block.ranges)`` — the one way every command and
+    study scores readings.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.scan import ScanBlock
+    >>> block = ScanBlock(
+    ...     t=np.zeros(1), ranges=np.array([[1.0, np.nan, 5.0, 1.0]]), angles=np.zeros(4),
+    ...     pan=np.zeros(1), tilt=np.zeros(1), labels=np.array([[0, 3, 2, 0]], np.uint8),
+    ...     keep=np.array([[True, False, False, True]]))
+    >>> m = score_readings(block)
+    >>> m["n_scored"], m["impulse_removed"], m["dropout_removed"], m["f1"]
+    (3, 1.0, 1.0, 1.0)
+    """
+    if block.labels is None:
+        msg = "score_readings: the block has no labels (simulated or hand-labelled data needed)"
+        raise ValueError(msg)
+    keep = block.keep if keep is None else keep
+    if keep is None:
+        msg = "score_readings: no decision to score: pass keep or a block with keep"
+        raise ValueError(msg)
+    return reading_metrics(
+        block.labels, keep, valid_mask=np.isfinite(block.ranges), obstacle_mask=obstacle_mask
+    )
+
+
+# -- maps -----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MapTruth:
+    """The truth a map is scored against, on the map's own grid (axis 0 = world x, axis 1 = y).
+
+    heights : (n_x, n_y) float64 — metres, the true top surface; NaN outside the scene.
+    obstacle : (n_x, n_y) int8 — +1 positive obstacle, −1 negative, 0 free.
+    object_ids : (n_x, n_y) int32 — 0 ground, k ≥ 1 the object of id k, −1 no surface.
+    objects : records of the objects (``id name kind height obstacle moving``, as
+        `Scene.objects_truth`); moving ones are not scored as objects.
+    moving : (n_x, n_y) bool — cells a moving object crossed (and a margin): left out of the
+        free ground, and an obstacle region there counts as right.
+    """
+
+    heights: np.ndarray
+    obstacle: np.ndarray
+    object_ids: np.ndarray
+    objects: tuple[dict[str, Any], ...] = ()
+    moving: np.ndarray | None = field(default=None)
+
+
+def map_truth(scene: Any, layers: Any, *, times: np.ndarray | None = None) -> MapTruth:
+    """The `MapTruth` of a simulated scene on `layers`' grid; with `times` (s) the cells its
+    pedestrians covered then (their disc plus one cell, grown by one cell) are `moving`.
+
+    `scene` is anything with the simulator's ``ground_truth(origin, cell, shape)``,
+    ``objects_truth()`` and ``pedestrian_positions(times)`` (the core does not import it).
+    """
+    from scipy import ndimage
+
+    gt = scene.ground_truth(layers.origin, layers.cell, layers.shape)
+    objects = tuple(scene.objects_truth())
+    moving = np.zeros(layers.shape, bool)
+    if times is not None and len(times):
+        xs, ys = layers.cell_centres()
+        radius = {o["id"]: 0.5 * (o["bbox"][2] - o["bbox"][0]) for o in objects}
+        for pid, positions in scene.pedestrian_positions(np.asarray(times, float)).items():
+            r = radius[pid] + layers.cell
+            for x, y in np.unique(np.round(positions, 2), axis=0):
+                m0, m1 = np.searchsorted(xs, [x - r, x + r])
+                n0, n1 = np.searchsorted(ys, [y - r, y + r])
+                if m1 > m0 and n1 > n0:
+                    disc = (xs[m0:m1, None] - x) ** 2 + (ys[None, n0:n1] - y) ** 2 <= r * r
+                    moving[m0:m1, n0:n1] |= disc
+        if moving.any():
+            moving = ndimage.binary_dilation(moving, _RING)
+    return MapTruth(gt.heights, gt.obstacle, gt.object_ids, objects, moving)
+
+
+_RING = np.ones((3, 3), bool)  # 8-connected, as the segmentation and eq. (12)'s 3 x 3
+
+
+def map_metrics(
+    layers: Any,
+    truth: MapTruth,
+    *,
+    threshold: float = 0.04,
+    min_height: float = 0.05,
+    strict_fraction: float = 0.5,
+    marked: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """A height map and obstacle memory against the truth (eq. 7, 12, 13).
+
+    Parameters
+    ----------
+    layers : `MapLayers` with ``hits`` (observed where > 0), ``memory`` (obstacle where ≥ 1)
+        and ``height`` (metres, NaN unknown).
+    truth : `MapTruth` on the same grid (`map_truth` builds it from a simulated scene).
+    threshold : float — metres; eq. (12) on the true heights above it is a true step.
+    min_height : float — metres; objects at least this high (or deep) and flagged ``obstacle``
+        are the ones a map must find.
+    strict_fraction : float — the strict criterion: the share of an object's true obstacle
+        cells (its true step cells within one cell of its footprint: what a perfect map marks)
+        seen by the scans that must be marked.
+    marked : (n_x, n_y) bool, optional — the cells to score as obstacles instead of
+        ``memory ≥ 1`` (e.g. every cell ever marked during a drive).
+
+    Returns
+    -------
+    dict — ``observed_cells``, ``obstacle_cells``;
+    ``objects`` (one record per static object: name, kind, height, obstacle, ``counts`` (an
+    obstacle ≥ `min_height`), ``seen`` (≥ 3 observed cells on or next to it), ``found`` (lenient:
+    a marked cell on or next to it), ``footprint_fraction``, ``found_strict``);
+    ``objects_seen``, ``objects_found``, ``objects_found_strict``, ``object_recall``,
+    ``object_recall_strict`` over the counted objects seen;
+    ``free_cells`` (observed ground at least two cells from any object, step or moving object),
+    ``false_obstacles`` and ``false_obstacle_fraction`` (marked free cells);
+    ``height_rmse_m`` / ``height_bias_m`` of the map height on the known cells (observed, a
+    height in map and truth) off the true steps and moving objects;
+    ``step_recall`` (observed true step cells with a marked cell within one cell),
+    ``step_precision`` (marked cells within one cell of a true step or obstacle);
+    ``obstacle_regions`` (8-connected marked regions) and ``object_precision`` (the share of
+    them touching a true step, obstacle or moving object). A fraction over nothing is NaN.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.maplayers import MapLayers
+    >>> heights = np.zeros((9, 9)); heights[3:6, 3:6] = 0.2  # a 20 cm box
+    >>> ids = np.zeros((9, 9), np.int32); ids[3:6, 3:6] = 1
+    >>> box = {"id": 1, "name": "box", "kind": "box", "height": 0.2, "obstacle": True,
+    ...        "moving": False}
+    >>> truth = MapTruth(heights, (ids > 0).astype(np.int8), ids, (box,))
+    >>> memory = np.zeros((9, 9), np.int8); memory[2, 2:7] = 2  # one side of its outline
+    >>> layers = MapLayers(origin=np.zeros(2), cell=0.03, quantum=0.02, layers={
+    ...     "height": heights.copy(), "hits": np.ones((9, 9), np.int32), "memory": memory})
+    >>> m = map_metrics(layers, truth)
+    >>> m["objects_found"], m["objects_found_strict"], round(m["objects"][0]["footprint_fraction"], 2)
+    (1, 0, 0.21)
+    >>> layers.layers["memory"][2:7, 2:7] = 2  # its whole outline (5 of 24 cells before)
+    >>> map_metrics(layers, truth)["object_recall_strict"]
+    1.0
+    """
+    from scipy import ndimage
+
+    from workbench.terrain import gradient
+
+    observed = np.asarray(layers.layers["hits"]) > 0
+    memory_marked = np.asarray(layers.layers["memory"]) >= 1
+    marked = (memory_marked if marked is None else np.asarray(marked, bool)) & observed
+    heights = np.asarray(truth.heights, np.float64)
+    inside = np.isfinite(heights)
+    moving = np.zeros(heights.shape, bool) if truth.moving is None else truth.moving
+    true_step = inside & (gradient(np.where(inside, heights, np.nan)) > threshold)
+    true_any = true_step | (truth.obstacle != 0)
+    on_objects = truth.object_ids > 0
+    free = observed & inside & (truth.object_ids == 0) & ~moving
+    free &= ~ndimage.binary_dilation(true_step | on_objects, _RING, iterations=2)
+    near_marked = ndimage.binary_dilation(marked, _RING)
+    near_true = ndimage.binary_dilation(true_any, _RING)
+    steps_seen = true_step & observed
+    regions, n_regions = ndimage.label(marked, structure=_RING)
+    right = np.unique(regions[(near_true | moving) & marked])
+    out: dict[str, Any] = {
+        "observed_cells": int(observed.sum()),
+        "obstacle_cells": int(marked.sum()),
+        "step_recall": _frac(int((steps_seen & near_marked).sum()), int(steps_seen.sum())),
+        "step_precision": _frac(int((marked & near_true).sum()), int(marked.sum())),
+        "free_cells": int(free.sum()),
+        "false_obstacles": int((marked & free).sum()),
+        "false_obstacle_fraction": _frac(int((marked & free).sum()), int(free.sum())),
+        "obstacle_regions": int(n_regions),
+        "object_precision": _frac(int((right > 0).sum()), int(n_regions)),
+    }
+    height = np.asarray(layers.layers["height"], np.float64)
+    known = observed & inside & np.isfinite(height) & ~moving
+    known &= ~ndimage.binary_dilation(true_step, _RING)
+    err = height[known] - heights[known]
+    out["height_rmse_m"] = float(np.sqrt(np.mean(err**2))) if err.size else math.nan
+    out["height_bias_m"] = float(np.mean(err)) if err.size else math.nan
+    records = []
+    for ob in truth.objects:
+        if ob.get("moving"):
+            continue
+        region = ndimage.binary_dilation(truth.object_ids == ob["id"], _RING)
+        outline = region & true_step & observed
+        fraction = _frac(int((outline & marked).sum()), int(outline.sum()))
+        records.append(
+            {
+                "name": ob["name"],
+                "kind": ob.get("kind", ""),
+                "height": float(ob["height"]),
+                "obstacle": bool(ob.get("obstacle", True)),
+                "counts": bool(ob.get("obstacle", True) and abs(ob["height"]) >= min_height),
+                "seen": bool((region & observed).sum() >= 3),
+                "found": bool((region & marked).any()),
+                "footprint_fraction": fraction,
+                "found_strict": bool(math.isfinite(fraction) and fraction >= strict_fraction),
+            }
+        )
+    counted = [r for r in records if r["counts"] and r["seen"]]
+    found = sum(r["found"] for r in counted)
+    strict = sum(r["found_strict"] for r in counted)
+    out.update(
+        objects=records,
+        objects_seen=len(counted),
+        objects_found=found,
+        objects_found_strict=strict,
+        object_recall=_frac(found, len(counted)),
+        object_recall_strict=_frac(strict, len(counted)),
+    )
+    return out
+
+
+def _frac(num: int, den: int) -> float:
+    return num / den if den else math.nan
 
 
 def _pct(value: float) -> str:

@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.compare import (
+from workbench.config import CONFIG_DIR, ConfigError
+from workbench.maplayers import MapLayers
+from workbench.study.compare import (
     SCORE_KEYS,
     grid_cells,
     load_compare_config,
     map_metrics,
     run_compare,
 )
-from workbench.config import CONFIG_DIR, ConfigError
-from workbench.maplayers import MapLayers
 
 SHIPPED = CONFIG_DIR / "experiments" / "compare.toml"
 
@@ -119,6 +119,7 @@ def test_map_metrics_of_the_truth_and_of_a_spoiled_map() -> None:
     assert ok["step_recall"] == 1.0 and ok["step_precision"] == 1.0
     assert ok["false_obstacles"] == 0 and ok["height_rmse_m"] == 0.0
     assert ok["objects_seen"] >= 1 and ok["object_recall"] == 1.0
+    assert ok["object_recall_strict"] == 1.0  # every true obstacle cell of every object marked
     assert ok["obstacle_regions"] >= 1 and ok["object_precision"] == 1.0
     spoiled = _truth_map(scene)
     flat = np.argwhere(spoiled.layers["memory"] == 0)
@@ -138,6 +139,7 @@ def test_map_metrics_of_the_truth_and_of_a_spoiled_map() -> None:
     blind.layers["memory"][blind.layers["memory"] > 0] = 0  # nothing marked
     none = map_metrics(blind, scene)
     assert none["step_recall"] == 0.0 and none["object_recall"] == 0.0
+    assert none["object_recall_strict"] == 0.0
     assert math.isnan(none["step_precision"])
 
 
@@ -197,3 +199,13 @@ def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
     )
     assert all((run / link).exists() for link in page.links)
     assert {"results.csv", "cells.md", "timings.csv"} <= set(page.links)
+
+
+def test_the_old_import_paths_re_export_the_study() -> None:
+    import workbench.compare
+    import workbench.grid
+    from workbench.study import grid
+
+    assert workbench.compare.run_compare is run_compare
+    assert workbench.compare.map_metrics is map_metrics
+    assert workbench.grid.run_grid is grid.run_grid and workbench.grid.cell_seed is grid.cell_seed
