@@ -16,6 +16,7 @@ from workbench.scan import ScanBlock
 
 __all__ = [
     "Mount",
+    "apply_pose",
     "corrected_roll",
     "ground_ranges",
     "height_error",
@@ -127,31 +128,92 @@ def corrected_roll(pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
     return np.arcsin(np.clip(ratio, -1.0, 1.0))
 
 
+def _rotation(heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Eq. (5)–(6): the nine entries (row-major) of the rotation Rot(z,θ)·Rot(y,−α)·Rot(x',φ') of
+    T', with φ' = eq. (6) of the inclinometer roll. The one expansion of eq. (5): `pose_matrix`
+    and `apply_pose` both take their terms from here."""
+    ph = corrected_roll(pitch, roll)
+    ct, st = np.cos(heading), np.sin(heading)
+    ca, sa, cf, sf = np.cos(pitch), np.sin(pitch), np.cos(ph), np.sin(ph)
+    return (
+        ct * ca,
+        -ct * sa * sf - st * cf,
+        -ct * sa * cf + st * sf,
+        st * ca,
+        -st * sa * sf + ct * cf,
+        -st * sa * cf - ct * sf,
+        sa,
+        ca * sf,
+        ca * cf,
+    )
+
+
+def _check_pose(pose: np.ndarray) -> None:
+    if pose.shape[-1] != 6:
+        msg = f"pose must have 6 components (x, y, z, heading, pitch, roll), got shape {pose.shape}"
+        raise ValueError(msg)
+
+
 def pose_matrix(pose: np.ndarray) -> np.ndarray:
     """Eq. (5): the robot pose (..., 6) as rotation (..., 3, 3) and translation (..., 3).
 
     Returns a (..., 4, 4) homogeneous matrix T' = Trans(x,y,z)·Rot(z,θ)·Rot(y,−α)·Rot(x',φ').
     """
     pose = np.asarray(pose, dtype=np.float64)
-    if pose.shape[-1] != 6:
-        msg = f"pose must have 6 components (x, y, z, heading, pitch, roll), got shape {pose.shape}"
-        raise ValueError(msg)
-    th, a = pose[..., 3], pose[..., 4]
-    ph = corrected_roll(a, pose[..., 5])
-    ct, st, ca, sa, cf, sf = np.cos(th), np.sin(th), np.cos(a), np.sin(a), np.cos(ph), np.sin(ph)
+    _check_pose(pose)
+    r = _rotation(pose[..., 3], pose[..., 4], pose[..., 5])
     m = np.zeros((*pose.shape[:-1], 4, 4))
-    m[..., 0, 0] = ct * ca
-    m[..., 0, 1] = -ct * sa * sf - st * cf
-    m[..., 0, 2] = -ct * sa * cf + st * sf
-    m[..., 1, 0] = st * ca
-    m[..., 1, 1] = -st * sa * sf + ct * cf
-    m[..., 1, 2] = -st * sa * cf - ct * sf
-    m[..., 2, 0] = sa
-    m[..., 2, 1] = ca * sf
-    m[..., 2, 2] = ca * cf
+    for i in range(3):
+        for j in range(3):
+            m[..., i, j] = r[3 * i + j]
     m[..., :3, 3] = pose[..., :3]
     m[..., 3, 3] = 1.0
     return m
+
+
+def apply_pose(
+    points: np.ndarray,
+    x: np.ndarray | float,
+    y: np.ndarray | float,
+    z: np.ndarray | float,
+    heading: np.ndarray | float,
+    pitch: np.ndarray | float | None = None,
+    roll: np.ndarray | float | None = None,
+) -> np.ndarray:
+    """Eq. (5)–(6) element by element: u|O = T'·u|Or, without (..., 4, 4) matrices.
+
+    Parameters
+    ----------
+    points : (..., 3) float — metres in Or; NaN stays NaN.
+    x, y, z, heading, pitch, roll : arrays that broadcast against ``points[..., 0]`` (a pose per
+        point, per scan with a trailing axis, or scalars). pitch and roll None: a level robot;
+        the terms that vanish are skipped.
+
+    Returns
+    -------
+    (..., 3) float64 — metres in the world frame O. Each row is summed in one fixed order,
+    (r0·px + r2·pz) + r1·py + t: the order in which numpy's einsum summed the matrix product
+    that `robot_to_world` used before, so the bits did not change.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    px, py, pz = pts[..., 0], pts[..., 1], pts[..., 2]
+    if pitch is None and roll is None:
+        ct, st = np.cos(heading), np.sin(heading)
+        row0 = ct * px + (-st) * py + x
+        row1 = st * px + ct * py + y
+        row2 = pz + z
+    else:
+        r = _rotation(
+            np.asarray(heading, dtype=np.float64),
+            np.asarray(0.0 if pitch is None else pitch, dtype=np.float64),
+            np.asarray(0.0 if roll is None else roll, dtype=np.float64),
+        )
+        row0 = r[0] * px + r[2] * pz + r[1] * py + x
+        row1 = r[3] * px + r[5] * pz + r[4] * py + y
+        row2 = r[6] * px + r[8] * pz + r[7] * py + z
+    out = np.empty((*np.broadcast_shapes(np.shape(row0), np.shape(row1), np.shape(row2)), 3))
+    out[..., 0], out[..., 1], out[..., 2] = row0, row1, row2
+    return out
 
 
 def robot_to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
@@ -165,19 +227,18 @@ def robot_to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
 
     Returns
     -------
-    Same shape as `points`, metres in the world frame O.
+    Same shape as `points`, metres in the world frame O (`apply_pose` of the pose's components).
     """
     pts = np.asarray(points, dtype=np.float64)
     pose = np.asarray(pose, dtype=np.float64)
     if pts.shape[-1] != 3:
         msg = f"robot_to_world: points must be (..., 3), got shape {pts.shape}"
         raise ValueError(msg)
-    m = pose_matrix(pose)
+    _check_pose(pose)
     # (n_scans, 6) poses apply to every beam of their scan
-    while m.ndim - 2 < pts.ndim - 1:
-        m = m[..., None, :, :]
-    rot, trans = m[..., :3, :3], m[..., :3, 3]
-    return np.einsum("...ij,...j->...i", rot, pts) + trans
+    lead = pose.shape[:-1]
+    pose = pose.reshape(*lead, *(1,) * max(pts.ndim - 1 - len(lead), 0), 6)
+    return apply_pose(pts, *(pose[..., c] for c in range(6)))
 
 
 def interpolate_at(t: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray:

@@ -1,0 +1,37 @@
+"""The maps of the paper, one module per equation (PAPER §2, §5, §6; DESIGN §5).
+
+=========  ==========================================  =======================================
+equation   what                                        where
+=========  ==========================================  =======================================
+eq. (1–6)  readings → robot → world points             `workbench.geometry` (`scan_to_robot`,
+                                                       `apply_pose`, `robot_to_world`, …)
+—          per-beam deskew of a stream                 `maps.deskew.deskewed_points`
+eq. (7)    cells m = ⌊x/cell⌋, heights ⌊z/quantum⌋      `maps.heightmap` (`cell_index`,
+                                                       `quantise`, `HeightMap`)
+—          the tiles the maps live in                  `maps.tiles.TileGrid`
+eq. (11)   Gaussian smoothing, gap filling             `maps.smoothing` (`smooth`, `fill_gaps`,
+                                                       `fill_gaps_at`)
+eq. (12)   3×3 step g, the obstacle test g > 2 quanta  `maps.gradient` (`gradient`,
+                                                       `gradient_at`, `is_obstacle`)
+eq. (13)   obstacle memory +2 / 0, cap 9, forgetting   `maps.memory` (`reference_cell`, `step`,
+                                                       `ObstacleMemory`)
+—          connected obstacle cells → obstacles        `maps.segmentation.segment_obstacles`
+—          every layer of a window at once             `maps.analysis.analyse`
+—          the layers (result type)                    `maps.layers.MapLayers`
+—          source → filters → map, live or offline     `maps.pipeline` (`MapPipeline`,
+                                                       `build_map`, `map_from_cloud`), configs
+                                                       in `maps.config`
+=========  ==========================================  =======================================
+
+Fast paths and the references they are tested against (tests/maps/test_fast_paths.py and the
+module's own tests): `fill_gaps_at` ↔ `smooth`; `gradient_at` ↔ `gradient` on the dense map;
+`ObstacleMemory.observe_keys` (closed form) ↔ `memory.reference_cell`; `TickHistory.replay` ↔
+`TickHistory.at`; the `max` aggregate's `_running_max` ↔ a rank form; `deskew._pose_apply` ↔
+`geometry.robot_to_world`. Compiled kernels (numba) go in `maps/_kernels.py`, each beside the
+numpy reference it replaces, with an oracle test.
+
+Everything here except `pipeline` and `config` is core: numpy/scipy only, no files, no drivers.
+The package imports nothing on its own (``import workbench.maps.layers`` stays light); the old
+paths `workbench.heightmap`, `workbench.terrain`, `workbench.pipeline`, `workbench.maplayers`
+re-export the public names.
+"""

@@ -1,0 +1,91 @@
+"""The layers of a terrain map, as the maps produce them and the exports consume them.
+
+Grid convention (eq. 7 with floor indexing): layer[m, n] is the cell with
+m = floor((x − origin_x) / cell) along world x and n = floor((y − origin_y) / cell) along world y;
+cell [m, n] covers x ∈ [origin_x + m·cell, origin_x + (m+1)·cell), likewise y. Axis 0 is x, axis 1
+is y (not image rows): exporters that write images flip to north-up themselves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["LAYER_DTYPES", "MapLayers", "MapLayersError"]
+
+#: every layer, its dtype and meaning (shape (n_x, n_y) for all)
+LAYER_DTYPES: dict[str, Any] = {
+    "height": np.float64,  # m, aggregated observed height; NaN unknown
+    "height_smoothed": np.float64,  # m, eq. (11) normalised smoothing; NaN where still unknown
+    "gradient": np.float64,  # m, eq. (12) max 3×3 step (quanta × quantum); NaN unknown
+    "memory": np.int8,  # eq. (13): −1 unknown, 0 free, 1 … 9 obstacle
+    "hits": np.int32,  # points that fell into the cell
+    "last_hit": np.float64,  # s, data time of the last point; NaN never hit
+    "unknown": np.bool_,  # True where no point ever fell (before smoothing)
+}
+
+
+class MapLayersError(ValueError):
+    """Layers of inconsistent shape or dtype."""
+
+
+@dataclass(eq=False)
+class MapLayers:
+    """A terrain map: layers on one world-anchored grid.
+
+    origin : (2,) float64 — world x, y in metres of the corner of cell [0, 0].
+    cell : float — cell size in metres (paper: 0.03). quantum : float — height quantum (0.02).
+    layers : {name: (n_x, n_y) array} with the names and dtypes of LAYER_DTYPES (any subset
+        that includes "height").
+    obstacles : list of dicts from the segmentation (id, cells, area_m2, bbox, max_height, memory).
+    meta : JSON-serialisable provenance.
+    """
+
+    origin: np.ndarray
+    cell: float
+    quantum: float
+    layers: dict[str, np.ndarray]
+    obstacles: list[dict[str, Any]] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.origin = np.asarray(self.origin, dtype=np.float64)
+        if self.origin.shape != (2,):
+            msg = f"MapLayers.origin: expected shape (2,), got {self.origin.shape}"
+            raise MapLayersError(msg)
+        if not (self.cell > 0 and self.quantum > 0):
+            msg = f"MapLayers: cell and quantum must be > 0, got {self.cell!r}, {self.quantum!r}"
+            raise MapLayersError(msg)
+        if "height" not in self.layers:
+            msg = "MapLayers.layers: the 'height' layer is required"
+            raise MapLayersError(msg)
+        shape = np.shape(self.layers["height"])
+        for name, arr in list(self.layers.items()):
+            if name not in LAYER_DTYPES:
+                msg = f"MapLayers.layers: unknown layer {name!r} (known: {', '.join(LAYER_DTYPES)})"
+                raise MapLayersError(msg)
+            arr = np.asarray(arr)
+            if arr.shape != shape or arr.ndim != 2:
+                msg = f"MapLayers.layers[{name!r}]: expected shape {shape}, got {arr.shape}"
+                raise MapLayersError(msg)
+            self.layers[name] = np.ascontiguousarray(arr, dtype=LAYER_DTYPES[name])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.layers["height"].shape
+
+    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n_x,), (n_y,) world coordinates of the cell centres in metres."""
+        n_x, n_y = self.shape
+        return (
+            self.origin[0] + (np.arange(n_x) + 0.5) * self.cell,
+            self.origin[1] + (np.arange(n_y) + 0.5) * self.cell,
+        )
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) in metres."""
+        n_x, n_y = self.shape
+        x0, y0 = self.origin
+        return (x0, x0 + n_x * self.cell, y0, y0 + n_y * self.cell)
