@@ -10,6 +10,7 @@ import numpy as np
 
 from drivers.lms2xx.timing import beam_layout
 from workbench.geometry import Mount, scan_to_world
+from workbench.maps.heightmap import HeightMap
 from workbench.scan import ScanBlock
 
 
@@ -98,3 +99,18 @@ def drive_log(
     if noise:
         ranges = ranges + gen.normal(0.0, noise, ranges.shape)
     return base.replace(ranges=ranges, meta={"sensor": "synthetic", "seed": seed})
+
+
+def step_map(low: float, high: float, *, seed: int = 0, noise: float = 0.0) -> HeightMap:
+    """A dense field of points: z = low for x < 0.45 m, z = high beyond, 1.2 × 0.9 m."""
+    gen = np.random.default_rng(seed)
+    x, y = np.meshgrid(np.arange(0.0, 1.2, 0.01) + 0.005, np.arange(0.0, 0.9, 0.01) + 0.005)
+    x, y = x.ravel(), y.ravel()
+    z = (
+        np.where(x < 0.45, low, high) + gen.normal(0, noise, x.size)
+        if noise
+        else np.where(x < 0.45, low, high)
+    )
+    hm = HeightMap()
+    hm.add_points(np.column_stack([x, y, z]), np.zeros(x.size))
+    return hm

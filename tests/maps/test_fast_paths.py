@@ -7,10 +7,36 @@ import numpy as np
 import pytest
 
 from drivers.lms2xx.timing import beam_layout
-from workbench.geometry import Mount, robot_to_world
-from workbench.heightmap import HeightMap, _running_max, _stable_order, gaussian_kernel
-from workbench.pipeline import _pose_apply, deskewed_points
-from workbench.terrain import gradient_at, is_obstacle
+from workbench.geometry import Mount, apply_pose, pose_matrix, robot_to_world
+from workbench.maps.deskew import _pose_apply, deskewed_points
+from workbench.maps.gradient import gradient_at, is_obstacle
+from workbench.maps.heightmap import HeightMap, _running_max
+from workbench.maps.history import _stable_order
+from workbench.maps.smoothing import gaussian_kernel
+
+
+@pytest.mark.parametrize("level", [True, False])
+def test_apply_pose_equals_the_matrix_of_eq_5(level):
+    gen = np.random.default_rng(10)
+    n, b = 40, 30
+    pts = gen.normal(0.0, 3.0, (n, b, 3))
+    pts[0, 0] = np.nan
+    pose = np.zeros((n, 6))
+    pose[:, :3] = gen.normal(0.0, 50.0, (n, 3))
+    pose[:, 3] = gen.uniform(-np.pi, np.pi, n)
+    if not level:
+        pose[:, 4:] = gen.normal(0.0, 0.1, (n, 2))
+    m = pose_matrix(pose)[:, None]  # the 4 × 4 of eq. (5), per scan
+    want = (m[..., :3, :3] @ pts[..., None])[..., 0] + m[..., :3, 3]
+    got = robot_to_world(pts, pose)
+    assert got.shape == (n, b, 3)
+    assert np.allclose(got, want, rtol=0, atol=1e-12, equal_nan=True)
+    per_scan = [pose[:, None, c] for c in range(6)]
+    assert np.array_equal(apply_pose(pts, *per_scan), got, equal_nan=True)
+    one = robot_to_world(pts[3], pose[3])  # a (6,) pose for (b, 3) points
+    assert np.array_equal(one, got[3])
+    if level:  # the level form skips the vanishing terms: the same values
+        assert np.array_equal(apply_pose(pts, *per_scan[:4]), got, equal_nan=True)
 
 
 @pytest.mark.parametrize("level", [True, False])

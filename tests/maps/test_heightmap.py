@@ -1,4 +1,4 @@
-"""Height map (eq. 7), tiles and smoothing (eq. 11): known answers and oracle tests."""
+"""Height map (eq. 7): cells, quanta, aggregates, growth, ticks: known answers and oracles."""
 
 from __future__ import annotations
 
@@ -10,15 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.heightmap import (
-    HeightMap,
-    TileGrid,
-    cell_index,
-    fill_gaps,
-    gaussian_kernel,
-    quantise,
-    smooth,
-)
+from workbench.maps.heightmap import QUANTISE_EPS, HeightMap, cell_index, quantise
 
 # -- eq. (7) ----------------------------------------------------------------------------------
 
@@ -49,6 +41,28 @@ def test_quantise_floor():
     assert np.isnan(q[-1])
     with pytest.raises(ValueError, match=r"quantum must be > 0 m, got -1"):
         quantise([0.0], -1)
+
+
+def test_quantise_is_exact_at_multiples_of_the_quantum_negative_and_positive():
+    # issue 12: ⌊−0.14/0.02⌋ = ⌊−7.000000000000001⌋ gave −8, ⌊0.06/0.02⌋ = ⌊2.9999999999999996⌋ 2
+    assert quantise([-0.14, 0.14, -0.06, 0.06, -0.1, 0.1, 0.0], 0.02).tolist() == [
+        -7,
+        7,
+        -3,
+        3,
+        -5,
+        5,
+        0,
+    ]
+    # against integer arithmetic: whole centimetres at 2 cm, whole millimetres at 2 cm and 5 mm
+    cm = np.arange(-1000, 1001)
+    assert np.array_equal(quantise(cm / 100, 0.02), cm // 2)
+    mm = np.arange(-20000, 20001)
+    assert np.array_equal(quantise(mm / 1000, 0.02), mm // 20)
+    assert np.array_equal(quantise(mm / 1000, 0.005), mm // 5)
+    # a micrometre below a multiple is below it: the tolerance is far under any resolution
+    assert quantise([-0.14 - 1e-6, 0.06 - 1e-6, 0.02 - 1e-6], 0.02).tolist() == [-8, 2, 0]
+    assert QUANTISE_EPS * 0.02 < 1e-9
 
 
 # -- the map ----------------------------------------------------------------------------------
@@ -242,126 +256,3 @@ def test_window_equals_the_same_cells_of_the_whole_map():
     sl = np.s_[int(mc) - 10 - m0 : int(mc) + 10 - m0, int(nc) - 10 - n0 : int(nc) + 10 - n0]
     for name in ("height", "height_smoothed", "hits", "unknown"):
         assert np.array_equal(win.layers[name], full.layers[name][sl], equal_nan=True), name
-
-
-def test_tile_grid_keys_round_trip_and_dense():
-    grid = TileGrid({"v": (np.int16, -1)}, tile=8)
-    m = np.array([-17, -1, 0, 7, 8, 100, -100])
-    n = np.array([5, -9, 0, -8, 7, -3, 44])
-    keys = grid.keys(m, n)
-    mm, nn = grid.cells(keys)
-    assert mm.tolist() == m.tolist() and nn.tolist() == n.tolist()
-    for (tile_key, sl), want in zip(grid.groups(np.sort(keys)), [1] * 7, strict=False):
-        arr = grid.tile_arrays(tile_key)
-        arr["v"][grid.local(np.sort(keys)[sl])] = want
-    dense = grid.dense("v", -100, 101, -10, 45)
-    assert dense.shape == (201, 55)
-    assert dense.sum() == 7 * 1 + (-1) * (201 * 55 - 7)
-    assert dense[-17 + 100, 5 + 10] == 1 and dense[0 + 100, 1 + 10] == -1
-    assert grid.gather("v", np.array([[keys[0], grid.keys([3], [3])[0]]])).tolist() == [[1, -1]]
-    with pytest.raises(ValueError, match="power of two"):
-        TileGrid({"v": (np.int8, 0)}, tile=48)
-
-
-# -- eq. (11) ---------------------------------------------------------------------------------
-
-
-def test_gaussian_kernel_r1_k1():
-    w = gaussian_kernel(1, 1.0)
-    e1, e2 = math.exp(-1), math.exp(-2)
-    assert np.allclose(w, [[e2, e1, e2], [e1, 1, e1], [e2, e1, e2]])
-    with pytest.raises(ValueError, match="radius must be an integer >= 1, got 0"):
-        gaussian_kernel(0)
-    with pytest.raises(ValueError, match="k must be > 0"):
-        gaussian_kernel(1, 0.0)
-
-
-def test_normalised_smoothing_of_a_field_with_a_hole_equals_the_hand_computation():
-    e1, e2 = math.exp(-1), math.exp(-2)
-    h = np.array(
-        [
-            [0.0, 0.0, 0.0, 0.0],
-            [0.0, 0.1, np.nan, 0.0],
-            [0.0, 0.0, 0.2, 0.0],
-            [np.nan, np.nan, np.nan, np.nan],
-        ]
-    )
-    s = smooth(h, radius=1, k=1.0, min_weight=0.4)
-    # the hole at (1, 2): known neighbours (0,1)(0,2)(0,3)(1,1)(1,3)(2,1)(2,2)(2,3)
-    num = e1 * 0.1 + e1 * 0.2  # (1,1) left and (2,2) below are direct neighbours
-    den = 4 * e1 + 4 * e2
-    assert s[1, 2] == pytest.approx(num / den)
-    # a known cell: normalised over its known neighbours, (1,1) has all 8 known but (1,2)
-    den11 = 1 + 3 * e1 + 4 * e2
-    num11 = 0.1 + e2 * 0.2
-    assert s[1, 1] == pytest.approx(num11 / den11)
-    # corner (0,0): neighbours beyond the array are unknown
-    assert s[0, 0] == pytest.approx((e2 * 0.1) / (1 + 2 * e1 + e2))
-    # the bottom row is unknown: (3,1) sees row 2 only, (2,1) direct and (2,0), (2,2) diagonal
-    w31 = e1 + 2 * e2
-    assert w31 / (1 + 4 * e1 + 4 * e2) < 0.4
-    assert np.isnan(s[3]).all()
-    # with a lower threshold the row fills from above
-    s2 = smooth(h, min_weight=0.2)
-    assert s2[3, 1] == pytest.approx((e2 * 0.2) / w31)
-
-
-def test_gap_between_two_known_rows_is_filled_and_far_unknown_stays_unknown():
-    h = np.full((7, 5), np.nan)
-    h[1] = 0.1
-    h[3] = 0.3
-    s = smooth(h)
-    assert np.allclose(s[2, 1:4], 0.2)  # symmetric gap → mean of the rows
-    assert np.isnan(s[5]).all() and np.isnan(s[6]).all()
-    filled = fill_gaps(h, s)
-    assert np.array_equal(filled[1], h[1]) and np.array_equal(filled[3], h[3])
-    assert np.allclose(filled[2, 1:4], 0.2)
-
-
-def _paper_literal(a, radius, k):
-    """Eq. (11) as printed, with two loops: unknown and out-of-array cells are 0."""
-    n_x, n_y = a.shape
-    out = np.zeros_like(a)
-    wsum = sum(
-        math.exp(-k * (i * i + j * j))
-        for i in range(-radius, radius + 1)
-        for j in range(-radius, radius + 1)
-    )
-    for m in range(n_x):
-        for n in range(n_y):
-            acc = 0.0
-            for i in range(-radius, radius + 1):
-                for j in range(-radius, radius + 1):
-                    if 0 <= m + i < n_x and 0 <= n + j < n_y and not math.isnan(a[m + i, n + j]):
-                        acc += a[m + i, n + j] * math.exp(-k * (i * i + j * j))
-            out[m, n] = acc / wsum
-    return out
-
-
-@pytest.mark.parametrize(("radius", "k"), [(1, 1.0), (2, 0.5), (1, 3.0)])
-def test_paper_mode_equals_eq_11_literally(radius, k):
-    gen = np.random.default_rng(11)
-    a = gen.integers(-3, 8, (9, 7)).astype(float)
-    a[gen.random(a.shape) < 0.2] = np.nan
-    got = smooth(a, radius=radius, k=k, mode="paper")
-    assert np.allclose(got, _paper_literal(a, radius, k), rtol=0, atol=1e-12)
-
-
-def test_to_layers_paper_mode_smooths_the_quantised_heights():
-    hm = HeightMap()
-    hm.add_points(_pts([0.01, 0.01, 0.05], [0.04, 0.01, 0.01]), [0.0, 0.0])
-    layers = hm.to_layers(mode="paper")
-    a = np.array([[0.04], [0.0]])  # cells (0, 0) and (1, 0) quantised: 2 quanta, 0 quanta
-    ref = _paper_literal(np.pad(a, 1), 1, 1.0)[1:-1, 1:-1]
-    assert np.allclose(layers.layers["height_smoothed"], ref)
-
-
-def test_smooth_rejects_bad_input():
-    with pytest.raises(ValueError, match="2-D"):
-        smooth(np.zeros(3))
-    with pytest.raises(ValueError, match="mode must be 'normalised' or 'paper', got 'x'"):
-        smooth(np.zeros((3, 3)), mode="x")
-    with pytest.raises(ValueError, match=r"min_weight must be in \[0, 1\], got 1.5"):
-        smooth(np.zeros((3, 3)), min_weight=1.5)
-    with pytest.raises(ValueError, match="aggregate must be 'max', 'mean' or 'last', got 'min'"):
-        HeightMap(aggregate="min")

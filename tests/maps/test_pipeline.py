@@ -10,7 +10,7 @@ from workbench.config import ConfigError
 from workbench.geometry import Mount, scan_to_world
 from workbench.io.mapfile import load_map, save_map
 from workbench.io.rangelog import save_range_log
-from workbench.pipeline import (
+from workbench.maps.pipeline import (
     MapConfig,
     MapPipeline,
     TerrainConfig,
