@@ -158,7 +158,7 @@ class Formula:
             raise ConfigValueError(
                 "formula",
                 f"{self.text!r} is not finite at x = {gx.ravel()[i]:g}, y = {gy.ravel()[i]:g} "
-                f"(got {z.ravel()[i]!r}): a division by zero, an overflowing power or a "
+                f"(got {float(z.ravel()[i])!r}): a division by zero, an overflowing power or a "
                 "function outside its domain",
             )
 

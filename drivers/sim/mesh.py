@@ -95,7 +95,7 @@ def read_mesh(
         )
     try:
         mesh = trimesh.load(path, force="mesh")
-    except (OSError, ValueError) as err:
+    except Exception as err:  # trimesh's parsers raise anything (IndexError, KeyError, ...)
         raise ConfigError(source, key, f"cannot read {str(path)!r}: {err}") from err
     verts = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), float).reshape(-1, 3)
     faces = np.asarray(getattr(mesh, "faces", np.empty((0, 3))), np.int64).reshape(-1, 3)
