@@ -1,9 +1,11 @@
 """The paper's filter results (PAPER §4) reproduced on synthetic, labelled range images.
 
-Three seeded scenes, ray cast here in numpy against analytic primitives (ground plane, boxes,
-a walking cylinder) with the LMS291's 0.5° interlaced beam timing, a beam footprint of five
-sub-rays (a footprint straddling a depth edge gives a mixed pixel: "a random value between"
-the near and the far surface, PAPER §3.3, uniformly), σ = 1 cm range noise, impulse noise, dropouts and the cm quantum:
+Three seeded scenes (ground plane, boxes, a walking cylinder) measured by the project's
+simulator: its ray caster (`drivers.sim.raycast`, Open3D, pedestrians at each ray's own time)
+and its LMS291 beam model (`drivers.sim.beam`: a footprint of 7 sub-rays whose straddling of a
+depth edge gives a mixed pixel, "a random value between" the near and the far surface, PAPER
+§3.3), with the LMS291's 0.5° interlaced beam timing and the error figures these studies assume
+(`beam_model`: σ = 1 cm range noise, 0.5 % impulses, 0.5 % dropouts, the cm quantum):
 
 1. **Fig. 4** — static robot and target, δ = 1 cm: a box edge exactly in the λ = 2° direction;
    the paper says the DAF removes 98 % of the mixed-pixel readings.
@@ -21,6 +23,7 @@ simulator (`drivers/sim`) provides a source, `simulated_variant()` scores the DA
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -37,7 +40,7 @@ if str(REPO) not in sys.path:  # run as a script
 
 from drivers.lms2xx.timing import beam_layout  # noqa: E402
 from workbench import filters  # noqa: E402
-from workbench.geometry import Mount, scan_to_world  # noqa: E402
+from workbench.geometry import Mount, interpolate_at  # noqa: E402
 from workbench.metrics import format_comparison, reading_metrics  # noqa: E402
 from workbench.scan import Label, ScanBlock  # noqa: E402
 
@@ -59,10 +62,9 @@ __all__ = [
 PERIOD = 0.04
 #: range noise of the synthetic LMS291 (datasheet order, reference/filters.md §2.3)
 SIGMA = 0.01
-#: half-angle of the beam footprint's sub-rays (rad): about half the 0.5° beam spacing
-FOOTPRINT = np.deg2rad(0.12)
-#: sub-ray ranges further apart than this make a mixed pixel (m)
-EDGE_GAP = 0.05
+#: how far the footprint's outer sub-rays lie from the beam's centre (°): about half the 0.5°
+#: beam spacing
+FOOTPRINT_DEG = 0.12
 
 #: every baseline on the same data (registry defaults, with the ROS speckle filter's max_range
 #: lifted to the LMS291's range: its 2 m default would exempt almost every reading)
@@ -78,22 +80,35 @@ BASELINES: dict[str, list[dict[str, Any]]] = {
 }
 
 
-# -- a small analytic ray caster --------------------------------------------------------------------
+# -- the scenes, ray cast and measured by the simulator --------------------------------------------
 
 
 @dataclass(frozen=True)
 class Box:
-    """An axis-aligned box, world metres."""
+    """An axis-aligned box standing at `lo[2]` above the ground, world metres."""
 
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]
     name: str = "box"
     obstacle: bool = True
 
+    def spec(self) -> dict[str, Any]:
+        """The simulator's `box` object (`drivers.sim.spec.BoxSpec`) of this box."""
+        lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
+        return {
+            "kind": "box",
+            "name": self.name,
+            "obstacle": self.obstacle,
+            "center": [float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2)],
+            "size": [float(v) for v in hi - lo],
+            "z": float(lo[2]),
+        }
+
 
 @dataclass(frozen=True)
 class Walker:
-    """A vertical cylinder moving at constant velocity (a pedestrian's body), world metres."""
+    """A vertical cylinder moving at constant velocity from `start` at t = 0 (a pedestrian's
+    body; at most 1 m/s), world metres."""
 
     start: tuple[float, float]
     velocity: tuple[float, float]
@@ -102,11 +117,34 @@ class Walker:
     name: str = "pedestrian"
     obstacle: bool = True
 
+    def spec(self) -> dict[str, Any]:
+        """The simulator's `pedestrian` (`drivers.sim.spec.PedestrianSpec`) walking for an hour;
+        a standing walker is a `cylinder`."""
+        speed = math.hypot(*self.velocity)
+        common = {"name": self.name, "obstacle": self.obstacle, "radius": self.radius}
+        if speed == 0:
+            return {"kind": "cylinder", "center": list(self.start), "height": self.height, **common}
+        end = np.asarray(self.start) + np.asarray(self.velocity) * WALK_S
+        return {
+            "kind": "pedestrian",
+            "waypoints": [list(self.start), [float(v) for v in end]],
+            "speed_m_s": speed,
+            "height": self.height,
+            "mode": "once",
+            **common,
+        }
+
+
+#: how long a `Walker` walks (s): longer than any study here
+WALK_S = 3600.0
+
 
 @dataclass(frozen=True)
 class Scene:
-    """Ground plane z = 0 (id 0) plus objects (ids 1, 2, … in order); ranges beyond
-    `max_range` are no return."""
+    """Ground plane z = 0 (id 0) plus objects (ids 1, 2, … in order), as a simulator scene
+    (`drivers.sim`: Open3D ray casting, pedestrians at each ray's own time); ranges beyond
+    `max_range` are no return. `ground=False` moves the ground's mesh out of sight (objects
+    still stand at z = 0)."""
 
     objects: tuple[Box | Walker, ...] = ()
     ground: bool = True
@@ -116,66 +154,71 @@ class Scene:
     def __post_init__(self) -> None:
         object.__setattr__(self, "names", ("ground", *(o.name for o in self.objects)))
 
+    @functools.cached_property
+    def sim(self):  # -> drivers.sim.raycast.Scene
+        """The simulator's scene: a plane out to ±(max_range + 20) m and the objects."""
+        from drivers.sim.scene import scene_from_mapping
+
+        r = self.max_range + 20.0
+        extent = [-r, r, -r, r] if self.ground else [1e4, 1e4 + 1.0, 1e4, 1e4 + 1.0]
+        return scene_from_mapping(
+            {
+                "name": "filters-paper",
+                "ground": {"kind": "plane", "extent": extent},
+                "objects": [o.spec() for o in self.objects],
+            },
+            source="experiments/filters_paper.py",
+        )
+
     def cast(
         self, origin: np.ndarray, direction: np.ndarray, times: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """First hits of rays `origin + ρ·direction` (…, 3) at times (…): (ρ, object id; −1 none)."""
-        best = np.full(origin.shape[:-1], np.inf)
-        hit = np.full(origin.shape[:-1], -1, dtype=np.int64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            if self.ground:
-                rho = -origin[..., 2] / direction[..., 2]
-                better = (rho > 1e-6) & (rho < best)
-                best[better], hit[better] = rho[better], 0
-            for k, obj in enumerate(self.objects, start=1):
-                rho = (
-                    _hit_box(obj, origin, direction)
-                    if isinstance(obj, Box)
-                    else _hit_walker(obj, origin, direction, times)
-                )
-                better = rho < best
-                best[better], hit[better] = rho[better], k
-        far = best > self.max_range
-        best[far], hit[far] = np.nan, -1
-        return best, hit
+        shape = np.shape(origin)[:-1]
+        hits = self.sim.cast(origin, direction, np.broadcast_to(times, shape).ravel())
+        rho = hits.t.reshape(shape)
+        hit = hits.object_id.reshape(shape).astype(np.int64)
+        far = ~(rho <= self.max_range)
+        rho = np.where(far, np.nan, rho)
+        hit[far] = -1
+        return rho, hit
 
     def is_obstacle(self, hit: np.ndarray) -> np.ndarray:
         flags = np.array([False, *(o.obstacle for o in self.objects)])
         return np.where(hit >= 0, flags[np.clip(hit, 0, None)], False)
 
 
-def _hit_box(box: Box, o: np.ndarray, d: np.ndarray) -> np.ndarray:
-    lo, hi = np.asarray(box.lo), np.asarray(box.hi)
-    t1, t2 = (lo - o) / d, (hi - o) / d
-    near = np.nanmax(np.minimum(t1, t2), axis=-1)
-    far = np.nanmin(np.maximum(t1, t2), axis=-1)
-    return np.where((far >= near) & (near > 1e-6), near, np.inf)
+def beam_model(
+    *, sigma: float = SIGMA, impulse: float = 0.005, dropout: float = 0.005, units: str = "cm"
+):  # -> drivers.sim.beam.BeamModel
+    """The simulator's LMS291 beam model (a footprint of 7 sub-rays, mixed pixels at straddled
+    edges, codes, quantum) with what these studies assume: the footprint reaching 0.12° from the
+    beam's centre (no exit window; about half the 0.5° beam spacing), every straddled edge a
+    mixed pixel uniformly between the near and the far surface (PAPER §3.3), σ flat (no range or
+    reflectivity term), `impulse` false echoes uniform in [0.3, 20] m, `dropout` random losses,
+    and every other echo detected (no range, reflectivity or grazing losses)."""
+    from drivers.sim.beam import BeamModel, footprint_pattern
 
-
-def _hit_walker(w: Walker, o: np.ndarray, d: np.ndarray, t: np.ndarray) -> np.ndarray:
-    cx = w.start[0] + w.velocity[0] * t
-    cy = w.start[1] + w.velocity[1] * t
-    ox, oy = o[..., 0] - cx, o[..., 1] - cy
-    a = d[..., 0] ** 2 + d[..., 1] ** 2
-    b = 2 * (ox * d[..., 0] + oy * d[..., 1])
-    c = ox**2 + oy**2 - w.radius**2
-    disc = b**2 - 4 * a * c
-    rho = (-b - np.sqrt(disc)) / (2 * a)
-    z = o[..., 2] + rho * d[..., 2]
-    ok = (disc >= 0) & (rho > 1e-6) & (z >= 0) & (z <= w.height)
-    return np.where(ok, rho, np.inf)
-
-
-def _rays(template: ScanBlock, mount: Mount, d_angle: float, d_tilt: float):
-    """World origins and unit directions of every beam, its angle and tilt nudged (sub-rays)."""
-    shifted = template.replace(
-        angles=template.angles + d_angle,
-        tilt=template.tilt + d_tilt,
-        ranges=np.zeros_like(template.ranges),
+    offsets, _ = footprint_pattern(1)
+    outer = float(np.hypot(*offsets.T).max())  # the outer sub-rays, in footprint radii
+    return BeamModel(
+        units=units,
+        aperture_m=0.0,
+        divergence_deg=2.0 * FOOTPRINT_DEG / outer,
+        sigma0_m=sigma,
+        sigma_per_m=0.0,
+        sigma_reflectivity_ref=0.0,
+        impulse_rate=impulse,
+        impulse_max_m=20.0,
+        min_range_m=0.3,
+        dropout_rate=dropout,
+        range_10pct_m=1000.0,
+        grazing_limit_deg=90.0,
+        grazing_width_deg=0.01,
+        mixed_prob=1.0,
+        mixed_value="uniform",
+        impulse_range="anywhere",
     )
-    origin = scan_to_world(shifted, mount)
-    tip = scan_to_world(shifted.replace(ranges=np.ones_like(template.ranges)), mount)
-    return origin, tip - origin
 
 
 def render(
@@ -187,51 +230,45 @@ def render(
     sigma: float = SIGMA,
     impulse: float = 0.005,
     dropout: float = 0.005,
-    quantum: float = 0.01,
+    units: str = "cm",
 ) -> tuple[ScanBlock, np.ndarray, np.ndarray]:
-    """Measure `scene` with the scans of `template` (its t, pan, tilt, pose, beam timing).
+    """Measure `scene` with the scans of `template` (its t, pan, tilt, pose, beam timing) through
+    the simulator's beam model (`beam_model`): each beam placed by `drivers.sim.lidar.beam_rays`
+    with pan, tilt and pose at its own time, its footprint cast by the simulator's ray caster.
 
-    Returns the block (ranges, labels), the obstacle mask (valid readings whose true hit is on
-    an obstacle) and the id of the object each reading's central sub-ray hit (−1: none).
+    Returns the block (ranges, labels), the obstacle mask (valid readings whose surface is an
+    obstacle) and the id of the object each valid reading measured (−1: none; at an edge the
+    surface the reading lies nearer to).
     """
-    gen = np.random.default_rng(seed)
+    from drivers.sim.beam import draw_randomness, simulate_readings
+    from drivers.sim.lidar import beam_rays
+
     times = template.beam_times()
-    subs = [(0.0, 0.0), (FOOTPRINT, 0.0), (-FOOTPRINT, 0.0), (0.0, FOOTPRINT), (0.0, -FOOTPRINT)]
-    ranges, ids = [], []
-    for da, dt in subs:
-        o, d = _rays(template, mount, da, dt)
-        rho, hit = scene.cast(o, d, times)
-        ranges.append(rho)
-        ids.append(hit)
-    sub_rho, sub_id = np.stack(ranges), np.stack(ids)  # (5, n_scans, n_beams)
-    centre, centre_id = sub_rho[0], sub_id[0]
-    seen = np.isfinite(sub_rho)
-    near = np.min(np.where(seen, sub_rho, np.inf), axis=0)
-    far = np.max(np.where(seen, sub_rho, -np.inf), axis=0)
+    shape = times.shape
+    pan = interpolate_at(template.t, template.pan, times)
+    tilt = interpolate_at(template.t, template.tilt, times)
+    pose = interpolate_at(template.t, template.poses(), times)
+    angles = np.broadcast_to(template.angles, shape)
+    origins, directions, across, normal = beam_rays(
+        angles.ravel(), pan.ravel(), tilt.ravel(), pose.reshape(-1, 6), mount
+    )
+    uniforms, normals = draw_randomness(np.random.default_rng(seed), times.size)
+    model = beam_model(sigma=sigma, impulse=impulse, dropout=dropout, units=units)
+    rd = simulate_readings(
+        scene.sim, origins, directions, across, normal, times.ravel(), model, uniforms, normals
+    )
+    ranges = rd.ranges.reshape(shape)
+    labels = rd.labels.reshape(shape)
+    # a reading at an edge belongs to the surface it lies nearer to (a mixed one to neither)
     with np.errstate(invalid="ignore"):
-        mixed = np.isfinite(centre) & (far - near > EDGE_GAP)
-        # a mixed pixel: "a random value between" the near and the far surface (PAPER §3.3)
-        mix = np.where(mixed, near + gen.uniform(0.0, 1.0, centre.shape) * (far - near), centre)
-    truth = np.where(mixed, mix, centre)
-    reading = truth + gen.normal(0.0, sigma, truth.shape)
-    labels = np.zeros(truth.shape, np.uint8)
-    gap = np.abs(mix[None] - np.where(seen, sub_rho, np.inf))
-    labels[mixed & np.all(gap > 3 * sigma, axis=0)] = Label.MIXED
-    # a mixed reading within 3σ of one surface is indistinguishable from it: valid, on that one
-    nearest = np.argmin(gap, axis=0)
-    owner = np.where(mixed, np.take_along_axis(sub_id, nearest[None], 0)[0], centre_id)
-    hits = gen.random(truth.shape) < impulse
-    reading[hits] = gen.uniform(0.3, 20.0, int(hits.sum()))
-    labels[hits & np.isfinite(truth)] = Label.IMPULSE
-    drops = (gen.random(truth.shape) < dropout) | ~np.isfinite(truth)
-    reading[drops] = np.nan
-    labels[drops] = Label.DROPOUT
-    if quantum:
-        reading = np.round(reading / quantum) * quantum
-    reading = np.where(np.isfinite(reading), np.maximum(reading, 0.0), np.nan)
-    block = template.replace(ranges=reading, labels=labels)
-    obstacle = (labels == Label.VALID) & scene.is_obstacle(owner)
-    return block, obstacle, np.where(labels == Label.VALID, owner, -1)
+        nearer_bg = np.abs(rd.ranges - rd.bg) < np.abs(rd.ranges - rd.fg)
+    owner = np.where(
+        np.isfinite(rd.fg), np.where(nearer_bg, rd.bg_object, rd.fg_object), rd.object_id
+    ).reshape(shape)
+    valid = labels == Label.VALID
+    block = template.replace(ranges=ranges, labels=labels)
+    obstacle = valid & scene.is_obstacle(owner)
+    return block, obstacle, np.where(valid, owner, -1)
 
 
 def _template(n_scans: int, *, pan=0.0, tilt=0.0, pose=None, period: float = PERIOD) -> ScanBlock:

@@ -74,7 +74,12 @@ class BeamModel:
     `range_10pct_m` (the LMS291's 30 m at 10 %), logistic in log energy (`detect_softness`),
     times a logistic in the incidence angle (`grazing_limit_deg`, `grazing_width_deg`).
     Mixed pixels: `mixed_prob` (strength), `mixed_scatter` (Beta concentration; smaller = more
-    scatter), `mixed_min_gap_m` (depth gap that makes an edge).
+    scatter), `mixed_min_gap_m` (depth gap that makes an edge); `mixed_value = "uniform"` draws
+    the value uniformly between the near and the far surface instead (PAPER §3.3's "a random
+    value between them", whatever the echo energies).
+    Impulses: `impulse_rate`, in [`min_range_m`, min(true range, `impulse_max_m`)] (a false
+    echo before the target), or with `impulse_range = "anywhere"` in [`min_range_m`,
+    `impulse_max_m`] whatever the target.
     """
 
     units: Literal["cm", "mm"] = "cm"
@@ -99,6 +104,8 @@ class BeamModel:
     #: a depth gap between sub-rays on the same object only counts beyond this (self-occlusion)
     same_surface_gap_m: float = field(default=0.30, metadata=spec(lo=0.0, hi=100.0))
     min_range_m: float = field(default=0.10, metadata=spec(lo=0.0, hi=10.0))
+    mixed_value: Literal["energy", "uniform"] = "energy"
+    impulse_range: Literal["before_target", "anywhere"] = "before_target"
 
     @property
     def scale(self) -> float:
@@ -316,7 +323,8 @@ def readings_from_hits(
     between sorted sub-ray hits exceeds max(`mixed_min_gap_m`, 4σ) and either separates two
     objects or exceeds `same_surface_gap_m` — and the returned value lies between the near (fg)
     and the far (bg) depth, more than 3σ from both. IMPULSE (2): ambient-light false echoes,
-    uniform in [min_range_m, min(true range, impulse_max_m)] at `impulse_rate`. DROPOUT (3): no
+    uniform in [min_range_m, min(true range, impulse_max_m)] at `impulse_rate` (or up to
+    impulse_max_m, `impulse_range = "anywhere"`). DROPOUT (3): no
     echo (nothing hit, too little energy for the range and reflectivity, grazing incidence, the
     random `dropout_rate`) → code 8191; dazzle at `dazzle_rate` → 8190; beyond the maximum
     range → 8183.
@@ -410,7 +418,9 @@ def readings_from_hits(
         frac_far = np.where(edge, e_far / (e_near + e_far), 0.0)
     mix = edge & (uniforms[:, 0] < model.mixed_prob) & (frac_far > 0.01) & (frac_far < 0.99)
     r = r_all.copy()
-    if mix.any():
+    if mix.any() and model.mixed_value == "uniform":
+        r[mix] = fg[mix] + uniforms[mix, 1] * (bg[mix] - fg[mix])
+    elif mix.any():
         from scipy.special import betaincinv
 
         m = frac_far[mix]
@@ -437,11 +447,12 @@ def readings_from_hits(
 
     impulse = uniforms[:, 3] < model.impulse_rate
     if impulse.any():
-        top = np.clip(
-            np.nan_to_num(true_range, nan=model.impulse_max_m),
-            model.min_range_m,
-            model.impulse_max_m,
+        target = (
+            np.full(n, model.impulse_max_m)
+            if model.impulse_range == "anywhere"
+            else np.nan_to_num(true_range, nan=model.impulse_max_m)
         )
+        top = np.clip(target, model.min_range_m, model.impulse_max_m)
         value = model.min_range_m + uniforms[:, 4] * (top - model.min_range_m)
         ranges = np.where(impulse, value, ranges)
         codes = np.where(impulse, 0, codes).astype(np.uint16)

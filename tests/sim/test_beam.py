@@ -112,3 +112,49 @@ def test_readings_from_hits_takes_footprints_flat_or_by_sub_ray(wall_scene) -> N
         readings_from_hits(type(hits)(*(a[:-1] for a in hits)), model, uniforms, normals)
     with pytest.raises(ValueError, match=r"uniforms must be \(161, 8\) and normals \(161,\)"):
         readings_from_hits(hits, model, uniforms[:-1], normals)
+
+
+def _edge_hits(n: int):
+    """n footprints of 7 sub-rays: the centre and two more on a panel at 2 m (object 1), four
+    on a wall at 5 m (object 2), head-on."""
+    from drivers.sim.raycast import Hits
+
+    t = np.array([2.0, 2.0, 2.0, 5.0, 5.0, 5.0, 5.0])[:, None].repeat(n, axis=1)
+    obj = np.array([1, 1, 1, 2, 2, 2, 2], np.int32)[:, None].repeat(n, axis=1)
+    return Hits(t=t, object_id=obj, cos_incidence=np.ones_like(t), reflectivity=np.ones_like(t))
+
+
+def test_uniform_mixed_values_lie_uniformly_between_the_surfaces() -> None:
+    n = 101
+    u = np.linspace(0.0, 1.0, n)
+    uniforms = np.full((n, N_UNIFORMS), 0.5)
+    uniforms[:, 0] = 0.0  # every edge footprint mixes
+    uniforms[:, 1] = u
+    quiet = {"sigma0_m": 0.0, "sigma_per_m": 0.0, "impulse_rate": 0.0, "mixed_prob": 1.0}
+    flat = readings_from_hits(
+        _edge_hits(n), BeamModel(mixed_value="uniform", **quiet), uniforms, np.zeros(n)
+    )
+    np.testing.assert_allclose(flat.fg, 2.0)
+    np.testing.assert_allclose(flat.bg, 5.0)
+    np.testing.assert_allclose(flat.ranges, np.rint((2.0 + 3.0 * u) * 100) / 100, atol=1e-12)
+    assert (flat.labels[(u > 0.01) & (u < 0.99)] == Label.MIXED).all()
+    # the default draws around the far part's share of the echo energy (far: 4 weaker sub-rays
+    # at 5 m): the same uniforms give values nearer the panel
+    energy = readings_from_hits(_edge_hits(n), BeamModel(**quiet), uniforms, np.zeros(n))
+    assert np.median(energy.ranges) < np.median(flat.ranges) - 0.5
+
+
+def test_impulses_before_the_target_or_anywhere() -> None:
+    n = 3
+    true = np.full(n, 2.0)
+    uniforms = np.full((n, N_UNIFORMS), 0.5)
+    uniforms[:, 3] = 0.0  # every reading an impulse
+    uniforms[:, 4] = [0.0, 0.5, 0.9]
+    common = {"impulse_rate": 0.5, "min_range_m": 0.3, "impulse_max_m": 20.0}
+    before = readings_from_ranges(true, BeamModel(**common), uniforms, np.zeros(n))
+    anywhere = readings_from_ranges(
+        true, BeamModel(impulse_range="anywhere", **common), uniforms, np.zeros(n)
+    )
+    np.testing.assert_allclose(before.ranges, [0.3, 1.15, 1.83])  # 0.3 + u (2.0 - 0.3)
+    np.testing.assert_allclose(anywhere.ranges, [0.3, 10.15, 18.03])  # 0.3 + u (20 - 0.3)
+    assert (before.labels == Label.IMPULSE).all() and (anywhere.labels == Label.IMPULSE).all()
