@@ -30,7 +30,10 @@ KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
     # A: the drivers take plain dataclasses (config loading moves to the root), rangelog moves to core
     ("drivers", "drivers/acquire.py", "workbench.config"),
     ("drivers", "drivers/recording.py", "workbench.io"),
-    ("drivers", "drivers/sim/lidar.py", "workbench.config"),
+    ("drivers", "drivers/sim/beam.py", "workbench.config"),
+    ("drivers", "drivers/sim/formula.py", "workbench.config"),
+    ("drivers", "drivers/sim/mesh.py", "workbench.config"),
+    ("drivers", "drivers/sim/spec.py", "workbench.config"),
     ("drivers", "drivers/sim/robot.py", "workbench.config"),
     ("drivers", "drivers/sim/scene.py", "workbench.config"),
     ("drivers", "drivers/sim/source.py", "workbench.config"),
@@ -52,8 +55,9 @@ KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
     ("core", "workbench/filters/speckle.py", "workbench.config"),
     ("core", "workbench/filters/temporal_median.py", "workbench.config"),
     # B: the map pipeline takes a source and a config, the root opens and loads them
-    ("core", "workbench/pipeline.py", "drivers.sources"),
-    ("core", "workbench/pipeline.py", "workbench.config"),
+    ("core", "workbench/maps/config.py", "workbench.config"),
+    ("core", "workbench/maps/pipeline.py", "drivers.sources"),
+    ("core", "workbench/maps/pipeline.py", "workbench.config"),
 }
 
 
