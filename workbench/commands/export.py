@@ -53,7 +53,7 @@ def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
     if fmt.name == "pcd":
         opts["data"] = "ascii" if args.ascii else "binary"
         opts["organized"] = args.organized
-    if fmt.kind == "mesh":
+    if fmt.kind == "mesh" or args.method is not None:  # a method always means a mesh
         opts["method"] = args.method
         opts["depth"] = args.depth
         opts["voxel"] = args.voxel
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         if args.input.is_dir():
             run_dir = find_run(args.input)
-            fmt = format_for(out, None, args.fmt)
+            fmt = format_for(out, "mesh" if args.method else None, args.fmt)
             if fmt.kind == "mesh" and args.method is None:
                 obj = run_dir.load_map()
             elif fmt.kind == "block":
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
                 raise CommandError(msg)
         else:
             obj = load(args.input)
-            fmt = format_for(out, _kind(obj, args), args.fmt)
+            fmt = format_for(out, "mesh" if args.method else _kind(obj, args), args.fmt)
         if fmt.kind == "mesh" and args.method is not None and hasattr(obj, "layers"):
             msg = "--method builds a surface mesh from a cloud; INPUT is a map (drop --method for the terrain mesh)"
             raise CommandError(msg)

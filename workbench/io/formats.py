@@ -1,24 +1,39 @@
-"""One exporter (and, where it makes sense, a loader) per file format, behind a suffix registry.
+"""One exporter (and, where it makes sense, a loader) per file format: the table of formats.
 
-`export(obj, path, fmt=None, **options)` picks the format from `fmt` or the suffix and the kind
-of `obj` — a cloud (dict of per-point fields), a `ScanBlock` (range log), a `MapLayers` or a
-trimesh mesh — converting between kinds where the conversion is well defined (a range log
-becomes a cloud through eq. 1–6; a map becomes a terrain mesh; a cloud a surface mesh).
+Each entry names a format, its suffixes, the kind of object it stores and the module that
+writes (and reads) it; the machinery — `export`, `load`, `format_for`, `convert` — is in
+`workbench.io.registry` and re-exported here. Registration order matters: among formats sharing
+a suffix, the first that stores the object's kind wins (`.png`: height-png; `.npz`: rangelog).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from workbench.io.registry import (
+    KINDS,
+    Exported,
+    ExportError,
+    Format,
+    convert,
+    export,
+    format_for,
+    formats,
+    kind_of,
+    load,
+    register_format,
+)
+
 __all__ = [
+    "KINDS",
     "ExportError",
     "Exported",
     "Format",
+    "convert",
     "export",
     "format_for",
     "formats",
@@ -27,274 +42,60 @@ __all__ = [
     "register_format",
 ]
 
-KINDS = ("cloud", "block", "map", "mesh")
 
-
-class ExportError(ValueError):
-    """No format fits, a conversion is impossible, or an option is unknown; says what would work."""
-
-
-@dataclass(frozen=True)
-class Exported:
-    """What an export wrote: the format, the files (main file first) and facts for the manifest."""
-
-    format: str
-    paths: list[Path]
-    info: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Format:
-    """A file format: its name, suffixes, the kind of object it stores, writer and loader.
-
-    writer(obj_of_kind, path, **options) -> Exported; loader(path) -> object (or None).
-    """
-
-    name: str
-    suffixes: tuple[str, ...]
-    kind: str
-    description: str
-    writer: Callable[..., Exported]
-    loader: Callable[[Path], Any] | None = None
-    options: tuple[str, ...] = ()
-
-
-_REGISTRY: dict[str, Format] = {}
-
-
-def register_format(fmt: Format) -> Format:
-    if fmt.kind not in KINDS:
-        msg = f"format {fmt.name!r}: kind must be one of {KINDS}, got {fmt.kind!r}"
-        raise ExportError(msg)
-    _REGISTRY[fmt.name] = fmt
-    return fmt
-
-
-def formats() -> dict[str, Format]:
-    """Every registered format by name, in registration order."""
-    return dict(_REGISTRY)
-
-
-def kind_of(obj: Any) -> str:
-    """'cloud', 'block', 'map' or 'mesh'."""
-    from workbench.maplayers import MapLayers
-    from workbench.scan import ScanBlock
-
-    if isinstance(obj, ScanBlock):
-        return "block"
-    if isinstance(obj, MapLayers):
-        return "map"
-    if isinstance(obj, dict) and all(k in obj for k in ("x", "y", "z")):
-        return "cloud"
-    if hasattr(obj, "vertices") and hasattr(obj, "faces"):
-        return "mesh"
-    msg = f"cannot export a {type(obj).__name__}: expected a cloud dict (x, y, z, ...), ScanBlock, MapLayers or trimesh mesh"
-    raise ExportError(msg)
-
-
-#: which kinds can become which, and how (see `convert`)
-_CONVERSIONS = {
-    ("block", "cloud"),
-    ("cloud", "block"),
-    ("map", "mesh"),
-    ("cloud", "mesh"),
-    ("block", "mesh"),
-}
-
-
-def format_for(path: str | Path, obj_kind: str | None = None, fmt: str | None = None) -> Format:
-    """The format named `fmt`, else the one for `path`'s suffix that stores `obj_kind` (or that
-    `obj_kind` converts to)."""
-    if fmt is not None:
-        if fmt not in _REGISTRY:
-            msg = f"unknown format {fmt!r}; known: {', '.join(_REGISTRY)}"
-            raise ExportError(msg)
-        return _REGISTRY[fmt]
-    suffix = Path(path).suffix.lower()
-    candidates = [f for f in _REGISTRY.values() if suffix in f.suffixes]
-    if not candidates:
-        known = sorted({s for f in _REGISTRY.values() for s in f.suffixes})
-        msg = f"{path}: no format for suffix {suffix or '(none)'!r}; known suffixes: {' '.join(known)} (or pass a format name)"
-        raise ExportError(msg)
-    if obj_kind is None:
-        return candidates[0]
-    for f in candidates:
-        if f.kind == obj_kind:
-            return f
-    for f in candidates:
-        if (obj_kind, f.kind) in _CONVERSIONS:
-            return f
-    msg = (
-        f"{path}: a {obj_kind} cannot be written as {suffix}: "
-        f"{', '.join(f'{f.name} stores a {f.kind}' for f in candidates)}"
-    )
-    raise ExportError(msg)
-
-
-def convert(obj: Any, kind: str, **options: Any) -> Any:
-    """Turn `obj` into `kind`: block → cloud (eq. 1–6 with `mount`, default the robot config),
-    cloud → block, map → terrain mesh, cloud/block → surface mesh (`method`)."""
-    have = kind_of(obj)
-    if have == kind:
-        return obj
-    if (have, kind) not in _CONVERSIONS:
-        hint = " (build a map with `workbench map` first)" if kind == "map" else ""
-        msg = f"cannot make a {kind} from a {have}{hint}"
-        raise ExportError(msg)
-    if have == "block" and kind in ("cloud", "mesh"):
-        from workbench.cloud import block_to_cloud
-
-        mount = options.get("mount")
-        if mount is None:
-            from workbench.config import load_robot
-
-            mount = load_robot().mount.to_mount()
-        cloud = block_to_cloud(obj, mount)
-        return cloud if kind == "cloud" else convert(cloud, "mesh", **options)
-    if have == "cloud" and kind == "block":
-        from workbench.cloud import cloud_to_block
-
-        return cloud_to_block(obj, source=str(options.get("source", "cloud")))
-    if have == "map":
-        from workbench.io.meshes import terrain_mesh
-
-        return terrain_mesh(obj, layer=options.get("layer"))
-    from workbench.io.meshes import surface_mesh
-
-    mesh_opts = {
-        k: options[k]
-        for k in ("method", "voxel", "depth", "density_quantile", "radii", "viewpoint")
-        if options.get(k) is not None
-    }
-    return surface_mesh(obj, **mesh_opts)
-
-
-_CONVERT_OPTIONS = {
-    "mount",
-    "source",
-    "layer",
-    "method",
-    "voxel",
-    "depth",
-    "density_quantile",
-    "radii",
-    "viewpoint",
-}
-
-
-def export(obj: Any, path: str | Path, fmt: str | None = None, **options: Any) -> Exported:
-    """Write `obj` to `path` in format `fmt` (default: from the suffix and the kind of `obj`).
-
-    Options are the format's own (see `formats()[name].options`) plus the conversion's
-    (mount, layer, method, voxel, …). Returns what was written.
-
-    Examples
-    --------
-    >>> export(cloud, "scan.pcd")                       # doctest: +SKIP
-    >>> export(layers, "map.yaml", fmt="nav2-raw")      # doctest: +SKIP
-    """
-    path = Path(path)
-    f = format_for(path, kind_of(obj), fmt)
-    unknown = set(options) - set(f.options) - _CONVERT_OPTIONS
-    if unknown:
-        msg = f"format {f.name!r} takes no option {', '.join(sorted(unknown))}; it takes {', '.join(f.options) or 'none'}"
-        raise ExportError(msg)
-    target = convert(obj, f.kind, **options)
-    own = {k: v for k, v in options.items() if k in f.options and v is not None}
-    return f.writer(target, path, **own)
-
-
-def load(path: str | Path, fmt: str | None = None) -> Any:
-    """Read a file back into the workbench's objects (cloud dict, ScanBlock, MapLayers, mesh)."""
-    path = Path(path)
-    if fmt is None and path.suffix.lower() == ".npz":
-        return _load_npz(path)
-    if fmt is None and path.suffix.lower() == ".ply" and _ply_has_faces(path):
-        fmt = "mesh-ply"
-    f = format_for(path, None, fmt)
-    if f.loader is None:
-        msg = f"{path}: format {f.name!r} is export-only"
-        raise ExportError(msg)
-    return f.loader(path)
-
-
-def _ply_has_faces(path: Path) -> bool:
-    """A PLY with a non-empty face element is a mesh, else a cloud."""
-    try:
-        with path.open("rb") as fh:
-            head = fh.read(4096)
-    except OSError:
-        return False
-    for line in head.split(b"end_header")[0].splitlines():
-        parts = line.split()
-        if len(parts) == 3 and parts[0] == b"element" and parts[1] == b"face":
-            return parts[2] != b"0"
-    return False
-
-
-def _load_npz(path: Path) -> Any:
-    """A `.npz` is a range log or a map: the keys tell which."""
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            keys = set(npz.files)
-    except (OSError, ValueError) as err:
-        msg = f"{path}: not an .npz file: {err}"
-        raise ExportError(msg) from err
-    if "layer_height" in keys:
-        from workbench.io.mapfile import load_map
-
-        return load_map(path)
-    if "ranges" in keys:
-        from workbench.io.rangelog import load_range_log
-
-        return load_range_log(path)
-    msg = f"{path}: neither a range log (key 'ranges') nor a map (key 'layer_height'); keys: {sorted(keys)}"
-    raise ExportError(msg)
-
-
-# --------------------------------------------------------------------------- the formats
-
-
-def _cloud_prep(cloud: dict[str, np.ndarray], voxel: float | None, normals: float | None) -> dict:
+def _cloud_prep(
+    cloud: dict[str, np.ndarray], path: Path, voxel: float | None, normals: float | None
+) -> tuple[dict[str, np.ndarray], int]:
+    """The cloud as written: non-finite points dropped (counted), down-sampled, with normals."""
+    from workbench.io.cloud_fields import check_cloud, finite_cloud
     from workbench.io.clouds import estimate_normals, voxel_downsample
 
+    check_cloud(cloud, str(path))
+    cloud, dropped = finite_cloud(cloud, where=str(path))
     if voxel:
         cloud, _ = voxel_downsample(cloud, voxel)
     if normals:
         cloud = estimate_normals(cloud, radius=normals)
-    return cloud
+    return cloud, dropped
 
 
-def _info_cloud(cloud: dict[str, np.ndarray]) -> dict[str, Any]:
-    return {"points": int(np.shape(cloud["x"])[0]), "fields": list(cloud)}
+def _info_cloud(cloud: dict[str, np.ndarray], dropped: int) -> dict[str, Any]:
+    info: dict[str, Any] = {"points": int(np.shape(cloud["x"])[0]), "fields": list(cloud)}
+    if dropped:
+        info["dropped_nonfinite"] = dropped
+    return info
 
 
 def _w_ply(cloud: dict, path: Path, voxel=None, normals=None) -> Exported:
     from workbench.io.ply import write_ply
 
-    cloud = _cloud_prep(cloud, voxel, normals)
+    cloud, dropped = _cloud_prep(cloud, path, voxel, normals)
     write_ply(path, cloud, comments=("turret-workbench cloud, world frame, metres",))
-    return Exported("ply", [path], _info_cloud(cloud))
+    return Exported("ply", [path], _info_cloud(cloud, dropped))
 
 
 def _w_pcd(
     cloud: dict, path: Path, voxel=None, normals=None, data="binary", organized=False
 ) -> Exported:
-    from workbench.io.clouds import write_pcd
+    from workbench.io.pcd import write_pcd
 
-    cloud = _cloud_prep(cloud, voxel, normals)
+    cloud, dropped = _cloud_prep(cloud, path, voxel, normals)
     write_pcd(path, cloud, data=data, organized=bool(organized))
     return Exported(
-        "pcd", [path], {**_info_cloud(cloud), "data": data, "organized": bool(organized)}
+        "pcd",
+        [path],
+        {**_info_cloud(cloud, dropped), "data": data, "organized": bool(organized)},
     )
 
 
 def _w_las(cloud: dict, path: Path, voxel=None, normals=None, scale=1e-4) -> Exported:
-    from workbench.io.clouds import write_las
+    from workbench.io.las import write_las
 
-    cloud = _cloud_prep(cloud, voxel, normals)
+    cloud, dropped = _cloud_prep(cloud, path, voxel, normals)
     write_las(path, cloud, scale=scale)
-    return Exported("las", [path], {**_info_cloud(cloud), "scale_m": scale, "version": "1.4"})
+    return Exported(
+        "las", [path], {**_info_cloud(cloud, dropped), "scale_m": scale, "version": "1.4"}
+    )
 
 
 def _w_rangelog(block: Any, path: Path) -> Exported:
@@ -428,13 +229,13 @@ def _l_ply(path: Path) -> Any:
 
 
 def _l_pcd(path: Path) -> Any:
-    from workbench.io.clouds import read_pcd
+    from workbench.io.pcd import read_pcd
 
     return read_pcd(path)
 
 
 def _l_las(path: Path) -> Any:
-    from workbench.io.clouds import read_las
+    from workbench.io.las import read_las
 
     return read_las(path)
 

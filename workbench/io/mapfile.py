@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.io._atomic import atomic_path
+from workbench.atomic import atomic_path
+from workbench.io.errors import FormatError
 from workbench.maplayers import LAYER_DTYPES, MapLayers, MapLayersError
 
 __all__ = ["MapFileError", "load_map", "save_map"]
@@ -16,7 +17,7 @@ __all__ = ["MapFileError", "load_map", "save_map"]
 FORMAT = "workbench-map/1"
 
 
-class MapFileError(ValueError):
+class MapFileError(FormatError):
     """A map file is unreadable or malformed; names the file and the key."""
 
 

@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from workbench.io._atomic import atomic_path
+from workbench.atomic import atomic_path
+from workbench.io.errors import FormatError
 
 __all__ = [
     "MESH_FORMATS",
@@ -25,7 +26,7 @@ __all__ = [
 MESH_FORMATS = ("ply", "obj", "stl", "glb")
 
 
-class MeshError(ValueError):
+class MeshError(FormatError):
     """A mesh cannot be built from the input or written in a format."""
 
 
@@ -159,7 +160,8 @@ def surface_mesh(
 
     Parameters
     ----------
-    cloud : dict of (n_points,) arrays with x y z (m); only kept points (`keep` ≠ 0) are used.
+    cloud : dict of (n_points,) arrays with x y z (m); only kept points (`keep` ≠ 0) with finite
+        coordinates are used (the number of non-finite ones dropped is in the metadata).
     method : {'poisson', 'ball-pivoting'} — Poisson (watertight, then trimmed: vertices whose
         density is below the `density_quantile` quantile go, and the mesh is cropped to the cloud's
         bounding box) or ball pivoting (open surfaces, holes where the cloud is sparse).
@@ -171,21 +173,27 @@ def surface_mesh(
     import open3d as o3d
     import trimesh
 
+    from workbench.io.cloud_fields import finite_cloud, xyz_of
     from workbench.io.clouds import voxel_downsample
+    from workbench.io.o3d import mesh_arrays, to_pointcloud
 
     if method not in ("poisson", "ball-pivoting"):
         msg = f"surface_mesh: method must be 'poisson' or 'ball-pivoting', got {method!r}"
-        raise MeshError(msg)
+        raise MeshError(msg, field="method")
     if "keep" in cloud:
         kept = np.asarray(cloud["keep"]) != 0
         cloud = {k: np.asarray(v)[kept] for k, v in cloud.items()}
+    # NaN/inf points crash Poisson (segfault) and hang ball pivoting: they never reach Open3D
+    cloud, dropped = finite_cloud(cloud, where="surface_mesh")
     if voxel:
         cloud, _ = voxel_downsample(cloud, voxel)
-    xyz = np.column_stack([cloud["x"], cloud["y"], cloud["z"]]).astype(np.float64)
+    xyz = xyz_of(cloud)
     if xyz.shape[0] < 10:
         msg = f"surface_mesh: {xyz.shape[0]} points are too few for a surface"
+        if dropped:
+            msg += f" ({dropped} points with a NaN or inf coordinate were dropped)"
         raise MeshError(msg)
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    pcd = to_pointcloud(xyz)
     spacing = float(np.median(np.asarray(pcd.compute_nearest_neighbor_distance())))
     spacing = spacing if spacing > 0 else 0.01
     pcd.estimate_normals(
@@ -210,8 +218,7 @@ def surface_mesh(
         )
     mesh.remove_degenerate_triangles()
     mesh.remove_unreferenced_vertices()
-    vertices = np.asarray(mesh.vertices)
-    faces = np.asarray(mesh.triangles)
+    vertices, faces = mesh_arrays(mesh)
     if faces.size == 0:
         msg = f"surface_mesh: {method} produced no triangles from {xyz.shape[0]} points"
         raise MeshError(msg)
@@ -223,6 +230,8 @@ def surface_mesh(
     )
     out.vertex_attributes["height"] = vertices[:, 2].astype(np.float32)
     out.metadata.update({"method": method, "points": int(xyz.shape[0]), "spacing_m": spacing})
+    if dropped:
+        out.metadata["dropped_nonfinite"] = dropped
     return out
 
 

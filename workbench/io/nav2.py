@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from workbench.io._atomic import atomic_path, write_bytes_atomic, write_text_atomic
+from workbench.atomic import atomic_path, write_bytes_atomic, write_text_atomic
+from workbench.io.errors import FormatError
 from workbench.io.rasters import from_north_up, north_up
 
 __all__ = [
@@ -35,7 +36,7 @@ OCCUPIED, FREE, UNKNOWN = 0, 254, 205
 MODES = ("trinary", "raw", "scale")
 
 
-class Nav2Error(ValueError):
+class Nav2Error(FormatError):
     """Inconsistent thresholds or an unreadable map YAML/image; names the file and key."""
 
 

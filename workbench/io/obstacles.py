@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.io._atomic import write_text_atomic
+from workbench.atomic import write_text_atomic
 from workbench.manifest import jsonable
 
 __all__ = [

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.io._atomic import atomic_path
+from workbench.atomic import atomic_path
+from workbench.io.errors import FormatError
 
 __all__ = ["PlyError", "read_ply", "write_ply"]
 
@@ -45,7 +46,7 @@ _NP_TYPES = {
 }
 
 
-class PlyError(ValueError):
+class PlyError(FormatError):
     """A PLY file is malformed or lacks a field; the message names the file."""
 
 

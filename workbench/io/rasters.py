@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from workbench.io._atomic import atomic_path, write_text_atomic
+from workbench.atomic import atomic_path, write_text_atomic
+from workbench.io.errors import FormatError
 
 __all__ = [
     "NODATA",
@@ -37,7 +38,7 @@ LOCAL_CRS_WKT = (
 )
 
 
-class RasterError(ValueError):
+class RasterError(FormatError):
     """A layer cannot be written as a raster, or a raster file is unreadable; names the file."""
 
 

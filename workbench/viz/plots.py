@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.io._atomic import atomic_path
+from workbench.atomic import atomic_path
 
 __all__ = [
     "LABEL_COLOURS",
