@@ -7,6 +7,7 @@ import pytest
 
 from tests.conftest import make_block
 from tests.outputs.conftest import scene_cloud
+from workbench.viz import backend as render_backend
 from workbench.viz import renders
 
 SIZE = (320, 240)
@@ -72,7 +73,7 @@ def test_class_colours_come_from_the_map(tmp_path, monkeypatch, layers) -> None:
 
 def test_fallback_warns_when_open3d_cannot_start(tmp_path, monkeypatch) -> None:
     monkeypatch.setenv("WORKBENCH_RENDERER", "auto")
-    monkeypatch.setattr(renders, "_open3d_can_render", lambda: False)
+    monkeypatch.setattr(render_backend, "_open3d_can_render", lambda: False)
     with pytest.warns(renders.RenderWarning, match=r"cannot start here; drawing with matplotlib"):
         path = renders.render_cloud(scene_cloud(n_ground=500), tmp_path / "f.png", size=SIZE)
     _check(path)
@@ -123,10 +124,10 @@ def test_range_time_plot_and_other_plots(tmp_path) -> None:
 def test_a_render_that_takes_too_long_falls_back_with_a_warning(tmp_path, monkeypatch) -> None:
     monkeypatch.setenv("WORKBENCH_RENDERER", "open3d")
     monkeypatch.setenv("WORKBENCH_RENDER_TIMEOUT", "0.001")
-    monkeypatch.setattr(renders, "_BROKEN", [])
+    monkeypatch.setattr(render_backend, "_BROKEN", [])
     with pytest.warns(
         renders.RenderWarning, match=r"did not finish a frame in 0.001 s; drawing with matplotlib"
     ):
         path = renders.render_cloud(scene_cloud(n_ground=500), tmp_path / "t.png", size=SIZE)
     _check(path)
-    assert renders._BROKEN  # the rest of the run draws with matplotlib straight away
+    assert render_backend._BROKEN  # the rest of the run draws with matplotlib straight away

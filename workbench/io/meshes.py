@@ -12,11 +12,13 @@ import numpy as np
 
 from workbench.atomic import atomic_path
 from workbench.io.errors import FormatError
+from workbench.viz.colours import height_colours, height_range
 
 __all__ = [
     "MESH_FORMATS",
     "MeshError",
     "height_colours",
+    "height_range",
     "slope_deg",
     "surface_mesh",
     "terrain_mesh",
@@ -53,29 +55,6 @@ def slope_deg(height: np.ndarray, cell: float) -> np.ndarray:
         grads.append(np.nan_to_num(g))
     slope = np.degrees(np.arctan(np.hypot(grads[0], grads[1])))
     return np.where(np.isfinite(h), slope, np.nan)
-
-
-def height_range(height: np.ndarray) -> tuple[float, float]:
-    """(lo, hi) of the colour ramp: the 1st and 99th percentiles, so a few tall cells (walls)
-    do not flatten the ground into one colour."""
-    h = np.asarray(height, np.float64)
-    if not np.isfinite(h).any():
-        return 0.0, 1.0
-    lo, hi = (float(v) for v in np.nanpercentile(h, [1, 99]))
-    return lo, (hi if hi > lo else lo + 1e-3)
-
-
-def height_colours(height: np.ndarray, memory: np.ndarray | None = None) -> np.ndarray:
-    """(n, 4) uint8 RGBA: a perceptual ramp over the height range, obstacles (memory ≥ 1) red."""
-    from matplotlib import colormaps
-
-    h = np.asarray(height, np.float64)
-    lo, hi = height_range(h)
-    t = np.clip((h - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
-    rgba = (colormaps["viridis"](np.nan_to_num(t)) * 255).astype(np.uint8)
-    if memory is not None:
-        rgba[np.asarray(memory) >= 1] = (220, 40, 40, 255)
-    return rgba
 
 
 def terrain_mesh(layers: Any, *, layer: str | None = None) -> Any:
@@ -163,8 +142,9 @@ def surface_mesh(
     cloud : dict of (n_points,) arrays with x y z (m); only kept points (`keep` ≠ 0) with finite
         coordinates are used (the number of non-finite ones dropped is in the metadata).
     method : {'poisson', 'ball-pivoting'} — Poisson (watertight, then trimmed: vertices whose
-        density is below the `density_quantile` quantile go, and the mesh is cropped to the cloud's
-        bounding box) or ball pivoting (open surfaces, holes where the cloud is sparse).
+        density is below the `density_quantile` quantile or that lie over two octree cells from
+        every point go, and the mesh is cropped to the cloud's robust bounding box; see
+        `_trim_poisson`) or ball pivoting (open surfaces, holes where the cloud is sparse).
     voxel : down-sample first to this voxel size (m); None keeps every point.
     normal_radius : radius (m) of the normal estimation; default 3 × the median spacing.
     depth : Poisson octree depth. radii : ball radii (m); default (1, 2, 4) × the median spacing.
@@ -208,9 +188,7 @@ def surface_mesh(
             mesh, densities = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
                 pcd, depth=depth
             )
-        densities = np.asarray(densities)
-        mesh.remove_vertices_by_mask(densities < np.quantile(densities, density_quantile))
-        mesh = mesh.crop(pcd.get_axis_aligned_bounding_box())
+        mesh, trim = _trim_poisson(mesh, np.asarray(densities), pcd, xyz, depth, density_quantile)
     else:
         radii = radii or tuple(spacing * k for k in (1.0, 2.0, 4.0))
         mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
@@ -230,9 +208,49 @@ def surface_mesh(
     )
     out.vertex_attributes["height"] = vertices[:, 2].astype(np.float32)
     out.metadata.update({"method": method, "points": int(xyz.shape[0]), "spacing_m": spacing})
+    if method == "poisson":
+        out.metadata.update(trim)
     if dropped:
         out.metadata["dropped_nonfinite"] = dropped
     return out
+
+
+def _trim_poisson(
+    mesh: Any,
+    densities: np.ndarray,
+    pcd: Any,
+    xyz: np.ndarray,
+    depth: int,
+    density_quantile: float,
+) -> tuple[Any, dict[str, float]]:
+    """Cut a Poisson surface back to where the cloud is.
+
+    Poisson closes the surface over every gap: a survey's few far impulse points and its open
+    sky become a balloon metres above the walls. Three cuts, each with a reason:
+    - density: vertices below the `density_quantile` quantile of Open3D's support density go;
+    - distance: vertices farther than two octree cells from every input point go (the surface
+      is interpolated at most one or two cells across a gap);
+    - bounds: the mesh is cropped to the cloud's robust bounding box (0.5–99.5 percentiles per
+      axis when there are over 200 points, else min–max) grown by one octree cell, so a few far
+      points do not stretch the box.
+    """
+    import open3d as o3d
+
+    from workbench.io.o3d import to_pointcloud
+
+    extent = float(np.max(xyz.max(axis=0) - xyz.min(axis=0)))
+    cell = 1.1 * extent / 2**depth  # Open3D's default scale 1.1 over 2**depth cells
+    vertices = np.asarray(mesh.vertices)
+    distance = np.asarray(to_pointcloud(vertices).compute_point_cloud_distance(pcd))
+    far = distance > 2 * cell
+    mesh.remove_vertices_by_mask((densities < np.quantile(densities, density_quantile)) | far)
+    if xyz.shape[0] > 200:
+        lo, hi = np.percentile(xyz, [0.5, 99.5], axis=0)
+    else:
+        lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    box = o3d.geometry.AxisAlignedBoundingBox(lo - cell, hi + cell)
+    mesh = mesh.crop(box)
+    return mesh, {"density_quantile": float(density_quantile), "max_distance_m": 2 * cell}
 
 
 def write_mesh(path: str | Path, mesh: Any, *, fmt: str | None = None) -> Path:
