@@ -327,10 +327,9 @@ def save_3dtk_scan(path: str | Path, block: ScanBlock) -> Path:
     pts = robot_to_threedtk(robot).reshape(-1, 3)
     buf = io.StringIO()
     np.savetxt(buf, pts, fmt="%.8g")  # 1 µm at 30 m
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(buf.getvalue())
-    tmp.replace(path)
-    return path
+    from workbench.atomic import write_text_atomic
+
+    return write_text_atomic(path, buf.getvalue())
 
 
 # -- CARMEN --------------------------------------------------------------------------------------

@@ -441,17 +441,12 @@ def run_bench(
 
 
 def write_json(path: Path, document: dict[str, Any]) -> Path:
+    from workbench.atomic import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(jsonable(document), fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, tmp.open("w") as fh:
+        json.dump(jsonable(document), fh, indent=2, allow_nan=False)
+        fh.write("\n")
     return path
 
 

@@ -36,8 +36,8 @@ from drivers.importers import (  # noqa: E402
     load_3dtk_scan,
     load_carmen_log,
 )
+from workbench.atomic import atomic_path, write_text_atomic  # noqa: E402
 from workbench.geometry import Mount, scan_to_world  # noqa: E402
-from workbench.io._atomic import write_text_atomic  # noqa: E402
 from workbench.manifest import jsonable  # noqa: E402
 from workbench.scan import ScanBlock  # noqa: E402
 
@@ -222,9 +222,8 @@ def _figure(width: float, height: float) -> Any:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, format="png", metadata={"Software": None})
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", metadata={"Software": None})
     return path
 
 
@@ -555,12 +554,11 @@ def run(
     table = markdown_table(results)
     write_text_atomic(out / "results.md", f"# Filters on real recordings\n\n{table}\n")
     manifest.add_output(out / "results.md", "table")
-    with (out / ".results.csv.tmp").open("w", newline="") as fh:
+    with atomic_path(out / "results.csv") as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
         writer.writeheader()
         for r in results:
             writer.writerow({k: r.get(k, "") for k in COLUMNS})
-    (out / ".results.csv.tmp").replace(out / "results.csv")
     manifest.add_output(out / "results.csv", "table")
     plain = [{k: v for k, v in r.items() if k not in ("keep_packed",)} for r in results]
     write_text_atomic(out / "results.json", json.dumps(jsonable(plain), indent=1) + "\n")

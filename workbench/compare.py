@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.atomic import atomic_path, write_text_atomic
 from workbench.config import (
     CONFIG_DIR,
     ConfigError,
@@ -36,7 +37,6 @@ from workbench.config import (
     read_toml,
     spec,
 )
-from workbench.io._atomic import write_text_atomic
 from workbench.manifest import jsonable
 
 __all__ = [
@@ -611,9 +611,8 @@ def _figure(width: float, height: float) -> Any:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, format="png", metadata={"Software": None})
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", metadata={"Software": None})
     return path
 
 
@@ -758,13 +757,11 @@ pre{{background:#f6f6f6;padding:1em;font-size:12px}}</style>
 
 
 def _write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", newline="") as fh:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
         for r in rows:
             writer.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
-    tmp.replace(path)
     return path
 
 

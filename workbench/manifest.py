@@ -9,10 +9,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import platform
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -136,13 +134,12 @@ class Manifest:
         }
 
     def write(self) -> Path:
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        from workbench.atomic import atomic_path
+
         path = self.run_dir / "manifest.json"
-        fd, tmp = tempfile.mkstemp(prefix=".manifest.", suffix=".tmp", dir=self.run_dir)
-        with os.fdopen(fd, "w") as fh:
+        with atomic_path(path) as tmp, tmp.open("w") as fh:
             json.dump(self.to_dict(), fh, indent=2, sort_keys=True, default=str)
             fh.write("\n")
-        os.replace(tmp, path)
         return path
 
 

@@ -732,11 +732,9 @@ class VirtualLMS291:
         self._slave_path = os.ttyname(slave)
         self._link = _Link(master, kind="pty")
         if self._link_path is not None:
-            tmp = self._link_path.with_name(f".{self._link_path.name}.{os.getpid()}.tmp")
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
-            os.symlink(self._slave_path, tmp)
-            os.replace(tmp, self._link_path)
+            from workbench.atomic import symlink_atomic
+
+            symlink_atomic(self._slave_path, self._link_path)
 
     def _close_pty(self) -> None:
         if self._link is not None:

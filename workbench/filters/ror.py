@@ -36,13 +36,13 @@ class RorParams:
 
 def open3d_ror(points: np.ndarray, *, nb_points: int, radius: float) -> np.ndarray:
     """(m,) bool — Open3D's radius outlier decision on `points` (m, 3), True = kept."""
-    import open3d as o3d
+    from workbench.io.o3d import to_pointcloud
 
     points = np.ascontiguousarray(points, dtype=np.float64)
     kept = np.zeros(len(points), dtype=bool)
     if len(points) == 0:
         return kept
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd = to_pointcloud(points)
     _, index = pcd.remove_radius_outlier(nb_points=int(nb_points), radius=float(radius))
     kept[np.asarray(index, dtype=np.int64)] = True
     return kept

@@ -37,13 +37,13 @@ class SorParams:
 
 def open3d_sor(points: np.ndarray, *, nb_neighbors: int, std_ratio: float) -> np.ndarray:
     """(m,) bool — Open3D's statistical outlier decision on `points` (m, 3), True = kept."""
-    import open3d as o3d
+    from workbench.io.o3d import to_pointcloud
 
     points = np.ascontiguousarray(points, dtype=np.float64)
     kept = np.zeros(len(points), dtype=bool)
     if len(points) == 0:
         return kept
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd = to_pointcloud(points)
     _, index = pcd.remove_statistical_outlier(nb_neighbors=int(nb_neighbors), std_ratio=std_ratio)
     kept[np.asarray(index, dtype=np.int64)] = True
     return kept

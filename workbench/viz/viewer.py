@@ -77,10 +77,10 @@ class ViewerState:
         c = self.cloud
         xyz = np.column_stack([c["x"], c["y"], c["z"]])
         rgb, _, _ = cloud_colours(c, self.COLOURS[self.colour], layers=self.layers)
-        sel = np.ones(len(xyz), bool)
+        sel = np.isfinite(xyz).all(axis=1)  # an organized PCD's NaN points: never to Open3D
         if "keep" in c and self.SUBSETS[self.subset] != "all":
             kept = np.asarray(c["keep"]) != 0
-            sel = kept if self.SUBSETS[self.subset] == "kept" else ~kept
+            sel &= kept if self.SUBSETS[self.subset] == "kept" else ~kept
         return xyz[sel], rgb[sel]
 
     def surface(self) -> Any:
@@ -129,6 +129,8 @@ def view(path: str | Path, *, robot: Path | None = None) -> None:
     """Open the window (blocks until it is closed)."""
     import open3d as o3d
 
+    from workbench.io.o3d import set_points, set_trianglemesh
+
     cloud, layers = _load(Path(path), robot)
     state = ViewerState(cloud, layers)
     vis = o3d.visualization.VisualizerWithKeyCallback()
@@ -138,14 +140,14 @@ def view(path: str | Path, *, robot: Path | None = None) -> None:
 
     def redraw(first: bool = False) -> None:
         xyz, rgb = state.points()
-        pcd.points = o3d.utility.Vector3dVector(xyz)
-        pcd.colors = o3d.utility.Vector3dVector(rgb)
+        set_points(pcd, xyz, rgb)
         surface = state.surface()
         if surface is not None:
-            mesh_geom.vertices = o3d.utility.Vector3dVector(np.asarray(surface.vertices))
-            mesh_geom.triangles = o3d.utility.Vector3iVector(np.asarray(surface.faces, np.int32))
-            mesh_geom.vertex_colors = o3d.utility.Vector3dVector(
-                np.asarray(surface.visual.vertex_colors)[:, :3] / 255.0
+            set_trianglemesh(
+                mesh_geom,
+                np.asarray(surface.vertices),
+                np.asarray(surface.faces),
+                np.asarray(surface.visual.vertex_colors)[:, :3] / 255.0,
             )
             mesh_geom.compute_vertex_normals()
         else:
