@@ -10,6 +10,7 @@ own module (ply, pcd, las, rasters, nav2, obstacles, meshes, mapfile, rangelog).
 
 from __future__ import annotations
 
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -267,9 +268,9 @@ def _load_npz(path: Path) -> Any:
     try:
         with np.load(path, allow_pickle=False) as npz:
             keys = set(npz.files)
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         msg = f"{path}: not an .npz file: {err}"
-        raise ExportError(msg) from err
+        raise ExportError(msg, path=path) from err
     if "layer_height" in keys:
         from workbench.io.mapfile import load_map
 
