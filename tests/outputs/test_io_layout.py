@@ -147,3 +147,21 @@ def test_importing_io_and_viz_loads_no_open3d() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout
     assert out.strip() == "[]"
+
+
+def test_a_truncated_file_names_the_byte_offset_of_its_data(tmp_path) -> None:
+    from workbench.io import PlyError, read_ply, write_ply
+    from workbench.io.clouds import CloudFileError, read_pcd, write_pcd
+
+    cloud = {"x": np.arange(5.0), "y": np.zeros(5), "z": np.ones(5)}
+    for write, read, cls, name in (
+        (write_ply, read_ply, PlyError, "c.ply"),
+        (write_pcd, read_pcd, CloudFileError, "c.pcd"),
+    ):
+        path = write(tmp_path / name, cloud)
+        data = path.read_bytes()
+        header_end = data.index(b"\n", data.index(b"end_header" if cls is PlyError else b"DATA"))
+        path.write_bytes(data[:-7])
+        with pytest.raises(cls, match="truncated") as info:
+            read(path)
+        assert info.value.path == path and info.value.offset == header_end + 1

@@ -40,29 +40,29 @@ def load_map(path: str | Path) -> MapLayers:
         npz = np.load(path, allow_pickle=False)
     except FileNotFoundError as err:
         msg = f"{path}: no such map file"
-        raise MapFileError(msg) from err
+        raise MapFileError(msg, path=path) from err
     except (OSError, ValueError, zipfile.BadZipFile) as err:
         msg = f"{path}: not a map file (.npz): {err}"
-        raise MapFileError(msg) from err
+        raise MapFileError(msg, path=path) from err
     with npz:
         for key in ("origin", "cell", "quantum", "layer_height"):
             if key not in npz.files:
                 msg = f"{path}: missing key {key!r}"
-                raise MapFileError(msg)
+                raise MapFileError(msg, path=path)
         layers = {}
         for key in npz.files:
             if key.startswith("layer_"):
                 name = key.removeprefix("layer_")
                 if name not in LAYER_DTYPES:
                     msg = f"{path}: unknown layer key {key!r}"
-                    raise MapFileError(msg)
+                    raise MapFileError(msg, path=path)
                 layers[name] = npz[key]
         try:
             obstacles = json.loads(str(npz["obstacles"])) if "obstacles" in npz.files else []
             meta = json.loads(str(npz["meta"])) if "meta" in npz.files else {}
         except json.JSONDecodeError as err:
             msg = f"{path}: key 'obstacles' or 'meta' is not valid JSON: {err}"
-            raise MapFileError(msg) from err
+            raise MapFileError(msg, path=path) from err
         meta.pop("format", None)
         try:
             return MapLayers(
@@ -75,4 +75,4 @@ def load_map(path: str | Path) -> MapLayers:
             )
         except MapLayersError as err:
             msg = f"{path}: {err}"
-            raise MapFileError(msg) from err
+            raise MapFileError(msg, path=path) from err

@@ -260,7 +260,7 @@ def write_mesh(path: str | Path, mesh: Any, *, fmt: str | None = None) -> Path:
     fmt = (fmt or path.suffix.lstrip(".")).lower()
     if fmt not in MESH_FORMATS:
         msg = f"{path}: mesh format must be one of {', '.join(MESH_FORMATS)}, got {fmt!r}"
-        raise MeshError(msg)
+        raise MeshError(msg, path=path)
     if fmt == "ply":
         data = mesh.export(file_type="ply", encoding="binary", include_attributes=True)
     elif fmt == "glb":

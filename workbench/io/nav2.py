@@ -113,17 +113,17 @@ def write_nav2(
     path = Path(path)
     if mode not in MODES:
         msg = f"{path}: map mode must be one of {', '.join(MODES)}, got {mode!r}"
-        raise Nav2Error(msg)
+        raise Nav2Error(msg, path=path)
     if "memory" not in layers.layers:
         msg = f"{path}: the map has no 'memory' layer (eq. 13) to write as an obstacle map"
-        raise Nav2Error(msg)
+        raise Nav2Error(msg, path=path)
     occupied_thresh = (
         (0.65 if mode == "trinary" else 1.0) if occupied_thresh is None else occupied_thresh
     )
     free_thresh = (0.1 if mode == "trinary" else 0.0) if free_thresh is None else free_thresh
     if not 0.0 <= free_thresh < occupied_thresh <= 1.0:
         msg = f"{path}: need 0 <= free_thresh < occupied_thresh <= 1, got {free_thresh} / {occupied_thresh}"
-        raise Nav2Error(msg)
+        raise Nav2Error(msg, path=path)
     memory = north_up(layers.layers["memory"])
     if mode == "trinary":
         want = np.where(memory >= 1, 100, np.where(memory == 0, 0, -1)).astype(np.int8)
@@ -154,7 +154,7 @@ def write_nav2(
             f"pixel {int(pixels[tuple(bad)])} as {int(got[tuple(bad)])}, not {int(want[tuple(bad)])} "
             f"(mode {mode}); with pixels {OCCUPIED}/{FREE}/{UNKNOWN} use free_thresh < 0.196 < occupied_thresh"
         )
-        raise Nav2Error(msg)
+        raise Nav2Error(msg, path=path)
     image_path = path.with_suffix(".png" if mode == "scale" else ".pgm")
     comment = f"workbench obstacle memory, mode {mode}, north up"
     if mode == "scale":
@@ -218,7 +218,7 @@ def _read_image(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
         pos += 1
         if maxval > 255:
             msg = f"{path}: 16-bit PGM is not supported (maxval {maxval})"
-            raise Nav2Error(msg)
+            raise Nav2Error(msg, path=path)
         pixels = np.frombuffer(data, np.uint8, count=width * height, offset=pos)
         return pixels.reshape(height, width) / maxval, None
     from PIL import Image
@@ -238,11 +238,11 @@ def read_nav2(path: str | Path) -> tuple[np.ndarray, dict[str, Any]]:
         doc = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as err:
         msg = f"{path}: unreadable map YAML: {err}"
-        raise Nav2Error(msg) from err
+        raise Nav2Error(msg, path=path) from err
     for key in ("image", "resolution", "origin", "occupied_thresh", "free_thresh", "negate"):
         if not isinstance(doc, dict) or key not in doc:
             msg = f"{path}: map YAML lacks key {key!r}"
-            raise Nav2Error(msg)
+            raise Nav2Error(msg, path=path)
     image = Path(doc["image"])
     if not image.is_absolute():
         image = path.parent / image

@@ -89,17 +89,17 @@ def write_pcd(
     n = check_cloud(cloud, str(path))
     if data not in ("binary", "ascii"):
         msg = f"{path}: PCD data must be 'binary' or 'ascii', got {data!r}"
-        raise CloudFileError(msg)
+        raise CloudFileError(msg, path=path)
     if len(viewpoint) != 7:
         msg = f"{path}: viewpoint needs 7 numbers (tx ty tz qw qx qy qz), got {len(viewpoint)}"
-        raise CloudFileError(msg)
+        raise CloudFileError(msg, path=path)
     cols = _pcd_columns(cloud, str(path))
     width, height = n, 1
     if organized:
         for need in ("scan", "beam"):
             if need not in cloud:
                 msg = f"{path}: an organized PCD needs field {need!r} (the range-image index)"
-                raise CloudFileError(msg)
+                raise CloudFileError(msg, path=path)
         scan = np.asarray(cloud["scan"], np.int64)
         beam = np.asarray(cloud["beam"], np.int64)
         height = int(scan.max()) + 1 if n else 0
@@ -107,7 +107,7 @@ def write_pcd(
         flat = scan * width + beam
         if np.unique(flat).size != n:
             msg = f"{path}: two points share one (scan, beam): the cloud is not a range image"
-            raise CloudFileError(msg)
+            raise CloudFileError(msg, path=path)
         grid_cols = []
         for name, arr in cols:
             fill = np.nan if arr.dtype.kind == "f" else 0
@@ -164,7 +164,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
         end = raw.find(b"\n", pos)
         if end < 0:
             msg = f"{path}: PCD header ends before its DATA line"
-            raise CloudFileError(msg)
+            raise CloudFileError(msg, path=path)
         line = raw[pos:end].decode("ascii", errors="replace").strip()
         pos = end + 1
         if not line or line.startswith("#"):
@@ -176,7 +176,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
     for key in ("FIELDS", "SIZE", "TYPE", "POINTS", "DATA"):
         if key not in header:
             msg = f"{path}: PCD header lacks {key}"
-            raise CloudFileError(msg)
+            raise CloudFileError(msg, path=path)
     names = header["FIELDS"]
     counts = [int(c) for c in header.get("COUNT", ["1"] * len(names))]
     try:
@@ -186,7 +186,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
         ]
     except (KeyError, ValueError) as err:
         msg = f"{path}: unsupported TYPE/SIZE {header['TYPE']} / {header['SIZE']}"
-        raise CloudFileError(msg) from err
+        raise CloudFileError(msg, path=path) from err
     n = int(header["POINTS"][0])
     encoding = header["DATA"][0].lower()
     dtype = np.dtype(
@@ -198,14 +198,14 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
     if encoding == "binary":
         if len(raw) - pos < n * dtype.itemsize:
             msg = f"{path}: truncated: {n} points need {n * dtype.itemsize} bytes, have {len(raw) - pos}"
-            raise CloudFileError(msg)
+            raise CloudFileError(msg, path=path, field="DATA", offset=pos)
         table = np.frombuffer(raw, dtype=dtype, count=n, offset=pos)
     elif encoding == "ascii":
         rows = raw[pos:].decode("ascii").split()
         width = sum(counts)
         if len(rows) < n * width:
             msg = f"{path}: truncated: {n} points need {n * width} values, have {len(rows)}"
-            raise CloudFileError(msg)
+            raise CloudFileError(msg, path=path)
         values = np.array(rows[: n * width], dtype=np.float64).reshape(n, width)
         table = np.empty(n, dtype=dtype)
         col = 0
@@ -214,7 +214,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
             col += count
     else:
         msg = f"{path}: PCD DATA {encoding!r} is not supported (ascii or binary; re-save without compression)"
-        raise CloudFileError(msg)
+        raise CloudFileError(msg, path=path)
     out: dict[str, np.ndarray] = {}
     for name in names:
         if name == "_":  # PCL padding

@@ -59,7 +59,7 @@ def write_ply(
     for axis in ("x", "y", "z"):
         if axis not in fields:
             msg = f"{path}: write_ply needs field {axis!r}"
-            raise PlyError(msg)
+            raise PlyError(msg, path=path)
     n = len(fields["x"])
     cols = []
     for name, values in fields.items():
@@ -69,10 +69,10 @@ def write_ply(
         code = arr.dtype.str.lstrip("<>|=")
         if code not in _PLY_TYPES:
             msg = f"{path}: field {name!r} has dtype {arr.dtype}, which PLY cannot store"
-            raise PlyError(msg)
+            raise PlyError(msg, path=path)
         if arr.shape != (n,):
             msg = f"{path}: field {name!r} has shape {arr.shape}, expected ({n},)"
-            raise PlyError(msg)
+            raise PlyError(msg, path=path)
         cols.append((name, "<" + code, arr))
     dtype = np.dtype([(name, code) for name, code, _ in cols])
     table = np.empty(n, dtype=dtype)
@@ -96,7 +96,7 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
     end = data.find(b"end_header")
     if not data.startswith(b"ply") or end < 0:
         msg = f"{path}: not a PLY file (no 'ply' magic or no end_header)"
-        raise PlyError(msg)
+        raise PlyError(msg, path=path)
     body_start = data.index(b"\n", end) + 1
     lines = data[:end].decode("ascii", errors="replace").splitlines()
     fmt, elements, current = None, [], None
@@ -112,27 +112,27 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
         elif parts[0] == "property":
             if current is None:
                 msg = f"{path}: header line {lineno}: property before any element"
-                raise PlyError(msg)
+                raise PlyError(msg, path=path)
             if parts[1] == "list":
                 current[2].append((parts[-1], None))
             else:
                 if parts[1] not in _NP_TYPES:
                     msg = f"{path}: header line {lineno}: unknown property type {parts[1]!r}"
-                    raise PlyError(msg)
+                    raise PlyError(msg, path=path)
                 current[2].append((parts[2], _NP_TYPES[parts[1]]))
     if not elements or elements[0][0] != "vertex":
         msg = f"{path}: the first element must be 'vertex'"
-        raise PlyError(msg)
+        raise PlyError(msg, path=path)
     _, n, props = elements[0]
     if any(code is None for _, code in props):
         msg = f"{path}: list properties in the vertex element are not supported"
-        raise PlyError(msg)
+        raise PlyError(msg, path=path)
     if fmt == "binary_little_endian":
         dtype = np.dtype([(name, "<" + code) for name, code in props])
         need = n * dtype.itemsize
         if len(data) - body_start < need:
             msg = f"{path}: truncated: {n} vertices need {need} bytes, file has {len(data) - body_start}"
-            raise PlyError(msg)
+            raise PlyError(msg, path=path, field="vertex", offset=body_start)
         table = np.frombuffer(data, dtype=dtype, count=n, offset=body_start)
         return {name: table[name].copy() for name, _ in props}
     if fmt == "ascii":
@@ -140,4 +140,4 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
         values = np.array(text[: n * len(props)], dtype=np.float64).reshape(n, len(props))
         return {name: values[:, k].astype(code) for k, (name, code) in enumerate(props)}
     msg = f"{path}: unsupported PLY format {fmt!r} (binary_little_endian or ascii)"
-    raise PlyError(msg)
+    raise PlyError(msg, path=path)

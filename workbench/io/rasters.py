@@ -151,12 +151,12 @@ def read_raster(path: str | Path, *, quantum: float = 0.02) -> Any:
             src = rasterio.open(path)
     except rasterio.errors.RasterioIOError as err:
         msg = f"{path}: not a readable raster: {err}"
-        raise RasterError(msg) from err
+        raise RasterError(msg, path=path) from err
     with src:
         t = src.transform
         if abs(t.b) > 0 or abs(t.d) > 0 or not math.isclose(t.a, -t.e, rel_tol=1e-9):
             msg = f"{path}: the raster is rotated or its pixels are not square (transform {tuple(t)[:6]})"
-            raise RasterError(msg)
+            raise RasterError(msg, path=path)
         names = [d or f"band{k}" for k, d in enumerate(src.descriptions, start=1)]
         if "height" not in names:
             names[0] = "height"
@@ -256,7 +256,7 @@ def read_png16(path: str | Path) -> tuple[np.ndarray, dict[str, Any]]:
         offset_m = float(text["workbench:offset_m"])
     except KeyError as err:
         msg = f"{path}: not a workbench 16-bit PNG (no {err.args[0]!r} text chunk)"
-        raise RasterError(msg) from err
+        raise RasterError(msg, path=path) from err
     metres = np.where(pixels == 0, np.nan, offset_m + pixels * scale_m)
     info: dict[str, Any] = {
         "layer": text.get("workbench:layer", "height"),
