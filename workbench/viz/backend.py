@@ -319,10 +319,3 @@ def backend_or_warn() -> str:
             stacklevel=3,
         )
     return backend
-
-
-#: the old private names
-_try_open3d = try_open3d
-_backend_or_warn = backend_or_warn
-_render_mpl_points = render_mpl_points
-_render_mpl_mesh = render_mpl_mesh

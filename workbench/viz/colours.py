@@ -20,9 +20,11 @@ __all__ = [
     "FALSE_REMOVAL",
     "GREY",
     "KEPT",
+    "LABEL_COLOURS",
     "MISSED",
     "OBSTACLE_RGBA",
     "REMOVED",
+    "UNKNOWN_GREY",
     "Legend",
     "cloud_colours",
     "height_colours",
@@ -40,6 +42,15 @@ REMOVED = (0.84, 0.15, 0.16)
 MISSED = (0.89, 0.47, 0.76)
 FALSE_REMOVAL = (0.05, 0.05, 0.05)
 CLASS_COLOURS = {0: (0.75, 0.75, 0.75), 1: (0.45, 0.70, 0.42), 2: (0.84, 0.15, 0.16)}
+#: one colour per ground-truth label (workbench.scan.LABEL_NAMES), shared by every picture
+LABEL_COLOURS = {
+    0: "#8c8c8c",  # valid
+    1: "#ff7f0e",  # mixed pixel
+    2: "#d62728",  # impulse
+    3: "#1f77b4",  # dropout
+    4: "#9467bd",  # garbled
+}
+UNKNOWN_GREY = "#d0d0d0"
 #: obstacle cells (memory ≥ 1) on map meshes, RGBA uint8
 OBSTACLE_RGBA = (220, 40, 40, 255)
 
@@ -76,7 +87,6 @@ def cloud_colours(
     the removed and mislabelled ones) and the legend.
     """
     from workbench.scan import LABEL_NAMES
-    from workbench.viz.plots import LABEL_COLOURS
 
     n = np.shape(cloud["x"])[0]
     highlight = np.zeros(n, bool)

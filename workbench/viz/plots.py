@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from workbench.atomic import atomic_path
+from workbench.viz.colours import LABEL_COLOURS, UNKNOWN_GREY
 
 __all__ = [
     "LABEL_COLOURS",
@@ -24,16 +25,6 @@ __all__ = [
     "plot_sigma",
     "save_figure",
 ]
-
-#: one colour per ground-truth label (workbench.scan.LABEL_NAMES), shared by every picture
-LABEL_COLOURS = {
-    0: "#8c8c8c",  # valid
-    1: "#ff7f0e",  # mixed pixel
-    2: "#d62728",  # impulse
-    3: "#1f77b4",  # dropout
-    4: "#9467bd",  # garbled
-}
-UNKNOWN_GREY = "#d0d0d0"
 
 
 def _figure(width_in: float, height_in: float) -> Any:
