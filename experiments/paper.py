@@ -596,7 +596,7 @@ def run(
     out: str | Path, *, quick: bool = False, seed: int = 0, figures: bool = True
 ) -> dict[str, Any]:
     """Measure every row, write paper.md, paper.json, figures/ and manifest.json to `out`."""
-    from workbench.io._atomic import write_text_atomic
+    from workbench.atomic import write_text_atomic
     from workbench.manifest import Manifest
 
     out = Path(out)

@@ -341,7 +341,7 @@ def write_report(
         f'<h1>{_esc(title)}</h1><p class="muted">{_esc(run_dir.resolve())}</p>'
         f"<ul>{''.join(toc)}</ul>{''.join(body)}</body></html>\n"
     )
-    from workbench.io._atomic import write_text_atomic
+    from workbench.atomic import write_text_atomic
 
     write_text_atomic(out, doc)
     manifest = Manifest(run_dir, "report")

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.io._atomic import atomic_path
+from workbench.atomic import atomic_path
 from workbench.scan import ScanBlock, ScanBlockError
 
 __all__ = ["RangeLogError", "load_range_log", "save_range_log"]
