@@ -23,23 +23,16 @@ from typing import Any
 import numpy as np
 
 from drivers.lms2xx.timing import BeamLayout, beam_layout
+from drivers.robot_config import MORCS1, LMSConfig, RobotConfig, TurretConfig, load_robot_config
 from drivers.sim.lidar import BeamModel
 from drivers.sim.robot import PathConfig, Robot, load_path
 from drivers.sim.scene import Scene, load_scene
 from drivers.sim.source import SimSource, beam_model_for
 from drivers.turret import Turret, VirtualTurret
-from workbench.config import (
-    CONFIG_DIR,
-    ConfigValueError,
-    LMSConfig,
-    RobotConfig,
-    TurretConfig,
-    load_config,
-    load_robot,
-    spec,
-)
 from workbench.geometry import Mount, scan_to_world
+from workbench.resources import CONFIG_DIR
 from workbench.scan import Label, ScanBlock
+from workbench.schema import ConfigValueError, load_config, spec
 
 __all__ = [
     "Acquisition",
@@ -104,10 +97,6 @@ class SurveyPlanConfig:
 def load_plan(path: str | Path) -> SurveyPlanConfig:
     """Read a survey plan TOML (`configs/plans/*.toml`)."""
     return load_config(path, SurveyPlanConfig)
-
-
-def load_robot_config(path: str | Path | None = None) -> RobotConfig:
-    return load_robot(path)
 
 
 def as_scene(scene: Scene | str | Path) -> Scene:
@@ -216,9 +205,8 @@ def plan_survey(
     """
     from drivers.turret import TurretError
 
-    robot = load_robot() if turret is None or lms is None else None
-    turret = turret or robot.turret
-    lms = lms or robot.lms
+    turret = turret or MORCS1.turret
+    lms = lms or MORCS1.lms
     vt = VirtualTurret(turret)
     lim = vt.limits
     a0, a1 = (math.radians(a) for a in azimuth_deg)
@@ -374,7 +362,7 @@ class Acquisition:
     ) -> Acquisition:
         """A survey from the scene's station: the robot stands still, the turret sweeps."""
         scene = as_scene(scene)
-        robot = robot or load_robot()
+        robot = robot or MORCS1
         if not isinstance(plan, SurveyPlan):
             plan = plan_from_config(plan, robot)
         turret = VirtualTurret(robot.turret)
@@ -413,7 +401,7 @@ class Acquisition:
         """A drive along `path` (default: the scene's) at `speed` (m/s; the paper: 0.20–0.35)
         with the turret fixed at `tilt_deg` (default the path's, −45°)."""
         scene = as_scene(scene)
-        robot = robot or load_robot()
+        robot = robot or MORCS1
         if path is None:
             path = default_path(scene)
         elif not isinstance(path, PathConfig):

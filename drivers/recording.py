@@ -9,7 +9,6 @@ last complete chunk. Registers the ``replay://`` source scheme.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import math
@@ -24,7 +23,7 @@ import numpy as np
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.client import scan_block
 from drivers.lms2xx.timing import beam_layout
-from drivers.sources import register_scheme
+from workbench.rangelog import load_range_log
 from workbench.scan import ScanBlock
 
 __all__ = [
@@ -377,8 +376,6 @@ def read_recording(path: str | Path) -> Iterator[ScanBlock]:
         raise RecordingError(msg)
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        from workbench.io import load_range_log
-
         yield from load_range_log(path)
     elif suffix == ".mcap":
         yield from _read_mcap(path)
@@ -605,14 +602,3 @@ def import_bag(path: str | Path, *, scan_topic: str | None = None) -> Iterator[S
             )
     finally:
         reader.close()
-
-
-@contextlib.contextmanager
-def _open_replay(target: str, query: dict[str, str]) -> Iterator[Iterator[ScanBlock]]:
-    if query:
-        msg = f"replay://{target}: takes no options, got {', '.join(sorted(query))}"
-        raise RecordingError(msg)
-    yield read_recording(target)
-
-
-register_scheme("replay", _open_replay)

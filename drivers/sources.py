@@ -1,44 +1,42 @@
 """Sources opened by URL, as pyserial's `serial_for_url`: each yields `ScanBlock`s.
 
-`open_source("npz://log.npz")` (or a bare path ending in .npz) replays a range log scan by
-scan; other schemes (`lms://`, `lms+socket://`, `sim://`, `replay://`) are registered by the
-modules that implement them with `register_scheme`. Every source is a context manager.
+`open_source("npz://log.npz")` (or a bare path ending in .npz / .mcap) opens the handler module of
+the URL's scheme, `drivers.urlhandler.<name>` (``lms+socket`` → ``lms_socket``), and calls its
+`open_url(target, query)`. Every source is a context manager. An unknown scheme is an error
+that lists every scheme; a handler that fails to import raises its own error.
 """
 
 from __future__ import annotations
 
 import contextlib
 import importlib
-from collections.abc import Callable, Iterator
-from pathlib import Path
-from typing import Any
+import pkgutil
+import re
+from collections.abc import Iterator
 from urllib.parse import parse_qsl, urlsplit
 
+from drivers import urlhandler
 from workbench.scan import ScanBlock
 
-__all__ = ["SourceError", "open_source", "register_scheme"]
-
-Opener = Callable[[str, dict[str, str]], contextlib.AbstractContextManager[Iterator[ScanBlock]]]
-
-_SCHEMES: dict[str, Opener] = {}
-#: schemes whose implementing module registers itself on import
-_LAZY = {
-    "lms": "drivers.lms2xx.client",
-    "lms+socket": "drivers.lms2xx.client",
-    "sim": "drivers.sim.source",
-    "replay": "drivers.recording",
-    "uos": "drivers.importers",
-    "carmen": "drivers.importers",
-}
+__all__ = ["SourceError", "handler_name", "open_source", "schemes", "split_url"]
 
 
 class SourceError(ValueError):
     """A source URL is malformed or names an unknown scheme."""
 
 
-def register_scheme(scheme: str, opener: Opener) -> None:
-    """`opener(target, query) -> context manager yielding an iterator of ScanBlocks`."""
-    _SCHEMES[scheme] = opener
+def handler_name(scheme: str) -> str:
+    """The handler module's name for `scheme`: every character but letters and digits → `_`."""
+    return re.sub(r"[^0-9a-z]", "_", scheme.lower())
+
+
+def schemes() -> list[str]:
+    """Every scheme a handler module exists for (``_`` in a module name reads as ``+``)."""
+    return sorted(
+        m.name.replace("_", "+")
+        for m in pkgutil.iter_modules(urlhandler.__path__)
+        if not m.name.startswith("_")
+    )
 
 
 def split_url(url: str) -> tuple[str, str, dict[str, str]]:
@@ -57,25 +55,10 @@ def split_url(url: str) -> tuple[str, str, dict[str, str]]:
 
 def open_source(url: str) -> contextlib.AbstractContextManager[Iterator[ScanBlock]]:
     scheme, target, query = split_url(url)
-    if scheme not in _SCHEMES and scheme in _LAZY:
-        importlib.import_module(_LAZY[scheme])  # a broken import is reported, not hidden
-    if scheme not in _SCHEMES:
-        known = ", ".join(sorted(set(_SCHEMES) | set(_LAZY)))
-        msg = f"source {url!r}: unknown scheme {scheme!r} (known: {known})"
+    name = handler_name(scheme)
+    known = {m.name for m in pkgutil.iter_modules(urlhandler.__path__)}
+    if name.startswith("_") or name not in known:
+        msg = f"source {url!r}: unknown scheme {scheme!r} (known: {', '.join(schemes())})"
         raise SourceError(msg)
-    return _SCHEMES[scheme](target, query)
-
-
-@contextlib.contextmanager
-def _open_npz(target: str, query: dict[str, Any]) -> Iterator[Iterator[ScanBlock]]:
-    from workbench.io import load_range_log
-
-    block = load_range_log(Path(target))
-    step = int(query.get("scans", 1))
-    if step < 1:
-        msg = f"npz://{target}: scans must be >= 1, got {step}"
-        raise SourceError(msg)
-    yield (block.scans(slice(i, i + step)) for i in range(0, block.n_scans, step))
-
-
-register_scheme("npz", _open_npz)
+    handler = importlib.import_module(f"drivers.urlhandler.{name}")  # a broken import raises
+    return handler.open_url(target, query)

@@ -1,27 +1,37 @@
-"""TOML configuration loaded into frozen dataclasses, validated with errors that name the file,
-the key and the value received.
+"""The composition root's configuration: which TOML files to read, and where the shipped ones are.
 
-Any frozen dataclass can be a config section. Field types drive the checks (float, int, str,
-bool, Literal choices, tuples, nested dataclasses, `X | None`, `dict` for free-form tables);
-`spec(lo=..., hi=...)` in a field's metadata adds a range. A field without a default is
-required; an unknown key is always an error. Defaults live in the dataclasses, once.
+The validation machinery (`from_mapping`, `spec`, `ConfigError`, `read_toml`, `load_config`)
+lives in the pure `workbench.schema`; the robot's dataclasses live with their drivers
+(`drivers.robot_config`, `drivers.turret`, `drivers.lms2xx.config`). This module re-exports
+them under their old names and adds what only the root decides: `CONFIG_DIR` (the shipped
+configs, package data in a wheel) and `load_robot` (the paper's robot by default).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-import tomllib
-import types
-import typing
-from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+
+from drivers.robot_config import (
+    LMSConfig,
+    MountConfig,
+    RobotConfig,
+    TurretConfig,
+    load_robot_config,
+)
+from workbench.resources import CONFIG_DIR
+from workbench.schema import (
+    ConfigError,
+    ConfigValueError,
+    from_mapping,
+    load_config,
+    read_toml,
+    spec,
+)
 
 __all__ = [
     "CONFIG_DIR",
     "ConfigError",
+    "ConfigValueError",
     "LMSConfig",
     "MountConfig",
     "RobotConfig",
@@ -33,251 +43,7 @@ __all__ = [
     "spec",
 ]
 
-T = TypeVar("T")
-
-#: the repository's shipped configs (`configs/` beside the packages)
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-
-
-class ConfigError(ValueError):
-    """A configuration file or table is malformed: names the source, the key and the value."""
-
-    def __init__(self, source: str, key: str, message: str) -> None:
-        self.source, self.key = source, key
-        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
-
-
-class ConfigValueError(ValueError):
-    """Raised by a config dataclass's `__post_init__` for a cross-field rule; carries the key."""
-
-    def __init__(self, key: str, message: str) -> None:
-        self.key = key
-        super().__init__(message)
-
-
-def spec(
-    *, lo: float | None = None, hi: float | None = None, lo_open: bool = False, doc: str = ""
-) -> dict[str, Any]:
-    """Field metadata: an allowed range [lo, hi] (or (lo, hi] with lo_open) and a description."""
-    return {"lo": lo, "hi": hi, "lo_open": lo_open, "doc": doc}
-
-
-def _fmt(value: Any) -> str:
-    return f"{value!r} ({type(value).__name__})"
-
-
-def _convert(value: Any, tp: Any, source: str, key: str) -> Any:
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if tp is Any:
-        return value
-    if origin is types.UnionType or origin is typing.Union:
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for alt in args:
-            if alt is type(None):
-                continue
-            try:
-                return _convert(value, alt, source, key)
-            except ConfigError as err:
-                errors.append(str(err).split(": ", 2)[-1])
-        raise ConfigError(
-            source, key, f"no alternative of {tp} accepts {_fmt(value)}: {'; '.join(errors)}"
-        )
-    if origin is Literal:
-        if value not in args:
-            choices = ", ".join(repr(a) for a in args)
-            raise ConfigError(source, key, f"expected one of {choices}, got {_fmt(value)}")
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(source, key, f"expected true or false, got {_fmt(value)}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(source, key, f"expected an integer, got {_fmt(value)}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(source, key, f"expected a number, got {_fmt(value)}")
-        if not math.isfinite(value):
-            raise ConfigError(source, key, f"expected a finite number, got {_fmt(value)}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(source, key, f"expected a string, got {_fmt(value)}")
-        return value
-    if origin is tuple or origin is list:
-        if not isinstance(value, list | tuple):
-            raise ConfigError(source, key, f"expected an array, got {_fmt(value)}")
-        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
-            item_types = [args[0]] * len(value)
-        elif origin is tuple:
-            if len(value) != len(args):
-                raise ConfigError(
-                    source, key, f"expected {len(args)} items, got {len(value)}: {value!r}"
-                )
-            item_types = list(args)
-        else:
-            item_types = [args[0] if args else Any] * len(value)
-        items = [
-            _convert(v, it, source, f"{key}[{i}]")
-            for i, (v, it) in enumerate(zip(value, item_types, strict=True))
-        ]
-        return tuple(items) if origin is tuple else items
-    if origin is dict or tp is dict:
-        if not isinstance(value, Mapping):
-            raise ConfigError(source, key, f"expected a table, got {_fmt(value)}")
-        return dict(value)
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, Mapping):
-            raise ConfigError(source, key, f"expected a table, got {_fmt(value)}")
-        return from_mapping(value, tp, source=source, prefix=key)
-    raise ConfigError(source, key, f"unsupported config type {tp!r}")
-
-
-def from_mapping(
-    data: Mapping[str, Any], cls: type[T], *, source: str = "<config>", prefix: str = ""
-) -> T:
-    """Build the frozen dataclass `cls` from a parsed TOML table, checking every key."""
-    if not dataclasses.is_dataclass(cls):
-        msg = f"from_mapping: {cls!r} is not a dataclass"
-        raise TypeError(msg)
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    dotted = (lambda k: f"{prefix}.{k}") if prefix else (lambda k: k)
-    unknown = sorted(set(data) - set(fields))
-    if unknown:
-        known = ", ".join(sorted(fields))
-        raise ConfigError(
-            source,
-            dotted(unknown[0]),
-            f"unknown key (value {_fmt(data[unknown[0]])}); known keys: {known}",
-        )
-    kwargs: dict[str, Any] = {}
-    for name, f in fields.items():
-        key = dotted(name)
-        if name not in data:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise ConfigError(source, key, "missing key (required)")
-            continue
-        value = _convert(data[name], hints[name], source, key)
-        meta = f.metadata
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            lo, hi = meta.get("lo"), meta.get("hi")
-            if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
-                bound = f"> {lo}" if meta.get("lo_open") else f">= {lo}"
-                raise ConfigError(source, key, f"out of range: got {value!r}, must be {bound}")
-            if hi is not None and value > hi:
-                raise ConfigError(source, key, f"out of range: got {value!r}, must be <= {hi}")
-        kwargs[name] = value
-    try:
-        return cls(**kwargs)
-    except ConfigValueError as err:
-        raise ConfigError(source, dotted(err.key), str(err)) from err
-
-
-def read_toml(path: str | Path) -> dict[str, Any]:
-    """The parsed TOML file `path`; a missing or malformed file is a ConfigError naming it."""
-    source = str(path)
-    try:
-        with Path(path).open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError as err:
-        raise ConfigError(source, "", "file not found") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(source, "", f"not valid TOML: {err}") from err
-
-
-def load_config(path: str | Path, cls: type[T], *, table: str | None = None) -> T:
-    """Read TOML file `path` (optionally one top-level `table` of it) into dataclass `cls`."""
-    path = Path(path)
-    source = str(path)
-    data = read_toml(path)
-    if table is not None:
-        if table not in data:
-            raise ConfigError(source, table, "missing table (required)")
-        data = data[table]
-    return from_mapping(data, cls, source=source, prefix=table or "")
-
-
-# -- the robot ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MountConfig:
-    """Scanner mount in metres (PAPER §2)."""
-
-    d0: float = field(metadata=spec(lo=0.0, hi=5.0, doc="tilt axis above the robot frame"))
-    d1: float = field(metadata=spec(lo=-1.0, hi=1.0, doc="scan centre along z1"))
-    d2: float = field(metadata=spec(lo=-1.0, hi=1.0, doc="scan centre along x1"))
-
-    def to_mount(self):  # -> geometry.Mount (imported lazily to keep config free of numpy)
-        from workbench.geometry import Mount
-
-        return Mount(d0=self.d0, d1=self.d1, d2=self.d2)
-
-
-@dataclass(frozen=True)
-class TurretConfig:
-    """Pan/tilt turret limits and speed caps (degrees, degrees per second)."""
-
-    pan_min_deg: float = field(metadata=spec(lo=-180.0, hi=180.0))
-    pan_max_deg: float = field(metadata=spec(lo=-180.0, hi=180.0))
-    tilt_min_deg: float = field(metadata=spec(lo=-90.0, hi=90.0))
-    tilt_max_deg: float = field(metadata=spec(lo=-90.0, hi=90.0))
-    pan_speed_max_deg_s: float = field(metadata=spec(lo=0.0, hi=90.0, lo_open=True))
-    tilt_speed_max_deg_s: float = field(metadata=spec(lo=0.0, hi=90.0, lo_open=True))
-    accel_deg_s2: float = field(metadata=spec(lo=0.0, hi=1000.0, lo_open=True))
-    step_deg: float = field(metadata=spec(lo=0.0, hi=1.0, lo_open=True))
-    backlash_deg: float = field(metadata=spec(lo=0.0, hi=1.0))
-
-    def __post_init__(self) -> None:
-        if self.pan_min_deg >= self.pan_max_deg:
-            raise ConfigValueError(
-                "pan_min_deg",
-                f"must be < pan_max_deg ({self.pan_max_deg!r}), got {self.pan_min_deg!r}",
-            )
-        if self.tilt_min_deg >= self.tilt_max_deg:
-            raise ConfigValueError(
-                "tilt_min_deg",
-                f"must be < tilt_max_deg ({self.tilt_max_deg!r}), got {self.tilt_min_deg!r}",
-            )
-
-
-@dataclass(frozen=True)
-class LMSConfig:
-    """LMS291 settings: scan variant, units, link speed."""
-
-    field_of_view_deg: Literal[100, 180]
-    resolution_deg: Literal[0.25, 0.5, 1.0]
-    units: Literal["cm", "mm"]
-    baud: Literal[9600, 19200, 38400, 500000]
-    scan_rate_hz: float = field(default=75.0, metadata=spec(lo=0.0, hi=100.0, lo_open=True))
-
-    def __post_init__(self) -> None:
-        if self.field_of_view_deg == 180 and self.resolution_deg == 0.25:
-            raise ConfigValueError(
-                "resolution_deg",
-                "0.25 deg is only available with field_of_view_deg = 100 (the LMS291 refuses 180/0.25)",
-            )
-
-    @property
-    def n_beams(self) -> int:
-        return round(self.field_of_view_deg / self.resolution_deg) + 1
-
-
-@dataclass(frozen=True)
-class RobotConfig:
-    """A robot with a turret-mounted LMS: `configs/robot/*.toml`."""
-
-    name: str
-    mount: MountConfig
-    turret: TurretConfig
-    lms: LMSConfig
-
 
 def load_robot(path: str | Path | None = None) -> RobotConfig:
     """The robot config at `path`, or the paper's MORCS-1 (`configs/robot/morcs1.toml`)."""
-    return load_config(path or CONFIG_DIR / "robot" / "morcs1.toml", RobotConfig)
+    return load_robot_config(path or CONFIG_DIR / "robot" / "morcs1.toml")

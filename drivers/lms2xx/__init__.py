@@ -1,62 +1,68 @@
 """The SICK LMS2xx (LMS291): binary protocol, pyserial client, virtual device, mirror timing.
 
-`protocol` is pure framing/CRC/decoding; `client.LMS2xx` talks to a device over any pyserial URL
-and registers the ``lms://`` and ``lms+socket://`` source schemes; `virtual.VirtualLMS291`
-serves the same protocol on a pseudo-terminal or TCP; `timing.beam_layout` says when each beam
-is measured (75 Hz mirror, 0.5° interlace).
+One job per module: `protocol` pure framing/CRC/decoding; `assembler` B0 telegrams → one-scan
+`ScanBlock`s (shared by the client and the replay of a recording); `transport` the pyserial
+port and its timeouts; `client.LMS2xx` transactions, probing, streaming and reconnect over any
+pyserial URL; `device` the virtual LMS291's state machine (bytes in, bytes out, no threads);
+`faults` its fault injection; `serve.VirtualLMS291` the device served on a pseudo-terminal or
+TCP; `rangesources` what feeds it (the built-in room, a range log); `timing.beam_layout` when
+each beam is measured (75 Hz mirror, 0.5° interlace); `config.LMSConfig` the settings.
+
+Names are imported on first use (PEP 562), so `import drivers.lms2xx.protocol` (a replay) never
+imports pyserial.
 """
 
-from drivers.lms2xx.client import PROBE_ORDER, ClientCounters, DeviceInfo, LMS2xx, ScanAssembler
-from drivers.lms2xx.errors import (
-    ChecksumError,
-    ConnectionLost,
-    DriverError,
-    DriverTimeout,
-    ProtocolError,
-    RefusedError,
-)
-from drivers.lms2xx.protocol import (
-    ConfigBlock,
-    Control,
-    DeviceStatus,
-    MeasurementTelegram,
-    Telegram,
-    TelegramParser,
-    crc16,
-    decode_measurement,
-    frame,
-    parse_frame,
-)
-from drivers.lms2xx.timing import ROTATION_HZ, BeamLayout, beam_layout
-from drivers.lms2xx.virtual import DeviceCounters, LogRangeSource, RoomSource, VirtualLMS291
+from __future__ import annotations
 
-__all__ = [
-    "PROBE_ORDER",
-    "ROTATION_HZ",
-    "BeamLayout",
-    "ChecksumError",
-    "ClientCounters",
-    "ConfigBlock",
-    "ConnectionLost",
-    "Control",
-    "DeviceCounters",
-    "DeviceInfo",
-    "DeviceStatus",
-    "DriverError",
-    "DriverTimeout",
-    "LMS2xx",
-    "LogRangeSource",
-    "MeasurementTelegram",
-    "ProtocolError",
-    "RefusedError",
-    "RoomSource",
-    "ScanAssembler",
-    "Telegram",
-    "TelegramParser",
-    "VirtualLMS291",
-    "beam_layout",
-    "crc16",
-    "decode_measurement",
-    "frame",
-    "parse_frame",
-]
+import importlib
+from typing import Any
+
+#: public name → the module that defines it
+_WHERE = {
+    "PROBE_ORDER": "client",
+    "DeviceInfo": "client",
+    "LMS2xx": "client",
+    "ClientCounters": "assembler",
+    "ScanAssembler": "assembler",
+    "ChecksumError": "errors",
+    "ConnectionLost": "errors",
+    "DriverError": "errors",
+    "DriverTimeout": "errors",
+    "ProtocolError": "errors",
+    "RefusedError": "errors",
+    "ConfigBlock": "protocol",
+    "Control": "protocol",
+    "DeviceStatus": "protocol",
+    "MeasurementTelegram": "protocol",
+    "Telegram": "protocol",
+    "TelegramParser": "protocol",
+    "crc16": "protocol",
+    "decode_measurement": "protocol",
+    "frame": "protocol",
+    "parse_frame": "protocol",
+    "ROTATION_HZ": "timing",
+    "BeamLayout": "timing",
+    "beam_layout": "timing",
+    "LMSConfig": "config",
+    "DeviceCounters": "device",
+    "LogRangeSource": "rangesources",
+    "RoomSource": "rangesources",
+    "VirtualLMS291": "serve",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module = _WHERE[name]
+    except KeyError:
+        msg = f"module 'drivers.lms2xx' has no attribute {name!r}"
+        raise AttributeError(msg) from None
+    value = getattr(importlib.import_module(f"drivers.lms2xx.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))

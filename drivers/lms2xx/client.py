@@ -2,7 +2,8 @@
 rfc2217://, loop://): baud probing and switching, variant and units, continuous mode, scans as
 one-scan `ScanBlock`s with per-beam timing, timeouts, retries for queries only, reconnect.
 
-Registers the source schemes ``lms:///dev/ttyUSB0?baud=500000`` and ``lms+socket://host:port``.
+The source schemes ``lms:///dev/ttyUSB0?baud=500000`` and ``lms+socket://host:port`` open it
+(`drivers.urlhandler.lms`, `drivers.urlhandler.lms_socket`).
 Scan times (``clock="device"``) come from the LMS's real-time scan index: t = i · scan_period,
 so a scan lost on the link leaves a gap instead of shifting the scans after it.
 """
@@ -29,7 +30,6 @@ from drivers.lms2xx.errors import (
     RefusedError,
 )
 from drivers.lms2xx.timing import BeamLayout, beam_layout
-from drivers.sources import register_scheme
 from workbench.scan import ScanBlock
 
 __all__ = ["PROBE_ORDER", "ClientCounters", "DeviceInfo", "LMS2xx", "ScanAssembler", "scan_block"]
@@ -1134,40 +1134,3 @@ class LMS2xx:
         if not self._streaming:
             asm.rebase()
             self.start_continuous()
-
-
-# -- source schemes ---------------------------------------------------------------------------
-
-
-def _query_float(query: dict[str, str], key: str) -> float | None:
-    v = query.get(key)
-    return None if v is None else float(v)
-
-
-@contextlib.contextmanager
-def _open_lms(target: str, query: dict[str, str]) -> Iterator[Iterator[ScanBlock]]:
-    known = {"baud", "fov", "res", "units", "count", "clock"}
-    unknown = sorted(set(query) - known)
-    if unknown:
-        msg = f"lms source {target!r}: unknown option {unknown[0]!r} (known: {', '.join(sorted(known))})"
-        raise ValueError(msg)
-    baud = int(query["baud"]) if "baud" in query else None
-    count = int(query["count"]) if "count" in query else None
-    with LMS2xx(
-        target,
-        baud=baud,
-        fov_deg=_query_float(query, "fov"),
-        res_deg=_query_float(query, "res"),
-        units=query.get("units"),
-    ) as lms:
-        yield lms.stream(count=count, clock=query.get("clock", "device"))
-
-
-@contextlib.contextmanager
-def _open_lms_socket(target: str, query: dict[str, str]) -> Iterator[Iterator[ScanBlock]]:
-    with _open_lms(f"socket://{target}", query) as scans:
-        yield scans
-
-
-register_scheme("lms", _open_lms)
-register_scheme("lms+socket", _open_lms_socket)

@@ -1,4 +1,5 @@
-"""The simulator as a `RangeSource`: what each LMS beam measures at its own time, and `sim://`.
+"""The simulator as a `RangeSource`: what each LMS beam measures at its own time (`sim://` is
+`drivers.urlhandler.sim`).
 
 The virtual LMS291 calls `SimSource.measure(times, angles)` once per mirror turn; so does the
 in-process acquisition. Turret angles and robot pose are evaluated at every beam's time (they
@@ -10,15 +11,11 @@ grouped. Labels and true ranges do not travel over the LMS protocol: the source 
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
 import itertools
 import math
 import threading
-import tomllib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,9 +23,9 @@ import numpy as np
 from drivers.lms2xx.timing import ROTATION_HZ
 from drivers.sim.lidar import N_UNIFORMS, BeamModel, beam_rays, simulate_readings
 from drivers.source import Measurement
-from drivers.sources import SourceError, register_scheme
-from workbench.config import from_mapping
+from drivers.urlhandler._query import parse_value
 from workbench.geometry import Mount
+from workbench.schema import from_mapping
 
 __all__ = ["SimSource", "TurnTruth", "beam_model_for", "parse_value"]
 
@@ -245,96 +242,3 @@ def _robot_fn(robot: Any) -> Callable[[np.ndarray], np.ndarray]:
         return robot
     msg = f"robot must be a Robot, a callable t -> (n, 6) or None, got {type(robot).__name__}"
     raise TypeError(msg)
-
-
-# -- sim:// ------------------------------------------------------------------------------------
-
-_QUERY_KEYS = {
-    "mode",
-    "seed",
-    "seconds",
-    "speed",
-    "tilt_deg",
-    "plan",
-    "path",
-    "scans",
-    "via",
-    "robot",
-}
-
-
-def parse_value(text: str) -> Any:
-    """A command-line or URL value as TOML reads it: 0.01 → float, 2 → int, true → bool, cm →
-    the string 'cm'."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def _resolve(target: str) -> Path:
-    from workbench.config import CONFIG_DIR
-
-    path = Path(target)
-    if path.exists() or path.is_absolute():
-        return path
-    beside_repo = CONFIG_DIR.parent / target
-    return beside_repo if beside_repo.exists() else path
-
-
-@contextlib.contextmanager
-def _open_sim(target: str, query: dict[str, str]) -> Iterator[Iterator[Any]]:
-    """`sim://configs/scenes/yard.toml?mode=drive&seconds=10&seed=1` (mode survey|drive;
-    survey: plan=TOML; drive: path=TOML, speed, seconds, tilt_deg; both: seed, scans per block,
-    via=inprocess|pty, robot=TOML)."""
-    from drivers import acquire
-
-    model_keys = {f.name for f in dataclasses.fields(BeamModel)}
-    unknown = sorted(set(query) - _QUERY_KEYS - model_keys)
-    if unknown:
-        known = ", ".join(sorted(_QUERY_KEYS))
-        msg = f"sim://{target}: unknown option {unknown[0]!r} (known: {known} and the beam model's fields)"
-        raise SourceError(msg)
-    overrides = {k: parse_value(v) for k, v in query.items() if k in model_keys}
-    mode = query.get("mode", "drive")
-    if mode not in ("survey", "drive"):
-        msg = f"sim://{target}: mode must be 'survey' or 'drive', got {mode!r}"
-        raise SourceError(msg)
-    try:
-        seed = int(query.get("seed", 0))
-        scans = int(query.get("scans", 1))
-        seconds = float(query["seconds"]) if "seconds" in query else None
-        speed = float(query["speed"]) if "speed" in query else None
-        tilt_deg = float(query["tilt_deg"]) if "tilt_deg" in query else None
-    except ValueError as err:
-        msg = f"sim://{target}: {err}"
-        raise SourceError(msg) from err
-    scene = acquire.as_scene(_resolve(target))
-    robot_cfg = acquire.load_robot_config(query.get("robot"))
-    via = query.get("via", "inprocess")
-    if mode == "survey":
-        plan_cfg = acquire.load_plan(_resolve(query["plan"])) if "plan" in query else None
-        run = acquire.Acquisition.survey(
-            scene, plan_cfg, robot=robot_cfg, seed=seed, seconds=seconds, model=overrides
-        )
-    else:
-        path_cfg = (
-            acquire.default_path(scene)
-            if "path" not in query
-            else acquire.load_path(_resolve(query["path"]))
-        )
-        run = acquire.Acquisition.drive(
-            scene,
-            path_cfg,
-            speed=speed,
-            seconds=seconds,
-            tilt_deg=tilt_deg,
-            robot=robot_cfg,
-            seed=seed,
-            model=overrides,
-        )
-    with run.stream(via=via, scans_per_block=scans) as blocks:
-        yield blocks
-
-
-register_scheme("sim", _open_sim)

@@ -10,16 +10,61 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
-from workbench.config import TurretConfig
+from workbench.schema import ConfigValueError, spec
 
-__all__ = ["Axis", "Turret", "TurretError", "TurretLimits"]
+__all__ = ["MORCS1_TURRET", "Axis", "Turret", "TurretConfig", "TurretError", "TurretLimits"]
 
 Axis = Literal["pan", "tilt"]
+
+
+@dataclass(frozen=True)
+class TurretConfig:
+    """Pan/tilt turret limits and speed caps (degrees, degrees per second): the `[turret]`
+    table of `configs/robot/*.toml`. Every key is required in a file; `MORCS1_TURRET` is the
+    paper's turret."""
+
+    pan_min_deg: float = field(metadata=spec(lo=-180.0, hi=180.0))
+    pan_max_deg: float = field(metadata=spec(lo=-180.0, hi=180.0))
+    tilt_min_deg: float = field(metadata=spec(lo=-90.0, hi=90.0))
+    tilt_max_deg: float = field(metadata=spec(lo=-90.0, hi=90.0))
+    pan_speed_max_deg_s: float = field(metadata=spec(lo=0.0, hi=90.0, lo_open=True))
+    tilt_speed_max_deg_s: float = field(metadata=spec(lo=0.0, hi=90.0, lo_open=True))
+    accel_deg_s2: float = field(metadata=spec(lo=0.0, hi=1000.0, lo_open=True))
+    step_deg: float = field(metadata=spec(lo=0.0, hi=1.0, lo_open=True))
+    backlash_deg: float = field(metadata=spec(lo=0.0, hi=1.0))
+
+    def __post_init__(self) -> None:
+        if self.pan_min_deg >= self.pan_max_deg:
+            raise ConfigValueError(
+                "pan_min_deg",
+                f"must be < pan_max_deg ({self.pan_max_deg!r}), got {self.pan_min_deg!r}",
+            )
+        if self.tilt_min_deg >= self.tilt_max_deg:
+            raise ConfigValueError(
+                "tilt_min_deg",
+                f"must be < tilt_max_deg ({self.tilt_max_deg!r}), got {self.tilt_min_deg!r}",
+            )
+
+
+#: the paper's turret (PAPER §1): pan ±150°, tilt −50° … +15° (tilt < 0 looks down), limited in
+#: use to 16°/s pan and 8°/s tilt; 40°/s² stepper ramps, 0.001° pulses (1.8° steps, 10×
+#: micro-stepping, 180:1), 0.01° backlash. Equal to `[turret]` of `configs/robot/morcs1.toml`.
+MORCS1_TURRET = TurretConfig(
+    pan_min_deg=-150.0,
+    pan_max_deg=150.0,
+    tilt_min_deg=-50.0,
+    tilt_max_deg=15.0,
+    pan_speed_max_deg_s=16.0,
+    tilt_speed_max_deg_s=8.0,
+    accel_deg_s2=40.0,
+    step_deg=0.001,
+    backlash_deg=0.01,
+)
 
 
 class TurretError(ValueError):

@@ -1,5 +1,5 @@
 """A virtual stepper turret: 0.001° per pulse, 0.01° backlash, trapezoidal speed profiles capped
-at 16°/s pan and 8°/s tilt (PAPER §1; limits and caps from `configs/robot/*.toml`).
+at 16°/s pan and 8°/s tilt (PAPER §1; limits and caps from a `TurretConfig`, by default `MORCS1_TURRET`).
 
 Every command becomes a segment on a per-axis timeline, so encoder and true angles are exact,
 vectorised functions of time: the simulator evaluates them at each beam's own time.
@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.turret.base import Axis, Turret, TurretLimits
-from workbench.config import TurretConfig, load_robot
+from drivers.turret.base import MORCS1_TURRET, Axis, Turret, TurretConfig, TurretLimits
 
 __all__ = ["VirtualTurret"]
 
@@ -107,15 +106,15 @@ class VirtualTurret(Turret):
 
     Parameters
     ----------
-    config : TurretConfig, optional — limits, caps, acceleration, pulse, backlash
-        (default: `load_robot().turret`, the paper's MORCS-1).
+    config : TurretConfig — limits, caps, acceleration, pulse, backlash (default
+        `MORCS1_TURRET`, the paper's turret; the composition root passes the robot file's).
     pan, tilt : starting angles in radians (default 0, 0).
     """
 
     def __init__(
-        self, config: TurretConfig | None = None, *, pan: float = 0.0, tilt: float = 0.0
+        self, config: TurretConfig = MORCS1_TURRET, *, pan: float = 0.0, tilt: float = 0.0
     ) -> None:
-        cfg = config or load_robot().turret
+        cfg = config
         self.config = cfg
         self.limits = TurretLimits.from_config(cfg)
         lim = self.limits

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drivers.acquire import Acquisition, default_path, load_path, load_robot_config
+    from drivers.acquire import Acquisition, default_path, load_path
     from drivers.sim.scene import load_scene
     from workbench.commands._acquisition import (
         LiveMap,
@@ -47,10 +47,11 @@ def run(args: argparse.Namespace) -> int:
         print_map_summary,
         print_summary,
     )
+    from workbench.config import load_robot
 
     scene = load_scene(args.scene or default_scene())
     path = load_path(args.path) if args.path else default_path(scene)
-    robot = load_robot_config(args.robot)
+    robot = load_robot(args.robot)
     acq = Acquisition.drive(
         scene,
         path,

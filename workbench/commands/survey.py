@@ -29,18 +29,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drivers.acquire import Acquisition, load_plan, load_robot_config
+    from drivers.acquire import Acquisition, load_plan
     from workbench.commands._acquisition import (
         acquire_and_write,
         default_scene,
         lidar_overrides,
         print_summary,
     )
-    from workbench.config import CONFIG_DIR
+    from workbench.config import CONFIG_DIR, load_robot
 
     scene_path = args.scene or default_scene()
     plan_path = args.plan or CONFIG_DIR / "plans" / "full.toml"
-    robot = load_robot_config(args.robot)
+    robot = load_robot(args.robot)
     acq = Acquisition.survey(
         scene_path,
         load_plan(plan_path),

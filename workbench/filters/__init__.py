@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from workbench.config import ConfigError, read_toml
 from workbench.filters import cas, daf, median, none, ror, shadow, sor, speckle, temporal_median
 from workbench.filters._registry import FilterSpec, Stream, params_to_dict
 from workbench.filters._stream import _concat, _slice, with_keep
@@ -23,6 +22,7 @@ from workbench.filters.daf import DafParams, DynamicAdaptiveFilter, threshold
 from workbench.filters.sigma import SigmaTable, load_sigma_table
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
+from workbench.schema import ConfigError, read_toml
 
 __all__ = [
     "REGISTRY",

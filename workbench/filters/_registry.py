@@ -9,9 +9,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from workbench.config import from_mapping
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
+from workbench.schema import from_mapping
 
 __all__ = ["FilterSpec", "Stream", "params_to_dict"]
 

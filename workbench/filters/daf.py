@@ -13,11 +13,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from workbench.config import ConfigValueError, spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
 from workbench.filters.sigma import SigmaTable, resolve_sigma
 from workbench.scan import ScanBlock
+from workbench.schema import ConfigValueError, spec
 
 __all__ = [
     "DafParams",

@@ -13,11 +13,11 @@ from typing import Any
 
 import numpy as np
 
-from workbench.config import spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
 from workbench.filters.sigma import SigmaTable, resolve_sigma, sigma_at
 from workbench.scan import ScanBlock
+from workbench.schema import spec
 
 __all__ = ["MedianFilter", "MedianParams", "median3x3", "median_filter"]
 

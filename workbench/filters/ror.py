@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.config import spec
 from workbench.filters._cloud import scatter_keep, world_points
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ChunkedFilter, chunked_batch
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
+from workbench.schema import spec
 
 __all__ = ["RadiusOutlierFilter", "RorParams", "open3d_ror", "ror_filter"]
 

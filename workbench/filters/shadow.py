@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from workbench.config import ConfigValueError, spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
 from workbench.scan import ScanBlock
+from workbench.schema import ConfigValueError, spec
 
 __all__ = ["ShadowFilter", "ShadowParams", "shadow_filter", "shadow_points"]
 

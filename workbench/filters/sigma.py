@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.config import ConfigError, ConfigValueError, load_config, spec
+from workbench.schema import ConfigError, ConfigValueError, load_config, spec
 
 __all__ = ["SigmaLike", "SigmaTable", "load_sigma_table", "resolve_sigma", "sigma_at"]
 

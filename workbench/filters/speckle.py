@@ -14,10 +14,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from workbench.config import spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
 from workbench.scan import ScanBlock
+from workbench.schema import spec
 
 __all__ = ["SpeckleFilter", "SpeckleParams", "speckle_filter"]
 
