@@ -21,7 +21,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from drivers.lms2xx import protocol as P
-from drivers.lms2xx.client import scan_block
+from drivers.lms2xx.assembler import scan_block
 from drivers.lms2xx.timing import beam_layout
 from workbench.rangelog import load_range_log
 from workbench.scan import ScanBlock

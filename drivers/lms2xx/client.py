@@ -1,27 +1,23 @@
-"""The LMS2xx client over a pyserial port (`serial.serial_for_url`: a tty, socket://,
-rfc2217://, loop://): baud probing and switching, variant and units, continuous mode, scans as
-one-scan `ScanBlock`s with per-beam timing, timeouts, retries for queries only, reconnect.
+"""The LMS2xx client: transactions (ACK/NAK, replies, retries for queries only, state changes
+verified instead of resent), baud probing and switching, variant and units, continuous mode and
+the stream of one-scan `ScanBlock`s, silence recovery and reconnect.
 
-The source schemes ``lms:///dev/ttyUSB0?baud=500000`` and ``lms+socket://host:port`` open it
-(`drivers.urlhandler.lms`, `drivers.urlhandler.lms_socket`).
-Scan times (``clock="device"``) come from the LMS's real-time scan index: t = i · scan_period,
-so a scan lost on the link leaves a gap instead of shifting the scans after it.
+The bytes travel over `transport.SerialTransport` (pyserial); telegrams become scans in
+`assembler.ScanAssembler`. The source schemes ``lms:///dev/ttyUSB0?baud=500000`` and
+``lms+socket://host:port`` open it (`drivers.urlhandler.lms`, `drivers.urlhandler.lms_socket`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
-import select
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
-import numpy as np
-import serial
-
 from drivers.lms2xx import protocol as P
+from drivers.lms2xx.assembler import ClientCounters, ScanAssembler, scan_block
 from drivers.lms2xx.errors import (
     ConnectionLost,
     DriverError,
@@ -29,7 +25,7 @@ from drivers.lms2xx.errors import (
     ProtocolError,
     RefusedError,
 )
-from drivers.lms2xx.timing import BeamLayout, beam_layout
+from drivers.lms2xx.transport import SerialTransport
 from workbench.scan import ScanBlock
 
 __all__ = ["PROBE_ORDER", "ClientCounters", "DeviceInfo", "LMS2xx", "ScanAssembler", "scan_block"]
@@ -43,33 +39,6 @@ _CHECK = (
     "the cable (the SICK cable already crosses pins 2/3: no extra null modem) and, at "
     "500000 baud, the RS-422 adapter"
 )
-
-
-@dataclass
-class ClientCounters:
-    """What the client saw on the link since it was made."""
-
-    good: int = 0  # telegrams with a valid CRC
-    crc_failures: int = 0
-    bad_headers: int = 0
-    incomplete: int = 0
-    bytes_skipped: int = 0
-    resyncs: int = 0
-    acks: int = 0
-    naks: int = 0
-    rejected: int = 0  # valid CRC, but not a usable scan (the decoder refused it)
-    lost: int = 0  # streamed telegrams that never arrived intact (telegram-index gaps)
-    scans: int = 0  # scans delivered
-    skipped_by_device: int = 0  # scan-index gaps the link did not lose: the LMS skipped them
-    duplicates: int = 0
-    discarded: int = 0  # scans that arrived while stopping, unsolicited replies
-    timeouts: int = 0
-    retries: int = 0
-    reconnects: int = 0
-    silences: int = 0  # streams that went quiet and were re-established
-
-    def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
 
 
 @dataclass(frozen=True)
@@ -94,196 +63,6 @@ class DeviceInfo:
         d["config"] = self.config.hex(" ")
         d["status"] = self.status._asdict() | {"severity": self.status.severity}
         return d
-
-
-class ScanAssembler:
-    """B0 telegrams (with their host receive time) → one-scan `ScanBlock`s.
-
-    Shared by the live client and the replay of a recording, so both give the same blocks.
-
-    Parameters
-    ----------
-    measuring_mode : int
-        Config byte D (distance mask).
-    clock : {'device', 'host'}
-        'device': ``t = t0 + i * scan_period`` with i the unwrapped real-time scan index (the
-        first scan is i = 0 unless `scan_index_origin` says where 0 is); 'host': the host
-        receive time (made strictly increasing).
-    t0 : float
-        Offset added to device-clock times (s).
-    scan_index_origin : int, optional
-        The raw index (mod 256) of device scan 0, when known (the virtual LMS291 counts from
-        0 at the first continuous request); default: the first scan received is scan 0.
-    """
-
-    def __init__(
-        self,
-        *,
-        measuring_mode: int = 0,
-        clock: str = "device",
-        t0: float = 0.0,
-        scan_index_origin: int | None = None,
-        counters: ClientCounters | None = None,
-        meta: dict[str, Any] | None = None,
-    ) -> None:
-        if clock not in ("device", "host"):
-            msg = f"clock must be 'device' or 'host', got {clock!r}"
-            raise ValueError(msg)
-        self.measuring_mode = measuring_mode
-        self.clock = clock
-        self.t0 = float(t0)
-        self.scan_index_origin = scan_index_origin
-        self.counters = counters if counters is not None else ClientCounters()
-        self.meta = dict(meta or {})
-        self._layouts: dict[int, BeamLayout] = {}
-        self._n: int | None = None
-        self._last_raw: int | None = None
-        self._last_tidx: int | None = None
-        self._last_idx: int | None = None
-        self._last_host: float | None = None
-        self._last_t: float | None = None
-        self._rebase = False
-        self._quiet = False
-        self._warned = False
-        self._span_host: tuple[float, int] | None = None  # (host time, index) where the span starts
-
-    @property
-    def last_index(self) -> int | None:
-        """The unwrapped scan index of the last scan delivered."""
-        return self._last_idx
-
-    def resume(self) -> None:
-        """Continuous output was restarted: the scans sent while it was being stopped and
-        started again were discarded on purpose, so the next gap is not counted as lost."""
-        self._quiet = True
-
-    def rebase(self) -> None:
-        """The device may have restarted its counter (power cycle): the next scan continues
-        after the last by the host time elapsed, instead of by its index."""
-        self._rebase = True
-
-    def layout(self, n_values: int) -> BeamLayout:
-        lay = self._layouts.get(n_values)
-        if lay is None:
-            variant = P.VARIANT_BY_COUNT.get(n_values)
-            if variant is None:
-                msg = f"a complete scan has 101, 181, 201, 361 or 401 values, got {n_values}"
-                raise ProtocolError(msg)
-            lay = self._layouts[n_values] = beam_layout(*variant)
-        return lay
-
-    def _index(self, m: P.MeasurementTelegram, host: float, period: float) -> int | None:
-        c = self.counters
-        last = self._last_idx
-        if m.scan_index is None:
-            if not self._warned:
-                log.warning(
-                    "the LMS sends no real-time indices (config C bit 1): scan times are "
-                    "estimated from host receive times and lost scans cannot be counted"
-                )
-                self._warned = True
-            if last is None:
-                return 0
-            return last + max(1, round((host - (self._last_host or host)) / period))
-        raw = m.scan_index
-        if last is None:
-            idx = 0 if self.scan_index_origin is None else (raw - self.scan_index_origin) % 256
-        elif self._rebase or self._last_raw is None:
-            idx = last + max(1, round((host - (self._last_host or host)) / period))
-        else:
-            delta = (raw - self._last_raw) % 256
-            k = 0
-            if self._device_runs_at_wall_speed(period):
-                # a long gap (a pulled cable) may hide whole turns of the 8-bit counter
-                expected = (host - (self._last_host or host)) / period
-                k = max(0, round((expected - delta) / 256))
-            if delta == 0 and k == 0:
-                c.duplicates += 1
-                return None
-            idx = last + delta + 256 * k
-        lost_here = 0
-        counting = not (self._rebase or self._quiet)
-        if m.telegram_index is not None and self._last_tidx is not None and counting:
-            lost_here = (m.telegram_index - self._last_tidx - 1) % 256
-            c.lost += lost_here
-        if last is not None and counting:
-            c.skipped_by_device += max(0, idx - last - 1 - lost_here)
-        self._rebase = self._quiet = False
-        self._last_raw = raw
-        self._last_tidx = m.telegram_index
-        return idx
-
-    def _device_runs_at_wall_speed(self, period: float) -> bool:
-        """Whether scan indices have advanced with the host clock so far (a real LMS, a paced
-        virtual one): only then can host time tell how often the 8-bit index wrapped. An
-        unpaced virtual device only scans while it is read, so host time says nothing."""
-        if self._span_host is None or self._last_host is None or self._last_idx is None:
-            return False
-        host0, idx0 = self._span_host
-        elapsed = self._last_host - host0
-        if elapsed < 1.0 or self._last_idx - idx0 < 5:
-            return False
-        ratio = (self._last_idx - idx0) * period / elapsed
-        return 0.5 < ratio < 2.0
-
-    def push(self, tel: P.Telegram, host_time: float) -> ScanBlock | None:
-        """The scan in `tel`, or None when it is no usable scan (counted)."""
-        c = self.counters
-        try:
-            m = P.decode_measurement(tel, measuring_mode=self.measuring_mode)
-            if m.partial:
-                msg = "partial scan (count word bit 13): the client assembles complete scans (20 24) only"
-                raise ProtocolError(msg)
-            lay = self.layout(m.n_values)
-        except ProtocolError as err:
-            c.rejected += 1
-            log.debug("rejected a B0 telegram: %s", err)
-            return None
-        if self._n is not None and self._n != m.n_values:
-            self._rebase = True  # new variant: a new scan period
-            self._span_host = None
-        self._n = m.n_values
-        period = lay.scan_period
-        idx = self._index(m, host_time, period)
-        if idx is None:
-            return None
-        if self._last_idx is not None and idx <= self._last_idx:
-            c.duplicates += 1
-            return None
-        if self.clock == "device":
-            t = self.t0 + idx * period
-        else:
-            t = host_time if self._last_t is None else max(host_time, self._last_t + 1e-6)
-        self._last_idx, self._last_host, self._last_t = idx, host_time, t
-        if self._span_host is None:
-            self._span_host = (host_time, idx)
-        c.scans += 1
-        meta = {
-            **self.meta,
-            "units": m.units,
-            "scan_index": idx,
-            "host_time": host_time,
-            "status": m.status,
-            "clock": self.clock,
-        }
-        return scan_block(m, lay, t, meta)
-
-
-def scan_block(
-    m: P.MeasurementTelegram, lay: BeamLayout, t: float, meta: dict[str, Any]
-) -> ScanBlock:
-    """One decoded B0 as a one-scan block: ranges (NaN for codes), the masked raw values as
-    `codes`, angles and per-beam times of the variant, pan/tilt 0 (the LMS knows no turret)."""
-    return ScanBlock(
-        t=np.array([t]),
-        ranges=m.ranges[None, :],
-        angles=lay.angles,
-        pan=np.zeros(1),
-        tilt=np.zeros(1),
-        beam_time=lay.beam_time,
-        codes=m.values[None, :],
-        meta=meta,
-    )
 
 
 class _Nak(Exception):
@@ -371,7 +150,7 @@ class LMS2xx:
         self.scan_index_origin = scan_index_origin
         self.settle_s = settle_s
         self.password = password
-        self._port: serial.SerialBase | None = None
+        self._link = SerialTransport(url)
         self._parser = P.TelegramParser()
         self._counters = ClientCounters()
         self._baud: int | None = None
@@ -382,8 +161,6 @@ class LMS2xx:
         self._type: str | None = None
         self._config: P.ConfigBlock | None = None
         self._assembler: ScanAssembler | None = None
-        self._slow_writes = False
-        self._fileno: int | None = None
         #: (raw bytes, host receive time) of the telegram of the last scan `stream` yielded
         self.last_telegram: tuple[bytes, float] | None = None
         #: called with (chunk, host time) for every chunk read from the port
@@ -423,91 +200,33 @@ class LMS2xx:
 
     # -- port --------------------------------------------------------------------------
     def _open_port(self, baud: int) -> None:
-        try:
-            port = serial.serial_for_url(self.url, do_not_open=True)
-            port.baudrate = baud
-            port.timeout = 0  # reads return what is there; _read waits with select
-            port.write_timeout = 2.0
-            port.open()
-        except (serial.SerialException, OSError, ValueError) as err:
-            msg = (
-                f"cannot open {self.url}: {err}; check the port name, that no other program "
-                "holds it, and the permissions (group dialout)"
-            )
-            raise DriverError(msg) from err
-        self._port = port
-        try:
-            self._fileno = port.fileno()
-        except Exception:  # rfc2217://, loop:// have no descriptor to wait on
-            self._fileno = None
+        self._link.open(baud)
         self._parser.reset()
         self._stash.clear()
 
     def _close_port(self) -> None:
-        if self._port is not None:
-            with contextlib.suppress(Exception):
-                self._port.close()
-        self._port = None
+        self._link.close()
 
     def _set_port_baud(self, baud: int) -> None:
-        assert self._port is not None
-        try:
-            self._port.baudrate = baud
-        except (serial.SerialException, OSError, ValueError) as err:
-            msg = (
-                f"the serial port {self.url} cannot be set to {baud} baud ({err}); 500000 baud "
-                "needs an RS-422 adapter that supports it (FTDI with a custom divisor; some "
-                "CP210x remap 230400)"
-            )
-            raise DriverError(msg) from err
+        self._link.set_baud(baud)
         self._baud = baud
 
     def _drain(self) -> None:
-        if self._port is None:
+        if not self._link.is_open:
             return
-        try:
-            self._port.reset_input_buffer()
-        except (serial.SerialException, OSError) as err:
-            raise ConnectionLost(f"{self.url}: the port went away ({err})") from err
+        self._link.reset_input()
         self._parser.reset()
         self._stash.clear()
 
     def _write(self, data: bytes) -> None:
-        if self._port is None:
-            msg = f"{self.url}: not connected"
-            raise DriverError(msg)
-        try:
-            if self._slow_writes:  # [TK]: 55 µs between bytes for a picky RS-422 adapter
-                for b in data:
-                    self._port.write(bytes((b,)))
-                    time.sleep(55e-6)
-            else:
-                self._port.write(data)
-        except serial.SerialTimeoutException as err:
-            msg = f"writing {data.hex(' ')} to {self.url} timed out: is hardware flow control holding the line?"
-            raise DriverTimeout(msg) from err
-        except (serial.SerialException, OSError) as err:
-            raise ConnectionLost(f"{self.url}: the port went away while writing ({err})") from err
+        self._link.write(data)
 
     def _read(self) -> list[tuple[P.Telegram | P.Control, float]]:
         """What arrived within the port timeout, parsed, each with its host receive time."""
         if self._stash:
             items, self._stash = self._stash, []
             return items
-        port = self._port
-        if port is None:
-            msg = f"{self.url}: not connected"
-            raise DriverError(msg)
-        try:
-            data = port.read(65536)
-            if not data:
-                if self._fileno is not None:
-                    select.select([self._fileno], [], [], 0.02)
-                else:
-                    time.sleep(0.002)
-                data = port.read(65536)
-        except (serial.SerialException, OSError, ValueError) as err:
-            raise ConnectionLost(f"{self.url}: the port went away ({err})") from err
+        data = self._link.read()
         host = time.time()
         if data:
             self._rx_bytes += len(data)
@@ -596,7 +315,7 @@ class LMS2xx:
                         "cable and the RS-422 adapter"
                     )
                     raise RefusedError(msg) from None
-                self._slow_writes = True  # the next try writes byte by byte
+                self._link.slow_writes = True  # the next try writes byte by byte
                 time.sleep(0.03)  # ≥ 30 ms before resending after a NAK (TL §4.3)
                 attempt -= 1
             except DriverTimeout:
@@ -698,7 +417,7 @@ class LMS2xx:
 
     # -- connection ------------------------------------------------------------------------
     def _require_connected(self) -> None:
-        if self._port is None:
+        if not self._link.is_open:
             msg = f"{self.url}: not connected (use `with LMS2xx(url) as lms:` or connect())"
             raise DriverError(msg)
 
@@ -780,7 +499,7 @@ class LMS2xx:
     def connect(self) -> DeviceInfo:
         """Open the port, find the LMS's speed, switch to `baud`, stop a stream left running,
         apply the settings asked for, and return what the device says about itself."""
-        if self._port is not None:
+        if self._link.is_open:
             return self.info()
         rates = self._rates()
         self._open_port(rates[0])
@@ -814,7 +533,7 @@ class LMS2xx:
 
     def close(self) -> None:
         """Stop a stream this client left running (best effort) and close the port."""
-        if self._port is not None and self._streaming:
+        if self._link.is_open and self._streaming:
             with contextlib.suppress(DriverError):
                 self.stop_continuous()
         self._close_port()
@@ -1079,7 +798,7 @@ class LMS2xx:
                     self._recover(asm)
                     last_scan = time.monotonic()
         finally:
-            if started and self._port is not None and self._streaming:
+            if started and self._link.is_open and self._streaming:
                 with contextlib.suppress(DriverError):
                     self.stop_continuous()
 

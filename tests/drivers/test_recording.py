@@ -47,6 +47,22 @@ def test_telegrams_replay_exactly(tmp_path: Path) -> None:
         assert sum(b.n_scans for b in scans) == 60
 
 
+def test_replay_needs_no_pyserial(tmp_path: Path) -> None:
+    live = ScanBlock.concat(record_from_device(tmp_path / "run.mcap", 5))
+    code = (
+        "import sys; sys.modules['serial'] = None  # any `import serial` now fails\n"
+        "from drivers.sources import open_source\n"
+        f"with open_source('replay://{tmp_path / 'run.mcap'}') as scans:\n"
+        "    blocks = list(scans)\n"
+        "print(sum(b.n_scans for b in blocks), float(sum(b.ranges[0, 100] for b in blocks)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True
+    )
+    n, total = out.stdout.split()
+    assert int(n) == 5 and float(total) == pytest.approx(float(live.ranges[:, 100].sum()))
+
+
 def test_a_file_cut_anywhere_replays_a_prefix(tmp_path: Path) -> None:
     full = tmp_path / "run.mcap"
     live = record_from_device(full, 80, chunk_size=8 * 1024)
