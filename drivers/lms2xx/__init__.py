@@ -45,6 +45,7 @@ _WHERE = {
     "beam_layout": "timing",
     "LMSConfig": "config",
     "DeviceCounters": "device",
+    "LMS291Device": "device",
     "LogRangeSource": "rangesources",
     "RoomSource": "rangesources",
     "VirtualLMS291": "serve",

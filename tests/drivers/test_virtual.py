@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 
 from drivers.lms2xx import protocol as P
+from drivers.lms2xx.device import LMS291Device
 from drivers.lms2xx.timing import beam_layout
 from drivers.lms2xx.virtual import DEFAULT_CONFIG, LogRangeSource, RoomSource, VirtualLMS291
 from drivers.source import Measurement
@@ -48,6 +51,27 @@ def test_power_on_state() -> None:
     assert P.decode_type(one(dev, P.request_type())) == "LMS291;S05;V03.10    "
     assert P.decode_config(one(dev, P.request_read_config())).raw == DEFAULT_CONFIG
     assert P.decode_errors(one(dev, P.request_errors())) == []
+
+
+def test_the_state_machine_alone_answers_byte_for_byte_without_threads() -> None:
+    """device.LMS291Device is the whole protocol: bytes in, bytes out, no transport, no thread."""
+    session = [
+        P.request_status(),
+        P.request_baud(38400),
+        P.request_type(),
+        b"\x02\x00\x01\x00\x31\x00\x00",  # a bad CRC: NAK
+        P.request_mode(P.Mode.CONTINUOUS),
+    ]
+    threads = threading.active_count()
+    alone = LMS291Device(paced=False, seed=2, garble_rate=0.3, nak_rate=0.2)
+    served = VirtualLMS291(paced=False, seed=2, garble_rate=0.3, nak_rate=0.2)
+    for request in session:
+        assert alone.handle(request) == served.handle(request)
+    assert list(alone.stream_bytes(12)) == list(served.stream_bytes(12))
+    assert alone.counters == served.counters and alone.counters.naks_sent >= 1
+    assert alone.garbled_scans == served.garbled_scans != []
+    assert alone.baud == 38400 and not hasattr(alone, "serve_pty")
+    assert threading.active_count() == threads
 
 
 def test_baud_change_answers_at_the_old_rate_then_switches() -> None:
