@@ -1,60 +1,142 @@
-"""What feeds the virtual LMS291 (a `drivers.source.RangeSource`): the built-in room and a
-range-log player."""
+"""What feeds the virtual LMS291 (a `drivers.source.RangeSource`): the built-in room (through
+the simulator's beam model) and a range-log player."""
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
+from drivers.sim import Hits
+from drivers.sim.lidar import BeamModel
+from drivers.sim.source import SimSource
 from drivers.source import Measurement
-from workbench.scan import Label, ScanBlock
+from workbench.geometry import Mount
+from workbench.scan import ScanBlock
 
 __all__ = ["LogRangeSource", "RoomSource"]
 
 
-class RoomSource:
-    """The built-in scene: a 12 × 6 m room seen from its middle, an open doorway in the far
-    wall (no echo), a pillar, and a person walking across at 1 m/s. Deterministic, no noise.
+class _Room:
+    """The room as the simulator's beam model sees a scene: `cast_rays` → `Hits`.
 
-    Scanner at the origin looking along +x; walls at x = 6 m and y = ±3 m; the doorway
-    (|y| < 0.5 m) opens onto nothing within range; pillar r = 0.3 m at (3.0, 1.5); the person
-    (r = 0.25 m) at x = 2 m, y sweeping −2 … 2 m and back (period 8 s).
+    Vertical surfaces only (an endless floor-to-ceiling room): the far wall x = depth with its
+    doorway (|y| < 0.5 m, nothing behind it within range), the side walls y = ±half_width up to
+    the far wall, the pillar and the walking person (vertical cylinders).
     """
 
-    def __init__(self, *, depth: float = 6.0, half_width: float = 3.0) -> None:
+    #: object ids (as a scene's: k ≥ 1) and reflectivities
+    FAR_WALL, LEFT_WALL, RIGHT_WALL, PILLAR, PERSON = 1, 2, 3, 4, 5
+    REFLECTIVITY: ClassVar[dict[int, float]] = {
+        FAR_WALL: 0.6,
+        LEFT_WALL: 0.6,
+        RIGHT_WALL: 0.6,
+        PILLAR: 0.4,
+        PERSON: 0.3,
+    }
+    PILLAR_AT, PILLAR_R = (3.0, 1.5), 0.3
+    PERSON_X, PERSON_R = 2.0, 0.25
+
+    def __init__(self, depth: float, half_width: float) -> None:
         self.depth = depth
         self.half_width = half_width
 
     @staticmethod
-    def _circle(
-        ux: np.ndarray, uy: np.ndarray, cx: np.ndarray | float, cy: np.ndarray | float, r: float
-    ) -> np.ndarray:
-        b = ux * cx + uy * cy
-        disc = b * b - (cx * cx + cy * cy - r * r)
-        hit = (disc >= 0) & (b > 0)
-        d = b - np.sqrt(np.where(hit, disc, 0.0))
-        return np.where(hit & (d > 0), d, np.inf)
-
-    def person_y(self, times: np.ndarray) -> np.ndarray:
+    def person_y(times: np.ndarray) -> np.ndarray:
         phase = np.mod(times, 8.0) / 8.0
         return -2.0 + 4.0 * (1.0 - np.abs(2.0 * phase - 1.0))
 
-    def measure(self, times: np.ndarray, angles: np.ndarray) -> Measurement:
-        ux, uy = np.cos(angles), np.sin(angles)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d_front = np.where(ux > 1e-12, self.depth / ux, np.inf)
-            y_front = d_front * uy
-            d_front = np.where(np.abs(y_front) < 0.5, np.inf, d_front)  # the doorway
-            d_side = np.where(np.abs(uy) > 1e-12, self.half_width / np.abs(uy), np.inf)
-            d_side = np.where(
-                d_side * ux <= self.depth, d_side, np.inf
-            )  # the walls end at the far wall
-        d = np.minimum(d_front, d_side)
-        d = np.minimum(d, self._circle(ux, uy, 3.0, 1.5, 0.3))
-        d = np.minimum(d, self._circle(ux, uy, 2.0, self.person_y(np.asarray(times)), 0.25))
-        ranges = np.where(np.isfinite(d), d, np.nan)
-        codes = np.where(np.isfinite(d), 0, 8191).astype(np.uint16)
-        labels = np.where(np.isfinite(d), Label.VALID, Label.DROPOUT).astype(np.uint8)
-        return Measurement(ranges=ranges, codes=codes, labels=labels)
+    @staticmethod
+    def _cylinder(
+        o: np.ndarray, d: np.ndarray, cx: np.ndarray | float, cy: np.ndarray | float, r: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Distance along unit rays (o, d) to a vertical cylinder, and |cos| of the incidence."""
+        px, py = o[:, 0] - cx, o[:, 1] - cy
+        a = d[:, 0] ** 2 + d[:, 1] ** 2
+        b = px * d[:, 0] + py * d[:, 1]
+        c = px * px + py * py - r * r
+        disc = b * b - a * c
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = (-b - np.sqrt(np.where(disc >= 0, disc, 0.0))) / a
+        t = np.where((disc >= 0) & (a > 1e-24) & (t > 0), t, np.inf)
+        with np.errstate(invalid="ignore"):
+            nx, ny = (px + t * d[:, 0]) / r, (py + t * d[:, 1]) / r
+            cos = np.abs(d[:, 0] * nx + d[:, 1] * ny)
+        return t, np.where(np.isfinite(t), cos, 0.0)
+
+    def cast_rays(
+        self,
+        rays: np.ndarray,
+        times: np.ndarray | None = None,
+        *,
+        repeat: int = 1,
+        nthreads: int = 0,
+    ) -> Hits:
+        """(n, 6) rays (origin, unit direction); `times` per ray of one of `repeat` blocks."""
+        rays = np.asarray(rays, dtype=np.float64)
+        o, d = rays[:, :3], rays[:, 3:]
+        n = len(rays)
+        t = np.full(n, np.inf)
+        oid = np.full(n, -1, np.int32)
+        cos = np.zeros(n)
+
+        def closer(tc: np.ndarray, cc: np.ndarray, k: int) -> None:
+            sel = tc < t
+            t[sel], oid[sel], cos[sel] = tc[sel], k, cc[sel]
+
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tf = np.where(d[:, 0] > 1e-12, (self.depth - o[:, 0]) / d[:, 0], np.inf)
+            door = np.abs(o[:, 1] + tf * d[:, 1]) < 0.5
+            closer(np.where((tf > 0) & ~door, tf, np.inf), np.abs(d[:, 0]), self.FAR_WALL)
+            for sign, k in ((1.0, self.LEFT_WALL), (-1.0, self.RIGHT_WALL)):
+                ts = np.where(
+                    sign * d[:, 1] > 1e-12, (sign * self.half_width - o[:, 1]) / d[:, 1], np.inf
+                )
+                ts = np.where((ts > 0) & (o[:, 0] + ts * d[:, 0] <= self.depth), ts, np.inf)
+                closer(ts, np.abs(d[:, 1]), k)
+        closer(*self._cylinder(o, d, *self.PILLAR_AT, self.PILLAR_R), self.PILLAR)
+        if times is not None:
+            y = np.tile(self.person_y(np.asarray(times, dtype=np.float64)), repeat)
+            closer(*self._cylinder(o, d, self.PERSON_X, y, self.PERSON_R), self.PERSON)
+        refl = np.zeros(n)
+        for k, r in self.REFLECTIVITY.items():
+            refl[oid == k] = r
+        return Hits(t=t, object_id=oid, cos_incidence=cos, reflectivity=refl)
+
+
+class RoomSource(SimSource):
+    """The built-in scene, measured through the simulator's LMS291 beam model: a 12 × 6 m room
+    seen from its middle, an open doorway in the far wall (no echo), a pillar, and a person
+    walking across at 1 m/s.
+
+    Scanner at the origin looking along +x; walls at x = 6 m and y = ±3 m; the doorway
+    (|y| < 0.5 m) opens onto nothing within range; pillar r = 0.3 m at (3.0, 1.5); the person
+    (r = 0.25 m) at x = 2 m, y sweeping −2 … 2 m and back (period 8 s). The readings carry the
+    model's σ(ρ) range noise, mixed pixels at the pillar's and the person's edges, impulse
+    noise and dropouts (`drivers.sim.lidar.BeamModel`, default: its defaults in mm, so that
+    the device's own units set the resolution); deterministic for a `seed` (keyed to the
+    mirror turn, as every simulator source).
+    """
+
+    def __init__(
+        self,
+        *,
+        depth: float = 6.0,
+        half_width: float = 3.0,
+        model: BeamModel | None = None,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(
+            _Room(depth, half_width),
+            model=model if model is not None else BeamModel(units="mm"),
+            mount=Mount(d0=0.0, d1=0.0, d2=0.0),
+            seed=seed,
+            keep_truth=False,
+        )
+        self.depth = depth
+        self.half_width = half_width
+
+    person_y = staticmethod(_Room.person_y)
 
 
 class LogRangeSource:

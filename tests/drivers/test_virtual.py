@@ -11,6 +11,7 @@ from drivers.lms2xx import protocol as P
 from drivers.lms2xx.device import LMS291Device
 from drivers.lms2xx.timing import beam_layout
 from drivers.lms2xx.virtual import DEFAULT_CONFIG, LogRangeSource, RoomSource, VirtualLMS291
+from drivers.sim.lidar import BeamModel
 from drivers.source import Measurement
 from tests.conftest import make_block
 
@@ -179,10 +180,32 @@ def test_room_source_is_deterministic_and_has_a_doorway() -> None:
     np.testing.assert_array_equal(a.ranges, b.ranges)
     ahead = np.abs(lay.angles) < np.deg2rad(1.0)
     assert np.isnan(a.ranges[ahead]).all() and (a.codes[ahead] == 8191).all()
-    assert a.ranges[0] == pytest.approx(3.0) and a.ranges[-1] == pytest.approx(3.0)  # side walls
+    sigma = room.model.sigma(3.0)
+    assert abs(a.ranges[0] - 3.0) < 4 * sigma and abs(a.ranges[-1] - 3.0) < 4 * sigma  # side walls
+    assert not np.array_equal(
+        a.ranges, RoomSource(seed=1).measure(np.zeros(lay.n_beams), lay.angles).ranges
+    )
     # the person moves between the two interlaced turns
     later = room.measure(np.full(lay.n_beams, 1.0), lay.angles)
     assert not np.array_equal(np.nan_to_num(a.ranges), np.nan_to_num(later.ranges))
+
+
+def test_room_geometry_through_a_noise_free_beam_model() -> None:
+    """With σ = 0, no impulses and the centre ray only, the readings are the room's distances."""
+    exact = BeamModel(
+        units="mm", sigma0_m=0.0, sigma_per_m=0.0, impulse_rate=0.0, footprint_rings=0
+    )
+    lay = beam_layout(180, 1.0)
+    m = RoomSource(model=exact).measure(np.full(lay.n_beams, 2.0), lay.angles)  # person at y = 0
+    deg = np.rint(np.degrees(lay.angles)).astype(int)
+    r = dict(zip(deg.tolist(), m.ranges.tolist(), strict=True))
+    assert r[90] == 3.0 and r[-90] == 3.0  # the side walls
+    assert r[45] == pytest.approx(3.0 * np.sqrt(2), abs=5e-4)  # the left wall at 45°
+    assert r[0] == 1.75  # the person (r = 0.25 m at x = 2, y = 0) in front of the doorway
+    assert r[-20] == pytest.approx(6.0 / np.cos(np.radians(20)), abs=5e-4)  # the far wall
+    pillar = np.hypot(3.0, 1.5) - 0.3  # the pillar's near side, on its centre line
+    assert r[round(np.degrees(np.arctan2(1.5, 3.0)))] == pytest.approx(pillar, abs=0.01)
+    assert (m.labels == 0).all()
 
 
 def test_log_source_replays_a_range_log_scan_for_scan() -> None:
