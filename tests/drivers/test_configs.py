@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from drivers.robot_config import MORCS1, load_robot_config
@@ -20,5 +21,5 @@ def test_the_virtual_turret_defaults_to_the_paper_turret() -> None:
     lim = VirtualTurret().limits
     assert (math.degrees(lim.pan_min), math.degrees(lim.pan_max)) == (-150.0, 150.0)
     assert math.degrees(lim.tilt_speed_max) == 8.0
-    custom = MORCS1_TURRET.__class__(**{**MORCS1_TURRET.__dict__, "pan_speed_max_deg_s": 4.0})
+    custom = dataclasses.replace(MORCS1_TURRET, pan_speed_max_deg_s=4.0)
     assert math.degrees(VirtualTurret(custom).limits.pan_speed_max) == 4.0
