@@ -16,6 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("workbench", "drivers")
 CORE = ("workbench.scan", "workbench.geometry", "workbench.rangelog", "workbench.schema")
+CORE += ("workbench.atomic", "workbench.resources")  # stdlib-only leaves
 CORE += ("workbench.filters", "workbench.maps", "workbench.metrics")
 CORE += ("workbench.heightmap", "workbench.terrain", "workbench.pipeline")  # old maps modules
 CORE += ("workbench.maplayers", "workbench.cloud")
@@ -24,36 +25,19 @@ OUTSIDE_CORE += ("workbench.commands", "workbench.config")
 STUDY = ("workbench.study", "workbench.compare", "workbench.grid")
 HEAVY = ("open3d", "trimesh", "matplotlib", "serial")
 
+#: arrows that stay by design: the Open3D baselines (SOR, ROR, DESIGN §4) reach Open3D through the
+#: one adapter, imported inside the function that runs them, never at module level
+ALLOWED: set[tuple[str, str, str]] = {
+    ("core", "workbench/filters/ror.py", "workbench.io.o3d"),
+    ("core", "workbench/filters/sor.py", "workbench.io.o3d"),
+}
+
 #: today's wrong arrows as (rule, file, imported module); delete an entry when its fix lands: the
 #: test fails on a violation not listed here AND on an entry that is no longer a violation
 KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
-    # A: the drivers take plain dataclasses (config loading moves to the root), rangelog moves to core
-    ("drivers", "drivers/acquire.py", "workbench.config"),
-    ("drivers", "drivers/recording.py", "workbench.io"),
-    ("drivers", "drivers/sim/beam.py", "workbench.config"),
-    ("drivers", "drivers/sim/formula.py", "workbench.config"),
-    ("drivers", "drivers/sim/mesh.py", "workbench.config"),
-    ("drivers", "drivers/sim/spec.py", "workbench.config"),
-    ("drivers", "drivers/sim/robot.py", "workbench.config"),
-    ("drivers", "drivers/sim/scene.py", "workbench.config"),
-    ("drivers", "drivers/sim/source.py", "workbench.config"),
-    ("drivers", "drivers/sources.py", "workbench.io"),
-    ("drivers", "drivers/turret/base.py", "workbench.config"),
-    ("drivers", "drivers/turret/virtual.py", "workbench.config"),
-    ("cycle", "drivers/acquire.py", "drivers.sim.source"),
-    ("cycle", "drivers/sim/source.py", "drivers.acquire"),
     # F / A: the filters take field specs from workbench.schema, sigma tables loaded in the root
     ("core", "workbench/filters/__init__.py", "workbench.config"),
-    ("core", "workbench/filters/_registry.py", "workbench.config"),
-    ("core", "workbench/filters/cas.py", "workbench.config"),
-    ("core", "workbench/filters/daf.py", "workbench.config"),
-    ("core", "workbench/filters/median.py", "workbench.config"),
-    ("core", "workbench/filters/ror.py", "workbench.config"),
-    ("core", "workbench/filters/shadow.py", "workbench.config"),
     ("core", "workbench/filters/sigma.py", "workbench.config"),
-    ("core", "workbench/filters/sor.py", "workbench.config"),
-    ("core", "workbench/filters/speckle.py", "workbench.config"),
-    ("core", "workbench/filters/temporal_median.py", "workbench.config"),
     # B: the map pipeline takes a source and a config, the root opens and loads them
     ("core", "workbench/maps/config.py", "workbench.config"),
     ("core", "workbench/maps/pipeline.py", "drivers.sources"),
@@ -166,7 +150,7 @@ FOUND = scan()
 
 @pytest.mark.parametrize("rule", RULES)
 def test_import_contract(rule: str) -> None:
-    found = {v for v in FOUND if v[0] == rule}
+    found = {v for v in FOUND if v[0] == rule} - ALLOWED
     known = {v for v in KNOWN_VIOLATIONS if v[0] == rule}
     new = [f"{f}:{LINES.get((r, f, m), '?')} imports {m}" for r, f, m in sorted(found - known)]
     assert not new, f"{rule}: wrong arrows:\n  " + "\n  ".join(new)

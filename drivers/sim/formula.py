@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.config import ConfigValueError
+from workbench.schema import ConfigValueError
 
 __all__ = ["FUNCTIONS", "MAX_CHARS", "MAX_NODES", "Formula", "HeightField"]
 

@@ -27,7 +27,7 @@ from drivers.sim.spec import (
     _rot2,
     rect_corners,
 )
-from workbench.config import ConfigError
+from workbench.schema import ConfigError
 
 __all__ = [
     "GroundLevel",

@@ -16,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 
-from workbench.config import ConfigValueError, load_config, spec
+from workbench.schema import ConfigValueError, load_config, spec
 
 __all__ = ["OdometryConfig", "PathConfig", "Robot", "load_path"]
 
