@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from decimal import Decimal
 
 import numpy as np
 import pytest
@@ -180,7 +181,13 @@ def test_bad_arguments_raise_with_the_value() -> None:
 # -- oracle: a slow, obviously correct loop ---------------------------------------------------------
 
 
+def _dec(x) -> Decimal:
+    """A float as the decimal it prints as (1.24 -> Decimal('1.24')): the sensor's value."""
+    return Decimal(repr(float(x)))
+
+
 def slow_daf(r, sigma, v_target, v_robot, period, neighbourhood):
+    """Eq. (9)-(10) in exact decimal arithmetic: kept iff Δρ_min <= δ (a tie is kept)."""
     n, b = r.shape
     offsets = [(-1, 0), (1, 0), (0, -1), (0, 1)]
     if neighbourhood == 8:
@@ -192,15 +199,15 @@ def slow_daf(r, sigma, v_target, v_robot, period, neighbourhood):
             if np.isnan(r[i, j]):
                 continue
             diffs = [
-                abs(r[i + di, j + dj] - r[i, j])
+                abs(_dec(r[i + di, j + dj]) - _dec(r[i, j]))
                 for di, dj in offsets
                 if 0 <= i + di < n and 0 <= j + dj < b and not np.isnan(r[i + di, j + dj])
             ]
             if not diffs:
                 continue
             s = sigma(r[i, j]) if callable(sigma) else sigma
-            delta = s + (abs(v_target) + abs(v_robot[i])) * period
-            keep[i, j] = min(diffs) <= delta
+            motion = (abs(_dec(v_target)) + abs(_dec(v_robot[i]))) * _dec(period)
+            keep[i, j] = min(diffs) <= _dec(s) + motion
     return keep
 
 

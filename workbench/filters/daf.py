@@ -16,6 +16,7 @@ import numpy as np
 from workbench.config import ConfigValueError, spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
+from workbench.filters.exact import decision_ranges
 from workbench.filters.sigma import SigmaTable, resolve_sigma
 from workbench.scan import ScanBlock
 
@@ -130,8 +131,9 @@ def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
 
     Returns
     -------
-    (n_scans, n_beams) float64 — metres; NaN where the reading is NaN or has no valid neighbour
-    (outside the image is no neighbour; NaN readings are never neighbours).
+    (n_scans, n_beams) float64 — in the units of `ranges` (metres, or codes for an image of
+    integer codes: then exact); NaN where the reading is NaN or has no valid neighbour (outside
+    the image is no neighbour; NaN readings are never neighbours).
     """
     r = np.asarray(ranges, dtype=np.float64)
     if r.ndim != 2:
@@ -174,7 +176,9 @@ def daf(
     Returns
     -------
     keep : (n_scans, n_beams) bool — False for noise, for NaN readings and for readings with no
-    valid neighbour.
+    valid neighbour. A block with ``codes`` and ``meta["units"]`` is decided on its integer codes,
+    anything else in metres with a 10⁻⁹ m tolerance (`workbench.filters.exact`): Δρ_min = δ is
+    kept either way, as eq. (9) says.
     """
     block = ranges if isinstance(ranges, ScanBlock) else None
     r = block.ranges if block is not None else np.asarray(ranges, dtype=np.float64)
@@ -190,16 +194,19 @@ def daf(
         msg = f"v_robot must have one speed per scan ({r.shape[0]},), got shape {np.shape(v_robot)}"
         raise ValueError(msg)
     sigma = resolve_sigma(sigma)
-    dmin = neighbour_dmin(r, neighbourhood=neighbourhood)
-    excess = dmin - _motion(v_target, v_robot, period, 2)  # NaN stays NaN: never kept
+    # decided on the integer codes when the block carries them (exact ties), else in metres
+    image, scale = decision_ranges(block if block is not None else r)
+    dmin = neighbour_dmin(image, neighbourhood=neighbourhood)
+    # NaN stays NaN: never kept
+    excess = dmin - scale.length(_motion(v_target, v_robot, period, 2))
     if not isinstance(sigma, SigmaTable):
-        return excess <= sigma
+        return scale.le(excess, scale.length(sigma))
     # a band table: only readings between the smallest and the largest σ need their band
     lo, hi = min(sigma.sigma), max(sigma.sigma)
-    keep = excess <= lo
-    unsure = (excess > lo) & (excess <= hi)
+    keep = scale.le(excess, scale.length(lo))
+    unsure = ~keep & scale.le(excess, scale.length(hi))
     if unsure.any():
-        keep[unsure] = excess[unsure] <= sigma(r[unsure])
+        keep[unsure] = scale.le(excess[unsure], scale.length(sigma(r[unsure])))
     return keep
 
 
@@ -235,7 +242,9 @@ class DynamicAdaptiveFilter:
     def __init__(self, params: DafParams | None = None, **overrides: Any) -> None:
         params = params or DafParams()
         self.params = dataclasses.replace(params, **overrides) if overrides else params
-        needs = ("ranges", "t", "pose") if self.params.v_robot == "pose" else ("ranges",)
+        needs = ("ranges", "codes")
+        if self.params.v_robot == "pose":
+            needs = (*needs, "t", "pose")
         self._stream = ScanWindowStream(self._decide, lookback=1, lookahead=1, needs=needs)
 
     @property
@@ -247,8 +256,9 @@ class DynamicAdaptiveFilter:
         if p.v_robot != "pose" and not isinstance(p.sigma, SigmaTable):
             # the live fast path: the same arithmetic as `daf`, without its argument handling
             motion = (abs(p.v_target) + abs(p.v_robot)) * p.period
-            dmin = neighbour_dmin(block.ranges, neighbourhood=p.neighbourhood)
-            return dmin - motion <= p.sigma
+            image, scale = decision_ranges(block)
+            dmin = neighbour_dmin(image, neighbourhood=p.neighbourhood)
+            return scale.le(dmin - scale.length(motion), scale.length(p.sigma))
         return daf_block(block, p)
 
     def push(self, block: ScanBlock) -> ScanBlock | None:
@@ -261,9 +271,8 @@ class DynamicAdaptiveFilter:
 def daf_block(block: ScanBlock, params: DafParams) -> np.ndarray:
     """`daf` on a block with its parameters in a `DafParams`."""
     p = params
-    source = block if p.v_robot == "pose" else block.ranges
     return daf(
-        source,
+        block,
         sigma=p.sigma,
         v_target=p.v_target,
         v_robot=p.v_robot,

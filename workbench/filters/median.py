@@ -16,6 +16,7 @@ import numpy as np
 from workbench.config import spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
+from workbench.filters.exact import decision_ranges
 from workbench.filters.sigma import SigmaTable, resolve_sigma, sigma_at
 from workbench.scan import ScanBlock
 
@@ -63,18 +64,21 @@ def median3x3(ranges: np.ndarray) -> np.ndarray:
 def median_filter(
     block: ScanBlock | np.ndarray, *, k: float = 3.0, sigma: float | SigmaTable | str = 0.01
 ) -> np.ndarray:
-    """keep : (n_scans, n_beams) bool — True where |ρ − median3x3(ρ)| ≤ k·σ(ρ).
+    """keep : (n_scans, n_beams) bool — True where |ρ − median3x3(ρ)| ≤ k·σ(ρ), a tie kept.
 
     Parameters
     ----------
     block : ScanBlock or (n_scans, n_beams) float — metres; NaN where no echo (never kept).
+        A block with ``codes`` and ``meta["units"]`` is decided on its integer codes
+        (`workbench.filters.exact`).
     k : float — multiple of σ.
-    sigma : metres, a `SigmaTable`, or a σ TOML path.
+    sigma : metres or a `SigmaTable`.
     """
     r = block.ranges if isinstance(block, ScanBlock) else np.asarray(block, dtype=np.float64)
     sigma = resolve_sigma(sigma)
-    med = median3x3(r)
-    return np.abs(r - med) <= k * sigma_at(r, sigma)
+    image, scale = decision_ranges(block if isinstance(block, ScanBlock) else r)
+    med = median3x3(image)
+    return scale.le(np.abs(image - med), scale.length(k * sigma_at(r, sigma)))
 
 
 class MedianFilter:
@@ -86,10 +90,12 @@ class MedianFilter:
     def __init__(self, params: MedianParams | None = None, **overrides: Any) -> None:
         params = params or MedianParams()
         self.params = dataclasses.replace(params, **overrides) if overrides else params
-        self._stream = ScanWindowStream(self._decide, lookback=1, lookahead=1, needs=("ranges",))
+        self._stream = ScanWindowStream(
+            self._decide, lookback=1, lookahead=1, needs=("ranges", "codes")
+        )
 
     def _decide(self, block: ScanBlock) -> np.ndarray:
-        return median_filter(block.ranges, k=self.params.k, sigma=self.params.sigma)
+        return median_filter(block, k=self.params.k, sigma=self.params.sigma)
 
     def push(self, block: ScanBlock) -> ScanBlock | None:
         return self._stream.push(block)

@@ -18,6 +18,7 @@ from scipy import ndimage
 from workbench.config import ConfigValueError, spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
+from workbench.filters.exact import decision_ranges
 from workbench.scan import ScanBlock
 
 __all__ = ["ShadowFilter", "ShadowParams", "shadow_filter", "shadow_points"]
@@ -92,8 +93,12 @@ def shadow_filter(
     window : beams compared with each reading on either side.
     neighbors : beams either side of a shadow start whose farther readings are deleted.
     remove_shadow_start_point : also delete the start point itself (ROS noetic option).
+
+    Only readings strictly farther than the shadow start are deleted: a neighbour at the same
+    range (a tie) stays. A block with ``codes`` and ``meta["units"]`` is decided on its integer
+    codes (`workbench.filters.exact`); the angle test itself is on the geometry, as in ROS.
     """
-    r = block.ranges
+    r, scale = decision_ranges(block)
     start = shadow_points(
         r, block.angles, min_angle_deg=min_angle_deg, max_angle_deg=max_angle_deg, window=window
     )
@@ -101,7 +106,7 @@ def shadow_filter(
     nearest = ndimage.minimum_filter1d(
         np.where(start, r, np.inf), size=2 * neighbors + 1, axis=1, mode="constant", cval=np.inf
     )
-    deleted = nearest < r
+    deleted = scale.lt(nearest, r)
     if remove_shadow_start_point:
         deleted |= start
     return np.isfinite(r) & ~deleted

@@ -17,6 +17,7 @@ import numpy as np
 from workbench.config import spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
+from workbench.filters.exact import decision_ranges
 from workbench.scan import ScanBlock
 
 __all__ = ["SpeckleFilter", "SpeckleParams", "speckle_filter"]
@@ -51,8 +52,12 @@ def speckle_filter(
     max_range : metres — readings beyond it are always kept.
     max_range_difference : metres — range difference (distance) or planar distance (radius).
     filter_window : W, beams per window.
+
+    Range tests keep their ties (a difference or distance equal to `max_range_difference`
+    passes; a reading equal to `max_range` is filtered like any other) and a block with
+    ``codes`` and ``meta["units"]`` is decided on its integer codes (`workbench.filters.exact`).
     """
-    r = block.ranges
+    r, scale = decision_ranges(block)
     lam = block.angles
     n_beams = r.shape[1]
     w = int(filter_window)
@@ -60,12 +65,12 @@ def speckle_filter(
         msg = f"filter_window must be in 1 … n_beams ({n_beams}), got {filter_window!r}"
         raise ValueError(msg)
     n_starts = n_beams - w + 1
-    d = max_range_difference
+    d = scale.length(max_range_difference)
     starts = r[:, :n_starts]
     if filter_type == "distance":
         ok = np.isfinite(starts)
         for k in range(1, w):
-            ok &= np.abs(r[:, k : k + n_starts] - starts) <= d  # NaN compares False
+            ok &= scale.le(np.abs(r[:, k : k + n_starts] - starts), d)  # NaN compares False
     elif filter_type == "radius_outlier":
         count = np.zeros(starts.shape, dtype=np.int64)
         s = np.arange(n_starts)
@@ -78,7 +83,7 @@ def speckle_filter(
             r1, r2 = r[:, si], r[:, ji]
             with np.errstate(invalid="ignore"):
                 dist = np.sqrt(r1**2 + r2**2 - 2 * r1 * r2 * np.cos(lam[ji] - lam[si]))
-            count[:, si] += dist <= d
+            count[:, si] += scale.le(dist, d)
         ok = count >= w
     else:
         msg = f"filter_type must be 'distance' or 'radius_outlier', got {filter_type!r}"
@@ -89,7 +94,7 @@ def speckle_filter(
     hi = np.minimum(p, n_starts - 1) + 1
     lo = np.maximum(0, p - w + 1)
     any_ok = (c[:, hi] - c[:, lo]) > 0
-    return np.isfinite(r) & (any_ok | (r > max_range))
+    return np.isfinite(r) & (any_ok | scale.gt(r, scale.length(max_range)))
 
 
 class SpeckleFilter:

@@ -16,6 +16,7 @@ import numpy as np
 from workbench.config import spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
+from workbench.filters.exact import decision_ranges
 from workbench.filters.sigma import SigmaTable, resolve_sigma, sigma_at
 from workbench.scan import ScanBlock
 
@@ -72,11 +73,14 @@ def temporal_median_filter(
     k: float = 3.0,
     sigma: float | SigmaTable | str = 0.01,
 ) -> np.ndarray:
-    """keep : (n_scans, n_beams) bool — True where |ρ − temporal_median(ρ)| ≤ k·σ(ρ)."""
+    """keep : (n_scans, n_beams) bool — True where |ρ − temporal_median(ρ)| ≤ k·σ(ρ), a tie
+    kept; a block with ``codes`` and ``meta["units"]`` is decided on its integer codes
+    (`workbench.filters.exact`)."""
     r = block.ranges if isinstance(block, ScanBlock) else np.asarray(block, dtype=np.float64)
     sigma = resolve_sigma(sigma)
-    med = temporal_median(r, number_of_observations=number_of_observations)
-    return np.abs(r - med) <= k * sigma_at(r, sigma)
+    image, scale = decision_ranges(block if isinstance(block, ScanBlock) else r)
+    med = temporal_median(image, number_of_observations=number_of_observations)
+    return scale.le(np.abs(image - med), scale.length(k * sigma_at(r, sigma)))
 
 
 class TemporalMedianFilter:
@@ -92,13 +96,13 @@ class TemporalMedianFilter:
             self._decide,
             lookback=self.params.number_of_observations - 1,
             lookahead=0,
-            needs=("ranges",),
+            needs=("ranges", "codes"),
         )
 
     def _decide(self, block: ScanBlock) -> np.ndarray:
         p = self.params
         return temporal_median_filter(
-            block.ranges, number_of_observations=p.number_of_observations, k=p.k, sigma=p.sigma
+            block, number_of_observations=p.number_of_observations, k=p.k, sigma=p.sigma
         )
 
     def push(self, block: ScanBlock) -> ScanBlock | None:
