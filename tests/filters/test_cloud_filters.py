@@ -120,15 +120,17 @@ def slow_cas(points, scans, p: CasParams):
         key = (int(np.floor(x / p.cell)), int(np.floor(y / p.cell)))
         cells.setdefault(key, []).append(k)
     info = {}
+    stat = max if p.statistic == "max" else np.mean
     for key, members in cells.items():
-        info[key] = (len({scans[k] for k in members}), np.mean([points[k][2] for k in members]))
+        info[key] = (len({scans[k] for k in members}), stat([points[k][2] for k in members]))
     keep = np.zeros(len(points), bool)
+    steps = range(-p.neighbourhood, p.neighbourhood + 1)
     for key, members in cells.items():
         c, h = info[key]
         nbh = [
             info[(key[0] + dx, key[1] + dy)][1]
-            for dx in (-1, 0, 1)
-            for dy in (-1, 0, 1)
+            for dx in steps
+            for dy in steps
             if (dx or dy)
             and (key[0] + dx, key[1] + dy) in info
             and info[(key[0] + dx, key[1] + dy)][0] >= p.c_min
@@ -146,9 +148,28 @@ def test_cas_equals_a_slow_loop(seed: int) -> None:
     gen = np.random.default_rng(seed)
     pts = np.column_stack([gen.uniform(-0.3, 0.3, (600, 2)), gen.normal(0, 0.02, 600)])
     scans = gen.integers(0, 6, 600)
-    for c_min, nb, sz in itertools.product((1, 2, 3), (1, 2, 4), (0.005, 0.02)):
-        p = CasParams(c_min=c_min, min_neighbours=nb, sigma_z=sz)
+    grid = itertools.product((1, 2, 3), (1, 2, 4), (0.005, 0.02), ("max", "mean"), (1, 2))
+    for c_min, nb, sz, stat, hood in grid:
+        p = CasParams(
+            c_min=c_min, min_neighbours=nb, sigma_z=sz, statistic=stat, neighbourhood=hood
+        )
         np.testing.assert_array_equal(cas_points(pts, scans, p), slow_cas(pts, scans, p))
+
+
+def test_cas_tests_the_cells_maximum_as_the_map_keeps_it() -> None:
+    # a 10 x 10 patch of ground hit in 4 scans; one cell also holds a return 0.5 m up: with
+    # Δh = 0.15 m its maximum (0.5 m) fails the continuity test, its mean (0.1 m) passes
+    ground = [(x, y) for x in range(10) for y in range(10)]
+    pts, idx = _cells(ground, [0.0] * 100, range(4))
+    pts.append(((4 + 0.5) * 0.05, (4 + 0.5) * 0.05, 0.5))
+    idx.append(0)
+    pts, idx = np.array(pts), np.array(idx)
+    spike_cell = np.floor(pts[:, :2] / 0.05).astype(int).tolist()
+    in_cell = np.array([c == [4, 4] for c in spike_cell])
+    by_max = cas_points(pts, idx, CasParams(delta_h=0.15))
+    by_mean = cas_points(pts, idx, CasParams(statistic="mean", delta_h=0.15))
+    assert not by_max[in_cell].any() and by_max[~in_cell].all()
+    assert by_mean.all()  # mean 0.1 m: within 0.15 m of the ground, the spike survives
 
 
 def test_cas_keeps_driven_ground_and_drops_spikes(mount: Mount) -> None:
