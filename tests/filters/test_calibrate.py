@@ -8,7 +8,8 @@ import pytest
 from tests.filters.helpers import STATIC_EDGES, STATIC_SIGMA, static_block
 from workbench.calibrate import beam_spread, detect_quantum, estimate_sigma
 from workbench.cli import main
-from workbench.filters import get, load_sigma_table
+from workbench.commands._filterfiles import load_sigma_table, resolve_sigma_file
+from workbench.filters import get
 from workbench.io import save_range_log
 
 
@@ -71,7 +72,7 @@ def test_calibrate_command_writes_the_table_the_daf_reads(tmp_path, capsys) -> N
     assert png.stat().st_size > 10_000
     printed = capsys.readouterr().out
     assert "quantum 0.001 m" in printed and "σ [mm]" in printed
-    params = get("daf").make_params({"sigma": str(out)})
+    params = get("daf").make_params(resolve_sigma_file({"sigma": str(out)}))
     assert params.sigma == table
 
 

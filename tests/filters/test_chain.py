@@ -9,15 +9,16 @@ import tomllib
 import numpy as np
 import pytest
 
+import workbench.filters
 from tests.filters.helpers import ground_block
+from workbench.commands import _filterfiles
+from workbench.commands._filterfiles import default_motion_chain, load_chain, load_sigma_table
 from workbench.config import CONFIG_DIR, ConfigError
 from workbench.filters import (
     FilterChain,
     apply_chain,
     build_chain,
     get,
-    load_chain,
-    load_sigma_table,
     names,
     params_to_dict,
 )
@@ -111,6 +112,8 @@ def test_load_chain_from_toml(tmp_path) -> None:
     )
     chain = load_chain(path)
     assert [c["method"] for c in chain] == ["daf", "median"]
+    # the file's table, as plain data (a chain stays JSON-ready)
+    assert chain[0]["sigma"] == {"edges": [0.0, 100.0], "sigma": [0.02]}
     built = build_chain(chain)
     assert built.members[0][1].sigma.sigma == (0.02,)
     path.write_text('[[filters]]\nmethod = "daf"\nsigmaa = 1\n')
@@ -138,3 +141,27 @@ def test_importing_the_filters_does_not_import_open3d() -> None:
     code = "import sys, workbench.filters; print('open3d' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_filters_read_no_files() -> None:
+    # importing them imports neither the file loaders nor tomllib's users at the root
+    code = (
+        "import sys, workbench.filters; "
+        "print('workbench.commands._filterfiles' in sys.modules, 'workbench.commands' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False False"
+    path = str(CONFIG_DIR / "filters" / "sigma-lms291.toml")
+    with pytest.raises(ConfigError, match=r"daf.sigma: sigma = '.*sigma-lms291.toml' names a file"):
+        get("daf").make_params({"sigma": path}, source="f.toml", prefix="daf")
+    with pytest.raises(ValueError, match="the filters read no files: load it with"):
+        get("median").params(sigma=path)
+
+
+def test_old_import_paths_still_work() -> None:
+    assert workbench.filters.load_chain is _filterfiles.load_chain
+    assert workbench.filters.load_sigma_table is _filterfiles.load_sigma_table
+    assert workbench.filters.default_motion_chain is default_motion_chain
+    assert default_motion_chain()[0]["method"] == "daf"
+    with pytest.raises(AttributeError, match="has no attribute 'load_chains'"):
+        _ = workbench.filters.load_chains

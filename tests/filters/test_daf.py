@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from tests.conftest import make_block
+from workbench.commands._filterfiles import resolve_sigma_file
 from workbench.config import ConfigError
 from workbench.filters import get
 from workbench.filters.daf import (
@@ -311,9 +312,10 @@ def test_params_from_toml_tables_and_sigma_files(tmp_path) -> None:
     assert p.sigma == SigmaTable(edges=(0.0, 4.0, 80.0), sigma=(0.01, 0.02))
     path = tmp_path / "sigma.toml"
     path.write_text('[sigma]\nedges = [0.0, 10.0]\nsigma = [0.015]\n[calibration]\nsource = "x"\n')
-    assert spec.make_params({"sigma": str(path)}).sigma == SigmaTable(
-        edges=(0.0, 10.0), sigma=(0.015,)
-    )
+    # the file is read at the composition root, the filter gets the table
+    values = resolve_sigma_file({"sigma": str(path)})
+    assert spec.make_params(values).sigma == SigmaTable(edges=(0.0, 10.0), sigma=(0.015,))
+    assert resolve_sigma_file({"sigma": "sigma.toml"}, base=tmp_path) == values
     assert spec.make_params({"v_robot": "pose"}).v_robot == "pose"
 
 
@@ -331,5 +333,7 @@ def test_params_errors_name_the_key() -> None:
         spec.make_params(
             {"sigma": {"edges": [0, 1, 2], "sigma": [0.01]}}, source="f.toml", prefix="daf"
         )
-    with pytest.raises(ConfigError, match=r"daf.sigma: .*missing.toml: file not found"):
+    with pytest.raises(ConfigError, match=r"f.toml: daf.sigma: .*missing.toml: file not found"):
+        resolve_sigma_file({"sigma": "missing.toml"}, source="f.toml", prefix="daf")
+    with pytest.raises(ConfigError, match=r"daf.sigma: sigma = 'missing.toml' names a file"):
         spec.make_params({"sigma": "missing.toml"}, source="f.toml", prefix="daf")

@@ -63,8 +63,9 @@ def parse_param(text: str) -> tuple[str, Any]:
 
 def _chain_from_args(args: argparse.Namespace) -> list[dict[str, Any]]:
     from workbench.cli import CommandError
+    from workbench.commands._filterfiles import load_chain, resolve_sigma_file
     from workbench.config import ConfigError, read_toml
-    from workbench.filters import REGISTRY, load_chain
+    from workbench.filters import REGISTRY
 
     params = dict(parse_param(p) for p in args.param)
     if args.config is not None:
@@ -82,17 +83,17 @@ def _chain_from_args(args: argparse.Namespace) -> list[dict[str, Any]]:
             table = {k: v for k, v in data.items() if k not in REGISTRY and k != "description"}
         if not isinstance(table, dict):
             raise ConfigError(str(args.config), args.method, f"expected a table, got {table!r}")
-        sigma = table.get("sigma")
-        if isinstance(sigma, str) and not Path(sigma).is_absolute():
-            local = args.config.parent / sigma
-            if local.exists():
-                table = {**table, "sigma": str(local)}
+        source = str(args.config)
+        table = resolve_sigma_file(
+            table, base=args.config.parent, source=source, prefix=args.method
+        )
+        params = resolve_sigma_file(params, source="--param")
         entry = {"method": args.method, **table, **params}
     else:
         if not args.method:
             msg = "give --method NAME or --config CHAIN.toml"
             raise CommandError(msg)
-        entry = {"method": args.method, **params}
+        entry = {"method": args.method, **resolve_sigma_file(params, source="--param")}
     if entry["method"] not in REGISTRY:
         msg = f"unknown filter {entry['method']!r}; known filters: {', '.join(REGISTRY)}"
         raise CommandError(msg)

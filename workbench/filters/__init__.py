@@ -2,29 +2,32 @@
 
 Every filter is one module with a batch function ``fn(block, *, params...) -> keep`` and a
 streaming class ``Filter(params).push(block) -> ScanBlock | None`` / ``flush()`` equal to it
-(DESIGN §4). `get(name)` returns the registry entry; `build_chain` / `load_chain` /
-`apply_chain` run an ordered list of filters whose decisions are ANDed. Importing this package
-does not import Open3D (only `sor` / `ror` do, when they run).
+(DESIGN §4). `get(name)` returns the registry entry; `build_chain` / `apply_chain` run an
+ordered list of filters whose decisions are ANDed. Importing this package does not import Open3D
+(only `sor` / `ror` do, when they run). The filters read no files: chain TOMLs and σ tables are
+read at the composition root (`workbench.commands._filterfiles`; `load_chain`,
+`default_motion_chain` and `load_sigma_table` are still importable from here, loaded lazily).
+Threshold ties on quantised ranges follow one rule, `workbench.filters.exact`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from workbench.config import ConfigError, read_toml
+from workbench.config import ConfigError
 from workbench.filters import cas, daf, median, none, ror, shadow, sor, speckle, temporal_median
 from workbench.filters._registry import FilterSpec, Stream, params_to_dict
 from workbench.filters._stream import _concat, _slice, with_keep
 from workbench.filters.daf import DafParams, DynamicAdaptiveFilter, threshold
-from workbench.filters.sigma import SigmaTable, load_sigma_table
+from workbench.filters.sigma import SigmaTable
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
 
 __all__ = [
+    "DEFAULT_MOTION_CHAIN",
     "REGISTRY",
     "DafParams",
     "DynamicAdaptiveFilter",
@@ -34,10 +37,7 @@ __all__ = [
     "Stream",
     "apply_chain",
     "build_chain",
-    "default_motion_chain",
     "get",
-    "load_chain",
-    "load_sigma_table",
     "names",
     "params_to_dict",
     "threshold",
@@ -187,44 +187,23 @@ def build_chain(
 
 #: the chain `workbench map` and `workbench drive` use when none is given: the DAF as the paper
 #: runs it on a moving robot, δ = σ(ρ) + (|v_target| + |v_robot|)·T with the LMS291 σ(ρ) table,
-#: pedestrians at 1 m/s and the robot's speed from its poses (configs/filters/)
+#: pedestrians at 1 m/s and the robot's speed from its poses (configs/filters/; read by
+#: `default_motion_chain` at the composition root)
 DEFAULT_MOTION_CHAIN = "daf-pose-sigma-table.toml"
 
 
-def default_motion_chain() -> list[dict[str, Any]]:
-    """The default chain for data from a moving robot (`DEFAULT_MOTION_CHAIN`)."""
-    from workbench.config import CONFIG_DIR
-
-    return load_chain(CONFIG_DIR / "filters" / DEFAULT_MOTION_CHAIN)
+#: names that read files, kept importable from here for old imports; they live at the
+#: composition root and are loaded on first use (the filters themselves read no file)
+_AT_THE_ROOT = ("default_motion_chain", "load_chain", "load_sigma_table")
 
 
-def load_chain(path: str | Path) -> list[dict[str, Any]]:
-    """Read a chain from TOML: an array of tables ``[[filters]]`` each with ``method = "..."`` and
-    that filter's parameters. Every entry is validated now (errors name the file and the key,
-    e.g. ``filters[1].sigma``); a relative σ-table path is taken relative to the file."""
-    path = Path(path)
-    source = str(path)
-    data = read_toml(path)
-    if "filters" not in data:
-        raise ConfigError(source, "filters", "missing array of tables [[filters]] (required)")
-    unknown = sorted(set(data) - {"filters", "description"})
-    if unknown:
-        raise ConfigError(source, unknown[0], "unknown key; a chain file has [[filters]] tables")
-    entries = data["filters"]
-    if not isinstance(entries, list) or not entries:
-        raise ConfigError(
-            source, "filters", f"expected a non-empty array of tables, got {entries!r}"
-        )
-    chain = []
-    for i, entry in enumerate(entries):
-        entry = dict(entry) if isinstance(entry, Mapping) else entry
-        if isinstance(entry, dict) and isinstance(entry.get("sigma"), str):
-            local = path.parent / entry["sigma"]
-            if not Path(entry["sigma"]).is_absolute() and local.exists():
-                entry["sigma"] = str(local)
-        _member(entry, source=source, prefix=f"filters[{i}]")
-        chain.append(entry)
-    return chain
+def __getattr__(name: str) -> Any:
+    if name in _AT_THE_ROOT:
+        import importlib
+
+        return getattr(importlib.import_module("workbench.commands._filterfiles"), name)
+    msg = f"module {__name__!r} has no attribute {name!r}"
+    raise AttributeError(msg)
 
 
 def apply_chain(

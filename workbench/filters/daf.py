@@ -37,8 +37,9 @@ PAPER_PERIOD = 0.04
 class DafParams:
     """Parameters of the DAF (TOML table / ``--param`` keys).
 
-    sigma : metres, a `SigmaTable` ``{edges = [...], sigma = [...]}`` or the path of the σ TOML
-        written by ``workbench calibrate``. Default 0.01 m: the paper's static δ of Fig. 4.
+    sigma : metres or a `SigmaTable` ``{edges = [...], sigma = [...]}`` (a σ TOML written by
+        ``workbench calibrate`` is read by the caller: chain files and ``--param`` do). Default
+        0.01 m: the paper's static δ of Fig. 4.
     v_target : m/s — the fastest target to keep (paper: pedestrians, < 1 m/s).
     v_robot : m/s, or ``"pose"`` for the robot's own speed per scan from the block's poses.
     period : s — the time between two scans of the filter's input (paper: 0.04 s).
@@ -64,7 +65,7 @@ class DafParams:
 def threshold(
     rho: np.ndarray | float,
     *,
-    sigma: float | SigmaTable | str,
+    sigma: float | SigmaTable,
     v_target: float,
     v_robot: float | np.ndarray,
     period: float = PAPER_PERIOD,
@@ -74,7 +75,7 @@ def threshold(
     Parameters
     ----------
     rho : float or (n_scans, n_beams) float — metres.
-    sigma : metres, a `SigmaTable`, or the path of a σ TOML.
+    sigma : metres or a `SigmaTable`.
     v_target : m/s.
     v_robot : m/s, a number or (n_scans,) — one speed per scan (row of `rho`).
     period : s — the paper's 1/25 s is its 40 ms poll cycle.
@@ -155,7 +156,7 @@ def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
 def daf(
     ranges: np.ndarray | ScanBlock,
     *,
-    sigma: float | SigmaTable | str,
+    sigma: float | SigmaTable,
     v_target: float = 0.0,
     v_robot: float | np.ndarray | str = 0.0,
     period: float = PAPER_PERIOD,
@@ -166,7 +167,7 @@ def daf(
     Parameters
     ----------
     ranges : (n_scans, n_beams) float — metres, NaN where no echo; or a `ScanBlock`.
-    sigma : metres, a `SigmaTable` (σ by range band), or the path of a σ TOML.
+    sigma : metres or a `SigmaTable` (σ by range band).
     v_target : m/s.
     v_robot : m/s — a number, (n_scans,) per scan, or ``"pose"`` (needs a ScanBlock with poses:
         the robot's speed from its poses, `robot_speed`).

@@ -26,7 +26,7 @@ __all__ = ["MedianFilter", "MedianParams", "median3x3", "median_filter"]
 @dataclass(frozen=True)
 class MedianParams:
     """k : multiple of σ a reading may lie from its window's median (default 3).
-    sigma : metres, a `SigmaTable`, or a σ TOML path (default 0.01 m)."""
+    sigma : metres or a `SigmaTable` (default 0.01 m)."""
 
     k: float = field(default=3.0, metadata=spec(lo=0.0, hi=1000.0, lo_open=True))
     sigma: float | SigmaTable | str = field(default=0.01, metadata=spec(lo=0.0))
@@ -62,7 +62,7 @@ def median3x3(ranges: np.ndarray) -> np.ndarray:
 
 
 def median_filter(
-    block: ScanBlock | np.ndarray, *, k: float = 3.0, sigma: float | SigmaTable | str = 0.01
+    block: ScanBlock | np.ndarray, *, k: float = 3.0, sigma: float | SigmaTable = 0.01
 ) -> np.ndarray:
     """keep : (n_scans, n_beams) bool — True where |ρ − median3x3(ρ)| ≤ k·σ(ρ), a tie kept.
 

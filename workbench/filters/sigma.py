@@ -1,8 +1,9 @@
 """σ(ρ): the range noise of the scanner as a table of range bands (PAPER §4, eq. 10).
 
 The DAF's acceptance threshold starts from the standard deviation of a reading at its range;
-`workbench calibrate` estimates it per band from a static recording and writes the TOML that
-`load_sigma_table` reads back. Pure numpy apart from reading that small TOML file.
+`workbench calibrate` estimates it per band from a static recording and writes a TOML that the
+composition root reads back (`workbench.commands._filterfiles.load_sigma_table`). Pure numpy:
+the filters take a number or a `SigmaTable`, never a file.
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.config import ConfigError, ConfigValueError, load_config, spec
+from workbench.config import ConfigValueError, spec
 
-__all__ = ["SigmaLike", "SigmaTable", "load_sigma_table", "resolve_sigma", "sigma_at"]
+__all__ = ["SigmaLike", "SigmaTable", "resolve_sigma", "sigma_at"]
 
 
 @dataclass(frozen=True)
@@ -70,52 +71,40 @@ class SigmaTable:
         return np.asarray(self.sigma)[band]
 
 
-#: what every filter accepts for σ: metres, a table, or the path of a table written by calibrate
+#: what the filters' `sigma` parameter is typed as: metres or a table. A string (a file path)
+#: passes the config type check only so that it can be refused with a hint: the filters read no
+#: file — the composition root replaces it by its table (`workbench.commands._filterfiles`).
 SigmaLike = float | SigmaTable | str
 
 
-@dataclass(frozen=True)
-class _SigmaFile:
-    sigma: SigmaTable
-    calibration: dict = field(default_factory=dict)
-
-
-def load_sigma_table(path: str | Path) -> SigmaTable:
-    """Read the σ(ρ) TOML written by `workbench calibrate` (table ``[sigma]`` with ``edges`` and
-    ``sigma``; an optional ``[calibration]`` table records how it was made).
-
-    A relative path that does not exist is also looked up under the shipped ``configs/``.
-    """
-    from workbench.config import CONFIG_DIR
-
-    path = Path(path)
-    if not path.is_absolute() and not path.exists() and (CONFIG_DIR / path).exists():
-        path = CONFIG_DIR / path
-    return load_config(path, _SigmaFile).sigma
-
-
-def sigma_at(rho: np.ndarray | float, sigma: SigmaLike | np.ndarray) -> np.ndarray | float:
-    """σ(ρ) for a number (returned as is), a `SigmaTable`, or the path of a σ TOML."""
-    if isinstance(sigma, str | Path):
-        sigma = load_sigma_table(sigma)
+def sigma_at(rho: np.ndarray | float, sigma: float | SigmaTable | np.ndarray) -> np.ndarray | float:
+    """σ(ρ) for a number (returned as is) or a `SigmaTable`."""
     if isinstance(sigma, SigmaTable):
         return sigma(rho)
+    if isinstance(sigma, str | Path):
+        raise ConfigValueError("sigma", _file_message(sigma, "sigma"))
     return sigma
 
 
-def resolve_sigma(sigma: SigmaLike | Path, *, key: str = "sigma") -> float | SigmaTable:
-    """A filter parameter `sigma` made concrete: a path is loaded, a number checked (>= 0).
+def _file_message(path: str | Path, key: str) -> str:
+    return (
+        f"{key} = {str(path)!r} names a file, and the filters read no files: load it with "
+        "workbench.commands._filterfiles.load_sigma_table (chain files and `workbench filter "
+        "--param` do) and pass the SigmaTable"
+    )
 
-    Raises `ConfigValueError` (carrying `key`) so that a config loader names the key."""
-    if isinstance(sigma, str | Path):
-        try:
-            return load_sigma_table(sigma)
-        except ConfigError as err:
-            raise ConfigValueError(key, f"cannot read the σ table: {err}") from err
+
+def resolve_sigma(sigma: SigmaLike | Path, *, key: str = "sigma") -> float | SigmaTable:
+    """A filter parameter `sigma` made concrete: a table as is, a number checked (>= 0).
+
+    Raises `ConfigValueError` (carrying `key`) so that a config loader names the key; a path is
+    refused with the hint to load it first."""
     if isinstance(sigma, SigmaTable):
         return sigma
+    if isinstance(sigma, str | Path):
+        raise ConfigValueError(key, _file_message(sigma, key))
     if isinstance(sigma, bool) or not isinstance(sigma, int | float | np.floating | np.integer):
-        msg = f"{key} must be metres, a SigmaTable or a σ TOML path, got {sigma!r}"
+        msg = f"{key} must be metres or a SigmaTable, got {sigma!r}"
         raise ConfigValueError(key, msg)
     value = float(sigma)
     if not np.isfinite(value) or value < 0:

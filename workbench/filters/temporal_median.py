@@ -31,7 +31,8 @@ __all__ = [
 @dataclass(frozen=True)
 class TemporalMedianParams:
     """number_of_observations : scans in the per-beam buffer (ROS examples: 5).
-    k, sigma : a reading is kept within k·σ(ρ) of the median (default 3 × 0.01 m)."""
+    k, sigma : a reading is kept within k·σ(ρ) of the median (default 3 × 0.01 m); σ in metres
+    or a `SigmaTable`."""
 
     number_of_observations: int = field(default=5, metadata=spec(lo=1, hi=1000))
     k: float = field(default=3.0, metadata=spec(lo=0.0, hi=1000.0, lo_open=True))
@@ -71,7 +72,7 @@ def temporal_median_filter(
     *,
     number_of_observations: int = 5,
     k: float = 3.0,
-    sigma: float | SigmaTable | str = 0.01,
+    sigma: float | SigmaTable = 0.01,
 ) -> np.ndarray:
     """keep : (n_scans, n_beams) bool — True where |ρ − temporal_median(ρ)| ≤ k·σ(ρ), a tie
     kept; a block with ``codes`` and ``meta["units"]`` is decided on its integer codes
