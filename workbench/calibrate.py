@@ -4,24 +4,30 @@ threshold starts from (PAPER §4, eq. 10: "σ(ρ) … estimated per range band")
 Per beam, the spread of its readings over time (robust: a median/MAD clip rejects mixed pixels
 and impulses, then a standard deviation corrected for the sensor's range quantum); per band, the
 median over the beams whose median range falls in it (beams that straddle an edge are outvoted).
-Pure numpy; `workbench calibrate` writes the result as TOML.
+`calibration_warnings` says where the table cannot be trusted (a σ at or below the quantisation
+floor, a band with too few readings). Pure numpy; `workbench calibrate` writes the result as TOML.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.filters.exact import METRES
 from workbench.filters.sigma import SigmaTable
 
 __all__ = [
     "DEFAULT_EDGES",
+    "MIN_BAND_SAMPLES",
     "Calibration",
     "beam_spread",
+    "calibration_warnings",
     "detect_quantum",
     "estimate_sigma",
     "format_sigma_toml",
+    "quantisation_floor",
     "static_spread",
 ]
 
@@ -31,6 +37,9 @@ DEFAULT_EDGES = (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 81.92)
 _MAD_TO_SIGMA = 1.4826
 #: readings beyond this many robust σ from the beam's median are not noise but artifacts
 _CLIP = 4.0
+#: readings a band needs before its σ is trusted: the standard deviation of n normal samples
+#: is off by about 1/√(2(n − 1)) — 7 % at 100
+MIN_BAND_SAMPLES = 100
 
 
 @dataclass(frozen=True)
@@ -43,6 +52,7 @@ class Calibration:
     beam_sigma : (n_beams,) float64 — each beam's robust σ, m.
     quantum : float — the range quantum assumed (m; 0 = none).
     n_scans : int
+    samples_per_band : (n_bands,) int — readings that entered each band's σ (0: filled).
     """
 
     table: SigmaTable
@@ -51,6 +61,52 @@ class Calibration:
     beam_sigma: np.ndarray
     quantum: float
     n_scans: int
+    samples_per_band: tuple[int, ...] = ()
+
+
+def quantisation_floor(quantum: float) -> float:
+    """The standard deviation of rounding to `quantum` (m): q/√12 — 2.9 mm in cm mode, 0.29 mm
+    in mm mode, 0 for continuous data. A σ at or below it cannot be told from the rounding."""
+    return float(quantum) / math.sqrt(12.0)
+
+
+def calibration_warnings(
+    cal: Calibration, *, min_band_samples: int = MIN_BAND_SAMPLES
+) -> list[str]:
+    """Why the table `cal` cannot be trusted, one sentence per band (empty: no reason).
+
+    A band is flagged when its σ is at or below the quantisation floor (`quantisation_floor`,
+    "at" within the filters' tie tolerance of 10⁻⁹ m: with continuous data, a σ of 0 — a source
+    without noise), when no beam voted in it (its σ is the nearest band's), or when fewer than
+    `min_band_samples` readings entered it.
+    """
+    floor = quantisation_floor(cal.quantum)
+    samples = cal.samples_per_band or (0,) * cal.table.n_bands
+    out = []
+    for k in range(cal.table.n_bands):
+        lo, hi = cal.table.edges[k], cal.table.edges[k + 1]
+        band = f"band {lo:g}–{hi:g} m"
+        sigma = cal.table.sigma[k]
+        if cal.beams_per_band[k] == 0:
+            out.append(f"{band}: no beam had its readings there; σ is the nearest band's")
+            continue
+        if samples[k] < min_band_samples:
+            out.append(
+                f"{band}: only {samples[k]} readings (fewer than {min_band_samples}); "
+                "record longer or widen the band"
+            )
+        if METRES.le(sigma, floor):  # "at": within the filters' 1e-9 m tie tolerance
+            what = (
+                f"at or below the quantisation floor {1000 * floor:.2f} mm (quantum "
+                f"{1000 * cal.quantum:g} mm / √12)"
+                if cal.quantum
+                else "zero"
+            )
+            out.append(
+                f"{band}: σ = {1000 * sigma:.2f} mm is {what}: the recording shows no noise "
+                "the sensor resolves (a noise-free source?)"
+            )
+    return out
 
 
 def detect_quantum(ranges: np.ndarray) -> float:
@@ -135,7 +191,7 @@ def estimate_sigma(
         msg = f"band edges must be >= 0 and strictly increasing, got {edges.tolist()}"
         raise ValueError(msg)
     q = detect_quantum(r) if quantum is None else float(quantum)
-    med, sigma, _ = beam_spread(r, quantum=q, min_samples=min_samples)
+    med, sigma, used = beam_spread(r, quantum=q, min_samples=min_samples)
     usable = np.isfinite(sigma)
     if not usable.any():
         msg = (
@@ -147,9 +203,11 @@ def estimate_sigma(
     band = np.clip(np.searchsorted(edges, med, side="right") - 1, 0, n_bands - 1)
     values = np.full(n_bands, np.nan)
     counts = np.zeros(n_bands, dtype=np.int64)
+    samples = np.zeros(n_bands, dtype=np.int64)
     for k in range(n_bands):  # a handful of bands
         members = usable & (band == k)
         counts[k] = members.sum()
+        samples[k] = used[members].sum()
         if counts[k]:
             values[k] = np.median(sigma[members])
     have = np.flatnonzero(counts)
@@ -163,6 +221,7 @@ def estimate_sigma(
         beam_sigma=sigma,
         quantum=q,
         n_scans=r.shape[0],
+        samples_per_band=tuple(int(c) for c in samples),
     )
 
 
@@ -185,11 +244,14 @@ def _toml_list(values) -> str:
     )
 
 
-def format_sigma_toml(cal: Calibration, *, source: str) -> str:
-    """The TOML that `workbench.filters.load_sigma_table` reads (``[sigma]``) with a
-    ``[calibration]`` record of how it was made."""
+def _toml_str(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def format_sigma_toml(cal: Calibration, *, source: str, warnings: list[str] | None = None) -> str:
+    """The TOML that `workbench.commands._filterfiles.load_sigma_table` reads (``[sigma]``) with
+    a ``[calibration]`` record of how it was made, including `warnings` (`calibration_warnings`)."""
     sigma = [round(s, 6) for s in cal.table.sigma]
-    src = source.replace("\\", "\\\\").replace('"', '\\"')
     return "\n".join(
         [
             f"# σ(ρ) estimated by `workbench calibrate` from {source}",
@@ -200,11 +262,13 @@ def format_sigma_toml(cal: Calibration, *, source: str) -> str:
             f"sigma = {_toml_list(sigma)}",
             "",
             "[calibration]",
-            f'source = "{src}"',
+            f"source = {_toml_str(source)}",
             'method = "per-beam MAD-clipped std over time, median per band"',
             f"n_scans = {cal.n_scans}",
             f"beams_per_band = {_toml_list(list(cal.beams_per_band))}",
+            f"samples_per_band = {_toml_list(list(cal.samples_per_band))}",
             f"quantum = {cal.quantum!r}",
+            f"warnings = [{', '.join(_toml_str(w) for w in warnings or [])}]",
             "",
         ]
     )

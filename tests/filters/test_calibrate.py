@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 import pytest
 
 from tests.filters.helpers import STATIC_EDGES, STATIC_SIGMA, static_block
-from workbench.calibrate import beam_spread, detect_quantum, estimate_sigma
+from workbench.calibrate import (
+    beam_spread,
+    calibration_warnings,
+    detect_quantum,
+    estimate_sigma,
+    quantisation_floor,
+)
 from workbench.cli import main
 from workbench.commands._filterfiles import load_sigma_table, resolve_sigma_file
 from workbench.filters import get
@@ -70,8 +78,11 @@ def test_calibrate_command_writes_the_table_the_daf_reads(tmp_path, capsys) -> N
     assert table.edges == STATIC_EDGES
     np.testing.assert_allclose(table.sigma, STATIC_SIGMA, rtol=0.10)
     assert png.stat().st_size > 10_000
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out
     assert "quantum 0.001 m" in printed and "σ [mm]" in printed
+    assert "warning" not in captured.err
+    assert "warnings = []" in out.read_text()
     params = get("daf").make_params(resolve_sigma_file({"sigma": str(out)}))
     assert params.sigma == table
 
@@ -91,3 +102,62 @@ def test_calibrate_refuses_a_moving_recording(tmp_path, capsys) -> None:
         == 2
     )
     assert "--bands '1,0': need at least two edges" in capsys.readouterr().err
+
+
+def test_quantisation_floor() -> None:
+    assert quantisation_floor(0.01) == pytest.approx(0.002887, abs=1e-6)
+    assert quantisation_floor(0.001) == pytest.approx(0.0002887, abs=1e-7)
+    assert quantisation_floor(0.0) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("quantum", "sigma_scale", "floor"),
+    [(0.01, 0.0, "2.89 mm"), (0.0, 0.0, None), (0.01, 0.1, "2.89 mm")],
+    ids=["cm, no noise", "continuous, no noise", "cm, 0.5-2 mm noise"],
+)
+def test_calibration_warns_at_or_below_the_quantisation_floor(
+    quantum: float, sigma_scale: float, floor: str | None
+) -> None:
+    block = static_block(seed=4, quantum=quantum, sigma_scale=sigma_scale)
+    cal = estimate_sigma(block.ranges, edges=STATIC_EDGES)
+    warnings = calibration_warnings(cal)
+    assert len(warnings) == 3, warnings
+    for band, text in zip(("0–4 m", "4–10 m", "10–40 m"), warnings, strict=True):
+        assert text.startswith(f"band {band}: σ = ")
+        if floor:
+            assert f"at or below the quantisation floor {floor} (quantum 10 mm / √12)" in text
+        else:
+            assert " mm is zero: the recording shows no noise" in text
+    # the ordinary case: no warning
+    good = estimate_sigma(static_block(seed=4, quantum=quantum).ranges, edges=STATIC_EDGES)
+    assert calibration_warnings(good) == []
+
+
+def test_calibration_warns_about_bands_with_too_few_readings() -> None:
+    block = static_block(30, seed=5)
+    cal = estimate_sigma(block.ranges, edges=(0.0, 4.0, 10.0, 10.5, 40.0))
+    assert cal.samples_per_band[2] == 0 and cal.samples_per_band[0] > 1000
+    warnings = calibration_warnings(cal)
+    assert warnings == ["band 10–10.5 m: no beam had its readings there; σ is the nearest band's"]
+    many = calibration_warnings(cal, min_band_samples=10**6)
+    assert len(many) == 4
+    assert many[0].startswith("band 0–4 m: only ")
+    assert many[0].endswith("readings (fewer than 1000000); record longer or widen the band")
+
+
+def test_calibrate_command_warns_or_refuses_with_strict(tmp_path, capsys) -> None:
+    # a noise-free cm source (as the virtual LMS291's room was): σ = 0 in every band
+    log = save_range_log(tmp_path / "flat.npz", static_block(seed=6, quantum=0.01, sigma_scale=0))
+    out = tmp_path / "sigma.toml"
+    args = ["calibrate", "--input", str(log), "--out", str(out), "--bands", "0,4,10,40"]
+    assert main([*args, "--strict"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("workbench calibrate: warning: band ") == 3
+    assert "at or below the quantisation floor 2.89 mm" in err
+    assert "3 band(s) of the σ table cannot be trusted" in err and "not written (--strict)" in err
+    assert not out.exists()
+    assert main(args) == 0  # without --strict: written, with the warnings, and recorded in it
+    assert capsys.readouterr().err.count("warning: band ") == 3
+    recorded = tomllib.loads(out.read_text())["calibration"]
+    assert len(recorded["warnings"]) == 3 and recorded["samples_per_band"][0] > 1000
+    assert load_sigma_table(out).sigma == (0.0, 0.0, 0.0)

@@ -19,7 +19,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the robot and the turret still: per beam the spread of its readings over time "
         "(MAD-clipped, so mixed pixels and impulses do not count; corrected for the range "
         "quantum), per band the median over the beams. Writes the TOML the DAF reads "
-        '(--param sigma=FILE, or sigma = "FILE" in a config).',
+        '(--param sigma=FILE, or sigma = "FILE" in a config). Warns about every band whose σ '
+        "is at or below the quantisation floor (quantum/√12; 0 for continuous data) or that "
+        "has too few readings; --strict refuses to write the table then.",
     )
     p.add_argument("--input", "-i", required=True, help="static range log (.npz) or source URL")
     p.add_argument("--out", "-o", type=Path, required=True, help="σ table to write (.toml)")
@@ -33,6 +35,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="range quantum in metres (0.01 cm mode, 0.001 mm mode, 0 none); default: detect",
     )
     p.add_argument("--min-samples", type=int, default=10, help="readings a beam needs (10)")
+    p.add_argument(
+        "--min-band-samples",
+        type=int,
+        default=None,
+        help="readings a band needs before its σ is trusted (default 100)",
+    )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse (exit 2, nothing written) when a band's σ is at or below the quantisation "
+        "floor or has too few readings, instead of warning",
+    )
     p.add_argument("--plot", type=Path, help="also draw σ against range into this PNG")
     p.add_argument(
         "--allow-motion",
@@ -105,9 +119,17 @@ def plot_calibration(cal, path: Path, *, title: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+
     import numpy as np
 
-    from workbench.calibrate import estimate_sigma, format_sigma_toml, static_spread
+    from workbench.calibrate import (
+        MIN_BAND_SAMPLES,
+        calibration_warnings,
+        estimate_sigma,
+        format_sigma_toml,
+        static_spread,
+    )
     from workbench.cli import CommandError
     from workbench.commands.filter import read_log
 
@@ -136,16 +158,29 @@ def run(args: argparse.Namespace) -> int:
         )
         raise CommandError(msg)
     cal = estimate_sigma(block.ranges, edges=edges, quantum=quantum, min_samples=args.min_samples)
-    _write_atomic(args.out, format_sigma_toml(cal, source=str(args.input)))
+    min_band = MIN_BAND_SAMPLES if args.min_band_samples is None else args.min_band_samples
+    warnings = calibration_warnings(cal, min_band_samples=min_band)
+    for text in warnings:
+        print(f"workbench calibrate: warning: {text}", file=sys.stderr)
+    if warnings and args.strict:
+        msg = (
+            f"{args.input}: {len(warnings)} band(s) of the σ table cannot be trusted (see the "
+            f"warnings); {args.out} not written (--strict)"
+        )
+        raise CommandError(msg)
+    _write_atomic(args.out, format_sigma_toml(cal, source=str(args.input), warnings=warnings))
     print(
         f"{args.out}: σ(ρ) from {block.n_scans} scans x {block.n_beams} beams, quantum {cal.quantum} m"
     )
-    print(f"{'band [m]':>16}  {'beams':>5}  {'σ [mm]':>7}")
+    print(f"{'band [m]':>16}  {'beams':>5}  {'readings':>8}  {'σ [mm]':>7}")
     for k in range(cal.table.n_bands):
         lo, hi = cal.table.edges[k], cal.table.edges[k + 1]
         n = cal.beams_per_band[k]
         note = "" if n else "  (no beams: nearest band's value)"
-        print(f"{lo:7.2f} – {hi:6.2f}  {n:5d}  {1000 * cal.table.sigma[k]:7.2f}{note}")
+        print(
+            f"{lo:7.2f} – {hi:6.2f}  {n:5d}  {cal.samples_per_band[k]:8d}  "
+            f"{1000 * cal.table.sigma[k]:7.2f}{note}"
+        )
     if args.plot:
         plot_calibration(cal, args.plot, title=f"σ(ρ) from {Path(str(args.input)).name}")
         print(f"{args.plot}: plot")
