@@ -114,6 +114,12 @@ def test_codes_that_are_not_the_readings_are_not_used() -> None:
     assert not decision_ranges(block.replace(meta={"units": "m (codes: cm)"}))[1].quantised
     image, scale = decision_ranges(block)
     assert scale.per_metre == 100.0 and image.tolist() == [[123.0, 124.0, 125.0]]
+    edited = block.replace(ranges=np.array([[1.23, 1.24, 1.2501]]))
+    assert not decision_ranges(edited)[1].quantised
+    no_echo = code_block([[0, 124]], "cm")  # the code of a reading without echo is not read
+    assert decision_ranges(no_echo.replace(codes=np.array([[8191, 124]], np.uint16)))[1].quantised
+    empty = code_block(np.zeros((0, 3), np.int64), "cm")
+    assert decision_ranges(empty)[1].quantised and daf(empty, sigma=0.01).shape == (0, 3)
 
 
 # -- DAF (eq. 9-10) ----------------------------------------------------------------------------------

@@ -88,13 +88,13 @@ METRES = RangeScale()
 
 
 def _codes_image(block: ScanBlock, per_metre: float) -> np.ndarray | None:
-    finite = np.isfinite(block.ranges)
-    codes = block.codes.astype(np.float64)
-    gap = np.abs(codes[finite] - block.ranges[finite] * per_metre)
-    if not (gap <= CODE_TOLERANCE).all():
+    scaled = block.ranges * per_metre
+    gap = scaled - block.codes.astype(np.float64)
+    np.abs(gap, out=gap)
+    # fmax skips NaN (no echo): only readings with an echo must match their codes
+    if gap.size and np.fmax.reduce(gap, axis=None) > CODE_TOLERANCE:
         return None  # the codes are not these readings (specials only, or edited ranges)
-    codes[~finite] = np.nan
-    return codes
+    return np.rint(scaled, out=scaled)  # = the codes, exactly; NaN where no echo
 
 
 def decision_ranges(block: ScanBlock | np.ndarray) -> tuple[np.ndarray, RangeScale]:
