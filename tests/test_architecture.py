@@ -35,9 +35,6 @@ ALLOWED: set[tuple[str, str, str]] = {
 #: today's wrong arrows as (rule, file, imported module); delete an entry when its fix lands: the
 #: test fails on a violation not listed here AND on an entry that is no longer a violation
 KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
-    # F / A: the filters take field specs from workbench.schema, sigma tables loaded in the root
-    ("core", "workbench/filters/__init__.py", "workbench.config"),
-    ("core", "workbench/filters/sigma.py", "workbench.config"),
     # B: the map pipeline takes a source and a config, the root opens and loads them
     ("core", "workbench/maps/config.py", "workbench.config"),
     ("core", "workbench/maps/pipeline.py", "drivers.sources"),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from decimal import Decimal
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from tests.conftest import make_block
+from workbench.commands._filterfiles import resolve_sigma_file
 from workbench.config import ConfigError
 from workbench.filters import get
 from workbench.filters.daf import (
@@ -180,7 +182,13 @@ def test_bad_arguments_raise_with_the_value() -> None:
 # -- oracle: a slow, obviously correct loop ---------------------------------------------------------
 
 
+def _dec(x) -> Decimal:
+    """A float as the decimal it prints as (1.24 -> Decimal('1.24')): the sensor's value."""
+    return Decimal(repr(float(x)))
+
+
 def slow_daf(r, sigma, v_target, v_robot, period, neighbourhood):
+    """Eq. (9)-(10) in exact decimal arithmetic: kept iff Δρ_min <= δ (a tie is kept)."""
     n, b = r.shape
     offsets = [(-1, 0), (1, 0), (0, -1), (0, 1)]
     if neighbourhood == 8:
@@ -192,15 +200,15 @@ def slow_daf(r, sigma, v_target, v_robot, period, neighbourhood):
             if np.isnan(r[i, j]):
                 continue
             diffs = [
-                abs(r[i + di, j + dj] - r[i, j])
+                abs(_dec(r[i + di, j + dj]) - _dec(r[i, j]))
                 for di, dj in offsets
                 if 0 <= i + di < n and 0 <= j + dj < b and not np.isnan(r[i + di, j + dj])
             ]
             if not diffs:
                 continue
             s = sigma(r[i, j]) if callable(sigma) else sigma
-            delta = s + (abs(v_target) + abs(v_robot[i])) * period
-            keep[i, j] = min(diffs) <= delta
+            motion = (abs(_dec(v_target)) + abs(_dec(v_robot[i]))) * _dec(period)
+            keep[i, j] = min(diffs) <= _dec(s) + motion
     return keep
 
 
@@ -304,9 +312,10 @@ def test_params_from_toml_tables_and_sigma_files(tmp_path) -> None:
     assert p.sigma == SigmaTable(edges=(0.0, 4.0, 80.0), sigma=(0.01, 0.02))
     path = tmp_path / "sigma.toml"
     path.write_text('[sigma]\nedges = [0.0, 10.0]\nsigma = [0.015]\n[calibration]\nsource = "x"\n')
-    assert spec.make_params({"sigma": str(path)}).sigma == SigmaTable(
-        edges=(0.0, 10.0), sigma=(0.015,)
-    )
+    # the file is read at the composition root, the filter gets the table
+    values = resolve_sigma_file({"sigma": str(path)})
+    assert spec.make_params(values).sigma == SigmaTable(edges=(0.0, 10.0), sigma=(0.015,))
+    assert resolve_sigma_file({"sigma": "sigma.toml"}, base=tmp_path) == values
     assert spec.make_params({"v_robot": "pose"}).v_robot == "pose"
 
 
@@ -324,5 +333,7 @@ def test_params_errors_name_the_key() -> None:
         spec.make_params(
             {"sigma": {"edges": [0, 1, 2], "sigma": [0.01]}}, source="f.toml", prefix="daf"
         )
-    with pytest.raises(ConfigError, match=r"daf.sigma: .*missing.toml: file not found"):
+    with pytest.raises(ConfigError, match=r"f.toml: daf.sigma: .*missing.toml: file not found"):
+        resolve_sigma_file({"sigma": "missing.toml"}, source="f.toml", prefix="daf")
+    with pytest.raises(ConfigError, match=r"daf.sigma: sigma = 'missing.toml' names a file"):
         spec.make_params({"sigma": "missing.toml"}, source="f.toml", prefix="daf")
