@@ -350,9 +350,12 @@ class _PassThrough:
 
 
 def _chain(filters: Any, mount: Mount):
-    """A filter chain from a name, a list of {"method": ..., params} tables, or a chain object."""
+    """A filter chain from a name, a list of {"method": ..., params} tables, or a chain object;
+    None is the default chain of `workbench map` (`workbench.filters.default_motion_chain`)."""
     if filters is None:
-        filters = "none"
+        from workbench.filters import default_motion_chain
+
+        filters = default_motion_chain()
     if hasattr(filters, "push") and hasattr(filters, "flush"):
         return filters
     if isinstance(filters, str):
@@ -377,7 +380,9 @@ class MapPipeline:
     mount : Mount, a RobotConfig (its mount is used) or None (the paper's MORCS-1 defaults).
     config : MapConfig (default: the defaults of `configs/maps/default.toml`).
     filters : a filter name (``"daf"``), a chain ``[{"method": "daf", ...}, ...]`` as for
-        `workbench.filters.build_chain`, a chain object with push/flush, or None (``none``).
+        `workbench.filters.build_chain`, a chain object with push/flush, or None: the default
+        chain of `workbench map` and `drive` (`workbench.filters.default_motion_chain`, the DAF
+        in motion); ``"none"`` maps every reading.
 
     The pipeline honours the chain's delay (the DAF holds one scan) and adds none of its own
     when the chain already holds a scan; with ``none`` it holds one scan to deskew the newest
@@ -725,7 +730,9 @@ def build_map(
     ``sim://``, ``replay://``, ``lms://`` …, or a bare ``.npz``/``.mcap`` path), a ScanBlock, or
     an iterable of ScanBlocks. The same result as pushing the scans one by one.
 
-    `progress(block, info)` is called after every pushed block.
+    `filters` defaults to the chain `workbench map` uses (see `MapPipeline`), so the same log
+    gives the same map here and on the command line. `progress(block, info)` is called after
+    every pushed block.
     """
     pipe = MapPipeline(mount, config, filters)
     with contextlib.ExitStack() as stack:
