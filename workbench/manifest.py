@@ -9,10 +9,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import platform
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -136,14 +134,13 @@ class Manifest:
         }
 
     def write(self) -> Path:
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        path = self.run_dir / "manifest.json"
-        fd, tmp = tempfile.mkstemp(prefix=".manifest.", suffix=".tmp", dir=self.run_dir)
-        with os.fdopen(fd, "w") as fh:
-            json.dump(self.to_dict(), fh, indent=2, sort_keys=True, default=str)
-            fh.write("\n")
-        os.replace(tmp, path)
-        return path
+        """Write `run_dir/manifest.json` atomically as standard JSON (NaN and ±inf as ``null``,
+        paths and other objects as strings), readable by everyone like the other outputs."""
+        from workbench.io._atomic import write_text_atomic
+
+        doc = jsonable(self.to_dict())
+        text = json.dumps(doc, indent=2, sort_keys=True, allow_nan=False, default=str)
+        return write_text_atomic(self.run_dir / "manifest.json", text + "\n")
 
 
 def load_manifest(run_dir: str | Path) -> dict[str, Any]:
