@@ -10,20 +10,68 @@ if TYPE_CHECKING:
     from drivers.lms2xx.client import LMS2xx
 
 
-def _port_options(p: argparse.ArgumentParser) -> None:
+#: the LMS2xx link speeds
+BAUDS = (9600, 19200, 38400, 500000)
+
+
+def baud_arg(text: str) -> int | str:
+    """`--baud`: one of `BAUDS` or ``keep`` (stay at the speed found by probing)."""
+    if text == "keep":
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value not in BAUDS:
+        msg = f"invalid choice: {text!r} (choose from keep, {', '.join(map(str, BAUDS))})"
+        raise argparse.ArgumentTypeError(msg)
+    return value
+
+
+def add_baud_option(p: argparse.ArgumentParser, *, switch: bool) -> None:
+    """`--baud` for `lms info` (keeps the speed) and `lms stream` / `record` (switch to the
+    robot config's speed, 500000 for MORCS-1, unless ``--baud keep``)."""
+    if switch:
+        p.add_argument(
+            "--baud",
+            type=baud_arg,
+            default=None,
+            metavar="{keep,9600,19200,38400,500000}",
+            help="link speed to switch to (default: the robot config's [lms] baud, 500000 for "
+            "MORCS-1 over RS-422; 'keep' stays at the speed found, 9600 after power-on)",
+        )
+        p.add_argument(
+            "--robot", type=Path, default=None, help="robot TOML for the link speed (morcs1)"
+        )
+    else:
+        p.add_argument(
+            "--baud",
+            type=int,
+            choices=BAUDS,
+            default=None,
+            help="link speed to switch to (default: keep the speed found by probing)",
+        )
+
+
+def wanted_baud(args: argparse.Namespace) -> int | None:
+    """The speed to switch to: --baud, else the robot config's; None for ``keep``."""
+    if args.baud == "keep":
+        return None
+    if args.baud is not None:
+        return int(args.baud)
+    from workbench.config import load_robot
+
+    return int(load_robot(getattr(args, "robot", None)).lms.baud)
+
+
+def _port_options(p: argparse.ArgumentParser, *, switch: bool = False) -> None:
     p.add_argument(
         "--port",
         required=True,
         metavar="URL",
         help="/dev/ttyUSB0, socket://host:port, rfc2217://host:port (pyserial URL)",
     )
-    p.add_argument(
-        "--baud",
-        type=int,
-        choices=(9600, 19200, 38400, 500000),
-        default=None,
-        help="link speed to switch to (default: keep the speed found by probing)",
-    )
+    add_baud_option(p, switch=switch)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,7 +94,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="record N scans to a range log",
         description="Stream scans in continuous mode and save them as a range log (.npz).",
     )
-    _port_options(stream)
+    _port_options(stream, switch=True)
     stream.add_argument("--count", type=int, required=True, help="number of scans")
     stream.add_argument("--out", "-o", type=Path, required=True, help="output range log (.npz)")
     stream.add_argument(
@@ -78,16 +126,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     stream.set_defaults(run=run_stream)
 
 
-def _open(args: argparse.Namespace, **kw: Any) -> LMS2xx:
+def _open(args: argparse.Namespace, baud: int | None, **kw: Any) -> LMS2xx:
     from drivers.lms2xx.client import LMS2xx
 
-    return LMS2xx(args.port, baud=args.baud, **kw)
+    return LMS2xx(args.port, baud=baud, **kw)
 
 
 def run_info(args: argparse.Namespace) -> int:
     import json
 
-    with _open(args, realtime_indices=None) as lms:
+    with _open(args, args.baud, realtime_indices=None) as lms:
         info = lms.info()
         counters = lms.counters
     if args.json:
@@ -133,7 +181,9 @@ def run_stream(args: argparse.Namespace) -> int:
         msg = "--fov-deg and --res-deg go together"
         raise CommandError(msg)
     blocks = []
-    with _open(args, fov_deg=args.fov_deg, res_deg=args.res_deg, units=args.units) as lms:
+    with _open(
+        args, wanted_baud(args), fov_deg=args.fov_deg, res_deg=args.res_deg, units=args.units
+    ) as lms:
         with tqdm(total=args.count, unit="scan", file=sys.stderr, disable=None) as bar:
             for block in lms.stream(args.count, clock=args.clock):
                 blocks.append(block)
@@ -151,4 +201,11 @@ def run_stream(args: argparse.Namespace) -> int:
         f"{args.out}: {block.n_scans} scans x {block.n_beams} beams, t {block.t[0]:.4f} ... {block.t[-1]:.4f} s; "
         f"telegrams: {c.good} good, {c.crc_failures} CRC failures, {c.lost} lost, {c.skipped_by_device} skipped by the LMS"
     )
+    if c.skipped_by_device and info.baud < max(BAUDS):
+        print(
+            f"note: at {info.baud} baud the link carries only part of the LMS's scans "
+            f"({c.skipped_by_device} skipped); 500000 baud (RS-422) carries all 37.5 scans/s: "
+            "--baud 500000, or leave --baud out to use the robot config's speed",
+            file=sys.stderr,
+        )
     return 0

@@ -38,13 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     stop = p.add_mutually_exclusive_group()
     stop.add_argument("--count", type=int, default=None, help="stop after N scans")
     stop.add_argument("--duration", type=float, default=None, help="stop after S seconds")
-    p.add_argument(
-        "--baud",
-        type=int,
-        choices=(9600, 19200, 38400, 500000),
-        default=None,
-        help="LMS link speed to switch to",
-    )
+    from workbench.commands.lms import add_baud_option
+
+    add_baud_option(p, switch=True)
     p.add_argument(
         "--clock",
         choices=("device", "host"),
@@ -82,8 +78,9 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         if _is_lms_port(args.port):
             from drivers.lms2xx.client import LMS2xx
+            from workbench.commands.lms import wanted_baud
 
-            lms = stack.enter_context(LMS2xx(args.port, baud=args.baud))
+            lms = stack.enter_context(LMS2xx(args.port, baud=wanted_baud(args)))
             info = lms.info()
             meta = {
                 "device": info.as_dict(),
