@@ -166,9 +166,9 @@ def _checked(result: Any, index: int, cell: dict) -> Any:
 def _bar(items: Sequence, progress: bool, total: int | None = None) -> Any:
     if not progress:
         return items
-    from tqdm import tqdm
+    from workbench.progress import bar
 
-    return tqdm(items, total=total, desc="grid", unit="cell", leave=False)
+    return bar(items, total=total, desc="grid", unit="cell", leave=False)
 
 
 def _run_pool(cells: list[dict], fn: Callable, workers: int, record: bool, progress: bool) -> list:

@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -270,9 +269,9 @@ def acquire_and_write(
     the obstacles so far); DIR/map.npz and DIR/obstacles.json are written at the end and the
     map's summary is ``manifest.results["map"]`` (and `live_map.summary`)."""
     import numpy as np
-    from tqdm import tqdm
 
     from drivers.acquire import observed_ground_truth
+    from workbench import progress
     from workbench.cloud import block_to_cloud
     from workbench.io import save_range_log, write_ply
     from workbench.manifest import Manifest
@@ -281,13 +280,8 @@ def acquire_and_write(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sim = via in ("pty", "inprocess")
-    bar = tqdm(
-        total=acq.n_scans,
-        unit="scan",
-        desc=f"{command} ({via})",
-        file=sys.stderr,
-        disable=quiet,
-        leave=False,
+    bar = progress.bar(
+        total=acq.n_scans, unit="scan", desc=f"{command} ({via})", disable=quiet, leave=False
     )
     on_block = None
     if live_map is not None:

@@ -61,6 +61,7 @@ def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from workbench import progress
     from workbench.cli import CommandError
     from workbench.io import formats
     from workbench.io.formats import export, format_for, load
@@ -87,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.input.is_dir():
             msg = "--format all needs a run directory as INPUT"
             raise CommandError(msg)
-        results = export_bundle(args.input, out, mount=mount)
+        with progress.step(f"export: every format of {args.input} -> {out}"):
+            results = export_bundle(args.input, out, mount=mount)
         if not results:
             msg = f"{args.input}: nothing to export (no range log, cloud or map found)"
             raise CommandError(msg)
@@ -115,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
         opts = _options(args, fmt)
         if mount is not None:
             opts["mount"] = mount
-        results = [export(obj, out, fmt.name, **opts)]
+        with progress.step(f"export: {fmt.name} -> {out}"):
+            results = [export(obj, out, fmt.name, **opts)]
     run_dir_path = _manifest_dir(args.input, out, args.fmt == "all")
     manifest = Manifest(
         run_dir_path,

@@ -118,8 +118,8 @@ def read_log(source: str):
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
-    from tqdm import tqdm
 
+    from workbench import progress
     from workbench.cli import CommandError
     from workbench.config import load_robot
     from workbench.filters import build_chain, get
@@ -139,7 +139,9 @@ def run(args: argparse.Namespace) -> int:
     block = read_log(args.input).replace(keep=None)
     if args.stream:
         outs = []
-        for scan in tqdm(block, total=block.n_scans, desc="filter", unit="scan", leave=False):
+        for scan in progress.bar(
+            block, total=block.n_scans, desc="filter", unit="scan", leave=False
+        ):
             outs.append(chain.push(scan))
         outs.append(chain.flush())
         keep = ScanBlock.concat([o for o in outs if o is not None]).keep

@@ -165,8 +165,7 @@ def run_info(args: argparse.Namespace) -> int:
 def run_stream(args: argparse.Namespace) -> int:
     import sys
 
-    from tqdm import tqdm
-
+    from workbench import progress
     from workbench.cli import CommandError
     from workbench.io import save_range_log
     from workbench.scan import ScanBlock
@@ -184,7 +183,7 @@ def run_stream(args: argparse.Namespace) -> int:
     with _open(
         args, wanted_baud(args), fov_deg=args.fov_deg, res_deg=args.res_deg, units=args.units
     ) as lms:
-        with tqdm(total=args.count, unit="scan", file=sys.stderr, disable=None) as bar:
+        with progress.bar(total=args.count, unit="scan") as bar:
             for block in lms.stream(args.count, clock=args.clock):
                 blocks.append(block)
                 bar.update(1)

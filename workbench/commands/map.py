@@ -70,8 +70,8 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     import numpy as np
-    from tqdm import tqdm
 
+    from workbench import progress
     from workbench.cli import CommandError
     from workbench.config import load_robot
     from workbench.io.mapfile import save_map
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     with (
         open_source(url) as blocks,
-        tqdm(total=total, desc="map", unit="scan", leave=False) as bar,
+        progress.bar(total=total, desc="map", unit="scan", leave=False) as bar,
     ):
         for block in blocks:
             pipe.push(block)

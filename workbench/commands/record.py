@@ -60,9 +60,8 @@ def run(args: argparse.Namespace) -> int:
     import sys
     import time
 
-    from tqdm import tqdm
-
     from drivers.recording import Recorder
+    from workbench import progress
     from workbench.cli import CommandError
 
     if args.count is not None and args.count < 1:
@@ -105,9 +104,7 @@ def run(args: argparse.Namespace) -> int:
             def write(block: object) -> None:
                 rec.write(block)  # type: ignore[arg-type]
 
-        bar = stack.enter_context(
-            tqdm(total=args.count, unit="scan", file=sys.stderr, disable=None)
-        )
+        bar = stack.enter_context(progress.bar(total=args.count, unit="scan"))
         try:
             for block in scans:
                 write(block)

@@ -51,6 +51,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from workbench import progress
     from workbench.cli import CommandError
     from workbench.io.formats import convert, kind_of, load
     from workbench.io.runs import find_run
@@ -82,20 +83,21 @@ def run(args: argparse.Namespace) -> int:
     if kind == "block":
         obj = convert(obj, "cloud", mount=mount)
         kind = "cloud"
-    if kind == "cloud":
-        path = render_cloud(
-            obj,
-            args.out,
-            color=args.color,
-            view=args.view or "iso",
-            size=size,
-            layers=layers,
-            title=args.title,
-        )
-    elif kind == "map":
-        path = render_map(obj, args.out, view=args.view or "top", size=size, title=args.title)
-    else:
-        path = render_mesh(obj, args.out, view=args.view or "iso", size=size, title=args.title)
+    with progress.step(f"render: the {kind} of {args.input} -> {args.out}"):
+        if kind == "cloud":
+            path = render_cloud(
+                obj,
+                args.out,
+                color=args.color,
+                view=args.view or "iso",
+                size=size,
+                layers=layers,
+                title=args.title,
+            )
+        elif kind == "map":
+            path = render_map(obj, args.out, view=args.view or "top", size=size, title=args.title)
+        else:
+            path = render_mesh(obj, args.out, view=args.view or "iso", size=size, title=args.title)
     manifest = Manifest(
         args.out.resolve().parent,
         "render",

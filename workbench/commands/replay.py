@@ -27,9 +27,9 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     import numpy as np
-    from tqdm import tqdm
 
     from drivers.recording import read_recording
+    from workbench import progress
     from workbench.cli import CommandError
     from workbench.io import save_range_log
     from workbench.scan import ScanBlock
@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         msg = f"--out {args.out}: a range log must end in .npz"
         raise CommandError(msg)
     blocks = []
-    for block in tqdm(read_recording(args.recording), unit="scan", file=sys.stderr, disable=None):
+    for block in progress.bar(read_recording(args.recording), unit="scan"):
         blocks.append(block)
         if args.max_scans is not None and len(blocks) >= args.max_scans:
             break
