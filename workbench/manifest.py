@@ -134,13 +134,13 @@ class Manifest:
         }
 
     def write(self) -> Path:
-        from workbench.atomic import atomic_path
+        """Write `run_dir/manifest.json` atomically as standard JSON (NaN and ±inf as ``null``,
+        paths and other objects as strings), readable by everyone like the other outputs."""
+        from workbench.atomic import write_text_atomic
 
-        path = self.run_dir / "manifest.json"
-        with atomic_path(path) as tmp, tmp.open("w") as fh:
-            json.dump(self.to_dict(), fh, indent=2, sort_keys=True, default=str)
-            fh.write("\n")
-        return path
+        doc = jsonable(self.to_dict())
+        text = json.dumps(doc, indent=2, sort_keys=True, allow_nan=False, default=str)
+        return write_text_atomic(self.run_dir / "manifest.json", text + "\n")
 
 
 def load_manifest(run_dir: str | Path) -> dict[str, Any]:

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.atomic import atomic_path
 from workbench.study.cells import (
     ARTIFACTS,
     CELL_KEYS,
