@@ -2,9 +2,13 @@
 
 A recording holds, per scan, the exact LMS telegram with its host receive time (replayed through
 the same parser and decoder), a `sensor_msgs/msg/LaserScan`, a `sensor_msgs/msg/JointState` for
-the turret and a `geometry_msgs/msg/PoseStamped` for the robot when known (DESIGN.md §3). Writes
-are append-only and flushed at least every second: a file cut by ``kill -9`` replays up to its
-last complete chunk. Registers the ``replay://`` source scheme.
+the turret (REP 103 sign: `drivers.ros_frames.rep103_tilt`) and a `geometry_msgs/msg/PoseStamped`
+for the robot when known (DESIGN.md §3), with `/tf`, `/tf_static` and the turret's URDF on
+`/robot_description`, so Foxglove's 3D panel places every scan. Stamps are epoch times: the
+recording's start plus the scan's device time (the origin is the file's 'workbench.clock'
+metadata; a telegram keeps its device time in its `t` field). Writes are append-only and flushed
+at least every second: a file cut by ``kill -9`` replays up to its last complete chunk.
+Registers the ``replay://`` source scheme.
 """
 
 from __future__ import annotations
@@ -17,23 +21,30 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, NamedTuple
 
 import numpy as np
 
+from drivers import ros_frames as RF
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.client import scan_block
-from drivers.lms2xx.timing import beam_layout
+from drivers.lms2xx.timing import ROTATION_HZ, beam_layout
 from drivers.sources import register_scheme
+from workbench.geometry import Mount
 from workbench.scan import ScanBlock
 
 __all__ = [
     "TOPIC_JOINTS",
     "TOPIC_POSE",
+    "TOPIC_ROBOT_DESCRIPTION",
     "TOPIC_SCAN",
     "TOPIC_TELEGRAM",
+    "TOPIC_TF",
+    "TOPIC_TF_STATIC",
+    "Encoded",
     "Recorder",
     "RecordingError",
+    "RosEncoder",
     "import_bag",
     "read_recording",
 ]
@@ -44,7 +55,15 @@ TOPIC_SCAN = "/lms/scan"
 TOPIC_TELEGRAM = "/lms/telegram"
 TOPIC_JOINTS = "/turret/joint_states"
 TOPIC_POSE = "/robot/pose"
-FORMAT = "workbench-recording/1"
+TOPIC_TF = "/tf"
+TOPIC_TF_STATIC = "/tf_static"
+TOPIC_ROBOT_DESCRIPTION = "/robot_description"
+#: /2: epoch stamps, JointState tilt in the REP 103 sign, /tf; /1 (until 2025-12): stamps = device
+#: time, tilt in the workbench's sign, LaserScan time_increment 57x too small
+FORMAT = "workbench-recording/2"
+FORMAT_V1 = "workbench-recording/1"
+#: the metadata record of the clock: origin_ns = epoch ns of device time 0
+CLOCK_METADATA = "workbench.clock"
 
 _SEP = "=" * 80 + "\n"
 _TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
@@ -84,12 +103,16 @@ MSGDEFS = {
         "int64 scan_index  # the client's unwrapped real-time scan index (-1 unknown)\n"
         "float64 t  # the scan time the client gave the scan, s\n" + _SEP + _TIME
     ),
+    **RF.MSGDEFS,
 }
 _TOPIC_TYPES = {
     TOPIC_SCAN: "sensor_msgs/msg/LaserScan",
     TOPIC_TELEGRAM: "lms2xx_msgs/msg/Telegram",
     TOPIC_JOINTS: "sensor_msgs/msg/JointState",
     TOPIC_POSE: "geometry_msgs/msg/PoseStamped",
+    TOPIC_TF: "tf2_msgs/msg/TFMessage",
+    TOPIC_TF_STATIC: "tf2_msgs/msg/TFMessage",
+    TOPIC_ROBOT_DESCRIPTION: "std_msgs/msg/String",
 }
 
 
@@ -102,52 +125,19 @@ def _stamp(t: float) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
+def _stamp_ns(ns: int) -> dict[str, int]:
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
 def _seconds(stamp: Any) -> float:
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
 
 
 def _pose_to_msg(pose: np.ndarray) -> dict[str, Any]:
-    from workbench.geometry import pose_matrix
-
-    m = pose_matrix(pose)
-    r = m[:3, :3]
-    # rotation matrix → unit quaternion (Shepperd's method: the largest diagonal term first)
-    tr = np.trace(r)
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        w, x, y, z = (
-            0.25 * s,
-            (r[2, 1] - r[1, 2]) / s,
-            (r[0, 2] - r[2, 0]) / s,
-            (r[1, 0] - r[0, 1]) / s,
-        )
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
-        w, x, y, z = (
-            (r[2, 1] - r[1, 2]) / s,
-            0.25 * s,
-            (r[0, 1] + r[1, 0]) / s,
-            (r[0, 2] + r[2, 0]) / s,
-        )
-    elif r[1, 1] > r[2, 2]:
-        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
-        w, x, y, z = (
-            (r[0, 2] - r[2, 0]) / s,
-            (r[0, 1] + r[1, 0]) / s,
-            0.25 * s,
-            (r[1, 2] + r[2, 1]) / s,
-        )
-    else:
-        s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
-        w, x, y, z = (
-            (r[1, 0] - r[0, 1]) / s,
-            (r[0, 2] + r[2, 0]) / s,
-            (r[1, 2] + r[2, 1]) / s,
-            0.25 * s,
-        )
+    tf = RF.odom_transform(pose)
     return {
         "position": {"x": float(pose[0]), "y": float(pose[1]), "z": float(pose[2])},
-        "orientation": {"x": float(x), "y": float(y), "z": float(z), "w": float(w)},
+        "orientation": dict(zip("xyzw", tf.rotation, strict=True)),
     }
 
 
@@ -168,6 +158,199 @@ def _msg_to_pose(msg: Any) -> np.ndarray:
     return np.array([p.x, p.y, p.z, heading, pitch, roll])
 
 
+class Encoded(NamedTuple):
+    """One message of a recording or a live view, encoded, with its channel.
+
+    schema_encoding : 'ros2msg' (ROS 2 message definitions) or 'protobuf' (Foxglove schemas);
+    message_encoding : 'cdr' or 'protobuf'; log_ns : log time, epoch nanoseconds.
+    """
+
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    schema: bytes
+    message_encoding: str
+    data: bytes
+    log_ns: int
+    sequence: int = 0
+
+
+def _rotation_hz(block: ScanBlock) -> float:
+    """The mirror's turns per second behind `block.beam_time` (the LMS layout scaled), 75 Hz when
+    the beams are not an LMS layout."""
+    variant = P.VARIANT_BY_COUNT.get(block.n_beams)
+    if variant is None or block.beam_time is None:
+        return ROTATION_HZ
+    ref = beam_layout(*variant).beam_time
+    span = float(np.ptp(block.beam_time))
+    if span <= 0:
+        return ROTATION_HZ
+    rotation = ROTATION_HZ * float(np.ptp(ref)) / span
+    if not np.allclose(
+        block.beam_time - block.beam_time[0], ref * ROTATION_HZ / rotation, atol=1e-7
+    ):
+        return ROTATION_HZ
+    return rotation
+
+
+def laserscan_timing(block: ScanBlock) -> tuple[float, float]:
+    """(time_increment, scan_time) of a LaserScan of `block`, seconds.
+
+    time_increment: the time between two beams `angle_increment` apart within one mirror turn
+    (angle_increment / 2π / rotation_hz: 1.85e-5 s at 0.5°; the 0.5° and 0.25° interlace have no
+    LaserScan form); scan_time: the scan period, turns per scan / rotation_hz (26.7 ms at 0.5°).
+    """
+    rotation = _rotation_hz(block)
+    res = abs(float(np.median(np.diff(block.angles)))) if block.n_beams > 1 else 0.0
+    n_turns = max(1, round(math.radians(1.0) / res)) if res else 1
+    return (res / (2 * np.pi) / rotation if res else 0.0), n_turns / rotation
+
+
+class RosEncoder:
+    """Scans → the ROS 2 (CDR) messages of a recording, for a file or a live view.
+
+    Parameters
+    ----------
+    mount : Mount, optional
+        The scanner mount (d0, d1, d2) for /tf and the URDF (default: the paper's MORCS-1).
+    robot_description : str, optional
+        The URDF on /robot_description (default: `ros_frames.turret_urdf(mount)`).
+    joint_states : bool
+        Write the turret's pan/tilt as JointState (False for a bare LMS, whose pan/tilt are 0).
+    frame_id : str
+        The LaserScan frame.
+
+    Stamps are epoch times: `origin_ns` + the scan's device time, the origin fixed by the first
+    scan (its host receive time, else the wall clock, minus its device time); a source whose
+    times are epoch times already (the client's host clock) gets origin 0.
+    """
+
+    def __init__(
+        self,
+        *,
+        mount: Mount | None = None,
+        robot_description: str | None = None,
+        joint_states: bool = True,
+        frame_id: str = RF.FRAME_LASER,
+    ) -> None:
+        from mcap_ros2._dynamic import serialize_dynamic
+
+        self.mount = mount or Mount()
+        self.robot_description = robot_description or RF.turret_urdf(self.mount)
+        self.joint_states = joint_states
+        self.frame_id = frame_id
+        self.origin_ns: int | None = None
+        self._encoders: dict[str, Any] = {}
+        self._serialize = serialize_dynamic
+        self._seq = 0
+
+    def encode(self, topic: str, message: dict[str, Any], log_ns: int, seq: int = 0) -> Encoded:
+        """One message of one of the recording's topics, CDR-encoded."""
+        datatype = _TOPIC_TYPES[topic]
+        text = MSGDEFS[datatype]
+        if datatype not in self._encoders:
+            self._encoders[datatype] = self._serialize(datatype, text)[datatype]
+        data = self._encoders[datatype](message)
+        return Encoded(topic, datatype, "ros2msg", text.encode(), "cdr", data, log_ns, seq)
+
+    def static(self, now_ns: int | None = None) -> list[Encoded]:
+        """/tf_static (map → odom, turret_tilt → laser) and /robot_description, at `now_ns`."""
+        now_ns = time.time_ns() if now_ns is None else now_ns
+        stamp = _stamp_ns(now_ns)
+        return [
+            self.encode(
+                TOPIC_TF_STATIC, RF.tf_message(RF.static_transforms(self.mount), stamp), now_ns
+            ),
+            self.encode(TOPIC_ROBOT_DESCRIPTION, {"data": self.robot_description}, now_ns),
+        ]
+
+    def set_origin(self, block: ScanBlock, host: float | None) -> int:
+        """Fix the clock origin from the first scan (see the class docstring); returns it."""
+        if self.origin_ns is None:
+            t0 = float(block.t[0])
+            if block.meta.get("clock") == "host" or t0 > 1e8:
+                self.origin_ns = 0  # already epoch seconds
+            else:
+                wall = host if host is not None else time.time()
+                self.origin_ns = round(wall * 1e9) - round(t0 * 1e9)
+        return self.origin_ns
+
+    def scans(
+        self,
+        block: ScanBlock,
+        *,
+        telegram: tuple[bytes, float] | None = None,
+        measuring_mode: int = 0,
+    ) -> list[Encoded]:
+        """The messages of every scan of `block`: the telegram (if given), LaserScan, JointState,
+        PoseStamped (if the block has poses) and /tf. One sequence number per scan groups them."""
+        if telegram is not None and block.n_scans != 1:
+            msg = f"a telegram belongs to one scan, got a block of {block.n_scans}"
+            raise RecordingError(msg)
+        origin = self.set_origin(block, None if telegram is None else telegram[1])
+        res = float(np.median(np.diff(block.angles))) if block.n_beams > 1 else 0.0
+        time_increment, scan_time = laserscan_timing(block)
+        units = block.meta.get("units", "cm")
+        range_max = 81.82 if units == "cm" else 8.182
+        out = []
+        for k in range(block.n_scans):
+            t = float(block.t[k])
+            stamp_ns = origin + round(t * 1e9)
+            log_ns = round(telegram[1] * 1e9) if telegram is not None else stamp_ns
+            seq = self._seq & 0xFFFFFFFF
+            self._seq += 1
+            stamp = _stamp_ns(stamp_ns)
+            header = {"stamp": stamp, "frame_id": self.frame_id}
+            if telegram is not None:
+                tel = {
+                    "stamp": _stamp(telegram[1]),
+                    "data": bytes(telegram[0]),
+                    "measuring_mode": measuring_mode,
+                    "scan_index": int(block.meta.get("scan_index", -1)),
+                    "t": t,
+                }
+                out.append(self.encode(TOPIC_TELEGRAM, tel, log_ns, seq))
+            scan = {
+                "header": header,
+                "angle_min": float(block.angles[0]),
+                "angle_max": float(block.angles[-1]),
+                "angle_increment": res,
+                "time_increment": time_increment,
+                "scan_time": scan_time,
+                "range_min": 0.0,
+                "range_max": range_max,
+                "ranges": block.ranges[k].astype(np.float32).tolist(),
+                "intensities": [],
+            }
+            out.append(self.encode(TOPIC_SCAN, scan, log_ns, seq))
+            pan, tilt = float(block.pan[k]), float(block.tilt[k])
+            if self.joint_states:
+                joints = {
+                    "header": {"stamp": stamp, "frame_id": ""},
+                    "name": [RF.JOINT_PAN, RF.JOINT_TILT],
+                    "position": [pan, float(RF.rep103_tilt(tilt))],
+                    "velocity": [],
+                    "effort": [],
+                }
+                out.append(self.encode(TOPIC_JOINTS, joints, log_ns, seq))
+            pose = None if block.pose is None else block.pose[k]
+            if pose is not None:
+                out.append(
+                    self.encode(
+                        TOPIC_POSE,
+                        {
+                            "header": {"stamp": stamp, "frame_id": RF.FRAME_ODOM},
+                            "pose": _pose_to_msg(pose),
+                        },
+                        log_ns,
+                        seq,
+                    )
+                )
+            frames = [RF.odom_transform(pose), *RF.turret_transforms(pan, tilt, self.mount)]
+            out.append(self.encode(TOPIC_TF, RF.tf_message(frames, stamp), log_ns, seq))
+        return out
+
+
 class Recorder:
     """Write scans to an MCAP file (ROS 2 message encoding), append-only.
 
@@ -186,6 +369,10 @@ class Recorder:
         Write the turret's pan/tilt as JointState (False for a bare LMS, whose pan/tilt are 0).
     frame_id : str
         The LaserScan frame.
+    mount, robot_description :
+        As for `RosEncoder`: the frames on /tf and the URDF on /robot_description.
+    listeners : list of callables, optional
+        Each gets every `Encoded` message written (a live view shows what is recorded).
     """
 
     def __init__(
@@ -196,10 +383,12 @@ class Recorder:
         chunk_size: int = 64 * 1024,
         metadata: dict[str, Any] | None = None,
         joint_states: bool = True,
-        frame_id: str = "laser",
+        frame_id: str = RF.FRAME_LASER,
+        mount: Mount | None = None,
+        robot_description: str | None = None,
+        listeners: list[Any] | None = None,
     ) -> None:
         from mcap.writer import CompressionType, Writer
-        from mcap_ros2._dynamic import serialize_dynamic
 
         self.path = Path(path)
         if self.path.suffix.lower() != ".mcap":
@@ -211,25 +400,32 @@ class Recorder:
         except FileExistsError as err:
             msg = f"{self.path}: exists already; a recording is never overwritten (choose another --out)"
             raise RecordingError(msg) from err
-        self.joint_states = joint_states
-        self.frame_id = frame_id
+        self.encoder = RosEncoder(
+            mount=mount,
+            robot_description=robot_description,
+            joint_states=joint_states,
+            frame_id=frame_id,
+        )
+        self.listeners = list(listeners or [])
         self.flush_interval = flush_interval
         self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library="turret-workbench drivers.recording")
+        mount_ = self.encoder.mount
         meta = {
             "format": FORMAT,
+            "mount": json.dumps({"d0": mount_.d0, "d1": mount_.d1, "d2": mount_.d2}),
             **{k: v if isinstance(v, str) else json.dumps(v) for k, v in (metadata or {}).items()},
         }
         self._writer.add_metadata("workbench", meta)
-        self._serialize = serialize_dynamic
-        self._encoders: dict[str, Any] = {}
+        self._schemas: dict[tuple[str, str], int] = {}
         self._channels: dict[str, int] = {}
-        self._writer.flush()
         self._lock = threading.Lock()
         self._dirty = False
         self._closed = False
-        self._seq = 0
         self.scans = 0
+        for message in self.encoder.static():
+            self._put(message)
+        self._writer.flush()
         self._stop = threading.Event()
         self._flusher = threading.Thread(
             target=self._flush_loop, name="recorder-flush", daemon=True
@@ -242,6 +438,14 @@ class Recorder:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    @property
+    def joint_states(self) -> bool:
+        return self.encoder.joint_states
+
+    @property
+    def frame_id(self) -> str:
+        return self.encoder.frame_id
+
     def _flush_loop(self) -> None:
         while not self._stop.wait(self.flush_interval / 2):
             self.flush()
@@ -253,17 +457,36 @@ class Recorder:
                 self._writer.flush()
                 self._dirty = False
 
-    def _put(self, topic: str, message: dict[str, Any], log_ns: int, seq: int) -> None:
-        if topic not in self._channels:  # schema and channel go into the chunk before the message
-            datatype = _TOPIC_TYPES[topic]
-            text = MSGDEFS[datatype]
-            self._encoders[topic] = self._serialize(datatype, text)[datatype]
-            schema = self._writer.register_schema(datatype, "ros2msg", text.encode())
-            self._channels[topic] = self._writer.register_channel(topic, "cdr", schema)
-        data = self._encoders[topic](message)
+    def _put(self, m: Any) -> None:
+        if m.topic not in self._channels:  # schema and channel go into the chunk before the message
+            key = (m.schema_name, m.schema_encoding)
+            if key not in self._schemas:
+                self._schemas[key] = self._writer.register_schema(
+                    m.schema_name, m.schema_encoding, m.schema
+                )
+            self._channels[m.topic] = self._writer.register_channel(
+                m.topic, m.message_encoding, self._schemas[key]
+            )
         self._writer.add_message(
-            self._channels[topic], log_time=log_ns, data=data, publish_time=log_ns, sequence=seq
+            self._channels[m.topic],
+            log_time=m.log_ns,
+            data=m.data,
+            publish_time=m.log_ns,
+            sequence=m.sequence,
         )
+        for listener in self.listeners:
+            listener(m)
+
+    def put(self, messages: Any) -> None:
+        """Write already encoded messages (anything with the fields of `Encoded`, e.g. the
+        Foxglove map channels of `workbench.io.foxglove`)."""
+        with self._lock:
+            if self._closed:
+                msg = f"{self.path}: the recorder is closed"
+                raise RecordingError(msg)
+            for m in messages:
+                self._put(m)
+            self._dirty = True
 
     def write(
         self,
@@ -274,83 +497,19 @@ class Recorder:
     ) -> None:
         """Record the scans of `block`; `telegram` = (raw bytes, host receive time) of a
         one-scan block from the LMS client (`LMS2xx.last_telegram`)."""
-        if telegram is not None and block.n_scans != 1:
-            msg = f"a telegram belongs to one scan, got a block of {block.n_scans}"
-            raise RecordingError(msg)
-        res = float(np.median(np.diff(block.angles))) if block.n_beams > 1 else 0.0
-        units = block.meta.get("units", "cm")
-        range_max = 81.82 if units == "cm" else 8.182
-        beam_time = block.beam_time if block.beam_time is not None else np.zeros(block.n_beams)
         with self._lock:
             if self._closed:
                 msg = f"{self.path}: the recorder is closed"
                 raise RecordingError(msg)
-            for k in range(block.n_scans):
-                t = float(block.t[k])
-                host = (
-                    telegram[1]
-                    if telegram is not None
-                    else float(block.meta.get("host_time", time.time()))
+            first = self.encoder.origin_ns is None
+            messages = self.encoder.scans(block, telegram=telegram, measuring_mode=measuring_mode)
+            if first:  # before the chunk of the first scan: a reader meets it first
+                self._writer.add_metadata(
+                    CLOCK_METADATA, {"origin_ns": str(self.encoder.origin_ns)}
                 )
-                log_ns = round(host * 1e9)
-                seq = self._seq & 0xFFFFFFFF
-                self._seq += 1
-                header = {"stamp": _stamp(t), "frame_id": self.frame_id}
-                if telegram is not None:
-                    self._put(
-                        TOPIC_TELEGRAM,
-                        {
-                            "stamp": _stamp(host),
-                            "data": bytes(telegram[0]),
-                            "measuring_mode": measuring_mode,
-                            "scan_index": int(block.meta.get("scan_index", -1)),
-                            "t": t,
-                        },
-                        log_ns,
-                        seq,
-                    )
-                ranges = block.ranges[k].astype(np.float32)
-                self._put(
-                    TOPIC_SCAN,
-                    {
-                        "header": header,
-                        "angle_min": float(block.angles[0]),
-                        "angle_max": float(block.angles[-1]),
-                        "angle_increment": res,
-                        # the 0.5° interlace has no LaserScan form: one turn's beam spacing
-                        "time_increment": float(np.deg2rad(abs(res)) / (2 * np.pi) / 75.0)
-                        if res
-                        else 0.0,
-                        "scan_time": float(beam_time.max() - beam_time.min()),
-                        "range_min": 0.0,
-                        "range_max": range_max,
-                        "ranges": ranges.tolist(),
-                        "intensities": [],
-                    },
-                    log_ns,
-                    seq,
-                )
-                if self.joint_states:
-                    self._put(
-                        TOPIC_JOINTS,
-                        {
-                            "header": header,
-                            "name": ["pan", "tilt"],
-                            "position": [float(block.pan[k]), float(block.tilt[k])],
-                            "velocity": [],
-                            "effort": [],
-                        },
-                        log_ns,
-                        seq,
-                    )
-                if block.pose is not None:
-                    self._put(
-                        TOPIC_POSE,
-                        {"header": header, "pose": _pose_to_msg(block.pose[k])},
-                        log_ns,
-                        seq,
-                    )
-                self.scans += 1
+            for m in messages:
+                self._put(m)
+            self.scans += block.n_scans
             self._dirty = True
 
     def close(self) -> None:
@@ -403,7 +562,7 @@ def _read_mcap(path: Path) -> Iterator[ScanBlock]:
     meta: dict[str, Any] = {"source": str(path)}
     group: dict[str, Any] = {}
     group_seq: int | None = None
-    state = {"last_t": -math.inf, "n": 0}
+    state: dict[str, Any] = {"last_t": -math.inf, "n": 0, "format": FORMAT_V1, "origin_ns": 0}
     cut: str | None = None
 
     with open(path, "rb") as fh:
@@ -435,10 +594,13 @@ def _read_mcap(path: Path) -> Iterator[ScanBlock]:
             elif isinstance(record, Channel):
                 channels[record.id] = record
             elif isinstance(record, Metadata) and record.name == "workbench":
+                state["format"] = record.metadata.get("format", FORMAT_V1)
                 meta.update({k: v for k, v in record.metadata.items() if k != "format"})
+            elif isinstance(record, Metadata) and record.name == CLOCK_METADATA:
+                state["origin_ns"] = int(record.metadata.get("origin_ns", 0))
             elif isinstance(record, Message):
                 ch = channels.get(record.channel_id)
-                if ch is None:
+                if ch is None or ch.topic not in _SCAN_TOPICS:
                     continue
                 if record.sequence != group_seq and group:
                     block = _group_to_block(group, parser, meta, state)
@@ -462,6 +624,9 @@ def _read_mcap(path: Path) -> Iterator[ScanBlock]:
         log.warning(
             "%s: the recording ends in %s; replayed %d scans up to it", path, cut, state["n"]
         )
+
+
+_SCAN_TOPICS = frozenset((TOPIC_SCAN, TOPIC_TELEGRAM, TOPIC_JOINTS, TOPIC_POSE))
 
 
 def _group_to_block(
@@ -490,13 +655,20 @@ def _group_to_block(
                         "status": m.status,
                     },
                 )
+    v1 = state["format"] == FORMAT_V1
     if block is None and TOPIC_SCAN in group:
-        block = _laserscan_block(group[TOPIC_SCAN][0], meta)
+        scan = group[TOPIC_SCAN][0]
+        # /1 wrote time_increment with a spurious deg2rad: its mirror was always 75 Hz
+        rotation = ROTATION_HZ if v1 else _scan_rotation_hz(scan)
+        block = _laserscan_block(
+            scan, meta, origin_ns=int(state["origin_ns"]), layout_rotation_hz=rotation
+        )
     if block is None:
         return None
     if TOPIC_JOINTS in group:
         js = group[TOPIC_JOINTS][0]
-        pan, tilt = _pan_tilt(list(js.name), list(js.position))
+        pan, position = _pan_tilt(list(js.name), list(js.position))
+        tilt = position if v1 else float(RF.rep103_tilt(position))  # /1: the workbench's sign
         block = block.replace(pan=np.array([pan]), tilt=np.array([tilt]))
     if TOPIC_POSE in group:
         block = block.replace(pose=_msg_to_pose(group[TOPIC_POSE][0])[None, :])
@@ -513,21 +685,45 @@ def _group_to_block(
     return block
 
 
+def _scan_rotation_hz(msg: Any) -> float | None:
+    """The mirror rate a LaserScan's timing implies (angle_increment / 2π / time_increment)."""
+    inc, dt = abs(float(msg.angle_increment)), float(msg.time_increment)
+    if not (inc > 0 and dt > 0):
+        return None
+    return round(inc / (2 * np.pi) / dt, 3)  # float32 fields: 7 digits
+
+
 def _laserscan_block(
-    msg: Any, meta: dict[str, Any], *, pan: float = 0.0, tilt: float = 0.0
+    msg: Any,
+    meta: dict[str, Any],
+    *,
+    pan: float = 0.0,
+    tilt: float = 0.0,
+    origin_ns: int = 0,
+    layout_rotation_hz: float | None = None,
 ) -> ScanBlock:
+    """One LaserScan as a one-scan block. t = stamp − `origin_ns`; beam_time: the LMS beam
+    layout (interlace included) at `layout_rotation_hz` when given and the beams are an LMS
+    variant (our own recordings), else uniform steps of time_increment."""
     ranges = np.asarray(msg.ranges, dtype=np.float64)
     n = ranges.size
     bad = ~np.isfinite(ranges) | (ranges < msg.range_min) | (ranges > msg.range_max)
     ranges = np.where(bad, np.nan, ranges)
     angles = float(msg.angle_min) + np.arange(n) * float(msg.angle_increment)
+    beam_time = np.arange(n) * float(msg.time_increment)
+    variant = P.VARIANT_BY_COUNT.get(n)
+    if layout_rotation_hz is not None and variant is not None:
+        layout = beam_layout(*variant, rotation_hz=layout_rotation_hz)
+        if np.allclose(layout.angles, angles, atol=1e-5):
+            angles, beam_time = layout.angles, layout.beam_time
+    stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
     return ScanBlock(
-        t=np.array([_seconds(msg.header.stamp)]),
+        t=np.array([(stamp_ns - origin_ns) * 1e-9]),
         ranges=ranges[None, :],
         angles=angles,
         pan=np.array([pan]),
         tilt=np.array([tilt]),
-        beam_time=np.arange(n) * float(msg.time_increment),
+        beam_time=beam_time,
         meta={**meta, "frame_id": str(msg.header.frame_id)},
     )
 
@@ -549,6 +745,8 @@ def _pan_tilt(names: list[str], positions: list[float]) -> tuple[float, float]:
 def import_bag(path: str | Path, *, scan_topic: str | None = None) -> Iterator[ScanBlock]:
     """LaserScan messages of a ROS 1 or ROS 2 bag as one-scan blocks; pan/tilt from JointState
     (joints named like 'pan'/'yaw' and 'tilt'/'pitch'/'nod'), interpolated at each scan's stamp.
+    The tilt joint is read in the REP 103 sign (right-handed about +y: positive looks down) and
+    converted with `ros_frames.rep103_tilt`.
 
     Ranges outside [range_min, range_max] and non-finite ones become NaN; scans whose stamp
     does not increase are skipped (logged).
@@ -580,7 +778,8 @@ def import_bag(path: str | Path, *, scan_topic: str | None = None) -> Iterator[S
         for conn, _, raw in reader.messages(connections=joints):
             js = reader.deserialize(raw, conn.msgtype)
             jt.append(_seconds(js.header.stamp))
-            jp.append(_pan_tilt(list(js.name), list(js.position)))
+            pan, position = _pan_tilt(list(js.name), list(js.position))
+            jp.append((pan, float(RF.rep103_tilt(position))))  # ROS joints: REP 103 sign
         order = np.argsort(jt) if jt else np.zeros(0, int)
         jt_arr = np.asarray(jt)[order]
         jp_arr = np.asarray(jp).reshape(-1, 2)[order]

@@ -221,7 +221,8 @@ def test_bag_import(tmp_path: Path, ros1: bool) -> None:
     want[:, 5:7] = np.nan  # inf and below range_min: no return
     np.testing.assert_array_equal(got.ranges, want)
     np.testing.assert_allclose(got.angles[[0, 90, 180]], [-np.pi / 2, 0, np.pi / 2], atol=1e-6)
-    np.testing.assert_allclose(got.tilt, -0.1 * (np.arange(4) + 0.5), atol=1e-6)  # interpolated
+    # interpolated, and the joint's REP 103 sign (positive looks down) is the workbench's -tilt
+    np.testing.assert_allclose(got.tilt, 0.1 * (np.arange(4) + 0.5), atol=1e-6)
     np.testing.assert_allclose(got.pan, 0.05 * (np.arange(4) + 0.5), atol=1e-6)
 
 
