@@ -220,9 +220,12 @@ class RosEncoder:
     frame_id : str
         The LaserScan frame.
 
-    Stamps are epoch times: `origin_ns` + the scan's device time, the origin fixed by the first
-    scan (its host receive time, else the wall clock, minus its device time); a source whose
-    times are epoch times already (the client's host clock) gets origin 0.
+    origin_ns : int, optional
+        Epoch nanoseconds of device time 0 (an export: the run's start minus its first scan time).
+
+    Stamps are epoch times: `origin_ns` + the scan's device time; unless given, the origin is
+    fixed by the first scan (its host receive time, else the wall clock, minus its device time);
+    a source whose times are epoch times already (the client's host clock) gets origin 0.
     """
 
     def __init__(
@@ -232,6 +235,7 @@ class RosEncoder:
         robot_description: str | None = None,
         joint_states: bool = True,
         frame_id: str = RF.FRAME_LASER,
+        origin_ns: int | None = None,
     ) -> None:
         from mcap_ros2._dynamic import serialize_dynamic
 
@@ -239,7 +243,7 @@ class RosEncoder:
         self.robot_description = robot_description or RF.turret_urdf(self.mount)
         self.joint_states = joint_states
         self.frame_id = frame_id
-        self.origin_ns: int | None = None
+        self.origin_ns: int | None = origin_ns
         self._encoders: dict[str, Any] = {}
         self._serialize = serialize_dynamic
         self._seq = 0
@@ -254,8 +258,10 @@ class RosEncoder:
         return Encoded(topic, datatype, "ros2msg", text.encode(), "cdr", data, log_ns, seq)
 
     def static(self, now_ns: int | None = None) -> list[Encoded]:
-        """/tf_static (map → odom, turret_tilt → laser) and /robot_description, at `now_ns`."""
-        now_ns = time.time_ns() if now_ns is None else now_ns
+        """/tf_static (map → odom, turret_tilt → laser) and /robot_description, at `now_ns`
+        (default: the clock origin when it is fixed, else now)."""
+        if now_ns is None:
+            now_ns = time.time_ns() if self.origin_ns is None else self.origin_ns
         stamp = _stamp_ns(now_ns)
         return [
             self.encode(
@@ -369,8 +375,9 @@ class Recorder:
         Write the turret's pan/tilt as JointState (False for a bare LMS, whose pan/tilt are 0).
     frame_id : str
         The LaserScan frame.
-    mount, robot_description :
-        As for `RosEncoder`: the frames on /tf and the URDF on /robot_description.
+    mount, robot_description, origin_ns :
+        As for `RosEncoder` (`self.encoder`): the frames on /tf, the URDF on /robot_description,
+        the clock origin.
     listeners : list of callables, optional
         Each gets every `Encoded` message written (a live view shows what is recorded).
     """
@@ -387,6 +394,7 @@ class Recorder:
         mount: Mount | None = None,
         robot_description: str | None = None,
         listeners: list[Any] | None = None,
+        origin_ns: int | None = None,
     ) -> None:
         from mcap.writer import CompressionType, Writer
 
@@ -405,7 +413,9 @@ class Recorder:
             robot_description=robot_description,
             joint_states=joint_states,
             frame_id=frame_id,
+            origin_ns=origin_ns,
         )
+        self._clock_written = False
         self.listeners = list(listeners or [])
         self.flush_interval = flush_interval
         self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
@@ -443,6 +453,11 @@ class Recorder:
         return self.encoder.joint_states
 
     @property
+    def topics(self) -> list[str]:
+        """The topics written so far."""
+        return sorted(self._channels)
+
+    @property
     def frame_id(self) -> str:
         return self.encoder.frame_id
 
@@ -478,14 +493,22 @@ class Recorder:
             listener(m)
 
     def put(self, messages: Any) -> None:
-        """Write already encoded messages (anything with the fields of `Encoded`, e.g. the
-        Foxglove map channels of `workbench.io.foxglove`)."""
+        """Write already encoded messages: `self.encoder.scans(...)` (what `write` does), or
+        anything with the fields of `Encoded`, e.g. the Foxglove map channels of
+        `workbench.io.foxglove`."""
         with self._lock:
             if self._closed:
                 msg = f"{self.path}: the recorder is closed"
                 raise RecordingError(msg)
+            if not self._clock_written and self.encoder.origin_ns is not None:
+                # before the chunk of the first scan: a reader meets it first
+                origin = str(self.encoder.origin_ns)
+                self._writer.add_metadata(CLOCK_METADATA, {"origin_ns": origin})
+                self._clock_written = True
             for m in messages:
                 self._put(m)
+                if m.topic == TOPIC_SCAN:
+                    self.scans += 1
             self._dirty = True
 
     def write(
@@ -501,16 +524,8 @@ class Recorder:
             if self._closed:
                 msg = f"{self.path}: the recorder is closed"
                 raise RecordingError(msg)
-            first = self.encoder.origin_ns is None
             messages = self.encoder.scans(block, telegram=telegram, measuring_mode=measuring_mode)
-            if first:  # before the chunk of the first scan: a reader meets it first
-                self._writer.add_metadata(
-                    CLOCK_METADATA, {"origin_ns": str(self.encoder.origin_ns)}
-                )
-            for m in messages:
-                self._put(m)
-            self.scans += block.n_scans
-            self._dirty = True
+        self.put(messages)
 
     def close(self) -> None:
         """Finish the file (summary and footer) and close it."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -14,12 +14,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Export INPUT (a range log .npz, a cloud .ply/.pcd/.las, a map .npz or a run "
         "directory) as FMT: clouds ply pcd las; range log rangelog; maps map geotiff asc png16 "
         "height-png obstacles-png nav2 nav2-raw nav2-scale obstacles-json geojson; meshes mesh-ply "
-        "obj stl glb (terrain mesh from a map, surface mesh from a cloud). The format defaults to "
-        "the suffix of --out. '--format all' writes the whole bundle into the folder --out. "
+        "obj stl glb (terrain mesh from a map, surface mesh from a cloud); a run directory also "
+        "mcap (--out run.mcap: its scans, /tf, URDF, cloud, height map, obstacle memory and "
+        "obstacles for Foxglove). The format defaults to the suffix of --out. '--format all' "
+        "writes the whole bundle (run.mcap included) into the folder --out. "
         "manifest.json beside the output lists every file with its hash.",
     )
     p.add_argument("input", type=Path, nargs="?", help="range log, cloud, map or run directory")
-    p.add_argument("--out", "-o", type=Path, help="output file (a folder for --format all)")
+    p.add_argument(
+        "--out",
+        "-o",
+        type=Path,
+        help="output file (a folder for --format all; a .mcap for the run in Foxglove)",
+    )
     p.add_argument("--format", "-f", dest="fmt", default=None, help="format name, or 'all'")
     p.add_argument("--list", action="store_true", help="list the formats and exit")
     p.add_argument(
@@ -39,6 +46,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--depth", type=int, default=None, help="Poisson octree depth (default 8)")
     p.add_argument("--robot", type=Path, default=None, help="robot config TOML (mount offsets)")
     p.set_defaults(run=run)
+
+
+MCAP_DESCRIPTION = (
+    "a run as one MCAP for Foxglove: scans, /tf, URDF, cloud, height map, memory, obstacles"
+)
+
+
+class Exported(NamedTuple):
+    """An output that is not in the format registry (the MCAP of a run): the fields of
+    `workbench.io.formats.Exported` that the manifest needs."""
+
+    format: str
+    paths: tuple[Path, ...]
+    info: dict[str, Any]
 
 
 def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
@@ -70,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.list:
         for f in formats().values():
             print(f"{f.name:15s} {' '.join(f.suffixes):12s} {f.kind:6s} {f.description}")
+        print(f"{'mcap':15s} {'.mcap':12s} {'run':6s} {MCAP_DESCRIPTION}")
         return 0
     if args.input is None or args.out is None:
         msg = "export needs INPUT and --out (or --list)"
@@ -83,7 +105,25 @@ def run(args: argparse.Namespace) -> int:
 
         mount = load_robot(args.robot).mount.to_mount()
     out = args.out
-    if args.fmt == "all":
+    wants_mcap = args.fmt == "mcap" or (args.fmt is None and out.suffix.lower() == ".mcap")
+    if wants_mcap or (args.fmt == "all" and args.input.is_dir()):
+        from workbench.commands._foxglove import export_run_mcap
+        from workbench.config import load_robot
+
+        if not args.input.is_dir():
+            msg = f"{args.input}: the MCAP export takes a run directory"
+            raise CommandError(msg)
+        robot = load_robot(args.robot)
+        mcap_out = out if wants_mcap else out / "run.mcap"
+        mcap_out.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            mcap_path, mcap_info = export_run_mcap(args.input, mcap_out, robot=robot)
+        except FileNotFoundError as err:
+            raise CommandError(str(err)) from err
+        mcap_result = Exported("mcap", (mcap_path,), mcap_info)
+    if wants_mcap:
+        results = [mcap_result]
+    elif args.fmt == "all":
         if not args.input.is_dir():
             msg = "--format all needs a run directory as INPUT"
             raise CommandError(msg)
@@ -91,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         if not results:
             msg = f"{args.input}: nothing to export (no range log, cloud or map found)"
             raise CommandError(msg)
+        results.append(mcap_result)
     else:
         if args.input.is_dir():
             run_dir = find_run(args.input)

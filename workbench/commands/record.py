@@ -22,7 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Record scans to an MCAP file with ROS 2 message encoding (opens in Foxglove "
         "and ros2 bag): LaserScan on /lms/scan, the exact LMS telegrams with their host receive "
         "time on /lms/telegram, JointState on /turret/joint_states and PoseStamped on /robot/pose "
-        "when the source knows them. The file is flushed every second; a recording cut by a "
+        "when the source knows them, /tf and /tf_static (map → odom → base_link → turret_pan → "
+        "turret_tilt → laser) and the turret's URDF on /robot_description; --map adds the live "
+        "map. The file is flushed every second; a recording cut by a "
         "crash or kill -9 replays up to its last chunk. Stops after --count scans, --duration "
         "seconds or Ctrl-C.",
     )
@@ -51,6 +53,22 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="device",
         help="LMS scan times: device scan index (default) or host receive time",
     )
+    p.add_argument("--robot", type=Path, default=None, help="robot TOML: mount, URDF (morcs1)")
+    p.add_argument(
+        "--map",
+        action="store_true",
+        help="map while recording and write the map channels too (Foxglove schemas: /map/cloud "
+        "PointCloud, /map/height and /map/obstacle_memory Grid, /map/obstacles SceneUpdate), "
+        "updated every --map-every s of data and at the end",
+    )
+    p.add_argument(
+        "--map-every", type=float, default=1.0, help="seconds of data between map updates (1)"
+    )
+    p.add_argument("--map-config", type=Path, default=None, help="map config TOML (--map)")
+    p.add_argument("--filter", default=None, help="filter of the map (--map; default the DAF)")
+    from workbench.commands._foxglove import add_live_argument
+
+    add_live_argument(p)
     p.set_defaults(run=run)
 
 
@@ -68,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
 
     from drivers.recording import Recorder
     from workbench.cli import CommandError
+    from workbench.commands._foxglove import RunPublisher, open_live, robot_description
+    from workbench.config import load_robot
 
     if args.count is not None and args.count < 1:
         msg = f"--count {args.count}: at least 1 scan"
@@ -79,7 +99,17 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(sig, _terminate)
     deadline = None if args.duration is None else time.monotonic() + args.duration
     written = 0
+    robot = load_robot(args.robot)
+    ros = {"mount": robot.mount.to_mount(), "robot_description": robot_description(robot)}
+    live_map = None
+    if args.map:
+        from workbench.commands._acquisition import LiveMap
+
+        live_map = LiveMap(robot, args.map_config, filter_name=args.filter)
     with contextlib.ExitStack() as stack:
+        live = open_live(args.live)
+        if live is not None:
+            stack.callback(live.close)
         if _is_lms_port(args.port):
             from drivers.lms2xx.client import LMS2xx
 
@@ -91,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
                 "clock": args.clock,
                 "command": " ".join(sys.argv),
             }
-            rec = stack.enter_context(Recorder(args.out, metadata=meta, joint_states=False))
+            rec = stack.enter_context(Recorder(args.out, metadata=meta, joint_states=False, **ros))
             scans = lms.stream(args.count, clock=args.clock)
 
             def write(block: object) -> None:
@@ -102,18 +132,32 @@ def run(args: argparse.Namespace) -> int:
 
             scans = stack.enter_context(open_source(args.port))
             rec = stack.enter_context(
-                Recorder(args.out, metadata={"source": args.port, "command": " ".join(sys.argv)})
+                Recorder(
+                    args.out, metadata={"source": args.port, "command": " ".join(sys.argv)}, **ros
+                )
             )
 
             def write(block: object) -> None:
                 rec.write(block)  # type: ignore[arg-type]
 
+        if live is not None:  # the live view shows what is recorded
+            live.publish_all(rec.encoder.static())
+            rec.listeners.append(live.publish)
+        publisher = RunPublisher(
+            rec.encoder,
+            [rec.put],
+            pipeline=None if live_map is None else live_map.pipe,
+            map_every=args.map_every,
+        )
         bar = stack.enter_context(
             tqdm(total=args.count, unit="scan", file=sys.stderr, disable=None)
         )
         try:
             for block in scans:
                 write(block)
+                if live_map is not None:
+                    live_map.push(block)
+                    publisher.push(block, scans=False)
                 written += block.n_scans
                 bar.update(block.n_scans)
                 if args.count is not None and written >= args.count:
@@ -122,6 +166,8 @@ def run(args: argparse.Namespace) -> int:
                     break
         except KeyboardInterrupt:
             print("workbench record: interrupted, closing the recording", file=sys.stderr)
+        if live_map is not None and written:
+            publisher.finish()
         extra = ""
         if _is_lms_port(args.port):
             c = lms.counters
