@@ -257,6 +257,17 @@ class RosEncoder:
         data = self._encoders[datatype](message)
         return Encoded(topic, datatype, "ros2msg", text.encode(), "cdr", data, log_ns, seq)
 
+    def channels(self) -> list[Encoded]:
+        """Every topic this encoder writes, as messages without data (to advertise a live view's
+        channels before the first scan)."""
+        topics = [t for t in _TOPIC_TYPES if t != TOPIC_TELEGRAM]
+        if not self.joint_states:
+            topics.remove(TOPIC_JOINTS)
+        return [
+            Encoded(t, _TOPIC_TYPES[t], "ros2msg", MSGDEFS[_TOPIC_TYPES[t]].encode(), "cdr", b"", 0)
+            for t in topics
+        ]
+
     def static(self, now_ns: int | None = None) -> list[Encoded]:
         """/tf_static (map → odom, turret_tilt → laser) and /robot_description, at `now_ns`
         (default: the clock origin when it is fixed, else now)."""

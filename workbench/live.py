@@ -65,6 +65,7 @@ class _Listener:
     def on_subscribe(self, client: Any, channel: Any) -> None:
         # after the subscription is in place: resend the latched message of the channel
         threading.Timer(0.05, self.server._relatch, args=(str(channel.topic),)).start()
+        self.server._subscribed.set()
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
         return None
@@ -93,6 +94,7 @@ class LiveServer:
         self._channels: dict[str, Any] = {}
         self._latched: dict[str, tuple[bytes, int]] = {}
         self._lock = threading.Lock()
+        self._subscribed = threading.Event()
         try:
             self.server = foxglove.start_server(
                 name=name,
@@ -134,6 +136,21 @@ class LiveServer:
             self._channels[m.topic] = channel
         return channel
 
+    def advertise(self, specs: Any) -> None:
+        """Announce channels before their first message (`specs`: messages whose data is
+        ignored), so a client can subscribe to everything before a run starts."""
+        with self._lock:
+            for m in specs:
+                self._channel(m)
+
+    def wait_for_client(self, timeout: float | None = None, *, settle: float = 0.5) -> bool:
+        """Block until a client subscribes to a channel (then `settle` s more, for the rest of
+        its subscriptions); False on timeout."""
+        if not self._subscribed.wait(timeout):
+            return False
+        threading.Event().wait(settle)
+        return True
+
     def publish(self, m: Any) -> None:
         """Send one message to every client subscribed to its topic."""
         with self._lock:
@@ -154,8 +171,11 @@ class LiveServer:
         if latched is not None and channel is not None:
             channel.log(latched[0], log_time=latched[1])
 
-    def close(self) -> None:
-        """Stop the server (clients are disconnected)."""
+    def close(self, *, linger: float = 1.0) -> None:
+        """Stop the server (clients are disconnected); when a client is subscribed, first give
+        the messages still queued `linger` seconds to reach it (the sdk drops them on stop)."""
         server, self.server = getattr(self, "server", None), None
         if server is not None:
+            if self._subscribed.is_set() and linger > 0:
+                threading.Event().wait(linger)
             server.stop()

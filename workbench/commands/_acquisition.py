@@ -262,13 +262,16 @@ def acquire_and_write(
     inputs: dict[str, str],
     quiet: bool = False,
     live_map: LiveMap | None = None,
+    publisher: Any = None,
 ) -> dict[str, Any]:
     """Run `acq` (a `drivers.acquire.Acquisition`) via `via`, write the run directory, return
     the results recorded in the manifest.
 
     With `live_map`, every block the acquisition yields is mapped as it arrives (the bar shows
     the obstacles so far); DIR/map.npz and DIR/obstacles.json are written at the end and the
-    map's summary is ``manifest.results["map"]`` (and `live_map.summary`)."""
+    map's summary is ``manifest.results["map"]`` (and `live_map.summary`). A `publisher`
+    (`workbench.commands._foxglove.RunPublisher`, --live) gets every block after the map and
+    the finished map at the end."""
     import numpy as np
     from tqdm import tqdm
 
@@ -290,12 +293,15 @@ def acquire_and_write(
         leave=False,
     )
     on_block = None
-    if live_map is not None:
+    if live_map is not None or publisher is not None:
 
         def on_block(blk: Any) -> None:
-            live_map.push(blk)
-            if not quiet:
-                bar.set_postfix(live_map.postfix(), refresh=False)
+            if live_map is not None:
+                live_map.push(blk)
+                if not quiet:
+                    bar.set_postfix(live_map.postfix(), refresh=False)
+            if publisher is not None:
+                publisher.push(blk)
 
     start = time.perf_counter()
     try:
@@ -352,6 +358,8 @@ def acquire_and_write(
         }
     if live_map is not None:
         live_map.write(out_dir, manifest, source=f"live {command} ({via})")
+        if publisher is not None:
+            publisher.finish(live_map.pipe.finish())
     manifest.results.update({command: results})
     manifest.write()
     return results

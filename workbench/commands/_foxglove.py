@@ -39,18 +39,30 @@ def robot_description(robot: Any) -> str:
     )
 
 
-def add_live_argument(p: argparse.ArgumentParser) -> None:
+def add_live_argument(p: argparse.ArgumentParser, *, wait: bool = True) -> None:
     p.add_argument(
         "--live",
         metavar="[HOST:]PORT",
         default=None,
         help="serve a Foxglove WebSocket live view (scans, /tf, URDF, map) on PORT, bound to "
-        "HOST (default 127.0.0.1); open ws://HOST:PORT in the Foxglove app",
+        "HOST (default 127.0.0.1; PORT 0 = any free port); open ws://HOST:PORT in the Foxglove "
+        "app (Open connection → Foxglove WebSocket)",
     )
+    if wait:
+        p.add_argument(
+            "--live-wait",
+            action="store_true",
+            help="with --live: start the run once a Foxglove client has subscribed",
+        )
 
 
-def open_live(text: str | None) -> Any:
-    """A started `workbench.live.LiveServer` for a --live value, or None; prints its URL."""
+def open_live(
+    text: str | None, *, encoder: Any = None, maps: bool = False, wait: bool = False
+) -> Any:
+    """A started `workbench.live.LiveServer` for a --live value, or None; prints its URL.
+
+    With `encoder`, its static messages (/tf_static, the URDF) are published and its channels
+    (and with `maps` the map channels) advertised; `wait` blocks until a client subscribes."""
     if text is None:
         return None
     import sys
@@ -68,6 +80,16 @@ def open_live(text: str | None) -> Any:
         file=sys.stderr,
         flush=True,
     )
+    if encoder is not None:
+        server.advertise(encoder.channels())
+        server.publish_all(encoder.static())
+    if maps:
+        from workbench.io.foxglove import channels
+
+        server.advertise(channels())
+    if wait:
+        print("live view: waiting for a client to subscribe", file=sys.stderr, flush=True)
+        server.wait_for_client()
     return server
 
 

@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "DIR/ground_truth.npz and DIR/manifest.json. Unless --no-map, every block is mapped live "
         "as it arrives (filter chain, per-beam geometry, height map, terrain, obstacle memory; the "
         "progress bar shows the obstacles so far): DIR/map.npz and DIR/obstacles.json, the same "
-        "as `workbench map --input DIR/scans.npz` with the same filter and map config.",
+        "as `workbench map --input DIR/scans.npz` with the same filter and map config. --live "
+        "shows the scans and the map in Foxglove while the robot drives.",
     )
     p.add_argument("--path", type=Path, default=None, help="path TOML (default: the scene's)")
     p.add_argument(
@@ -33,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_common_arguments(p)
     add_map_arguments(p)
+    from workbench.commands._foxglove import add_live_argument
+
+    add_live_argument(p)
     p.set_defaults(run=run)
 
 
@@ -71,18 +75,33 @@ def run(args: argparse.Namespace) -> int:
             filters_path=args.filters,
         )
     print(acq.describe())
-    results = acquire_and_write(
-        acq,
-        args.out,
-        command="drive",
-        via=via,
-        inputs={
-            "scene": scene.source,
-            "path": str(args.path) if args.path else f"default for {scene.name}",
-            "via": via,
-        },
-        live_map=live_map,
-    )
+    live = publisher = None
+    if args.live is not None:
+        from drivers.recording import RosEncoder
+        from workbench.commands._foxglove import RunPublisher, open_live, robot_description
+
+        encoder = RosEncoder(mount=acq.mount, robot_description=robot_description(robot))
+        live = open_live(args.live, encoder=encoder, maps=live_map is not None, wait=args.live_wait)
+        publisher = RunPublisher(
+            encoder, [live.publish_all], pipeline=None if live_map is None else live_map.pipe
+        )
+    try:
+        results = acquire_and_write(
+            acq,
+            args.out,
+            command="drive",
+            via=via,
+            inputs={
+                "scene": scene.source,
+                "path": str(args.path) if args.path else f"default for {scene.name}",
+                "via": via,
+            },
+            live_map=live_map,
+            publisher=publisher,
+        )
+    finally:
+        if live is not None:
+            live.close()
     print_summary(args.out, results)
     if live_map is not None:
         print_map_summary(live_map)

@@ -14,7 +14,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "sim://SCENE.toml, replay://RUN.mcap, lms:///dev/ttyUSB0) through a filter chain, the "
         "per-beam geometry and the maps of eq. (7), (11)-(13), scan by scan as the robot would. "
         "Writes DIR/map.npz (layers height, height_smoothed, gradient, memory, hits, last_hit, "
-        "unknown), DIR/obstacles.json and DIR/manifest.json, and prints a summary.",
+        "unknown), DIR/obstacles.json and DIR/manifest.json, and prints a summary. --live "
+        "shows the scans and the map in Foxglove as they are made.",
     )
     p.add_argument("--input", "-i", required=True, help="range log, recording or source URL")
     p.add_argument("--out", "-o", type=Path, required=True, help="run directory to write")
@@ -41,6 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--max-obstacles", type=int, default=20, help="obstacles listed in the summary (20)"
     )
+    from workbench.commands._foxglove import add_live_argument
+
+    add_live_argument(p)
     p.set_defaults(run=run)
 
 
@@ -64,6 +68,18 @@ def _source(text: str) -> tuple[str, int | None]:
             total = None
         return (text if "://" in text else f"npz://{text}"), total
     return text, total
+
+
+def _live_view(args: argparse.Namespace, robot: object, pipe: object) -> tuple[object, object]:
+    """With --live: the server and the publisher of the scans and the map as they come."""
+    if args.live is None:
+        return None, None
+    from drivers.recording import RosEncoder
+    from workbench.commands._foxglove import RunPublisher, open_live, robot_description
+
+    encoder = RosEncoder(mount=robot.mount.to_mount(), robot_description=robot_description(robot))
+    live = open_live(args.live, encoder=encoder, maps=True, wait=args.live_wait)
+    return live, RunPublisher(encoder, [live.publish_all], pipeline=pipe)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,15 +113,24 @@ def run(args: argparse.Namespace) -> int:
 
     from drivers.sources import open_source
 
+    live, publisher = _live_view(args, robot, pipe)
     started = time.perf_counter()
-    with (
-        open_source(url) as blocks,
-        tqdm(total=total, desc="map", unit="scan", leave=False) as bar,
-    ):
-        for block in blocks:
-            pipe.push(block)
-            bar.update(block.n_scans)
-    layers = pipe.finish()
+    try:
+        with (
+            open_source(url) as blocks,
+            tqdm(total=total, desc="map", unit="scan", leave=False) as bar,
+        ):
+            for block in blocks:
+                pipe.push(block)
+                if publisher is not None:
+                    publisher.push(block)
+                bar.update(block.n_scans)
+        layers = pipe.finish()
+        if publisher is not None and pipe.stats.scans_mapped:
+            publisher.finish(layers)
+    finally:
+        if live is not None:
+            live.close()
     elapsed = time.perf_counter() - started
     if pipe.stats.scans_mapped == 0:
         msg = f"{args.input}: the source yielded no scans"

@@ -107,9 +107,6 @@ def run(args: argparse.Namespace) -> int:
 
         live_map = LiveMap(robot, args.map_config, filter_name=args.filter)
     with contextlib.ExitStack() as stack:
-        live = open_live(args.live)
-        if live is not None:
-            stack.callback(live.close)
         if _is_lms_port(args.port):
             from drivers.lms2xx.client import LMS2xx
 
@@ -140,8 +137,9 @@ def run(args: argparse.Namespace) -> int:
             def write(block: object) -> None:
                 rec.write(block)  # type: ignore[arg-type]
 
+        live = open_live(args.live, encoder=rec.encoder, maps=args.map, wait=args.live_wait)
         if live is not None:  # the live view shows what is recorded
-            live.publish_all(rec.encoder.static())
+            stack.callback(live.close)
             rec.listeners.append(live.publish)
         publisher = RunPublisher(
             rec.encoder,

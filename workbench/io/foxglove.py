@@ -19,6 +19,7 @@ __all__ = [
     "TOPIC_MEMORY",
     "TOPIC_OBSTACLES",
     "FoxgloveMessage",
+    "channels",
     "cloud_message",
     "grid_message",
     "map_messages",
@@ -218,4 +219,24 @@ def map_messages(layers: Any, log_ns: int, *, frame: str = FRAME) -> list[Foxglo
     if "memory" in layers.layers:
         out.append(grid_message(layers, "memory", log_ns, frame=frame))
     out.append(obstacles_message(layers, log_ns, frame=frame))
+    return out
+
+
+def channels() -> list[FoxgloveMessage]:
+    """The four map channels as messages without data (to advertise them before a run)."""
+    from foxglove.messages import Grid, PointCloud, SceneUpdate
+
+    out = []
+    for topic, cls in (
+        (TOPIC_CLOUD, PointCloud),
+        (TOPIC_HEIGHT, Grid),
+        (TOPIC_MEMORY, Grid),
+        (TOPIC_OBSTACLES, SceneUpdate),
+    ):
+        schema = cls.get_schema()
+        out.append(
+            FoxgloveMessage(
+                topic, schema.name, schema.encoding, bytes(schema.data), "protobuf", b"", 0
+            )
+        )
     return out

@@ -1,0 +1,172 @@
+"""The live view: a Foxglove WebSocket client (the `websockets` package) connects to
+`workbench map --live` and `workbench virtual-lms --live`, subscribes and decodes what comes."""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import json
+import os
+import struct
+import subprocess
+import sys
+import threading
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests.conftest import REPO
+from workbench.live import LiveServerError, parse_live
+
+websockets = pytest.importorskip("websockets")
+pytest.importorskip("mcap_protobuf")
+
+
+def _decoder(channel: dict[str, Any]) -> Any:
+    from mcap.records import Schema
+    from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
+    from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
+
+    text = channel["schema"]
+    data = base64.b64decode(text) if channel["schemaEncoding"] == "protobuf" else text.encode()
+    schema = Schema(id=1, name=channel["schemaName"], encoding=channel["schemaEncoding"], data=data)
+    factory = Ros2Decoders() if channel["encoding"] == "cdr" else ProtobufDecoders()
+    return factory.decoder_for(channel["encoding"], schema)
+
+
+async def _collect(url: str, until: Any, *, seconds: float = 120.0) -> dict[str, list[Any]]:
+    """Subscribe to every advertised channel; decode messages until `until(got)` or the server
+    closes; {topic: [decoded]}."""
+    got: dict[str, list[Any]] = defaultdict(list)
+    channels: dict[int, dict[str, Any]] = {}
+    subscriptions: dict[int, int] = {}
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"]) as ws:
+        assert ws.subprotocol == "foxglove.sdk.v1"
+        try:
+            async with asyncio.timeout(seconds):
+                async for raw in ws:
+                    if isinstance(raw, str):
+                        msg = json.loads(raw)
+                        if msg["op"] == "advertise":
+                            subs = []
+                            for ch in msg["channels"]:
+                                sub = len(subscriptions) + 1
+                                subscriptions[sub] = ch["id"]
+                                channels[ch["id"]] = {**ch, "decode": _decoder(ch)}
+                                subs.append({"id": sub, "channelId": ch["id"]})
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                        continue
+                    opcode, sub = struct.unpack_from("<BI", raw)
+                    if opcode != 1:  # message data
+                        continue
+                    ch = channels[subscriptions[sub]]
+                    got[ch["topic"]].append(ch["decode"](raw[13:]))
+                    if until(got):
+                        break
+        except websockets.ConnectionClosed:
+            pass
+    return dict(got)
+
+
+def _start(args: list[str]) -> tuple[subprocess.Popen[str], str]:
+    """Run a workbench command; return it and the live view's URL from its stderr."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "workbench.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=REPO,
+    )
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        if line.startswith("live view: ws://"):
+            url = line.split()[2]
+            break
+    else:
+        proc.wait()
+        pytest.fail(f"no live view URL; exit {proc.returncode}")
+    threading.Thread(target=proc.stderr.read, daemon=True).start()  # keep the pipe drained
+    return proc, url
+
+
+def test_parse_live() -> None:
+    assert parse_live("8765") == ("127.0.0.1", 8765)
+    assert parse_live("0.0.0.0:0") == ("0.0.0.0", 0)
+    with pytest.raises(LiveServerError, match=r"--live 'x:y': expected \[HOST:\]PORT"):
+        parse_live("x:y")
+    with pytest.raises(LiveServerError, match=r"--live '70000'"):
+        parse_live("70000")
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["map", "--input", "sim://configs/scenes/yard.toml?seconds=3&seed=2"],
+        ["drive", "--seconds", "2", "--via", "inprocess", "--seed", "2"],
+    ],
+    ids=["map", "drive"],
+)
+def test_live_view_sends_scans_and_map_updates(tmp_path: Path, command: list[str]) -> None:
+    out = tmp_path / "run"
+    proc, url = _start([*command, "--out", str(out), "--live", "127.0.0.1:0", "--live-wait"])
+    try:
+        got = asyncio.run(_collect(url, lambda got: False))
+    finally:
+        stdout, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stdout
+    scans = got["/lms/scan"]
+    assert len(scans) >= 50  # 2-3 s at 37.5 Hz, as they were mapped
+    assert len(scans[0].ranges) == 361
+    assert scans[0].time_increment == pytest.approx(1 / 54000, rel=1e-6)
+    assert {len(m.transforms) for m in got["/tf"]} == {3}
+    assert "turret_tilt_joint" in got["/robot_description"][0].data
+    joints = got["/turret/joint_states"]
+    assert joints[0].position[1] == pytest.approx(np.deg2rad(45))  # REP 103: looks down
+    heights = got["/map/height"]
+    assert len(heights) >= 2  # while mapping, and the final map
+    final = heights[-1]
+    from workbench.io.mapfile import load_map
+
+    layers = load_map(out / "map.npz")
+    assert final.column_count == layers.shape[0]
+    rows = np.frombuffer(final.data, "<f4").reshape(-1, final.column_count)
+    np.testing.assert_array_equal(rows.T, layers.layers["height"].astype(np.float32))
+    assert got["/map/obstacles"] and got["/map/cloud"]
+
+
+def test_virtual_lms_live_view_shows_what_the_device_sends() -> None:
+    from drivers.lms2xx.client import LMS2xx
+
+    proc, url = _start(["virtual-lms", "--tcp", "0", "--live", "127.0.0.1:0", "--unpaced"])
+    try:
+        assert proc.stdout is not None
+        port = proc.stdout.readline().strip()
+        assert port.startswith("socket://")
+        received: dict[str, list[Any]] = {}
+        sent = []
+
+        def client() -> None:
+            received.update(asyncio.run(_collect(url, lambda got: len(got["/lms/scan"]) >= 5)))
+
+        listener = threading.Thread(target=client)
+        listener.start()
+        with LMS2xx(port, baud=500000) as lms:
+            while listener.is_alive():
+                sent.extend(lms.stream(5))
+        listener.join()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    scans = received["/lms/scan"]
+    assert len(scans) >= 5
+    ranges = np.array(scans[-1].ranges, np.float64)
+    # the virtual device sends cm: the live view shows the source's ranges before rounding
+    finite = np.isfinite(ranges)
+    assert finite.mean() > 0.5
+    nearest = min(sent, key=lambda b: np.nanmean(np.abs(b.ranges[0][finite] - ranges[finite])))
+    np.testing.assert_allclose(nearest.ranges[0][finite], ranges[finite], atol=0.011)
