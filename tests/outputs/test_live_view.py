@@ -43,7 +43,7 @@ async def _collect(url: str, until: Any, *, seconds: float = 120.0) -> dict[str,
     got: dict[str, list[Any]] = defaultdict(list)
     channels: dict[int, dict[str, Any]] = {}
     subscriptions: dict[int, int] = {}
-    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"]) as ws:
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
         assert ws.subprotocol == "foxglove.sdk.v1"
         try:
             async with asyncio.timeout(seconds):

@@ -45,7 +45,37 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--depth", type=int, default=None, help="Poisson octree depth (default 8)")
     p.add_argument("--robot", type=Path, default=None, help="robot config TOML (mount offsets)")
+    p.add_argument(
+        "--crs",
+        default=None,
+        metavar="EPSG:N",
+        help="georeference the GIS outputs (GeoTIFF, ASCII grid, LAS, GeoJSON in WGS 84, "
+        "GeoPackage) in this projected CRS; default: one local engineering frame for all",
+    )
+    p.add_argument(
+        "--origin",
+        default=None,
+        metavar="E,N[,HEADING]",
+        help="with --crs: where the map frame's (0, 0) lies (metres of the CRS) and the map's +x "
+        "axis, degrees counter-clockwise from grid east (default 0,0,0)",
+    )
     p.set_defaults(run=run)
+
+
+def _georef(args: argparse.Namespace) -> Any:
+    from workbench.cli import CommandError
+    from workbench.io.georef import Georef, GeorefError, parse_origin
+
+    if args.crs is None and args.origin is None:
+        return None
+    if args.crs is None:
+        msg = f"--origin {args.origin} needs --crs (the CRS its metres are in, e.g. EPSG:32633)"
+        raise CommandError(msg)
+    try:
+        e, n, heading = parse_origin(args.origin) if args.origin else (0.0, 0.0, 0.0)
+        return Georef(crs=args.crs, easting=e, northing=n, heading=heading)
+    except GeorefError as err:
+        raise CommandError(str(err)) from err
 
 
 MCAP_DESCRIPTION = (
@@ -105,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
 
         mount = load_robot(args.robot).mount.to_mount()
     out = args.out
+    georef = _georef(args)
     wants_mcap = args.fmt == "mcap" or (args.fmt is None and out.suffix.lower() == ".mcap")
     if wants_mcap or (args.fmt == "all" and args.input.is_dir()):
         from workbench.commands._foxglove import export_run_mcap
@@ -127,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         if not args.input.is_dir():
             msg = "--format all needs a run directory as INPUT"
             raise CommandError(msg)
-        results = export_bundle(args.input, out, mount=mount)
+        results = export_bundle(args.input, out, mount=mount, georef=georef)
         if not results:
             msg = f"{args.input}: nothing to export (no range log, cloud or map found)"
             raise CommandError(msg)
@@ -156,6 +187,13 @@ def run(args: argparse.Namespace) -> int:
         opts = _options(args, fmt)
         if mount is not None:
             opts["mount"] = mount
+        if georef is not None:
+            from workbench.io.georef import georeference
+
+            if hasattr(obj, "layers"):
+                obj = georeference(obj, georef)
+            if fmt.name == "las":
+                opts["georef"] = georef
         results = [export(obj, out, fmt.name, **opts)]
     run_dir_path = _manifest_dir(args.input, out, args.fmt == "all")
     manifest = Manifest(

@@ -379,11 +379,22 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
 _LAS_STANDARD = {"x", "y", "z", "time", "red", "green", "blue"}
 
 
-def write_las(path: str | Path, cloud: dict[str, np.ndarray], *, scale: float = 1e-4) -> Path:
+def write_las(
+    path: str | Path,
+    cloud: dict[str, np.ndarray],
+    *,
+    scale: float = 1e-4,
+    georef: Any = None,
+    time_origin: float | None = None,
+) -> Path:
     """Write LAS 1.4 (point format 6, or 7 with colours) with laspy.
 
     Coordinates are stored as integers of `scale` metres (0.1 mm) from an offset at the
-    cloud's floor metre; `time` becomes gps_time (s); `class` the ASPRS classification
+    cloud's floor metre, placed by `georef` (`workbench.io.georef.Georef`: x, y → E, N of its
+    CRS); the CRS (or the local engineering frame) is an OGC WKT VLR with the global-encoding WKT
+    bit set. `time` becomes gps_time: with `time_origin` (Unix seconds of time 0, e.g. the run's
+    start) adjusted standard GPS time (global encoding bit 0), else seconds as they are (GPS
+    week time); `class` the ASPRS classification
     (unknown → 1, ground → 2, obstacle → 64); a point the filter removed (`keep` = 0) is
     classification 7 (noise) with the withheld flag; the beam angle is also the scan angle.
     Every other field is an extra-bytes dimension with its own dtype, so nothing is lost.
@@ -393,8 +404,14 @@ def write_las(path: str | Path, cloud: dict[str, np.ndarray], *, scale: float = 
     path = Path(path)
     n = _check_cloud(cloud, str(path))
     colour = all(c in cloud for c in _COLOUR)
+    from workbench.io.georef import Georef, gps_time
+
+    georef = georef if georef is not None else Georef()
     header = laspy.LasHeader(point_format=7 if colour else 6, version="1.4")
+    header.vlrs.append(laspy.vlrs.known.WktCoordinateSystemVlr(georef.wkt()))
+    header.global_encoding.wkt = True
     xyz = np.column_stack([cloud["x"], cloud["y"], cloud["z"]]).astype(np.float64)
+    xyz[:, 0], xyz[:, 1] = georef.to_crs(xyz[:, 0], xyz[:, 1])
     header.offsets = np.floor(xyz.min(axis=0)) if n else np.zeros(3)
     header.scales = np.full(3, scale)
     extra = []
@@ -411,7 +428,11 @@ def write_las(path: str | Path, cloud: dict[str, np.ndarray], *, scale: float = 
     las = laspy.LasData(header)
     las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     if "time" in cloud:
-        las.gps_time = np.asarray(cloud["time"], np.float64)
+        seconds = np.asarray(cloud["time"], np.float64)
+        if time_origin is not None:
+            seconds = gps_time(time_origin + seconds, adjusted=True)
+            las.header.global_encoding.gps_time_type = laspy.header.GpsTimeType.STANDARD
+        las.gps_time = seconds
     classification = np.ones(n, np.uint8)
     if "class" in cloud:
         table = np.zeros(256, np.uint8)

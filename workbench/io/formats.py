@@ -289,11 +289,13 @@ def _w_pcd(
     )
 
 
-def _w_las(cloud: dict, path: Path, voxel=None, normals=None, scale=1e-4) -> Exported:
+def _w_las(
+    cloud: dict, path: Path, voxel=None, normals=None, scale=1e-4, georef=None, time_origin=None
+) -> Exported:
     from workbench.io.clouds import write_las
 
     cloud = _cloud_prep(cloud, voxel, normals)
-    write_las(path, cloud, scale=scale)
+    write_las(path, cloud, scale=scale, georef=georef, time_origin=time_origin)
     return Exported("las", [path], {**_info_cloud(cloud), "scale_m": scale, "version": "1.4"})
 
 
@@ -389,6 +391,14 @@ def _w_obstacles_json(layers: Any, path: Path) -> Exported:
 
     write_obstacles_json(path, layers)
     return Exported("obstacles-json", [path], {"obstacles": len(obstacle_records(layers))})
+
+
+def _w_gpkg(layers: Any, path: Path) -> Exported:
+    from workbench.io.gpkg import write_obstacles_gpkg
+    from workbench.io.obstacles import obstacle_records
+
+    write_obstacles_gpkg(path, layers)
+    return Exported("gpkg", [path], {"obstacles": len(obstacle_records(layers))})
 
 
 def _w_geojson(layers: Any, path: Path) -> Exported:
@@ -489,7 +499,7 @@ _fmt(
     "LAS 1.4 point format 6, fields as extra bytes",
     _w_las,
     _l_las,
-    (*_CLOUD_OPTS, "scale"),
+    (*_CLOUD_OPTS, "scale", "georef", "time_origin"),
 )
 _fmt(
     "rangelog",
@@ -569,8 +579,15 @@ _fmt(
     "geojson",
     (".geojson",),
     "map",
-    "obstacle footprints (GeoJSON polygons, map metres)",
+    "obstacle footprints (GeoJSON RFC 7946: WGS 84 when georeferenced, else map metres)",
     _w_geojson,
+)
+_fmt(
+    "gpkg",
+    (".gpkg",),
+    "map",
+    "obstacle footprints as a GeoPackage (the map's CRS)",
+    lambda layers, path: _w_gpkg(layers, path),
 )
 _fmt(
     "mesh-ply",

@@ -18,6 +18,7 @@ from workbench.manifest import jsonable
 
 __all__ = [
     "cell_footprint",
+    "obstacle_footprints",
     "obstacle_label_grid",
     "obstacle_records",
     "write_obstacles_geojson",
@@ -251,18 +252,43 @@ def write_obstacles_json(path: str | Path, layers: Any) -> Path:
     return write_text_atomic(path, json.dumps(doc, indent=2, allow_nan=False) + "\n")
 
 
-def write_obstacles_geojson(path: str | Path, layers: Any) -> Path:
-    """One GeoJSON Feature per obstacle: its cell outline as a (Multi)Polygon in map metres.
-
-    The map frame is a local metric frame, not WGS84; the FeatureCollection says so in its
-    `crs` member (the GeoJSON 2008 form QGIS and GDAL honour), taken from `layers.meta["crs"]`
-    when the map is georeferenced.
-    """
+def obstacle_footprints(layers: Any) -> list[tuple[dict[str, Any], list[Any]]]:
+    """(record, polygons in map metres) of every obstacle: `obstacle_records` and the outline of
+    its cells (`cell_footprint`)."""
     grid = obstacle_label_grid(layers)
-    features = []
+    out = []
     for rec in obstacle_records(layers):
         m, n = np.nonzero(grid == rec["id"])
-        polygons = cell_footprint(np.column_stack([m, n]), layers.origin, layers.cell)
+        out.append((rec, cell_footprint(np.column_stack([m, n]), layers.origin, layers.cell)))
+    return out
+
+
+def write_obstacles_geojson(path: str | Path, layers: Any) -> Path:
+    """One GeoJSON Feature per obstacle: its cell outline as a (Multi)Polygon (RFC 7946).
+
+    A georeferenced map (`workbench.io.georef`) gets WGS 84 longitude/latitude (via pyproj), as
+    RFC 7946 requires, and no `crs` member. A map in the local frame keeps its metres (GDAL reads
+    them at the same coordinates as the GeoTIFF's local frame), which a foreign member
+    `workbench_frame` says.
+    """
+    from workbench.io.georef import georef_of
+
+    georef = georef_of(layers)
+
+    def project(polygon: list[list[tuple[float, float]]]) -> list[list[tuple[float, float]]]:
+        out = []
+        for ring in polygon:
+            xy = np.asarray(ring, np.float64).reshape(-1, 2)
+            if georef.is_local:
+                a, b = georef.to_crs(xy[:, 0], xy[:, 1])
+            else:
+                a, b = georef.to_lonlat(xy[:, 0], xy[:, 1])
+            out.append(list(zip(np.ravel(a).tolist(), np.ravel(b).tolist(), strict=True)))
+        return out
+
+    features = []
+    for rec, polygons in obstacle_footprints(layers):
+        polygons = [project(p) for p in polygons]
         if not polygons:
             geometry = None
         elif len(polygons) == 1:
@@ -273,11 +299,8 @@ def write_obstacles_geojson(path: str | Path, layers: Any) -> Path:
             {"type": "Feature", "id": rec["id"], "geometry": geometry, "properties": rec}
         )
     doc: dict[str, Any] = {"type": "FeatureCollection", "features": features}
-    crs = layers.meta.get("crs")
-    doc["crs"] = {
-        "type": "name",
-        "properties": {"name": crs if crs else "local map frame (x east, y north, metres)"},
-    }
+    if georef.is_local:
+        doc["workbench_frame"] = "local map frame (x east, y north, metres), not WGS 84"
     return write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from workbench.io._atomic import atomic_path, write_text_atomic
+from workbench.io.georef import LOCAL_CRS_WKT, georef_of
 
 __all__ = [
     "NODATA",
@@ -31,10 +32,6 @@ __all__ = [
 ]
 
 NODATA = -9999.0
-#: a local metric frame (x east, y north, metres) for maps that are not georeferenced
-LOCAL_CRS_WKT = (
-    'LOCAL_CS["workbench map frame",UNIT["metre",1],AXIS["Easting",EAST],AXIS["Northing",NORTH]]'
-)
 
 
 class RasterError(ValueError):
@@ -64,7 +61,7 @@ def _layer(layers: Any, name: str, where: Path) -> np.ndarray:
 def _crs(layers: Any) -> Any:
     from rasterio.crs import CRS
 
-    crs = layers.meta.get("crs")
+    crs = georef_of(layers).crs
     return CRS.from_user_input(crs) if crs else CRS.from_wkt(LOCAL_CRS_WKT)
 
 
@@ -77,9 +74,10 @@ def write_geotiff(
 ) -> Path:
     """A float32 GeoTIFF DEM, one band per layer, unknown cells = `nodata`.
 
-    The transform puts the upper-left corner at (x_min, y_max) with square `cell` pixels; the CRS
-    is `layers.meta["crs"]` (anything rasterio accepts, e.g. "EPSG:32633") or a local metric
-    frame. Band descriptions name the layers; tags record cell, quantum and units.
+    The transform puts the upper-left corner at (x_min, y_max) with square `cell` pixels, placed
+    by the map's georeference (`workbench.io.georef`: origin and heading in its CRS; a rotated
+    transform when the heading is not 0); without one the CRS is the local metric frame.
+    Band descriptions name the layers; tags record cell, quantum and units.
     """
     import rasterio
     from affine import Affine
@@ -95,7 +93,8 @@ def write_geotiff(
         "count": len(bands),
         "dtype": "float32",
         "nodata": nodata,
-        "transform": Affine(layers.cell, 0.0, x_min, 0.0, -layers.cell, y_max),
+        "transform": georef_of(layers).affine()
+        @ Affine(layers.cell, 0.0, x_min, 0.0, -layers.cell, y_max),
         "crs": _crs(layers),
         "compress": "deflate",
     }
@@ -116,10 +115,18 @@ def write_geotiff(
 def write_ascii_grid(
     path: str | Path, layers: Any, *, layer: str = "height", nodata: float = NODATA
 ) -> Path:
-    """An ESRI ASCII grid (`.asc`, GDAL's AAIGrid): north-up rows, lower-left corner header."""
+    """An ESRI ASCII grid (`.asc`, GDAL's AAIGrid): north-up rows, lower-left corner header, and
+    the CRS in a `.prj` beside it (the local frame without one). The grid cannot be rotated: a
+    georeference with a heading is an error (use the GeoTIFF)."""
     path = Path(path)
     image = north_up(_layer(layers, layer, path))
+    georef = georef_of(layers)
+    if georef.rotated:
+        msg = f"{path}: an ESRI ASCII grid cannot be rotated (heading {math.degrees(georef.heading):g} deg); use the GeoTIFF"
+        raise RasterError(msg)
     x_min, _, y_min, _ = layers.extent()
+    x_min, y_min = (float(v) for v in georef.to_crs(x_min, y_min))
+    write_text_atomic(path.with_suffix(".prj"), georef.wkt() + "\n")
     n_y, n_x = image.shape
     lines = [
         f"ncols {n_x}",

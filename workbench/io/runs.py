@@ -31,6 +31,7 @@ BUNDLE: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("nav2/memory_scale.yaml", "nav2-scale", {}),
     ("obstacles.json", "obstacles-json", {}),
     ("obstacles.geojson", "geojson", {}),
+    ("obstacles.gpkg", "gpkg", {}),
     ("terrain.ply", "mesh-ply", {}),
     ("terrain.glb", "glb", {}),
     ("terrain.obj", "obj", {}),
@@ -150,22 +151,46 @@ def find_run(run_dir: str | Path) -> RunContents:
 
 
 def export_bundle(
-    run_dir: str | Path, out_dir: str | Path | None = None, *, mount: Any = None
+    run_dir: str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    mount: Any = None,
+    georef: Any = None,
 ) -> list[Any]:
     """Write every format of `BUNDLE` that the run can give into `out_dir` (default
     RUN_DIR/exports). Cloud formats need a cloud or range log, the others a map. Returns the
-    `Exported` records; formats without their input are skipped (and logged)."""
+    `Exported` records; formats without their input are skipped (and logged).
+
+    `georef` (`workbench.io.georef.Georef`) places every GIS output — GeoTIFF, ASCII grid, LAS,
+    GeoJSON, GeoPackage — in its CRS (default: the local frame for all); a rotated one skips the
+    ASCII grid, which cannot be rotated. LAS times are GPS times from the run's start."""
     from workbench.io.formats import export
+    from workbench.io.georef import georeference
 
     run = find_run(run_dir)
     out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "exports"
     cloud = run.load_cloud(mount)
     layers = run.load_map()
+    if layers is not None and georef is not None:
+        layers = georeference(layers, georef)
+    started = run.manifest.get("started")
+    t0 = 0.0
+    if started is not None and run.range_log is not None:
+        t0 = float(run.load_block().t[0])
     done = []
     for name, fmt, options in BUNDLE:
         source = cloud if fmt in ("ply", "pcd", "las") else layers
         if source is None:
             log.info("export bundle: no %s for %s", "cloud" if source is cloud else "map", name)
             continue
+        if fmt == "asc" and georef is not None and georef.rotated:
+            log.warning("export bundle: %s skipped: an ASCII grid cannot be rotated", name)
+            continue
+        if fmt == "las":
+            options = {
+                **options,
+                "georef": georef,
+                "time_origin": None if started is None else float(started) - t0,
+            }
         done.append(export(source, out_dir / name, fmt=fmt, **options))
     return done
