@@ -58,7 +58,7 @@ TOPIC_POSE = "/robot/pose"
 TOPIC_TF = "/tf"
 TOPIC_TF_STATIC = "/tf_static"
 TOPIC_ROBOT_DESCRIPTION = "/robot_description"
-#: /2: epoch stamps, JointState tilt in the REP 103 sign, /tf; /1 (until 2025-12): stamps = device
+#: /2: epoch stamps, JointState tilt in the REP 103 sign, /tf; /1 (earlier versions): stamps = device
 #: time, tilt in the workbench's sign, LaserScan time_increment 57x too small
 FORMAT = "workbench-recording/2"
 FORMAT_V1 = "workbench-recording/1"
