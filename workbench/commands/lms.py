@@ -41,7 +41,10 @@ def add_baud_option(p: argparse.ArgumentParser, *, switch: bool) -> None:
             "MORCS-1 over RS-422; 'keep' stays at the speed found, 9600 after power-on)",
         )
         p.add_argument(
-            "--robot", type=Path, default=None, help="robot TOML for the link speed (morcs1)"
+            "--robot",
+            type=Path,
+            default=None,
+            help="robot TOML: the link speed, mount and URDF (morcs1)",
         )
     else:
         p.add_argument(

@@ -49,7 +49,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="device",
         help="LMS scan times: device scan index (default) or host receive time",
     )
-    p.add_argument("--robot", type=Path, default=None, help="robot TOML: mount, URDF (morcs1)")
     p.add_argument(
         "--map",
         action="store_true",
