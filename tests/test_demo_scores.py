@@ -4,6 +4,7 @@ counted readings without a range as correct rejections)."""
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -40,10 +41,11 @@ def test_report_and_filter_command_give_the_same_figures(
     # and the report shows the demo's numbers
     page = (demo_run / "report.html").read_text()
     shown = dict(re.findall(r"<td>metrics\.(\w+)</td><td class=num>([^<]*)</td>", page))
+    number = {k: v.replace(",", "").replace("−", "-") for k, v in shown.items()}  # 201,380
     for key in ("tp", "fp", "fn", "tn", "n_scored"):
-        assert int(shown[key]) == demo[key], key
+        assert int(number[key]) == demo[key], key
     for key in ("f1", "precision", "recall", "valid_lost", "impulse_removed"):
-        assert float(shown[key]) == pytest.approx(demo[key], rel=1e-3), key
+        assert float(number[key]) == pytest.approx(demo[key], rel=1e-3), key
 
 
 @pytest.mark.slow
@@ -52,5 +54,7 @@ def test_demo_scores_the_filtered_log_over_readings_with_a_range(demo_run: Path)
 
     block = load_range_log(demo_run / "drive" / "filtered-daf.npz")
     demo = load_manifest(demo_run)["results"]["filter"]["metrics"]
+    # the manifest is strict JSON: a NaN figure (no garbled readings) is stored as null
+    demo = {k: math.nan if v is None else v for k, v in demo.items()}
     assert demo == pytest.approx(score_readings(block), nan_ok=True)
     assert demo["n_scored"] == int((block.ranges == block.ranges).sum())

@@ -42,7 +42,15 @@ def _truth(path: Path) -> Path:
     for k, h in ((1, 0.12), (2, 0.08), (3, 0.10)):
         heights[ids == k] += h
     objects = [
-        {"id": k, "name": f"object-{k}", "obstacle": True, "moving": False} for k in (1, 2, 3)
+        {
+            "id": k,
+            "name": f"object-{k}",
+            "kind": "box",
+            "height": h,
+            "obstacle": True,
+            "moving": False,
+        }
+        for k, h in ((1, 0.12), (2, 0.08), (3, 0.10))
     ]
     np.savez(
         path,

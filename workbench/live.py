@@ -171,7 +171,7 @@ class LiveServer:
         if latched is not None and channel is not None:
             channel.log(latched[0], log_time=latched[1])
 
-    def close(self, *, linger: float = 1.0) -> None:
+    def close(self, *, linger: float = 3.0) -> None:
         """Stop the server (clients are disconnected); when a client is subscribed, first give
         the messages still queued `linger` seconds to reach it (the sdk drops them on stop)."""
         server, self.server = getattr(self, "server", None), None

@@ -358,12 +358,17 @@ def _frac(num: int, den: int) -> float:
     return num / den if den else math.nan
 
 
-def _pct(value: float) -> str:
-    return "—" if not np.isfinite(value) else f"{100 * value:.2f} %"
+def _missing(value: float | None) -> bool:
+    """No figure: NaN, or None (NaN as a manifest's strict JSON stores it)."""
+    return value is None or not np.isfinite(value)
 
 
-def _num(value: float) -> str:
-    return "—" if not np.isfinite(value) else f"{value:.3f}"
+def _pct(value: float | None) -> str:
+    return "—" if _missing(value) else f"{100 * value:.2f} %"
+
+
+def _num(value: float | None) -> str:
+    return "—" if _missing(value) else f"{value:.3f}"
 
 
 def format_metrics(metrics: Mapping[str, Any]) -> str:

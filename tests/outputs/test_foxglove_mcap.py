@@ -7,6 +7,7 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
+import mcap_protobuf  # noqa: F401  (the Foxglove channels are protobuf)
 import numpy as np
 import pytest
 
@@ -16,9 +17,6 @@ from workbench.io.mapfile import load_map
 from workbench.io.obstacles import obstacle_records
 from workbench.io.ply import read_ply
 from workbench.io.rangelog import load_range_log
-
-pytest.importorskip("mcap_protobuf")
-pytest.importorskip("workbench.filters")
 
 DRIVE = ["drive", "--seconds", "1.0", "--speed", "0.3", "--via", "inprocess", "--seed", "4"]
 ROS_TOPICS = {

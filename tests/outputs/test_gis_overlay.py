@@ -9,8 +9,12 @@ import math
 import struct
 from pathlib import Path
 
+import laspy as laspy
 import numpy as np
+import pyogrio as pyogrio
+import pyproj as pyproj
 import pytest
+import rasterio as rasterio
 
 from tests.outputs.conftest import synthetic_map
 from workbench.cli import main
@@ -18,11 +22,6 @@ from workbench.io.georef import gps_time, parse_origin
 from workbench.io.mapfile import save_map
 from workbench.io.ply import write_ply
 from workbench.manifest import Manifest
-
-rasterio = pytest.importorskip("rasterio")
-pyogrio = pytest.importorskip("pyogrio")
-laspy = pytest.importorskip("laspy")
-pyproj = pytest.importorskip("pyproj")
 
 STARTED = 1_700_000_000.0  # 2023-11-14T22:13:20Z: GPS − UTC = 18 s
 

@@ -15,14 +15,13 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+import mcap_protobuf  # noqa: F401  (the Foxglove channels are protobuf)
 import numpy as np
 import pytest
+import websockets as websockets
 
 from tests.conftest import REPO
 from workbench.live import LiveServerError, parse_live
-
-websockets = pytest.importorskip("websockets")
-pytest.importorskip("mcap_protobuf")
 
 
 def _decoder(channel: dict[str, Any]) -> Any:
