@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ from workbench.scan import ScanBlock
 
 REPO = Path(__file__).resolve().parent.parent
 #: public real recordings beside the project (not in a user's clone): tests using them skip
-SHARED_DATA = REPO.parent / "shared" / "data"
+SHARED_DATA = Path(os.environ.get("WORKBENCH_SHARED_DATA") or REPO.parent / "shared" / "data")
 
 
 @pytest.fixture

@@ -114,7 +114,10 @@ def test_pcd_reader_errors_name_the_problem(tmp_path) -> None:
     with pytest.raises(CloudFileError, match=r"truncated: 3 points need 36 bytes, have 1"):
         read_pcd(bad)
     bad.write_bytes(bad.read_bytes().replace(b"DATA binary", b"DATA binary_compressed"))
-    with pytest.raises(CloudFileError, match=r"DATA 'binary_compressed' is not supported"):
+    with pytest.raises(CloudFileError, match=r"binary_compressed PCD: the 8-byte size header"):
+        read_pcd(bad)
+    bad.write_bytes(bad.read_bytes().replace(b"DATA binary_compressed", b"DATA zstd"))
+    with pytest.raises(CloudFileError, match=r"DATA 'zstd' is not supported"):
         read_pcd(bad)
     with pytest.raises(CloudFileError, match=r"needs fields x, y, z; 'z' is missing"):
         write_pcd(tmp_path / "x.pcd", {"x": np.zeros(2), "y": np.zeros(2)})

@@ -303,7 +303,10 @@ def acquire_and_write(
     finally:
         bar.close()
     elapsed = time.perf_counter() - start
-    block = block.replace(meta={**block.meta, "via": via, "command": command})
+    from workbench.rig import rig_meta
+
+    meta = {**block.meta, **rig_meta(acq.robot_config), "via": via, "command": command}
+    block = block.replace(meta=meta)
     manifest = Manifest(
         out_dir,
         command,

@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--robot",
         type=Path,
         default=None,
-        help="robot config TOML (mount offsets); default configs/robot/morcs1.toml",
+        help="robot config TOML (mount offsets); overrides the range log's meta mount (without "
+        "either: configs/robot/morcs1.toml, with a notice)",
     )
     p.set_defaults(run=run)
 
@@ -27,15 +28,22 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from workbench.cli import CommandError
     from workbench.cloud import block_to_cloud, cloud_to_block
-    from workbench.config import load_robot
     from workbench.io import load_range_log, read_ply, save_range_log, write_ply
+    from workbench.rig import resolve_rig
 
     src, dst = args.input.suffix.lower(), args.out.suffix.lower()
     if src == ".npz" and dst == ".ply":
         block = load_range_log(args.input)
-        mount = load_robot(args.robot).mount.to_mount()
-        fields = block_to_cloud(block, mount)
-        write_ply(args.out, fields, comments=(f"workbench convert from {args.input.name}",))
+        rig = resolve_rig(block.meta, args.robot, source=str(args.input))
+        fields = block_to_cloud(block, rig.mount)
+        write_ply(
+            args.out,
+            fields,
+            comments=(
+                f"workbench convert from {args.input.name}",
+                f"mount d0 {rig.mount.d0:g} d1 {rig.mount.d1:g} d2 {rig.mount.d2:g} m ({rig.origin})",
+            ),
+        )
         print(
             f"{args.out}: {fields['x'].size} points from {block.n_scans} scans x {block.n_beams} beams"
         )

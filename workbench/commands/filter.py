@@ -29,7 +29,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", "-c", type=Path, help="TOML: [[filters]] chain or [METHOD] tables")
     p.add_argument("--input", "-i", required=True, help="range log (.npz) or a source URL")
     p.add_argument("--output", "-o", type=Path, required=True, help="output range log (.npz)")
-    p.add_argument("--robot", type=Path, help="robot TOML for the mount (default: morcs1)")
+    p.add_argument(
+        "--robot",
+        type=Path,
+        help="robot TOML for the mount: overrides the log's meta mount (else that, else morcs1)",
+    )
     p.add_argument(
         "--stream",
         action="store_true",
@@ -121,10 +125,10 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from workbench.cli import CommandError
-    from workbench.config import load_robot
     from workbench.filters import build_chain, get
     from workbench.io import save_range_log
     from workbench.metrics import format_metrics, reading_metrics
+    from workbench.rig import resolve_rig
     from workbench.scan import ScanBlock
 
     chain_spec = _chain_from_args(args)
@@ -134,9 +138,9 @@ def run(args: argparse.Namespace) -> int:
         get(args.method).make_params(
             {k: v for k, v in entry.items() if k != "method"}, source=source, prefix=args.method
         )
-    mount = load_robot(args.robot).mount.to_mount()
-    chain = build_chain(chain_spec, source=source, mount=mount)
     block = read_log(args.input).replace(keep=None)
+    rig = resolve_rig(block.meta, args.robot, source=str(args.input))
+    chain = build_chain(chain_spec, source=source, mount=rig.mount)
     if args.stream:
         outs = []
         for scan in tqdm(block, total=block.n_scans, desc="filter", unit="scan", leave=False):

@@ -1,4 +1,5 @@
-"""`workbench map`: a range log or a live source → filters → height map, terrain, obstacle memory."""
+"""`workbench map`: a range log or a live source → filters → height map, terrain, obstacle memory;
+or a point cloud from anywhere → the survey form of the same map."""
 
 from __future__ import annotations
 
@@ -12,11 +13,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="build the height map, terrain gradient, obstacle memory and obstacle list",
         description="Run a source (a range log .npz, a recording .mcap, or a URL: npz://, "
         "sim://SCENE.toml, replay://RUN.mcap, lms:///dev/ttyUSB0) through a filter chain, the "
-        "per-beam geometry and the maps of eq. (7), (11)-(13), scan by scan as the robot would. "
+        "per-beam geometry (the mount the recording carries, or --robot) and the maps of eq. (7), "
+        "(11)-(13), scan by scan as the robot would. Or map a point cloud (.pcd ascii/binary/"
+        "binary_compressed, .ply, .las/.laz, .e57, .xyz/.txt/.csv) in its survey form: height "
+        "map, eq. (11) filling, eq. (12) terrain, one observation per cell (forgetting only when "
+        "the points have times) and segmentation; the cloud is copied to DIR/cloud.ply. "
         "Writes DIR/map.npz (layers height, height_smoothed, gradient, memory, hits, last_hit, "
         "unknown), DIR/obstacles.json and DIR/manifest.json, and prints a summary.",
     )
-    p.add_argument("--input", "-i", required=True, help="range log, recording or source URL")
+    p.add_argument(
+        "--input", "-i", required=True, help="range log, recording, source URL or point cloud"
+    )
     p.add_argument("--out", "-o", type=Path, required=True, help="run directory to write")
     group = p.add_mutually_exclusive_group()
     group.add_argument(
@@ -37,7 +44,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="map config TOML (default configs/maps/default.toml; configs/maps/paper.toml is "
         "the paper as printed)",
     )
-    p.add_argument("--robot", type=Path, help="robot TOML for the mount (default: morcs1)")
+    p.add_argument(
+        "--cell", type=float, default=None, help="grid cell in metres (overrides the config)"
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="eq. (12) obstacle threshold in metres (overrides the config)",
+    )
+    p.add_argument(
+        "--robot",
+        type=Path,
+        help="robot TOML for the mount: overrides the recording's own (a recording without one "
+        "gets morcs1 with a notice)",
+    )
     p.add_argument(
         "--max-obstacles", type=int, default=20, help="obstacles listed in the summary (20)"
     )
@@ -66,21 +87,36 @@ def _source(text: str) -> tuple[str, int | None]:
     return text, total
 
 
+def _first_and_rest(blocks):
+    """The first block of a stream and an iterator over all of it (the first again first)."""
+    import itertools
+
+    it = iter(blocks)
+    first = next(it, None)
+    if first is None:
+        return None, iter(())
+    return first, itertools.chain([first], it)
+
+
 def run(args: argparse.Namespace) -> int:
     import time
 
-    import numpy as np
     from tqdm import tqdm
 
     from workbench.cli import CommandError
-    from workbench.config import load_robot
-    from workbench.io.mapfile import save_map
-    from workbench.io.obstacles import write_obstacles_json
-    from workbench.manifest import Manifest
+    from workbench.cloudmap import map_config_with
+    from workbench.io.cloud_readers import is_cloud_path
     from workbench.pipeline import MapPipeline, load_map_config
+    from workbench.rig import resolve_rig
 
-    robot = load_robot(args.robot)
-    config = load_map_config(args.config)
+    try:
+        config = map_config_with(
+            load_map_config(args.config), cell=args.cell, threshold=args.threshold
+        )
+    except ValueError as err:
+        raise CommandError(str(err)) from err
+    if is_cloud_path(args.input):
+        return _run_cloud(args, config)
     if args.filters is not None:
         from workbench.filters import load_chain
 
@@ -89,10 +125,6 @@ def run(args: argparse.Namespace) -> int:
         from workbench.filters import default_motion_chain
 
         chain = [{"method": args.filter}] if args.filter else default_motion_chain()
-    try:
-        pipe = MapPipeline(robot, config, chain)
-    except ValueError as err:
-        raise CommandError(str(err)) from err
     url, total = _source(args.input)
 
     from drivers.sources import open_source
@@ -102,7 +134,16 @@ def run(args: argparse.Namespace) -> int:
         open_source(url) as blocks,
         tqdm(total=total, desc="map", unit="scan", leave=False) as bar,
     ):
-        for block in blocks:
+        first, stream = _first_and_rest(blocks)
+        if first is None:
+            msg = f"{args.input}: the source yielded no scans"
+            raise CommandError(msg)
+        rig = resolve_rig(first.meta, args.robot, source=str(args.input))
+        try:
+            pipe = MapPipeline(rig.mount, config, chain)
+        except ValueError as err:
+            raise CommandError(str(err)) from err
+        for block in stream:
             pipe.push(block)
             bar.update(block.n_scans)
     layers = pipe.finish()
@@ -110,47 +151,124 @@ def run(args: argparse.Namespace) -> int:
     if pipe.stats.scans_mapped == 0:
         msg = f"{args.input}: the source yielded no scans"
         raise CommandError(msg)
+    layers.meta.update({"input": str(args.input), "robot": rig.name, "rig": rig.as_dict()})
+    results = {
+        "scans": pipe.stats.scans_mapped,
+        "points": pipe.stats.points,
+        "ticks": pipe.stats.ticks,
+        "seconds": elapsed,
+        "scans_per_s": pipe.stats.scans_mapped / elapsed if elapsed > 0 else None,
+    }
+    inputs = {"source": str(args.input), "robot": str(args.robot or rig.origin)}
+    _write_run(args, config, layers, results, inputs)
+    filters = " + ".join(f["method"] for f in layers.meta.get("filters", [])) or "none"
+    print(
+        f"  {pipe.stats.scans_mapped} scans, {pipe.stats.points} points through {filters}, "
+        f"mode {config.mode}, {pipe.stats.ticks} updates, {elapsed:.2f} s "
+        f"({pipe.stats.scans_mapped / max(elapsed, 1e-9):.0f} scans/s); mount d0 "
+        f"{rig.mount.d0:g} d1 {rig.mount.d1:g} d2 {rig.mount.d2:g} m ({rig.origin})"
+    )
+    _print_obstacles(args, layers)
+    return 0
+
+
+def _run_cloud(args: argparse.Namespace, config) -> int:
+    """`map --input CLOUD`: the survey form of the map (`workbench.cloudmap`)."""
+    import time
+
+    import numpy as np
+
+    from workbench.cli import CommandError
+    from workbench.cloudmap import map_point_cloud
+    from workbench.io.cloud_readers import read_cloud
+    from workbench.io.ply import write_ply
+
+    if args.filter not in (None, "none") or args.filters is not None:
+        msg = "a point cloud is mapped as it is: --filter/--filters work on range readings (drop them)"
+        raise CommandError(msg)
+    if args.robot is not None:
+        msg = "a point cloud is already in world coordinates: --robot does not apply"
+        raise CommandError(msg)
+    started = time.perf_counter()
+    fields = read_cloud(args.input)
+    layers = map_point_cloud(fields, config, source=args.input)
+    elapsed = time.perf_counter() - started
+    args.out.mkdir(parents=True, exist_ok=True)
+    # the cloud beside the map (export/render/report take the run directory)
+    keep = {
+        k: v
+        for k, v in fields.items()
+        if np.asarray(v).ndim == 1 and np.asarray(v).dtype.kind in "fiub"
+    }
+    for k, v in list(keep.items()):
+        if v.dtype == np.bool_ or v.dtype.str.lstrip("<>|=") not in _PLY_OK:
+            keep[k] = v.astype(np.float64 if v.dtype.kind == "f" else np.int32)
+    cloud_path = write_ply(
+        args.out / "cloud.ply", keep, comments=(f"workbench map --input {Path(args.input).name}",)
+    )
+    results = {
+        "points": layers.meta.get("points"),
+        "points_in": layers.meta.get("points_in"),
+        "points_not_finite": layers.meta.get("points_not_finite"),
+        "fields": sorted(fields),
+        "memory": layers.meta.get("memory"),
+        "seconds": elapsed,
+    }
+    inputs = {"cloud": str(args.input)}
+    _write_run(args, config, layers, results, inputs, extra=[(cloud_path, "cloud", "cloud (PLY)")])
+    print(
+        f"  {layers.meta.get('points')} of {layers.meta.get('points_in')} points mapped "
+        f"(survey form, mode {config.mode}, threshold {config.terrain.threshold:g} m), "
+        f"{elapsed:.2f} s; {cloud_path}"
+    )
+    _print_obstacles(args, layers)
+    return 0
+
+
+_PLY_OK = ("f4", "f8", "i1", "u1", "i2", "u2", "i4", "u4")
+
+
+def _write_run(args, config, layers, results, inputs, extra=()) -> None:
+    from workbench.io.mapfile import save_map
+    from workbench.io.obstacles import write_obstacles_json
+    from workbench.manifest import Manifest
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    layers.meta.update({"input": str(args.input), "robot": robot.name})
+    layers.meta.setdefault("input", str(args.input))
     map_path = save_map(out / "map.npz", layers)
     obstacles_path = write_obstacles_json(out / "obstacles.json", layers)
     known = int((~layers.layers["unknown"]).sum())
     manifest = Manifest(
         out,
         "map",
-        inputs={"source": str(args.input), "robot": str(args.robot or "morcs1")},
+        inputs=inputs,
         config={"map": config.to_dict(), "filters": layers.meta.get("filters")},
     )
     manifest.add_output(map_path, "height map (workbench-map/1 .npz)")
     manifest.add_output(obstacles_path, "obstacle list (JSON)")
+    for path, kind, _ in extra:
+        manifest.add_output(path, kind)
     manifest.results["map"] = {
-        "scans": pipe.stats.scans_mapped,
-        "points": pipe.stats.points,
-        "ticks": pipe.stats.ticks,
+        **results,
         "cells": list(layers.shape),
         "cells_known": known,
         "obstacle_cells": int((layers.layers["memory"] >= config.obstacles.min_memory).sum()),
         "obstacles": len(layers.obstacles),
-        "seconds": elapsed,
-        "scans_per_s": pipe.stats.scans_mapped / elapsed if elapsed > 0 else None,
     }
     manifest.write()
-
     n_x, n_y = layers.shape
     x0, x1, y0, y1 = layers.extent()
-    filters = " + ".join(f["method"] for f in layers.meta.get("filters", [])) or "none"
     print(
         f"{map_path}: {n_x} x {n_y} cells of {100 * layers.cell:g} cm over x {x0:.2f} … {x1:.2f} m, "
         f"y {y0:.2f} … {y1:.2f} m; {known} known ({100 * known / max(n_x * n_y, 1):.1f} %)"
     )
-    print(
-        f"  {pipe.stats.scans_mapped} scans, {pipe.stats.points} points through {filters}, "
-        f"mode {config.mode}, {pipe.stats.ticks} updates, {elapsed:.2f} s "
-        f"({pipe.stats.scans_mapped / max(elapsed, 1e-9):.0f} scans/s)"
-    )
     print(f"{obstacles_path}: {len(layers.obstacles)} obstacles")
+
+
+def _print_obstacles(args, layers) -> None:
+    import numpy as np
+
     ranked = sorted(
         layers.obstacles,
         key=lambda o: -(o["max_height"] if o["max_height"] is not None else -np.inf),
@@ -164,4 +282,3 @@ def run(args: argparse.Namespace) -> int:
         )
     if len(ranked) > args.max_obstacles:
         print(f"  … and {len(ranked) - args.max_obstacles} more")
-    return 0

@@ -224,15 +224,16 @@ def write_pcd(
     path : output `.pcd`.
     cloud : dict of (n_points,) arrays with x y z (metres); every other field is written too
         (time F8, range F4, beam/scan I4, label U4, keep/class U1, normals as normal_x/y/z).
-    data : {'binary', 'ascii'} — PCD DATA section encoding.
+    data : {'binary', 'binary_compressed', 'ascii'} — PCD DATA section encoding
+        (binary_compressed: LZF, PCL's default for large clouds).
     organized : write the range image's layout: HEIGHT = scans, WIDTH = beams, a NaN point
         where a reading has no point (needs the `scan` and `beam` fields).
     viewpoint : (7,) — PCD VIEWPOINT tx ty tz qw qx qy qz (sensor pose for the whole cloud).
     """
     path = Path(path)
     n = _check_cloud(cloud, str(path))
-    if data not in ("binary", "ascii"):
-        msg = f"{path}: PCD data must be 'binary' or 'ascii', got {data!r}"
+    if data not in ("binary", "ascii", "binary_compressed"):
+        msg = f"{path}: PCD data must be 'binary', 'binary_compressed' or 'ascii', got {data!r}"
         raise CloudFileError(msg)
     if len(viewpoint) != 7:
         msg = f"{path}: viewpoint needs 7 numbers (tx ty tz qw qx qy qz), got {len(viewpoint)}"
@@ -283,6 +284,10 @@ def write_pcd(
         fh.write(head)
         if data == "binary":
             fh.write(table.tobytes())
+        elif data == "binary_compressed":
+            from workbench.io.pcd_compressed import encode_binary_compressed
+
+            fh.write(encode_binary_compressed(table))
         else:
             formats = ["%.9g" if arr.dtype.kind == "f" else "%d" for _, arr in cols]
             np.savetxt(fh, table, fmt=formats, delimiter=" ")
@@ -294,8 +299,23 @@ _PCD_NP = {("F", 4): "f4", ("F", 8): "f8"} | {
 }
 
 
+def _pcd_codes(path: Path, names: list[str], types: list[str], sizes: list[str]) -> list[str]:
+    """numpy codes of the PCD fields; an unknown TYPE/SIZE names the file and the field."""
+    if not (len(names) == len(types) == len(sizes)):
+        msg = f"{path}: PCD header has {len(names)} FIELDS, {len(types)} TYPE, {len(sizes)} SIZE"
+        raise CloudFileError(msg)
+    codes = []
+    for name, t, s in zip(names, types, sizes, strict=True):
+        code = _PCD_NP.get((t.upper(), int(s) if s.isdigit() else -1))
+        if code is None:
+            msg = f"{path}: PCD field {name!r} has TYPE {t} SIZE {s}, not a PCD type (F 4/8, I/U 1/2/4/8)"
+            raise CloudFileError(msg)
+        codes.append(code)
+    return codes
+
+
 def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a PCD v0.5–0.7 file (DATA ascii or binary) into {field: (n_points,) array}.
+    """Read a PCD v0.5–0.7 file (DATA ascii, binary or binary_compressed) into {field: array}.
 
     PCL names map back to the workbench's (normal_x → nx …); a packed `rgb` becomes
     red/green/blue uint8. Fields with COUNT > 1 become (n_points, count) arrays.
@@ -323,14 +343,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
             raise CloudFileError(msg)
     names = header["FIELDS"]
     counts = [int(c) for c in header.get("COUNT", ["1"] * len(names))]
-    try:
-        codes = [
-            _PCD_NP[(t.upper(), int(s))]
-            for t, s in zip(header["TYPE"], header["SIZE"], strict=True)
-        ]
-    except (KeyError, ValueError) as err:
-        msg = f"{path}: unsupported TYPE/SIZE {header['TYPE']} / {header['SIZE']}"
-        raise CloudFileError(msg) from err
+    codes = _pcd_codes(path, names, header["TYPE"], header["SIZE"])
     n = int(header["POINTS"][0])
     encoding = header["DATA"][0].lower()
     dtype = np.dtype(
@@ -356,8 +369,15 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
         for name, count in zip(names, counts, strict=True):
             table[name] = values[:, col] if count == 1 else values[:, col : col + count]
             col += count
+    elif encoding == "binary_compressed":
+        from workbench.io.pcd_compressed import PCDCompressionError, decode_binary_compressed
+
+        try:
+            table = decode_binary_compressed(raw, pos, dtype, n, path)
+        except PCDCompressionError as err:
+            raise CloudFileError(str(err)) from err
     else:
-        msg = f"{path}: PCD DATA {encoding!r} is not supported (ascii or binary; re-save without compression)"
+        msg = f"{path}: PCD DATA {encoding!r} is not supported (ascii, binary or binary_compressed)"
         raise CloudFileError(msg)
     out: dict[str, np.ndarray] = {}
     for name in names:

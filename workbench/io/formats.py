@@ -143,12 +143,11 @@ def convert(obj: Any, kind: str, **options: Any) -> Any:
         raise ExportError(msg)
     if have == "block" and kind in ("cloud", "mesh"):
         from workbench.cloud import block_to_cloud
+        from workbench.rig import resolve_mount
 
-        mount = options.get("mount")
-        if mount is None:
-            from workbench.config import load_robot
-
-            mount = load_robot().mount.to_mount()
+        mount = resolve_mount(
+            obj.meta, options.get("mount"), source=str(obj.meta.get("source", "range log"))
+        )
         cloud = block_to_cloud(obj, mount)
         return cloud if kind == "cloud" else convert(cloud, "mesh", **options)
     if have == "cloud" and kind == "block":

@@ -80,12 +80,11 @@ class RunContents:
             cloud = read_ply(self.cloud)
         elif self.range_log is not None:
             from workbench.cloud import block_to_cloud
+            from workbench.rig import resolve_mount
 
-            if mount is None:
-                from workbench.config import load_robot
-
-                mount = load_robot().mount.to_mount()
-            cloud = block_to_cloud(self.load_block(), mount)
+            block = self.load_block()
+            mount = resolve_mount(block.meta, mount, source=str(self.range_log))
+            cloud = block_to_cloud(block, mount)
         layers = self.load_map()
         if cloud is not None and layers is not None and "memory" in layers.layers:
             from workbench.io.clouds import classify_points
