@@ -31,6 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ascii", action="store_true", help="PCD with DATA ascii")
     p.add_argument("--organized", action="store_true", help="PCD in the range image's layout")
     p.add_argument(
+        "--pcd-compression",
+        choices=("none", "lzf"),
+        default="none",
+        help="PCD DATA binary_compressed (LZF, PCL's default for large clouds) with 'lzf'",
+    )
+    p.add_argument(
         "--method",
         choices=("poisson", "ball-pivoting"),
         default=None,
@@ -51,7 +57,18 @@ def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
         opts["voxel"] = args.voxel
         opts["normals"] = args.normals
     if fmt.name == "pcd":
-        opts["data"] = "ascii" if args.ascii else "binary"
+        if args.ascii and args.pcd_compression != "none":
+            from workbench.cli import CommandError
+
+            msg = "--ascii and --pcd-compression lzf exclude each other"
+            raise CommandError(msg)
+        opts["data"] = (
+            "ascii"
+            if args.ascii
+            else "binary_compressed"
+            if args.pcd_compression == "lzf"
+            else "binary"
+        )
         opts["organized"] = args.organized
     if fmt.kind == "mesh":
         opts["method"] = args.method
