@@ -396,7 +396,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
 
 # --------------------------------------------------------------------------- LAS 1.4
 
-_LAS_STANDARD = {"x", "y", "z", "time", "red", "green", "blue"}
+_LAS_STANDARD = {"x", "y", "z", "time", "red", "green", "blue", "intensity"}
 
 
 def write_las(path: str | Path, cloud: dict[str, np.ndarray], *, scale: float = 1e-4) -> Path:
@@ -432,6 +432,8 @@ def write_las(path: str | Path, cloud: dict[str, np.ndarray], *, scale: float = 
     las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     if "time" in cloud:
         las.gps_time = np.asarray(cloud["time"], np.float64)
+    if "intensity" in cloud:  # a standard LAS dimension (uint16), not an extra one
+        las.intensity = np.clip(np.round(np.asarray(cloud["intensity"], np.float64)), 0, 65535)
     classification = np.ones(n, np.uint8)
     if "class" in cloud:
         table = np.zeros(256, np.uint8)
