@@ -51,6 +51,9 @@ demo: install
 
 paper: install
 	$(BIN)/python -m experiments.paper --out runs/paper
+	@if [ -d ../shared/data/real ]; then \
+		$(BIN)/python -m experiments.realdata --acceptance --out runs/paper/realdata; \
+	else echo "make paper: ../shared/data/real absent, real-data acceptance skipped"; fi
 
 lint: install
 	$(BIN)/ruff check .

@@ -277,3 +277,49 @@ def test_isprs_sample_maps_from_the_command_line(tmp_path) -> None:
     assert y0 <= pts["y"].min() and pts["y"].max() <= y1
     assert np.nanmin(got.layers["height"]) >= float(pts["z"].min()) - 1e-3
     assert (got.layers["memory"] >= 1).sum() > 0
+
+
+def test_score_airborne_known_answer() -> None:
+    """Four cells of 1 m: two hold non-ground points; the map calls one of them and one ground
+    cell an obstacle → point and cell precision/recall of 1/2."""
+    from experiments.realdata import score_airborne
+    from workbench.maps.layers import MapLayers
+
+    x = np.array([0.5, 0.5, 1.5, 1.5, 0.5, 1.5])
+    y = np.array([0.5, 0.5, 0.5, 0.5, 1.5, 1.5])
+    z = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    full = {"x": x, "y": y, "z": z}
+    # ground: cell (1, 0) and cell (0, 1); non-ground: cell (0, 0) and cell (1, 1)
+    g = np.array([2, 3, 4])
+    ground = {"x": x[g], "y": y[g], "z": z[g]}
+    memory = np.array([[2, 2], [0, 0]], np.int8)  # obstacles: cells (0, 0) and (0, 1)
+    height = np.zeros((2, 2))
+    layers = MapLayers(
+        origin=(0.0, 0.0), cell=1.0, quantum=0.02, layers={"height": height, "memory": memory}
+    )
+    got = score_airborne(full, ground, layers)
+    # points: non-ground {0, 1, 5}; predicted {0, 1, 4} → tp 2, fp 1, fn 1
+    assert got["point_scores"]["tp"] == 2 and got["point_scores"]["fp"] == 1
+    assert got["point_scores"]["precision"] == pytest.approx(2 / 3)
+    assert got["point_scores"]["recall"] == pytest.approx(2 / 3)
+    # cells: non-ground {(0,0), (1,1)}; predicted {(0,0), (0,1)} → 1/2, 1/2
+    assert got["cell_scores"]["precision"] == pytest.approx(0.5)
+    assert got["cell_scores"]["recall"] == pytest.approx(0.5)
+
+
+@pytest.mark.realdata
+@pytest.mark.slow
+@pytest.mark.skipif(not (SHARED_DATA / "real").is_dir(), reason="shared data absent")
+def test_realdata_acceptance_end_to_end(tmp_path) -> None:
+    from experiments.realdata import acceptance
+
+    report = acceptance(tmp_path, data_dir=SHARED_DATA / "real")
+    assert len(report["threedtk"]) == 3
+    for row in report["threedtk"]:
+        assert row["round_trip_max_error_m"] <= 1e-3
+        assert row["mount"] == {"d0": 0.0, "d1": 0.0, "d2": 0.0}
+        assert row["mount_origin"] == "recording"
+    assert [r["sample"] for r in report["isprs"]] == ["samp11", "samp21", "samp41"]
+    for r in report["isprs"]:
+        assert 0 < r["point_scores"]["recall"] <= 1 and 0 < r["point_scores"]["precision"] <= 1
+    assert "CARMEN" in (tmp_path / "acceptance.md").read_text()

@@ -164,6 +164,9 @@ def run(args: argparse.Namespace) -> int:
             raise CommandError(msg)
     started = time.perf_counter()
     stations = [_station(p, args.robot, args.min_range) for p in args.runs]
+    if len({s["name"] for s in stations}) < len(stations):  # DIR/scans.npz, DIR2/scans.npz
+        for s, p in zip(stations, args.runs, strict=True):
+            s["name"] = f"{p.parent.name}/{p.name}" if p.is_file() else str(p)
     if args.no_guess:
         # no initial guess: every station as if it stood where the datum stands
         datum = stations[0]["guess"]
