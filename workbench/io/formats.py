@@ -138,7 +138,11 @@ def convert(obj: Any, kind: str, **options: Any) -> Any:
     if have == kind:
         return obj
     if (have, kind) not in _CONVERSIONS:
-        hint = " (build a map with `workbench map` first)" if kind == "map" else ""
+        hint = (
+            " (build a map with `workbench map --input FILE --out RUN` first: a range log, recording or point cloud)"
+            if kind == "map"
+            else ""
+        )
         msg = f"cannot make a {kind} from a {have}{hint}"
         raise ExportError(msg)
     if have == "block" and kind in ("cloud", "mesh"):
