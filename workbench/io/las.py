@@ -23,7 +23,7 @@ LAS_CLASSIFICATION = {0: 1, 1: 2, 2: 64}
 LAS_REMOVED = 7
 _COLOUR = ("red", "green", "blue")
 
-_LAS_STANDARD = {"x", "y", "z", "time", "red", "green", "blue"}
+_LAS_STANDARD = {"x", "y", "z", "time", "red", "green", "blue", "intensity"}
 
 
 def write_las(
@@ -83,6 +83,8 @@ def write_las(
             seconds = gps_time(time_origin + seconds, adjusted=True)
             las.header.global_encoding.gps_time_type = laspy.header.GpsTimeType.STANDARD
         las.gps_time = seconds
+    if "intensity" in cloud:  # a standard LAS dimension (uint16), not an extra one
+        las.intensity = np.clip(np.round(np.asarray(cloud["intensity"], np.float64)), 0, 65535)
     classification = np.ones(n, np.uint8)
     if "class" in cloud:
         table = np.zeros(256, np.uint8)
