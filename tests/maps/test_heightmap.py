@@ -119,8 +119,17 @@ def test_growth_without_clipping_far_apart_negative_and_positive():
         assert win.origin[1] <= y < win.origin[1] + 4 * 0.03
     m, n = hm.cell_of(-1234.56, -789.01)
     assert (int(m), int(n)) == (math.floor(-1234.56 / 0.03), math.floor(-789.01 / 0.03))
+    # the whole map is its three one-cell regions, not the box over them
+    whole = hm.to_layers(max_cells=1000)
+    regions = whole.all_regions()
+    assert [r.shape for r in regions] == [(1, 1)] * 3 and whole.n_cells == 3
+    assert sorted(float(r.layers["height"][0, 0]) for r in regions) == [-0.2, 0.1, 0.4]
+    for r in regions:
+        x, y = r.cell_centres()
+        assert float(r.layers["height"][0, 0]) == hm.window(x[0], y[0], 1).layers["height"][1, 1]
+    # an explicit box over all of them is still refused
     with pytest.raises(ValueError, match="more than max_cells"):
-        hm.to_layers(max_cells=1000)
+        hm.to_layers(hm.bounds(), max_cells=1000)
 
 
 def test_far_beyond_the_grid_is_an_error():

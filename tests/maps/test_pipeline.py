@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -34,6 +36,9 @@ def _same(a, b):
     for name in a.layers:
         assert np.array_equal(a.layers[name], b.layers[name], equal_nan=True), name
     assert a.obstacles == b.obstacles
+    assert len(a.regions) == len(b.regions)
+    for ra, rb in zip(a.regions, b.regions, strict=True):
+        _same(ra, rb)
 
 
 @pytest.mark.parametrize("update_period", [0.0, 0.04, 0.3])
@@ -173,8 +178,18 @@ def test_growth_without_clipping_far_negative_and_positive_drives():
     pipe = MapPipeline()
     pipe.push(a)
     pipe.push(b)
+    whole = pipe.finish()  # not 300 km x 300 km of cells: one region per place
+    regions = sorted(whole.all_regions(), key=lambda r: r.origin[0])
+    assert len(regions) == 2 and whole.n_cells < 1e6
+    # no hit is lost, and each region holds what the map holds at its cells
+    hits = pipe.height_map.grid.data["hits"]
+    assert sum(int(r.layers["hits"].sum()) for r in regions) == int(hits.sum()) > 0
+    for region in regions:
+        assert region.origin[0] < -4990 if region is regions[0] else region.origin[0] > 3990
+        alone = dataclasses.replace(region, regions=[])
+        _same(alone, pipe.layers(tuple(region.meta["cell_bounds"])))
     with pytest.raises(ValueError, match="ask for a window"):
-        pipe.finish()  # the whole map would be 300 km x 300 km of cells
+        pipe.layers(pipe.height_map.bounds())  # the box over both is still refused
     near_a = pipe.window(-4999.0, -3000.0, 20)
     near_b = pipe.window(4001.0, 6000.0, 20)
     assert near_a.layers["hits"].sum() > 0 and near_b.layers["hits"].sum() > 0

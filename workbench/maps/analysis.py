@@ -47,10 +47,42 @@ def analyse(
     streaming `ObstacleMemory` when given, else a single observation of every cell with at least
     `min_hits` points (the survey path: eq. 13's `step` from unknown, min(`increment`, `cap`)
     where g > threshold, 0 elsewhere; −1 for the rest).
+
+    Without `bounds`, a sparse map is analysed region by region (`HeightMap.regions`: patches
+    far apart, a long diagonal drive), each on its own dense box, and comes back as the main
+    region with the others in `MapLayers.regions`; obstacle ids run on across the regions. Each
+    region holds the values the whole map has at its cells (every layer looks beyond its box
+    into the map). A map that fits in one box is one region: `height_map.bounds()`.
     """
     _check_mode(mode)
+    kwargs = {
+        "mode": mode,
+        "threshold": threshold,
+        "radius": radius,
+        "k": k,
+        "min_weight": min_weight,
+        "memory": memory,
+        "increment": increment,
+        "cap": cap,
+        "min_memory": min_memory,
+        "min_cells": min_cells,
+        "connectivity": connectivity,
+        "max_cells": max_cells,
+        "min_hits": min_hits,
+    }
     if bounds is None:
-        bounds = height_map.bounds() or (0, 0, 0, 0)
+        regions = height_map.regions() or [(0, 0, 0, 0)]
+        parts = [analyse(height_map, b, **kwargs) for b in regions]  # type: ignore[arg-type]
+        first_id = 0
+        for part in parts:
+            for ob in part.obstacles:
+                ob["id"] += first_id
+            first_id += len(part.obstacles)
+        main = parts[0]
+        main.regions = parts[1:]
+        if main.regions:
+            main.meta["regions"] = len(parts)
+        return main
     m0, m1, n0, n1 = (int(v) for v in bounds)
     pad = 2
     big = height_map.to_layers(

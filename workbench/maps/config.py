@@ -36,7 +36,16 @@ class GridConfig:
     )
     tile: int = field(default=64, metadata=spec(lo=4, hi=1024, doc="cells per tile side"))
     range_max: float = field(
-        default=0.0, metadata=spec(lo=0.0, doc="m; readings farther are not mapped; 0 = all")
+        default=80.0,
+        metadata=spec(
+            lo=0.0, doc="m; readings farther are dropped (counted), LMS291: 80; 0 = no limit"
+        ),
+    )
+    window: float = field(
+        default=0.0,
+        metadata=spec(
+            lo=0.0, doc="m; points farther from the robot (horizontally) are dropped; 0 = none"
+        ),
     )
 
     def __post_init__(self) -> None:

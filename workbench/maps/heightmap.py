@@ -17,7 +17,7 @@ import numpy as np
 from workbench.maps.history import TickHistory
 from workbench.maps.layers import MapLayers
 from workbench.maps.smoothing import SmoothMode, smooth
-from workbench.maps.tiles import TileGrid
+from workbench.maps.tiles import TileGrid, partition_tiles
 
 __all__ = ["Aggregate", "HeightMap", "cell_index", "quantise"]
 
@@ -191,6 +191,15 @@ class HeightMap:
         """(m, n) int64 cells of world points (eq. 7, floor)."""
         return cell_index(x, y, self.cell, self.anchor)
 
+    def in_reach(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+        """True where world (x, y) falls in a cell the map can hold (`TileGrid.reach`; ±2,000 km
+        at 3 cm and 64-cell tiles); NaN counts as in reach (`add_points` skips it anyway)."""
+        lim = self.grid.reach
+        with np.errstate(invalid="ignore"):
+            m = np.floor((np.asarray(x, dtype=np.float64) - self.anchor[0]) / self.cell)
+            n = np.floor((np.asarray(y, dtype=np.float64) - self.anchor[1]) / self.cell)
+            return ~((m < -lim) | (m >= lim) | (n < -lim) | (n >= lim))
+
     def cell_corner(self, m: int, n: int) -> tuple[float, float]:
         """World (x, y) of the lower corner of cell (m, n)."""
         return (self.anchor[0] + m * self.cell, self.anchor[1] + n * self.cell)
@@ -321,10 +330,10 @@ class HeightMap:
         return TickHistory(cells, before, cell_of_point[g], tk[g], after, idx)
 
     # -- reading -----------------------------------------------------------------------------
-    def bounds(self) -> tuple[int, int, int, int] | None:
-        """(m0, m1, n0, n1): the tight cell range [m0, m1) × [n0, n1) of all hit cells."""
-        lo_m = lo_n = None
-        hi_m = hi_n = None
+    def tile_extents(self) -> np.ndarray:
+        """(k, 6) int64: for every tile holding a hit cell, its tile index (tm, tn) and the tight
+        cell range [m0, m1) × [n0, n1) of its hit cells; rows in tile-creation order."""
+        rows_out = []
         t = self.grid.tile
         for (tm, tn), slot in self.grid.items():
             hit = self.grid.view("hits", slot) > 0
@@ -334,13 +343,41 @@ class HeightMap:
             cols = np.flatnonzero(hit.any(axis=0))
             a0, a1 = tm * t + int(rows[0]), tm * t + int(rows[-1]) + 1
             b0, b1 = tn * t + int(cols[0]), tn * t + int(cols[-1]) + 1
-            lo_m = a0 if lo_m is None else min(lo_m, a0)
-            hi_m = a1 if hi_m is None else max(hi_m, a1)
-            lo_n = b0 if lo_n is None else min(lo_n, b0)
-            hi_n = b1 if hi_n is None else max(hi_n, b1)
-        if lo_m is None:
+            rows_out.append((tm, tn, a0, a1, b0, b1))
+        return np.array(rows_out, np.int64).reshape(-1, 6)
+
+    def bounds(self) -> tuple[int, int, int, int] | None:
+        """(m0, m1, n0, n1): the tight cell range [m0, m1) × [n0, n1) of all hit cells."""
+        ext = self.tile_extents()
+        if ext.shape[0] == 0:
             return None
-        return (lo_m, hi_m, lo_n, hi_n)  # type: ignore[return-value]
+        return (
+            int(ext[:, 2].min()),
+            int(ext[:, 3].max()),
+            int(ext[:, 4].min()),
+            int(ext[:, 5].max()),
+        )
+
+    def regions(self, **kwargs: Any) -> list[tuple[int, int, int, int]]:
+        """The hit cells as disjoint regions (m0, m1, n0, n1), each the tight cell range of its
+        hit cells, whose boxes are mostly full (`workbench.maps.tiles.partition_tiles`,
+        `kwargs` its limits): one region, `bounds()`, for any map that fits in one box; several
+        for patches far apart or a long diagonal drive. Largest first (most hit tiles; ties in
+        tile order)."""
+        ext = self.tile_extents()
+        if ext.shape[0] == 0:
+            return []
+        parts = partition_tiles(ext[:, 0], ext[:, 1], **kwargs)
+        parts.sort(key=lambda i: -i.size)  # stable: ties keep the tile order
+        return [
+            (
+                int(ext[i, 2].min()),
+                int(ext[i, 3].max()),
+                int(ext[i, 4].min()),
+                int(ext[i, 5].max()),
+            )
+            for i in parts
+        ]
 
     def heights_at(self, keys: np.ndarray) -> np.ndarray:
         """Heights (m; NaN unknown) at cell keys of any shape."""
@@ -378,9 +415,15 @@ class HeightMap:
         max_cells : refuse (ValueError) to build a dense array larger than this.
 
         The gradient and obstacle-memory layers are added by `workbench.maps.analysis.analyse`.
+        Without `bounds`, a sparse map comes as its regions (`regions`; `MapLayers.regions`),
+        never as one box over patches far apart.
         """
+        kwargs = {"radius": radius, "k": k, "mode": mode, "min_weight": min_weight}
         if bounds is None:
-            bounds = self.bounds() or (0, 0, 0, 0)
+            regions = self.regions() or [(0, 0, 0, 0)]
+            main = self.to_layers(regions[0], max_cells=max_cells, **kwargs)
+            main.regions = [self.to_layers(b, max_cells=max_cells, **kwargs) for b in regions[1:]]
+            return main
         m0, m1, n0, n1 = (int(v) for v in bounds)
         if m1 < m0 or n1 < n0:
             msg = f"HeightMap.to_layers: empty or inverted bounds {bounds!r}"

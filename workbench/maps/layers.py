@@ -4,6 +4,13 @@ Grid convention (eq. 7 with floor indexing): layer[m, n] is the cell with
 m = floor((x − origin_x) / cell) along world x and n = floor((y − origin_y) / cell) along world y;
 cell [m, n] covers x ∈ [origin_x + m·cell, origin_x + (m+1)·cell), likewise y. Axis 0 is x, axis 1
 is y (not image rows): exporters that write images flip to north-up themselves.
+
+A sparse map (patches far apart, a long diagonal drive: `HeightMap.regions`) is several dense
+regions on the same world grid instead of one box over all of them, so its memory follows the
+area seen: the MapLayers itself is the main region (the one with the most hit tiles) and
+`regions` holds the others, each a MapLayers with its own origin, layers and obstacles (obstacle
+ids are unique across the regions; `cell_bbox` indexes the obstacle's own region). A map that
+fits in one box has no `regions`, as before. `all_regions()` lists every region, main first.
 """
 
 from __future__ import annotations
@@ -41,6 +48,8 @@ class MapLayers:
         that includes "height").
     obstacles : list of dicts from the segmentation (id, cells, area_m2, bbox, max_height, memory).
     meta : JSON-serialisable provenance.
+    regions : the other regions of a sparse map (see the module docstring); each on the same
+        cell and quantum, disjoint from the others, without regions of its own.
     """
 
     origin: np.ndarray
@@ -49,6 +58,7 @@ class MapLayers:
     layers: dict[str, np.ndarray]
     obstacles: list[dict[str, Any]] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict)
+    regions: list[MapLayers] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.origin = np.asarray(self.origin, dtype=np.float64)
@@ -71,6 +81,25 @@ class MapLayers:
                 msg = f"MapLayers.layers[{name!r}]: expected shape {shape}, got {arr.shape}"
                 raise MapLayersError(msg)
             self.layers[name] = np.ascontiguousarray(arr, dtype=LAYER_DTYPES[name])
+        for region in self.regions:
+            if not isinstance(region, MapLayers) or region.regions:
+                msg = "MapLayers.regions: each region is a MapLayers without regions of its own"
+                raise MapLayersError(msg)
+            if region.cell != self.cell or region.quantum != self.quantum:
+                msg = (
+                    f"MapLayers.regions: a region has cell {region.cell!r}, quantum "
+                    f"{region.quantum!r}; the map has {self.cell!r}, {self.quantum!r}"
+                )
+                raise MapLayersError(msg)
+
+    def all_regions(self) -> list[MapLayers]:
+        """Every region of the map, the main one (this one) first."""
+        return [self, *self.regions]
+
+    @property
+    def n_cells(self) -> int:
+        """Cells held over all regions (not the box around them)."""
+        return sum(int(np.prod(r.shape)) for r in self.all_regions())
 
     @property
     def shape(self) -> tuple[int, int]:

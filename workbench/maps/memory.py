@@ -211,7 +211,9 @@ class ObstacleMemory:
             b0, b1 = max(n0, tn * t) - tn * t, min(n0 + w, tn * t + t) - tn * t
             part = view[a0:a1, b0:b1]
             obst = part >= 1
-            part[obst] = np.maximum(part[obst].astype(np.int16) - steps, 0)
+            # a value is at most the cap (<= 127): more steps than that all end at 0, so any
+            # gap, however long (a 100-year pause is 3e8 steps), fits the int16 arithmetic
+            part[obst] = np.maximum(part[obst].astype(np.int16) - min(int(steps), 127), 0)
 
     def values(self, bounds: tuple[int, int, int, int]) -> np.ndarray:
         """(m1 − m0, n1 − n0) int8 memory over cells [m0, m1) × [n0, n1)."""

@@ -109,6 +109,10 @@ class UpdateInfo:
     the deskew may hold the newest ones back); ticks : map updates run; points : points added;
     cells_observed : cell observations (eq. 13); obstacle_cells : of those, obstacles;
     t_data : data time of the newest mapped scan (s; NaN if none yet); held : scans waiting.
+    dropped_range : readings the filters kept but beyond `grid.range_max` (the sensor's range);
+    dropped_window : points farther than `grid.window` from the robot; dropped_reach : points
+    beyond the grid's reach (±2²⁰ tiles, ±2,000 km at 3 cm: a broken pose). Dropped readings
+    are counted, never mapped, and never stop the map.
     """
 
     scans_in: int = 0
@@ -119,6 +123,13 @@ class UpdateInfo:
     obstacle_cells: int = 0
     t_data: float = math.nan
     held: int = 0
+    dropped_range: int = 0
+    dropped_window: int = 0
+    dropped_reach: int = 0
+
+
+#: the UpdateInfo counters of dropped readings
+DROP_COUNTS = ("dropped_range", "dropped_window", "dropped_reach")
 
 
 class _PassThrough:
@@ -214,6 +225,7 @@ class MapPipeline:
         self.finished = False
         self.stats = UpdateInfo()
         self._range_max = self.config.grid.range_max or math.inf
+        self._window = self.config.grid.window or math.inf
         p = patch_size(self.config.smoothing.radius)
         off = np.arange(p) - p // 2
         self._dm = np.repeat(off, p)
@@ -260,6 +272,7 @@ class MapPipeline:
                 "scans": self.stats.scans_mapped,
                 "points": self.stats.points,
                 "ticks": self.stats.ticks,
+                "dropped": {name: getattr(self.stats, name) for name in DROP_COUNTS},
             }
         )
         return layers
@@ -348,6 +361,7 @@ class MapPipeline:
         about _GEOMETRY_CHUNK scans at a time."""
         k = self._f0 - self._k0
         ticks = self._ktick[k : k + count]
+        dropped = [getattr(self.stats, name) for name in DROP_COUNTS]
         cuts = np.flatnonzero(np.diff(ticks)) + 1
         tick_starts = np.concatenate(([0], cuts))
         tick_ends = np.concatenate((cuts, [count]))
@@ -362,6 +376,8 @@ class MapPipeline:
             pts, times, rows = self._geometry(block, a, b, final=final and b == count)
             self._update(pts, times, rows, a, tick_ends[first:last], info)
             first = last
+        for name, before in zip(DROP_COUNTS, dropped, strict=True):
+            setattr(info, name, getattr(info, name) + getattr(self.stats, name) - before)
         info.scans_mapped += count
         self.stats.scans_mapped += count
 
@@ -392,7 +408,9 @@ class MapPipeline:
             valid &= block.keep[a:b]
         if self._range_max < math.inf:
             with np.errstate(invalid="ignore"):
-                valid &= ranges <= self._range_max
+                far = valid & ~(ranges <= self._range_max)
+            self.stats.dropped_range += int(far.sum())
+            valid &= ~far
         rows, beams = np.nonzero(valid)
         xyz = deskewed_points(
             ranges,
@@ -415,6 +433,15 @@ class MapPipeline:
         )
         offset = self._beam_time if self._beam_time is not None else np.zeros(block.n_beams)
         times = self._kt[ka + rows] + offset[beams]
+        if self._window < math.inf:
+            robot = self._kpose[ka + rows, :2]
+            out = np.hypot(xyz[:, 0] - robot[:, 0], xyz[:, 1] - robot[:, 1]) > self._window
+            self.stats.dropped_window += int(out.sum())
+            xyz, times, rows = xyz[~out], times[~out], rows[~out]
+        beyond = ~self.height_map.in_reach(xyz[:, 0], xyz[:, 1])
+        if beyond.any():
+            self.stats.dropped_reach += int(beyond.sum())
+            xyz, times, rows = xyz[~beyond], times[~beyond], rows[~beyond]
         return xyz, times, rows + (a - base)
 
     def _update(

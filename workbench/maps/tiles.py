@@ -2,7 +2,10 @@
 
 The storage under the height map (eq. 7) and the obstacle memory (eq. 13): cells (m, n) are
 addressed by packed int64 keys, tiles are created where data falls, so a map grows in every
-direction without clipping and its memory follows the area seen. Pure numpy.
+direction without clipping and its memory follows the area seen. `partition_tiles` cuts a set
+of tiles into rectangular regions that are mostly full, so a dense view of a sparse map (two
+patches kilometres apart, a long diagonal drive) costs memory in proportion to the tiles, not
+to their bounding box. Pure numpy.
 """
 
 from __future__ import annotations
@@ -12,11 +15,75 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["TileGrid"]
+__all__ = ["REGION_MAX_TILES", "REGION_MIN_TILES", "REGION_WASTE", "TileGrid", "partition_tiles"]
 
 #: tile indices are offset by this to pack them into a non-negative int64 key
 _TILE_OFFSET = 1 << 20
 _TILE_BITS_AXIS = 21
+
+#: `partition_tiles` keeps a box of tiles whole while it has at most this many tiles …
+REGION_MIN_TILES = 1024
+#: … or at most this many times the tiles it holds, and never more than REGION_MAX_TILES
+REGION_WASTE = 4.0
+#: the largest box of one region, in tiles (4096 tiles of 64² cells: 16.8 M cells, 123 m square
+#: at 3 cm): the dense analysis of a region costs about 120 bytes per cell at its peak
+REGION_MAX_TILES = 4096
+
+
+def partition_tiles(
+    tm: np.ndarray,
+    tn: np.ndarray,
+    *,
+    min_tiles: int = REGION_MIN_TILES,
+    waste: float = REGION_WASTE,
+    max_tiles: int = REGION_MAX_TILES,
+) -> list[np.ndarray]:
+    """Cut a set of tiles into regions whose bounding boxes are mostly full.
+
+    tm, tn : (k,) int — tile indices (distinct). A set is kept as one region when its bounding
+    box (in tiles) has at most max(`min_tiles`, `waste` × its tiles) tiles and at most
+    `max_tiles`; otherwise it is cut in two, at the widest run of empty tile rows or columns if
+    there is one (nothing on either side can then touch the other: no obstacle is cut), else
+    across its longer side at the median tile, and each part is judged again.
+
+    Returns a list of index arrays into `tm` (each sorted), ordered by their first tile. A set
+    that fits in one box (every ordinary drive) is one region: all the indices.
+    """
+    tm = np.asarray(tm, dtype=np.int64)
+    tn = np.asarray(tn, dtype=np.int64)
+    if tm.size == 0:
+        return []
+    done: list[np.ndarray] = []
+    todo = [np.arange(tm.size)]
+    while todo:
+        idx = todo.pop()
+        a, b = tm[idx], tn[idx]
+        span_a = int(a.max() - a.min()) + 1
+        span_b = int(b.max() - b.min()) + 1
+        box = span_a * span_b
+        if idx.size == 1 or (box <= max(min_tiles, waste * idx.size) and box <= max_tiles):
+            done.append(np.sort(idx))
+            continue
+        best: tuple[int, np.ndarray] | None = None  # (empty rows, mask of the lower part)
+        for coord in (a, b):
+            values = np.unique(coord)
+            if values.size < 2:
+                continue
+            gaps = np.diff(values)
+            at = int(np.argmax(gaps))
+            if gaps[at] > 1 and (best is None or gaps[at] - 1 > best[0]):
+                best = (int(gaps[at]) - 1, coord <= values[at])
+        if best is None:  # no empty row: cut the longer side in two halves of the tiles
+            coord = a if span_a >= span_b else b
+            values = np.sort(coord)
+            cut = values[values.size // 2]
+            if cut == values[0]:  # more than half the tiles on the lowest row
+                cut = values[values > cut][0]
+            best = (0, coord < cut)
+        lower = best[1]
+        todo.extend((idx[~lower], idx[lower]))
+    done.sort(key=lambda i: (int(tm[i].min()), int(tn[i].min())))
+    return done
 
 
 class TileGrid:
@@ -253,6 +320,11 @@ class TileGrid:
         """((tile_x, tile_y), slot) for every tile."""
         for key, slot in self.slots.items():
             yield self.tile_index(key), slot
+
+    @property
+    def reach(self) -> int:
+        """Cells m, n in [−reach, reach) are addressable (2²⁰ tiles each side of the anchor)."""
+        return self._limit
 
     @property
     def n_tiles(self) -> int:
