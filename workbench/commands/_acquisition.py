@@ -180,22 +180,25 @@ class LiveMap:
         import numpy as np
         from scipy import ndimage
 
-        bounds = self.pipe.height_map.bounds()
-        if bounds is None:
-            return 0
-        obst = self.pipe.memory.values(bounds) >= self.config.obstacles.min_memory
-        eight = self.config.obstacles.connectivity == 8
-        labels, count = ndimage.label(obst, structure=np.ones((3, 3)) if eight else None)
-        if count == 0 or self.config.obstacles.min_cells <= 1:
-            return int(count)
-        sizes = np.bincount(labels.ravel())[1:]
-        return int((sizes >= self.config.obstacles.min_cells).sum())
+        total = 0
+        for bounds in self.pipe.height_map.regions():  # never one box over far-apart patches
+            obst = self.pipe.memory.values(bounds) >= self.config.obstacles.min_memory
+            eight = self.config.obstacles.connectivity == 8
+            labels, count = ndimage.label(obst, structure=np.ones((3, 3)) if eight else None)
+            if count == 0 or self.config.obstacles.min_cells <= 1:
+                total += int(count)
+                continue
+            sizes = np.bincount(labels.ravel())[1:]
+            total += int((sizes >= self.config.obstacles.min_cells).sum())
+        return total
 
     def write(self, out_dir: Path, manifest: Any, *, source: str) -> dict[str, Any]:
         """Finish the map, write DIR/map.npz and DIR/obstacles.json, record them in `manifest`
         and return the summary (also put in ``manifest.results["map"]``)."""
         from workbench.io.mapfile import save_map
         from workbench.io.obstacles import write_obstacles_json
+        from workbench.maps.layers import map_counts
+        from workbench.maps.pipeline import DROP_COUNTS
 
         start = time.perf_counter()
         layers = self.pipe.finish()
@@ -218,12 +221,8 @@ class LiveMap:
             "scans": stats.scans_mapped,
             "points": stats.points,
             "ticks": stats.ticks,
-            "cells": list(layers.shape),
-            "cells_known": int((~layers.layers["unknown"]).sum()),
-            "obstacle_cells": int(
-                (layers.layers["memory"] >= self.config.obstacles.min_memory).sum()
-            ),
-            "obstacles": len(layers.obstacles),
+            **map_counts(layers, self.config.obstacles.min_memory),
+            "dropped": {name: getattr(stats, name) for name in DROP_COUNTS},
             "seconds": round(self.seconds, 3),
             "scans_per_s": round(stats.scans_mapped / self.seconds, 1) if self.seconds else None,
         }

@@ -39,6 +39,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--robot", type=Path, help="robot TOML for the mount (default: morcs1)")
     p.add_argument(
+        "--window",
+        type=float,
+        metavar="M",
+        help="map only points within M metres of the robot (horizontally); the others are "
+        "dropped and counted (config [grid] window; default: no window)",
+    )
+    p.add_argument(
+        "--range-max",
+        type=float,
+        metavar="M",
+        help="drop (and count) readings farther than M metres; 0 = no limit (config [grid] "
+        "range_max; default 80, the LMS291's range)",
+    )
+    p.add_argument(
         "--max-obstacles", type=int, default=20, help="obstacles listed in the summary (20)"
     )
     p.set_defaults(run=run)
@@ -77,10 +91,26 @@ def run(args: argparse.Namespace) -> int:
     from workbench.io.mapfile import save_map
     from workbench.io.obstacles import write_obstacles_json
     from workbench.manifest import Manifest
+    from workbench.maps.layers import map_counts
+    from workbench.maps.pipeline import DROP_COUNTS
     from workbench.pipeline import MapPipeline, load_map_config
 
     robot = load_robot(args.robot)
     config = load_map_config(args.config)
+    grid = {
+        key: value
+        for key, value in (("window", args.window), ("range_max", args.range_max))
+        if value is not None
+    }
+    if grid:
+        import dataclasses
+        import math
+
+        for key, value in grid.items():
+            if not (math.isfinite(value) and value >= 0):
+                msg = f"--{key.replace('_', '-')}: must be a number of metres >= 0, got {value!r}"
+                raise CommandError(msg)
+        config = dataclasses.replace(config, grid=dataclasses.replace(config.grid, **grid))
     if args.filters is not None:
         from workbench.filters import load_chain
 
@@ -116,7 +146,9 @@ def run(args: argparse.Namespace) -> int:
     layers.meta.update({"input": str(args.input), "robot": robot.name})
     map_path = save_map(out / "map.npz", layers)
     obstacles_path = write_obstacles_json(out / "obstacles.json", layers)
-    known = int((~layers.layers["unknown"]).sum())
+    counts = map_counts(layers, config.obstacles.min_memory)
+    known = counts["cells_known"]
+    dropped = {name: getattr(pipe.stats, name) for name in DROP_COUNTS}
     manifest = Manifest(
         out,
         "map",
@@ -129,10 +161,8 @@ def run(args: argparse.Namespace) -> int:
         "scans": pipe.stats.scans_mapped,
         "points": pipe.stats.points,
         "ticks": pipe.stats.ticks,
-        "cells": list(layers.shape),
-        "cells_known": known,
-        "obstacle_cells": int((layers.layers["memory"] >= config.obstacles.min_memory).sum()),
-        "obstacles": len(layers.obstacles),
+        **counts,
+        "dropped": dropped,
         "seconds": elapsed,
         "scans_per_s": pipe.stats.scans_mapped / elapsed if elapsed > 0 else None,
     }
@@ -150,9 +180,21 @@ def run(args: argparse.Namespace) -> int:
         f"mode {config.mode}, {pipe.stats.ticks} updates, {elapsed:.2f} s "
         f"({pipe.stats.scans_mapped / max(elapsed, 1e-9):.0f} scans/s)"
     )
-    print(f"{obstacles_path}: {len(layers.obstacles)} obstacles")
+    if layers.regions:
+        print(
+            f"  a sparse map: {counts['regions']} regions, {counts['cells_total']} cells held "
+            f"(the main one above; the others in the same map.npz)"
+        )
+    if any(dropped.values()):
+        print(
+            f"  dropped: {dropped['dropped_range']} readings beyond {config.grid.range_max:g} m, "
+            f"{dropped['dropped_window']} points outside the {config.grid.window:g} m window, "
+            f"{dropped['dropped_reach']} beyond the grid's reach"
+        )
+    obstacles = [ob for r in layers.all_regions() for ob in r.obstacles]
+    print(f"{obstacles_path}: {len(obstacles)} obstacles")
     ranked = sorted(
-        layers.obstacles,
+        obstacles,
         key=lambda o: -(o["max_height"] if o["max_height"] is not None else -np.inf),
     )
     for ob in ranked[: args.max_obstacles]:

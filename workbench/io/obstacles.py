@@ -238,7 +238,9 @@ def _inside(px: float, py: float, ring: list[tuple[float, float]]) -> bool:
 
 
 def write_obstacles_json(path: str | Path, layers: Any) -> Path:
-    """The obstacle list with the grid's georeference, as JSON (format workbench-obstacles/1)."""
+    """The obstacle list with the grid's georeference, as JSON (format workbench-obstacles/1);
+    a sparse map (`MapLayers.regions`) adds ``regions``: origin, shape, obstacles of each other
+    region."""
     doc = {
         "format": FORMAT,
         "frame": "map",
@@ -248,6 +250,15 @@ def write_obstacles_json(path: str | Path, layers: Any) -> Path:
         "shape": list(layers.shape),
         "obstacles": obstacle_records(layers),
     }
+    if getattr(layers, "regions", None):  # a sparse map: each other region on its own grid
+        doc["regions"] = [
+            {
+                "origin": [float(v) for v in r.origin],
+                "shape": list(r.shape),
+                "obstacles": obstacle_records(r),
+            }
+            for r in layers.regions
+        ]
     return write_text_atomic(path, json.dumps(doc, indent=2, allow_nan=False) + "\n")
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["LAYER_DTYPES", "MapLayers", "MapLayersError"]
+__all__ = ["LAYER_DTYPES", "MapLayers", "MapLayersError", "map_counts"]
 
 #: every layer, its dtype and meaning (shape (n_x, n_y) for all)
 LAYER_DTYPES: dict[str, Any] = {
@@ -118,3 +118,24 @@ class MapLayers:
         n_x, n_y = self.shape
         x0, y0 = self.origin
         return (x0, x0 + n_x * self.cell, y0, y0 + n_y * self.cell)
+
+
+def map_counts(layers: MapLayers, min_memory: int = 1) -> dict[str, Any]:
+    """The summary counts of a map over all its regions: ``cells`` (the main region's shape),
+    ``regions``, ``cells_total`` (held), ``cells_known`` (hit), ``obstacle_cells`` (memory ≥
+    `min_memory`) and ``obstacles``."""
+    regions = layers.all_regions()
+    known = obstacle_cells = 0
+    for r in regions:
+        if "unknown" in r.layers:
+            known += int(np.count_nonzero(~r.layers["unknown"]))
+        if "memory" in r.layers:
+            obstacle_cells += int(np.count_nonzero(r.layers["memory"] >= min_memory))
+    return {
+        "cells": list(layers.shape),
+        "regions": len(regions),
+        "cells_total": layers.n_cells,
+        "cells_known": known,
+        "obstacle_cells": obstacle_cells,
+        "obstacles": sum(len(r.obstacles) for r in regions),
+    }

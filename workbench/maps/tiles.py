@@ -21,9 +21,11 @@ __all__ = ["REGION_MAX_TILES", "REGION_MIN_TILES", "REGION_WASTE", "TileGrid", "
 _TILE_OFFSET = 1 << 20
 _TILE_BITS_AXIS = 21
 
-#: `partition_tiles` keeps a box of tiles whole while it has at most this many tiles …
+#: `partition_tiles` keeps a map whole when its box has at most this many tiles (1024 tiles of
+#: 64² cells: 61 m square at 3 cm, as every map before sparse maps was) …
 REGION_MIN_TILES = 1024
-#: … or at most this many times the tiles it holds, and never more than REGION_MAX_TILES
+#: … else each region's box has at most this many times the tiles it holds, so a sparse map
+#: holds at most 4 × the area seen, and never more than REGION_MAX_TILES
 REGION_WASTE = 4.0
 #: the largest box of one region, in tiles (4096 tiles of 64² cells: 16.8 M cells, 123 m square
 #: at 3 cm): the dense analysis of a region costs about 120 bytes per cell at its peak
@@ -40,14 +42,16 @@ def partition_tiles(
 ) -> list[np.ndarray]:
     """Cut a set of tiles into regions whose bounding boxes are mostly full.
 
-    tm, tn : (k,) int — tile indices (distinct). A set is kept as one region when its bounding
-    box (in tiles) has at most max(`min_tiles`, `waste` × its tiles) tiles and at most
-    `max_tiles`; otherwise it is cut in two, at the widest run of empty tile rows or columns if
-    there is one (nothing on either side can then touch the other: no obstacle is cut), else
-    across its longer side at the median tile, and each part is judged again.
+    tm, tn : (k,) int — tile indices (distinct). The whole set is one region when its bounding
+    box (in tiles) has at most `min_tiles` tiles (every ordinary drive: the map as before).
+    Otherwise it is cut until each part's box has at most `waste` × its tiles and at most
+    `max_tiles`: a part is cut in two at the widest run of empty tile rows or columns if there
+    is one (nothing on either side can then touch the other: no obstacle is cut), else across
+    its longer side at the median tile (an obstacle on that line is listed once per side), and
+    each half is judged again. The boxes together hold at most max(`min_tiles`, `waste` × k)
+    tiles: memory follows the area seen, not the span between its patches.
 
-    Returns a list of index arrays into `tm` (each sorted), ordered by their first tile. A set
-    that fits in one box (every ordinary drive) is one region: all the indices.
+    Returns a list of index arrays into `tm` (each sorted), ordered by their first tile.
     """
     tm = np.asarray(tm, dtype=np.int64)
     tn = np.asarray(tn, dtype=np.int64)
@@ -55,13 +59,16 @@ def partition_tiles(
         return []
     done: list[np.ndarray] = []
     todo = [np.arange(tm.size)]
+    box = (int(np.ptp(tm)) + 1) * (int(np.ptp(tn)) + 1)
+    if box <= min(min_tiles, max_tiles):
+        return todo
     while todo:
         idx = todo.pop()
         a, b = tm[idx], tn[idx]
         span_a = int(a.max() - a.min()) + 1
         span_b = int(b.max() - b.min()) + 1
         box = span_a * span_b
-        if idx.size == 1 or (box <= max(min_tiles, waste * idx.size) and box <= max_tiles):
+        if idx.size == 1 or (box <= waste * idx.size and box <= max_tiles):
             done.append(np.sort(idx))
             continue
         best: tuple[int, np.ndarray] | None = None  # (empty rows, mask of the lower part)
