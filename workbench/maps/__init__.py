@@ -9,6 +9,8 @@ eq. (1–6)  readings → robot → world points             `workbench.geometry
 eq. (7)    cells m = ⌊x/cell⌋, heights ⌊z/quantum⌋      `maps.heightmap` (`cell_index`,
                                                        `quantise`, `HeightMap`)
 —          the tiles the maps live in                  `maps.tiles.TileGrid`
+—          a sparse map's dense regions                `maps.tiles.partition_tiles`,
+                                                       `HeightMap.regions`, `MapLayers.regions`
 eq. (11)   Gaussian smoothing, gap filling             `maps.smoothing` (`smooth`, `fill_gaps`,
                                                        `fill_gaps_at`)
 eq. (12)   3×3 step g, the obstacle test g > 2 quanta  `maps.gradient` (`gradient`,
@@ -29,6 +31,11 @@ module's own tests): `fill_gaps_at` ↔ `smooth`; `gradient_at` ↔ `gradient` o
 `TickHistory.at`; the `max` aggregate's `_running_max` ↔ a rank form; `deskew._pose_apply` ↔
 `geometry.robot_to_world`. Compiled kernels (numba) go in `maps/_kernels.py`, each beside the
 numpy reference it replaces, with an oracle test.
+
+Bounded maps: the tiles exist only where points fall, and a map too sparse for one box (patches
+far apart, a long diagonal drive) is analysed and returned as regions, each a dense box at most
+4 × fuller than its tiles (`partition_tiles`); readings beyond `grid.range_max` (80 m), outside
+`grid.window` or beyond the grid's reach are dropped and counted (`UpdateInfo.dropped_*`).
 
 Everything here except `pipeline` and `config` is core: numpy/scipy only, no files, no drivers.
 The package imports nothing on its own (``import workbench.maps.layers`` stays light); the old
