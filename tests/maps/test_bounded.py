@@ -149,11 +149,15 @@ def test_a_dense_map_file_is_still_format_1_and_a_broken_region_is_named(tmp_pat
         load_map(tmp_path / "broken.npz")
 
 
+#: the peak RSS of the child's own address space: VmHWM (ru_maxrss would carry over the
+#: parent's peak across fork + exec)
 _RSS_CHILD = """
-import resource, sys
+import sys
+from pathlib import Path
 from workbench.cli import main
 rc = main(["map", "--input", sys.argv[1], "--out", sys.argv[2], "--filter", "none"])
-print("maxrss_kb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+status = Path("/proc/self/status").read_text().splitlines()
+print("maxrss_kb", next(line.split()[1] for line in status if line.startswith("VmHWM:")))
 sys.exit(rc)
 """
 
