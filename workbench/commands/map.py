@@ -61,6 +61,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "gets morcs1 with a notice)",
     )
     p.add_argument(
+        "--window",
+        type=float,
+        metavar="M",
+        help="map only points within M metres of the robot (horizontally); the others are "
+        "dropped and counted (config [grid] window; default: no window)",
+    )
+    p.add_argument(
+        "--range-max",
+        type=float,
+        metavar="M",
+        help="drop (and count) readings farther than M metres; 0 = no limit (config [grid] "
+        "range_max; default 80, the LMS291's range)",
+    )
+    p.add_argument(
         "--max-obstacles", type=int, default=20, help="obstacles listed in the summary (20)"
     )
     from workbench.commands._foxglove import add_live_argument
@@ -134,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.cli import CommandError
     from workbench.cloudmap import map_config_with
     from workbench.io.cloud_readers import is_cloud_path
+    from workbench.maps.pipeline import DROP_COUNTS
     from workbench.pipeline import MapPipeline, load_map_config
     from workbench.rig import resolve_rig
 
@@ -143,6 +158,20 @@ def run(args: argparse.Namespace) -> int:
         )
     except ValueError as err:
         raise CommandError(str(err)) from err
+    grid = {
+        key: value
+        for key, value in (("window", args.window), ("range_max", args.range_max))
+        if value is not None
+    }
+    if grid:
+        import dataclasses
+        import math
+
+        for key, value in grid.items():
+            if not (math.isfinite(value) and value >= 0):
+                msg = f"--{key.replace('_', '-')}: must be a number of metres >= 0, got {value!r}"
+                raise CommandError(msg)
+        config = dataclasses.replace(config, grid=dataclasses.replace(config.grid, **grid))
     if is_cloud_path(args.input):
         return _run_cloud(args, config)
     if args.filters is not None:
@@ -194,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
         "scans": pipe.stats.scans_mapped,
         "points": pipe.stats.points,
         "ticks": pipe.stats.ticks,
+        "dropped": {name: getattr(pipe.stats, name) for name in DROP_COUNTS},
         "seconds": elapsed,
         "scans_per_s": pipe.stats.scans_mapped / elapsed if elapsed > 0 else None,
     }
@@ -270,13 +300,15 @@ def _write_run(args, config, layers, results, inputs, extra=()) -> None:
     from workbench.io.mapfile import save_map
     from workbench.io.obstacles import write_obstacles_json
     from workbench.manifest import Manifest
+    from workbench.maps.layers import map_counts
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     layers.meta.setdefault("input", str(args.input))
     map_path = save_map(out / "map.npz", layers)
     obstacles_path = write_obstacles_json(out / "obstacles.json", layers)
-    known = int((~layers.layers["unknown"]).sum())
+    counts = map_counts(layers, config.obstacles.min_memory)
+    known = counts["cells_known"]
     manifest = Manifest(
         out,
         "map",
@@ -289,10 +321,7 @@ def _write_run(args, config, layers, results, inputs, extra=()) -> None:
         manifest.add_output(path, kind)
     manifest.results["map"] = {
         **results,
-        "cells": list(layers.shape),
-        "cells_known": known,
-        "obstacle_cells": int((layers.layers["memory"] >= config.obstacles.min_memory).sum()),
-        "obstacles": len(layers.obstacles),
+        **counts,
     }
     manifest.write()
     n_x, n_y = layers.shape
@@ -301,14 +330,27 @@ def _write_run(args, config, layers, results, inputs, extra=()) -> None:
         f"{map_path}: {n_x} x {n_y} cells of {100 * layers.cell:g} cm over x {x0:.2f} … {x1:.2f} m, "
         f"y {y0:.2f} … {y1:.2f} m; {known} known ({100 * known / max(n_x * n_y, 1):.1f} %)"
     )
-    print(f"{obstacles_path}: {len(layers.obstacles)} obstacles")
+    if layers.regions:
+        print(
+            f"  a sparse map: {counts['regions']} regions, {counts['cells_total']} cells held "
+            f"(the main one above; the others in the same map.npz)"
+        )
+    dropped = results.get("dropped") or {}
+    if any(dropped.values()):
+        print(
+            f"  dropped: {dropped['dropped_range']} readings beyond {config.grid.range_max:g} m, "
+            f"{dropped['dropped_window']} points outside the {config.grid.window:g} m window, "
+            f"{dropped['dropped_reach']} beyond the grid's reach"
+        )
+    print(f"{obstacles_path}: {counts['obstacles']} obstacles")
 
 
 def _print_obstacles(args, layers) -> None:
     import numpy as np
 
+    obstacles = [ob for r in layers.all_regions() for ob in r.obstacles]
     ranked = sorted(
-        layers.obstacles,
+        obstacles,
         key=lambda o: -(o["max_height"] if o["max_height"] is not None else -np.inf),
     )
     for ob in ranked[: args.max_obstacles]:
