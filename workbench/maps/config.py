@@ -77,7 +77,9 @@ class ObstacleConfig:
     """``[obstacles]``: segmentation of the memory layer."""
 
     min_memory: int = field(default=1, metadata=spec(lo=1, hi=127))
-    min_cells: int = field(default=1, metadata=spec(lo=1))
+    min_cells: int = field(
+        default=4, metadata=spec(lo=1, doc="cells; smaller components are not obstacles")
+    )
     connectivity: Literal[4, 8] = 8
 
 
