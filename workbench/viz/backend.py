@@ -96,7 +96,8 @@ def _draw_open3d(
     size: tuple[int, int],
 ) -> np.ndarray:
     """Draw in this process. geometries: (name, vertices (n, 3), colours (n, 3), faces (k, 3)
-    or None for points, point size). Returns (h, w, 3) uint8."""
+    for a mesh, (k, 2) for line segments or None for points, point size or line width).
+    Returns (h, w, 3) uint8."""
     import open3d.visualization.rendering as rendering
 
     from workbench.io.o3d import to_pointcloud, to_trianglemesh
@@ -108,12 +109,24 @@ def _draw_open3d(
         # no tone mapping / colour grading: the legend's colours are the picture's colours
         scene.view.set_post_processing(False)
         for name, vertices, colours, faces, point_size in geometries:
-            if faces is None:
-                geom = to_pointcloud(vertices, colors=colours)
-            else:
-                geom = to_trianglemesh(vertices, faces, vertex_colors=colours)
             mat = rendering.MaterialRecord()
             mat.shader = "defaultUnlit"
+            if faces is None:
+                geom = to_pointcloud(vertices, colors=colours)
+            elif faces.shape[1] == 2:  # line segments (a ground grid): one colour per vertex
+                import open3d as o3d
+
+                geom = o3d.geometry.LineSet(
+                    o3d.utility.Vector3dVector(np.asarray(vertices, np.float64)),
+                    o3d.utility.Vector2iVector(np.asarray(faces, np.int32)),
+                )
+                geom.colors = o3d.utility.Vector3dVector(
+                    np.asarray(colours, np.float64)[faces[:, 0]]
+                )
+                mat.shader = "unlitLine"
+                mat.line_width = float(point_size)
+            else:
+                geom = to_trianglemesh(vertices, faces, vertex_colors=colours)
             mat.point_size = float(point_size)
             scene.add_geometry(name, geom, mat)
         if camera.ortho is not None:
@@ -246,11 +259,42 @@ def _mpl_axes(fig: Any, xyz: np.ndarray, camera: Camera) -> Any:
     return ax
 
 
+#: line segments (k, 2, 3) m and their rgb, and (xyz, text) labels, drawn into a fallback picture
+Overlay = tuple[np.ndarray | None, tuple[float, float, float], list[tuple[np.ndarray, str]]]
+
+
+def _mpl_overlay(ax: Any, camera: Camera, overlay: Overlay | None, size: tuple[int, int]) -> None:
+    """The ground grid and its metre labels, drawn by matplotlib in its own projection (the
+    Open3D path projects the labels itself, `workbench.viz.camera.project`)."""
+    if overlay is None:
+        return
+    segments, colour, labels = overlay
+    fontsize = max(6.0, 9.0 * max(size) / 1024)
+    top = camera.ortho is not None
+    if segments is not None and len(segments):
+        for a, b in segments:
+            if top:
+                ax.plot([a[0], b[0]], [a[1], b[1]], color=colour, lw=0.6, zorder=0)
+            else:
+                ax.plot([a[0], b[0]], [a[1], b[1]], [a[2], b[2]], color=colour, lw=0.6)
+    for xyz, text in labels:
+        if top:
+            ax.text(xyz[0], xyz[1], text, fontsize=fontsize, ha="center", va="center")
+        else:
+            ax.text(xyz[0], xyz[1], xyz[2], text, fontsize=fontsize, ha="center", va="center")
+
+
 def render_mpl_points(
-    xyz: np.ndarray, rgb: np.ndarray, highlight: np.ndarray, camera: Camera, size: tuple[int, int]
+    xyz: np.ndarray,
+    rgb: np.ndarray,
+    highlight: np.ndarray,
+    camera: Camera,
+    size: tuple[int, int],
+    overlay: Overlay | None = None,
 ) -> np.ndarray:
     fig = _mpl_canvas(size)
     ax = _mpl_axes(fig, xyz, camera)
+    _mpl_overlay(ax, camera, overlay, size)
     s_base = max(size) / 1024 * 1.5
     for sel, s in ((~highlight, s_base), (highlight, 4 * s_base)):
         if sel.any():
@@ -270,12 +314,18 @@ def render_mpl_points(
 
 
 def render_mpl_mesh(
-    vertices: np.ndarray, faces: np.ndarray, rgb: np.ndarray, camera: Camera, size: tuple[int, int]
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    rgb: np.ndarray,
+    camera: Camera,
+    size: tuple[int, int],
+    overlay: Overlay | None = None,
 ) -> np.ndarray:
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     fig = _mpl_canvas(size)
     ax = _mpl_axes(fig, vertices, camera)
+    _mpl_overlay(ax, camera, overlay, size)
     face_rgb = rgb[faces].mean(axis=1)
     if camera.ortho is not None:
         from matplotlib.collections import PolyCollection
