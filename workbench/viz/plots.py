@@ -18,6 +18,8 @@ from workbench.viz.colours import LABEL_COLOURS, UNKNOWN_GREY
 
 __all__ = [
     "LABEL_COLOURS",
+    "obstacle_map_figure",
+    "place_labels",
     "plot_height_map",
     "plot_metric_bars",
     "plot_obstacle_map",
@@ -48,17 +50,72 @@ def _map_figure(layers: Any) -> tuple[Any, Any]:
     n_x, n_y = layers.shape
     aspect = n_y / max(n_x, 1)
     width = 7.5
-    height = float(np.clip(width * aspect * 0.85 + 0.8, 3.0, 9.0))
+    height = float(np.clip(width * aspect * 0.75 + 1.5, 3.4, 9.5))
     fig = _figure(width, height)
     ax = fig.add_subplot()
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    ax.set_xlabel("x (m), east")
+    ax.set_ylabel("y (m), north")
     ax.set_aspect("equal")
     return fig, ax
 
 
-def _draw_footprints(ax: Any, layers: Any, *, colour: str, lw: float = 1.2) -> int:
-    """Outline every obstacle's cells exactly (the GeoJSON footprints); returns how many."""
+def _scale_bar_and_north(ax: Any, layers: Any) -> None:
+    """A scale bar (a 1-2-5 length near a fifth of the map's width) above the map's top-left
+    corner and a north arrow above its top-right corner: outside the data, exact in metres
+    (the bar is drawn in data units)."""
+    from matplotlib.patches import Rectangle
+    from matplotlib.transforms import blended_transform_factory
+
+    x_min, x_max, _, _ = layers.extent()
+    most = (x_max - x_min) / 4
+    k = np.floor(np.log10(most))
+    length = max(m * 10.0**k for m in (1.0, 2.0, 5.0) if m * 10.0**k <= most)
+    trans = blended_transform_factory(ax.transData, ax.transAxes)
+    for k in range(2):  # two halves, black and white: the cartographic bar
+        ax.add_patch(
+            Rectangle(
+                (x_min + k * length / 2, 1.025),
+                length / 2,
+                0.018,
+                transform=trans,
+                facecolor="black" if k == 0 else "white",
+                edgecolor="black",
+                lw=0.8,
+                clip_on=False,
+            )
+        )
+    for x, text in ((x_min, "0"), (x_min + length, f"{length:g} m")):
+        ax.text(x, 1.05, text, transform=trans, ha="center", va="bottom", fontsize=7)
+    # north arrow: the map is north (+y) up
+    from matplotlib.transforms import offset_copy
+
+    fig = ax.figure
+    ax.text(
+        0.985,
+        1.012,
+        "N",
+        transform=ax.transAxes,
+        ha="center",
+        va="bottom",
+        fontsize=8,
+        fontweight="bold",
+    )
+    ax.annotate(
+        "",
+        xy=(0.985, 1.012),
+        xycoords=offset_copy(ax.transAxes, fig=fig, y=27, units="points"),
+        xytext=(0.985, 1.012),
+        textcoords=offset_copy(ax.transAxes, fig=fig, y=11, units="points"),
+        arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.2},
+        annotation_clip=False,
+    )
+
+
+def _draw_footprints(
+    ax: Any, layers: Any, *, colour: str, lw: float = 1.2, ids: set[int] | None = None
+) -> int:
+    """Outline every obstacle's cells exactly (the GeoJSON footprints), or those in `ids`;
+    returns how many."""
     from matplotlib.patches import Polygon
 
     from workbench.io.obstacles import cell_footprint, obstacle_label_grid
@@ -68,6 +125,8 @@ def _draw_footprints(ax: Any, layers: Any, *, colour: str, lw: float = 1.2) -> i
     grid = obstacle_label_grid(layers)
     count = 0
     for ob_id in np.unique(grid[grid > 0]):
+        if ids is not None and int(ob_id) not in ids:
+            continue
         m, n = np.nonzero(grid == ob_id)
         for polygon in cell_footprint(np.column_stack([m, n]), layers.origin, layers.cell):
             for ring in polygon:
@@ -79,33 +138,117 @@ def _draw_footprints(ax: Any, layers: Any, *, colour: str, lw: float = 1.2) -> i
 def plot_height_map(
     layers: Any, path: str | Path, *, layer: str | None = None, title: str | None = None
 ) -> Path:
-    """Top view of a height layer, north up, metres on the axes, a colour bar in metres;
-    unknown cells grey; obstacle cells (memory ≥ 1) outlined in red."""
+    """Top view of a height layer, north up, metres on the axes, the height above the ground on
+    the asinh ramp of `workbench.viz.colours.HeightScale` (1st–99th percentiles of the cells:
+    3–40 cm boxes stay distinct beside 1 m walls); unknown cells grey; obstacle cells (memory
+    ≥ 1) outlined in red; legend, scale bar and north arrow outside the map."""
     from matplotlib import colormaps
     from matplotlib.lines import Line2D
 
     from workbench.io.rasters import north_up
+    from workbench.viz.colours import MAP_PERCENTILES, fmt_m, height_scale
 
     name = layer or ("height_smoothed" if "height_smoothed" in layers.layers else "height")
     h = np.asarray(layers.layers[name], np.float64)
+    scale = height_scale(h, MAP_PERCENTILES)
     fig, ax = _map_figure(layers)
     x_min, x_max, y_min, y_max = layers.extent()
-    cmap = colormaps["viridis"].with_extremes(bad=UNKNOWN_GREY)
-    img = np.ma.masked_invalid(north_up(h))
-    im = ax.imshow(img, extent=(x_min, x_max, y_min, y_max), cmap=cmap, interpolation="nearest")
-    fig.colorbar(im, ax=ax, label=f"{name} (m)", shrink=0.85)
+    cmap = colormaps[scale.cmap].with_extremes(bad=UNKNOWN_GREY)
+    img = np.ma.masked_invalid(north_up(h) - scale.ground)
+    im = ax.imshow(
+        img,
+        extent=(x_min, x_max, y_min, y_max),
+        cmap=cmap,
+        norm=scale.norm(),
+        interpolation="nearest",
+    )
+    bar = fig.colorbar(im, ax=ax, shrink=0.85)
+    gap = 0.06
+    ticks = scale.ticks(min_gap=gap)
+    bar.set_ticks([v for v, _ in ticks], labels=[fmt_m(v) for v, _ in ticks])
+    bar.set_label(f"height above ground (m)\nground z = {fmt_m(scale.ground)} m, asinh scale")
+
     handles = [Line2D([], [], color=UNKNOWN_GREY, lw=6, label="unknown")]
     if _draw_footprints(ax, layers, colour="red"):
         handles.append(Line2D([], [], color="red", lw=1.5, label="obstacle (memory ≥ 1)"))
-    ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.85)
-    ax.set_title(title or f"Height map: {name}, {layers.cell * 100:g} cm cells")
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)
+    _scale_bar_and_north(ax, layers)
+    ax.set_title(title or f"Height map: {name}, {layers.cell * 100:g} cm cells", pad=30)
     return save_figure(fig, path)
 
 
-def plot_obstacle_map(layers: Any, path: str | Path, *, title: str | None = None) -> Path:
-    """The obstacle memory (eq. 13) north up: unknown grey, free pale, counts 1–9 yellow → red,
-    each segmented obstacle labelled with its id."""
+#: obstacles with a footprint at least this large (m²) get their id written on the map
+LABEL_MIN_AREA_M2 = 0.01
+
+
+def _boxes_overlap(a: Any, b: Any) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def place_labels(
+    ax: Any, items: Sequence[tuple[str, tuple[float, float, float, float]]], *, fontsize: float = 7
+) -> list[Any]:
+    """Write each (text, world bbox x0, y0, x1, y1) next to its box where it overlaps no label
+    placed before it and stays inside the axes (above, below, right, left, then the corners,
+    then twice as far with a leader line); a label with no free place is left out.
+
+    Returns the text artists placed, in `items` order (those left out are not returned)."""
+    fig = ax.figure
+    fig.canvas.draw()  # positions need the final layout
+    renderer = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    placed: list[Any] = []
+    boxes: list[Any] = []
+    for text, (bx0, by0, bx1, by1) in items:
+        cx, cy = (bx0 + bx1) / 2, (by0 + by1) / 2
+        spots = [
+            ((cx, by1), (0, 3), "center", "bottom"),
+            ((cx, by0), (0, -3), "center", "top"),
+            ((bx1, cy), (3, 0), "left", "center"),
+            ((bx0, cy), (-3, 0), "right", "center"),
+            ((bx1, by1), (3, 3), "left", "bottom"),
+            ((bx0, by1), (-3, 3), "right", "bottom"),
+            ((bx1, by0), (3, -3), "left", "top"),
+            ((bx0, by0), (-3, -3), "right", "top"),
+        ]
+        spots += [(xy, (4 * dx, 4 * dy), ha, va) for xy, (dx, dy), ha, va in spots]
+        for k, (xy, offset, ha, va) in enumerate(spots):
+            far = k >= 8
+            artist = ax.annotate(
+                text,
+                xy,
+                xytext=offset,
+                textcoords="offset points",
+                ha=ha,
+                va=va,
+                fontsize=fontsize,
+                color="#300000",
+                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
+                arrowprops={"arrowstyle": "-", "lw": 0.6, "color": "#300000"} if far else None,
+                gid="obstacle-label",
+            )
+            box = artist.get_window_extent(renderer)
+            inside = (
+                box.x0 >= frame.x0
+                and box.x1 <= frame.x1
+                and box.y0 >= frame.y0
+                and box.y1 <= frame.y1
+            )
+            if inside and not any(_boxes_overlap(box, b) for b in boxes):
+                placed.append(artist)
+                boxes.append(box)
+                break
+            artist.remove()
+    return placed
+
+
+def obstacle_map_figure(layers: Any, *, title: str | None = None) -> Any:
+    """The figure of `plot_obstacle_map` (for tests and notebooks): memory colours, objects
+    outlined and, above `LABEL_MIN_AREA_M2`, labelled with their ids without overlaps; boundary
+    pieces (walls, the edge of the map) outlined apart and not labelled."""
+    from matplotlib import colormaps
     from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.lines import Line2D
 
     from workbench.io.obstacles import obstacle_records
     from workbench.io.rasters import north_up
@@ -113,8 +256,6 @@ def plot_obstacle_map(layers: Any, path: str | Path, *, title: str | None = None
     if "memory" not in layers.layers:
         msg = "plot_obstacle_map: the map has no 'memory' layer"
         raise ValueError(msg)
-    from matplotlib import colormaps
-
     memory = np.asarray(layers.layers["memory"], np.int64)
     cap = max(9, int(memory.max()))
     ramp = colormaps["YlOrRd"](np.linspace(0.25, 1.0, cap))
@@ -134,21 +275,38 @@ def plot_obstacle_map(layers: Any, path: str | Path, *, title: str | None = None
     bar.ax.set_yticklabels(["unknown", "free", *[str(k) for k in range(1, cap + 1)]])
     bar.set_label("obstacle memory (eq. 13)")
     records = obstacle_records(layers)
-    for rec in records:
-        if "bbox" in rec:
-            bx0, _by0, bx1, by1 = rec["bbox"]
-            ax.annotate(
-                str(rec["id"]),
-                ((bx0 + bx1) / 2, by1),
-                xytext=(0, 3),
-                textcoords="offset points",
-                ha="center",
-                va="bottom",
-                fontsize=7,
-                color="#400000",
-            )
-    ax.set_title(title or f"Obstacle map: {len(records)} obstacles, {layers.cell * 100:g} cm cells")
-    return save_figure(fig, path)
+    objects = [r for r in records if r.get("kind", "object") == "object"]
+    boundary = [r for r in records if r.get("kind") == "boundary"]
+    _draw_footprints(ax, layers, colour="#202020", lw=0.7, ids={int(r["id"]) for r in objects})
+    _draw_footprints(ax, layers, colour="#2b6cb0", lw=0.9, ids={int(r["id"]) for r in boundary})
+    big = [r for r in objects if "bbox" in r and r.get("area_m2", 0.0) >= LABEL_MIN_AREA_M2]
+    big.sort(key=lambda r: -r.get("area_m2", 0.0))  # the largest get the best places
+    handles = [
+        Line2D([], [], color="#202020", lw=1, label=f"object ({len(objects)})"),
+        Line2D([], [], color="#2b6cb0", lw=1, label=f"boundary: walls, map edge ({len(boundary)})"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8)
+    _scale_bar_and_north(ax, layers)
+    ax.set_title(
+        title
+        or f"Obstacle map: {len(objects)} objects + {len(boundary)} boundary pieces, "
+        f"{layers.cell * 100:g} cm cells",
+        pad=30,
+    )
+    placed = place_labels(ax, [(str(r["id"]), tuple(r["bbox"])) for r in big])
+    skipped = len(big) - len(placed)
+    note = f"ids on objects ≥ {LABEL_MIN_AREA_M2 * 1e4:g} cm² ({len(placed)} of {len(objects)})"
+    if skipped:
+        note += f"; {skipped} without room"
+    ax.text(0.5, 1.012, note, transform=ax.transAxes, ha="center", va="bottom", fontsize=7)
+    return fig
+
+
+def plot_obstacle_map(layers: Any, path: str | Path, *, title: str | None = None) -> Path:
+    """The obstacle memory (eq. 13) north up: unknown grey, free pale, counts 1–9 yellow → red;
+    objects outlined and labelled with their ids (above `LABEL_MIN_AREA_M2`, no two labels
+    overlapping), boundary pieces outlined in blue; scale bar, north arrow, legend outside."""
+    return save_figure(obstacle_map_figure(layers, title=title), path)
 
 
 def plot_range_time(
@@ -204,17 +362,9 @@ def plot_range_time(
             ax2.scatter(t[k], r[k], s=5, color="#2b6cb0", linewidths=0)
             removed = ~k & np.isfinite(r)
             ax2.scatter(t[removed], r[removed], s=9, marker="x", color="#d62728", linewidths=0.7)
-            ax2.text(
-                0.99,
-                0.97,
-                f"removed {int(removed.sum())} of {int(np.isfinite(r).sum())}",
-                transform=ax2.transAxes,
-                ha="right",
-                va="top",
-                fontsize=8,
-            )
-            if row == 0:
-                ax2.set_title("after filtering")
+            count = f"removed {int(removed.sum())} of {int(np.isfinite(r).sum())}"
+            # above the panel, not over the data
+            ax2.set_title(f"after filtering: {count}" if row == 0 else count, fontsize=9)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     from workbench.scan import LABEL_NAMES
