@@ -17,6 +17,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("input", type=Path)
     p.add_argument("--robot", type=Path, default=None, help="robot config TOML (mount offsets)")
+    p.add_argument(
+        "--screenshot",
+        type=Path,
+        default=None,
+        metavar="PNG",
+        help="draw the window once, write it to PNG and exit (needs a display, e.g. Xvfb)",
+    )
     p.set_defaults(run=run)
 
 
@@ -34,5 +41,7 @@ def run(args: argparse.Namespace) -> int:
             "[--color height|keep|label|class] [--view iso|top|front|side]"
         )
         return 1
-    view(args.input, robot=args.robot)
+    view(args.input, robot=args.robot, screenshot=args.screenshot)
+    if args.screenshot is not None:
+        print(args.screenshot)
     return 0

@@ -1,5 +1,9 @@
 """An interactive Open3D window on a run: the cloud with kept/removed and class toggles, and the
 map layers (height surface, obstacle memory) beside it. Needs a display; `render` does not.
+
+The window opens framed on the data's robust bounds (0.5–99.5 percentiles, as the renders), from
+the renders' iso direction, with a thin grey box round them: a few far impulse points do not
+shrink the scene to a dot (they stay drawn, outside the frame; scroll out to see them).
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ViewerState", "display_available", "view"]
+__all__ = ["ViewerState", "display_available", "frame_box", "view"]
 
 log = logging.getLogger(__name__)
 
@@ -101,6 +105,28 @@ class ViewerState:
         return mesh
 
 
+def frame_box(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) corners (m) the window frames: the renders' robust bounds of `xyz` (finite
+    points), widened by 2 % so the outermost kept points are not on the window's edge."""
+    from workbench.viz.camera import bounds
+
+    xyz = xyz[np.isfinite(xyz).all(axis=1)]
+    if xyz.shape[0] == 0:
+        return np.zeros(3), np.ones(3)
+    lo, hi = bounds(xyz)
+    margin = 0.02 * (hi - lo) + 1e-3
+    return lo - margin, hi + margin
+
+
+def _box_lines(lo: np.ndarray, hi: np.ndarray) -> Any:
+    import open3d as o3d
+
+    box = o3d.geometry.AxisAlignedBoundingBox(lo, hi)
+    lines = o3d.geometry.LineSet.create_from_axis_aligned_bounding_box(box)
+    lines.paint_uniform_color((0.75, 0.75, 0.78))
+    return lines
+
+
 def _load(path: Path, robot: Path | None) -> tuple[dict[str, np.ndarray] | None, Any]:
     from workbench.io.formats import convert, kind_of, load
     from workbench.io.runs import find_run
@@ -125,16 +151,29 @@ def _load(path: Path, robot: Path | None) -> tuple[dict[str, np.ndarray] | None,
     return {"x": verts[:, 0], "y": verts[:, 1], "z": verts[:, 2]}, None
 
 
-def view(path: str | Path, *, robot: Path | None = None) -> None:
-    """Open the window (blocks until it is closed)."""
+def view(
+    path: str | Path,
+    *,
+    robot: Path | None = None,
+    screenshot: str | Path | None = None,
+    size: tuple[int, int] = (1280, 900),
+) -> None:
+    """Open the window (blocks until it is closed); with `screenshot`, draw one frame, write it
+    as a PNG there and close (for tests and documentation)."""
     import open3d as o3d
 
     from workbench.io.o3d import set_points, set_trianglemesh
+    from workbench.viz.camera import VIEWS
 
     cloud, layers = _load(Path(path), robot)
     state = ViewerState(cloud, layers)
     vis = o3d.visualization.VisualizerWithKeyCallback()
-    vis.create_window(window_name=f"workbench view — {path}", width=1280, height=900)
+    vis.create_window(
+        window_name=f"workbench view — {path}",
+        width=int(size[0]),
+        height=int(size[1]),
+        visible=screenshot is None,
+    )
     pcd = o3d.geometry.PointCloud()
     mesh_geom = o3d.geometry.TriangleMesh()
 
@@ -153,8 +192,27 @@ def view(path: str | Path, *, robot: Path | None = None) -> None:
         else:
             mesh_geom.clear()
         if first:
-            vis.add_geometry(pcd)
-            vis.add_geometry(mesh_geom)
+            # the frame box sets the view's bounds; the data joins without resetting them, so
+            # far impulses do not decide the zoom
+            shown = [np.asarray(pcd.points)]
+            if surface is not None:
+                shown.append(np.asarray(surface.vertices))
+            lo, hi = frame_box(np.concatenate(shown) if shown else np.zeros((0, 3)))
+            vis.add_geometry(_box_lines(lo, hi), reset_bounding_box=True)
+            vis.add_geometry(pcd, reset_bounding_box=False)
+            vis.add_geometry(mesh_geom, reset_bounding_box=False)
+            azim, elev = (np.deg2rad(v) for v in VIEWS["iso"])
+            ctr = vis.get_view_control()
+            ctr.set_lookat((lo + hi) / 2)
+            ctr.set_front([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)])
+            ctr.set_up([0.0, 0.0, 1.0])
+            ctr.set_zoom(0.5)
+            # everything stays drawn: the far clipping plane beyond the farthest point
+            everything = np.concatenate(shown) if shown else np.zeros((1, 3))
+            everything = everything[np.isfinite(everything).all(axis=1)]
+            if everything.size:
+                reach = float(np.linalg.norm(everything - (lo + hi) / 2, axis=1).max())
+                ctr.set_constant_z_far(4.0 * reach + 10.0)
         else:
             vis.update_geometry(pcd)
             vis.update_geometry(mesh_geom)
@@ -172,6 +230,13 @@ def view(path: str | Path, *, robot: Path | None = None) -> None:
     vis.register_key_callback(ord("C"), key(lambda: f"colour: {state.next_colour()}"))
     vis.register_key_callback(ord("M"), key(lambda: f"map layer: {state.next_layer()}"))
     vis.register_key_callback(ord("H"), key(lambda: HELP))
+    if screenshot is not None:
+        for _ in range(2):
+            vis.poll_events()
+            vis.update_renderer()
+        vis.capture_screen_image(str(screenshot), do_render=True)
+        vis.destroy_window()
+        return
     print(HELP)
     vis.run()
     vis.destroy_window()
