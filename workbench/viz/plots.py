@@ -189,7 +189,7 @@ def place_labels(
     ax: Any, items: Sequence[tuple[str, tuple[float, float, float, float]]], *, fontsize: float = 7
 ) -> list[Any]:
     """Write each (text, world bbox x0, y0, x1, y1) next to its box where it overlaps no label
-    placed before it and stays inside the axes (above, below, right, left, then the corners,
+    placed before it and none of the boxes, and stays inside the axes (above, below, right, left, then the corners,
     then twice as far with a leader line); a label with no free place is left out.
 
     Returns the text artists placed, in `items` order (those left out are not returned)."""
@@ -197,8 +197,12 @@ def place_labels(
     fig.canvas.draw()  # positions need the final layout
     renderer = fig.canvas.get_renderer()
     frame = ax.get_window_extent(renderer)
+    from matplotlib.transforms import Bbox
+
     placed: list[Any] = []
     boxes: list[Any] = []
+    # the labelled objects themselves: a label covers none of them
+    things = [Bbox(ax.transData.transform([(b[0], b[1]), (b[2], b[3])])) for _, b in items]
     for text, (bx0, by0, bx1, by1) in items:
         cx, cy = (bx0 + bx1) / 2, (by0 + by1) / 2
         spots = [
@@ -234,7 +238,11 @@ def place_labels(
                 and box.y0 >= frame.y0
                 and box.y1 <= frame.y1
             )
-            if inside and not any(_boxes_overlap(box, b) for b in boxes):
+            if (
+                inside
+                and not any(_boxes_overlap(box, b) for b in boxes)
+                and not any(_boxes_overlap(box, b) for b in things)
+            ):
                 placed.append(artist)
                 boxes.append(box)
                 break
@@ -289,7 +297,8 @@ def obstacle_map_figure(layers: Any, *, title: str | None = None) -> Any:
     _scale_bar_and_north(ax, layers)
     ax.set_title(
         title
-        or f"Obstacle map: {len(objects)} objects + {len(boundary)} boundary pieces, "
+        or f"Obstacle map: {len(objects)} objects + {len(boundary)} boundary "
+        f"piece{'' if len(boundary) == 1 else 's'}, "
         f"{layers.cell * 100:g} cm cells",
         pad=30,
     )
