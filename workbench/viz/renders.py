@@ -251,6 +251,10 @@ def _compose(
             )
             inside = box[0] >= 0 and box[2] <= lay.panel_x and box[1] >= y0 and box[3] <= h
             if inside and not any(_boxes_overlap(box, b) for b in placed):
+                # a light box behind the label: readable over points too
+                draw.rectangle(
+                    (box[0] - 2, box[1], box[2] + 2, box[3] + 2), fill=(255, 255, 255, 190)
+                )
                 draw.text((box[0], box[1]), text, fill=muted, font=small)
                 placed.append(box)
     if top:
@@ -319,7 +323,7 @@ def _compose(
             )
             y += line_h
     if top:
-        _draw_scale_and_north(draw, lay, camera, small, px, inner)
+        _draw_scale_and_north(draw, lay, camera, small, px, inner, y + pad)
     return img
 
 
@@ -387,9 +391,10 @@ def _text_up(img: Any, draw: Any, text: str, at: tuple[float, float], font: Any,
 
 
 def _draw_scale_and_north(
-    draw: Any, lay: _Layout, camera: Camera, font: Any, px: int, inner: int
+    draw: Any, lay: _Layout, camera: Camera, font: Any, px: int, inner: int, y_top: float
 ) -> None:
-    """A scale bar (a 1-2-5 length that fits the panel) and a north arrow, at the panel's foot."""
+    """A north arrow and under it a scale bar (a 1-2-5 length that fits the panel), in the
+    panel from `y_top` down (at its foot if the legend leaves too little room)."""
     ink = (30, 30, 30)
     ppm = _px_per_m(camera, lay)
     most = inner * 0.8 / ppm  # metres that fit
@@ -397,7 +402,8 @@ def _draw_scale_and_north(
     length = max(m * 10.0**k for m in (1.0, 2.0, 5.0) if m * 10.0**k <= most)
     bar_px = length * ppm
     h = lay.size[1]
-    y_bar = h - lay.pad - 2 * lay.small_px
+    ah = 3 * lay.small_px
+    y_bar = min(y_top + ah + 2 * lay.small_px + lay.pad, h - lay.pad - 2 * lay.small_px)
     seg = max(3, round(5 * lay.scale))
     half = bar_px / 2
     draw.rectangle((px, y_bar, px + half, y_bar + seg), fill=ink)
@@ -407,8 +413,7 @@ def _draw_scale_and_north(
     tw = draw.textlength(text, font=font)
     draw.text((px + bar_px - tw / 2, y_bar + seg + 2), text, fill=ink, font=font)
     # north arrow: the top view is north (+y) up
-    ah = 3 * lay.small_px
-    ax = px + inner - lay.small_px
+    ax = px + lay.small_px
     ay = y_bar - lay.pad - ah
     draw.polygon(
         [
