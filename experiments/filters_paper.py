@@ -17,12 +17,17 @@ depth edge gives a mixed pixel, "a random value between" the near and the far su
 Every filter of the registry is scored on the same data (`workbench.metrics`). If the project's
 simulator (`drivers/sim`) provides a source, `simulated_variant()` scores the DAF on it too.
 
-    python experiments/filters_paper.py [--quick] [--seed N] [--json out.json]
+    python experiments/filters_paper.py [--quick] [--seed N | --seeds 0-9] [--json out.json]
+
+Fig. 4 also runs with the background 0.5, 1 and 3 m behind the edge (`GAPS`; `--seeds` runs
+every gap): the mixed pixels of a shallow edge lie close to both surfaces, so more of them have a
+neighbour within δ. `sor_duplicates` measures Open3D SOR on the static scene's exact copies.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import math
@@ -46,14 +51,17 @@ from workbench.scan import Label, ScanBlock  # noqa: E402
 
 __all__ = [
     "BASELINES",
+    "GAPS",
     "Scene",
     "dynamic_pedestrian",
     "dynamic_scene",
     "fig4_static_mixed",
     "fig5_turret",
     "main",
+    "over_seeds",
     "run_all",
     "simulated_variant",
+    "sor_duplicates",
     "static_scene",
     "turret_scene",
 ]
@@ -297,12 +305,22 @@ def _room(back: float = 6.0, side: float = 5.0) -> tuple[Box, ...]:
     )
 
 
-def static_scene(seed: int = 0, *, n_scans: int = 400, sigma: float = SIGMA):
+#: Fig. 4: the depth gaps behind the edge studied (m): the background wall this far behind the
+#: box's front face; 3 m is the default scene (back wall at 6 m)
+GAPS = (0.5, 1.0, 3.0)
+
+
+def static_scene(seed: int = 0, *, n_scans: int = 400, sigma: float = SIGMA, gap: float = 3.0):
     """Fig. 4: scanner still and level (tilt 0, 0.8 m up); a box whose left edge lies exactly in
-    the λ = 2° direction 3 m ahead, walls behind. Returns (block, obstacle_mask, owner)."""
+    the λ = 2° direction 3 m ahead, walls around and the back wall `gap` metres behind the box's
+    front face (the depth gap a mixed pixel at the edge spans). Returns (block, obstacle_mask,
+    owner)."""
+    if not gap > 0.4:  # the box is 0.4 m deep
+        msg = f"static_scene: gap must exceed the box's 0.4 m depth, got {gap!r}"
+        raise ValueError(msg)
     edge_y = 3.0 * math.tan(math.radians(2.0))
     box = Box((3.0, -1.0, 0.0), (3.4, edge_y, 1.5), "target")
-    scene = Scene(objects=(box, *_room()))
+    scene = Scene(objects=(box, *_room(back=3.0 + gap)))
     return render(_template(n_scans), scene, Mount(), seed=seed, sigma=sigma)
 
 
@@ -345,14 +363,53 @@ def _score(block, obstacle, chains: dict[str, list[dict[str, Any]]]) -> dict[str
     return out
 
 
+def sor_duplicates(block, obstacle, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Open3D SOR (registry defaults: 20 neighbours, std_ratio 2) as it is and on the block's
+    de-duplicated points (`workbench.study.dedup`): the share of valid readings whose world point
+    has an exact copy, what SOR loses of those and of the rest, and the de-duplicated SOR's
+    scores (added to `results` as ``"sor (de-duplicated)"``)."""
+    from workbench.filters._cloud import world_points
+    from workbench.filters.sor import SorParams
+    from workbench.study.dedup import dedup_keep, duplicate_fraction, duplicates
+
+    finite = np.isfinite(block.ranges)
+    keep = dedup_keep(block, "sor", SorParams(), mount=Mount())
+    m = reading_metrics(block.labels, keep, valid_mask=finite, obstacle_mask=obstacle)
+    m["_keep"] = keep
+    results["sor (de-duplicated)"] = m
+    points, flat = world_points(block, Mount())
+    dup = np.zeros(block.ranges.size, bool)
+    dup[flat] = duplicates(points)
+    dup = dup.reshape(block.ranges.shape)
+    valid = block.labels == Label.VALID
+    plain = results["sor"]["_keep"] if "sor" in results else None
+    out = {
+        "valid_duplicated": duplicate_fraction(block, Mount(), valid),
+        "dedup_valid_lost": m["valid_lost"],
+        "dedup_mixed_removed": m["mixed_removed"],
+        "dedup_impulse_removed": m["impulse_removed"],
+    }
+    if plain is not None:
+        out["valid_lost"] = results["sor"]["valid_lost"]
+        out["mixed_removed"] = results["sor"]["mixed_removed"]
+        out["impulse_removed"] = results["sor"]["impulse_removed"]
+        for part, sel in (("duplicated", valid & dup), ("unique", valid & ~dup)):
+            out[f"valid_lost_{part}"] = float((~plain[sel]).mean()) if sel.any() else math.nan
+    return out
+
+
 def _public(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return {n: {k: v for k, v in m.items() if not k.startswith("_")} for n, m in results.items()}
 
 
-def fig4_static_mixed(seed: int = 0, *, quick: bool = False) -> dict[str, Any]:
-    """Fig. 4: the DAF with δ = 1 cm on a static scene with mixed pixels along λ = 2°."""
-    block, obstacle, _ = static_scene(seed, n_scans=120 if quick else 400)
-    chains = {"daf δ=1cm": [{"method": "daf", "sigma": 0.01}], **BASELINES}
+def fig4_static_mixed(
+    seed: int = 0, *, quick: bool = False, gap: float = 3.0, baselines: bool = True
+) -> dict[str, Any]:
+    """Fig. 4: the DAF with δ = 1 cm on a static scene with mixed pixels along λ = 2°, the
+    background `gap` metres behind the edge; `baselines=False` scores the DAF only (and skips the
+    quieter-sensor variant)."""
+    block, obstacle, _ = static_scene(seed, n_scans=120 if quick else 400, gap=gap)
+    chains = {"daf δ=1cm": [{"method": "daf", "sigma": 0.01}], **(BASELINES if baselines else {})}
     results = _score(block, obstacle, chains)
     beam = int(np.argmin(np.abs(block.angles - np.deg2rad(2.0))))
     along = np.isfinite(block.ranges[:, beam])
@@ -364,11 +421,16 @@ def fig4_static_mixed(seed: int = 0, *, quick: bool = False) -> dict[str, Any]:
         "lambda_2deg_removed": float((~daf_keep[along, beam]).mean()),
         "mixed_beams": sorted({int(j) for j in np.nonzero(block.labels == Label.MIXED)[1]}),
     }
-    # sensitivity: the same δ = 1 cm on a quieter sensor (σ = 5 mm, the LMS200's mm-mode figure)
-    quiet, quiet_obstacle, _ = static_scene(seed, n_scans=block.n_scans, sigma=0.005)
-    q = _score(quiet, quiet_obstacle, {"daf": [{"method": "daf", "sigma": 0.01}]})["daf"]
-    figures["noise_5mm_mixed_removed"] = q["mixed_removed"]
-    figures["noise_5mm_valid_lost"] = q["valid_lost"]
+    figures["gap_m"] = gap
+    if baselines:
+        # sensitivity: the same δ = 1 cm on a quieter sensor (σ = 5 mm, the LMS200's mm figure)
+        quiet, quiet_obstacle, _ = static_scene(seed, n_scans=block.n_scans, sigma=0.005, gap=gap)
+        q = _score(quiet, quiet_obstacle, {"daf": [{"method": "daf", "sigma": 0.01}]})["daf"]
+        figures["noise_5mm_mixed_removed"] = q["mixed_removed"]
+        figures["noise_5mm_valid_lost"] = q["valid_lost"]
+        # Open3D SOR and the exact copies a static cm-quantised scene is full of
+        sor = sor_duplicates(block, obstacle, results)
+        figures.update({f"sor_{k}": v for k, v in sor.items()})
     return {
         "name": "fig4",
         "claim": "static, δ = 1 cm: the DAF removes ≥ 98 % of the mixed-pixel readings (λ = 2°)",
@@ -379,13 +441,14 @@ def fig4_static_mixed(seed: int = 0, *, quick: bool = False) -> dict[str, Any]:
     }
 
 
-def fig5_turret(seed: int = 0, *, quick: bool = False) -> dict[str, Any]:
-    """Fig. 5: the turret panning at 16°/s; the DAF with δ = 3 cm (and δ = 1 cm for contrast)."""
+def fig5_turret(seed: int = 0, *, quick: bool = False, baselines: bool = True) -> dict[str, Any]:
+    """Fig. 5: the turret panning at 16°/s; the DAF with δ = 3 cm (and δ = 1 cm for contrast);
+    `baselines=False` scores the DAF only."""
     block, obstacle, _ = turret_scene(seed, n_scans=90 if quick else 190)
     chains = {
         "daf δ=3cm": [{"method": "daf", "sigma": 0.03}],
         "daf δ=1cm": [{"method": "daf", "sigma": 0.01}],
-        **BASELINES,
+        **(BASELINES if baselines else {}),
     }
     results = _score(block, obstacle, chains)
     m = results["daf δ=3cm"]
@@ -416,9 +479,12 @@ def fig5_turret(seed: int = 0, *, quick: bool = False) -> dict[str, Any]:
     }
 
 
-def dynamic_pedestrian(seed: int = 0, *, quick: bool = False) -> dict[str, Any]:
+def dynamic_pedestrian(
+    seed: int = 0, *, quick: bool = False, baselines: bool = True
+) -> dict[str, Any]:
     """A pedestrian at 1 m/s, the robot at 0.25 m/s: the pedestrian's valid readings lost by the
-    DAF without the velocity term (δ = σ) and with it (eq. 10), for σ = 1 cm and 3 cm."""
+    DAF without the velocity term (δ = σ) and with it (eq. 10), for σ = 1 cm and 3 cm;
+    `baselines=False` scores the DAF variants only."""
     block, obstacle, owner = dynamic_scene(seed, n_scans=60 if quick else 100)
     walker = owner == 1  # valid readings on the pedestrian
     variants = {
@@ -434,7 +500,7 @@ def dynamic_pedestrian(seed: int = 0, *, quick: bool = False) -> dict[str, Any]:
             {"method": "daf", "sigma": 0.03, "v_target": 1.0, "v_robot": 0.25}
         ],
     }
-    results = _score(block, obstacle, {**variants, **BASELINES})
+    results = _score(block, obstacle, {**variants, **(BASELINES if baselines else {})})
     lost = {
         name: float((~m["_keep"][walker]).mean()) if walker.any() else float("nan")
         for name, m in results.items()
@@ -540,12 +606,55 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
+def over_seeds(seeds: list[int], *, quick: bool = False) -> dict[str, dict[str, Any]]:
+    """Every study's numeric figures over `seeds` (DAF only, Fig. 4 at every gap of `GAPS`):
+    ``{study: {figure: Stat}}`` (`experiments.seeds.Stat`: mean ± sd)."""
+    from experiments.seeds import Stat
+
+    runs: dict[str, list[dict[str, Any]]] = {}
+    for seed in seeds:
+        for gap in GAPS:
+            study = fig4_static_mixed(seed, quick=quick, gap=gap, baselines=False)
+            runs.setdefault(f"fig4 gap {gap:g} m", []).append(study["figures"])
+        runs.setdefault("fig5", []).append(
+            fig5_turret(seed, quick=quick, baselines=False)["figures"]
+        )
+        runs.setdefault("dynamic", []).append(
+            dynamic_pedestrian(seed, quick=quick, baselines=False)["figures"]
+        )
+    out: dict[str, dict[str, Any]] = {}
+    for name, figs in runs.items():
+        keys = [k for k, v in figs[0].items() if isinstance(v, float | int) and k != "gap_m"]
+        out[name] = {k: Stat.of(f[k] for f in figs) for k in keys}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer scans (a few seconds)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--seeds",
+        help="e.g. 0-9: the DAF figures as mean ± sd over these seeds (Fig. 4 at every depth gap)",
+    )
     parser.add_argument("--json", type=Path, help="write the figures and metrics as JSON")
     args = parser.parse_args(argv)
+    if args.seeds:
+        from experiments.seeds import parse_seeds
+
+        seeds = parse_seeds(args.seeds)
+        print(f"seeds: {', '.join(map(str, seeds))}")
+        stats = over_seeds(seeds, quick=args.quick)
+        for name, figs in stats.items():
+            print(f"\n== {name} (mean ± sd over {len(seeds)} seeds)")
+            for key, st in figs.items():
+                counts = key.startswith(("n_", "pedestrian_readings"))
+                text = st.fmt(digits=1) if counts else st.pct(2)
+                print(f"   {key:<40} {text}")
+        if args.json:
+            doc = {n: {k: dataclasses.asdict(v) for k, v in f.items()} for n, f in stats.items()}
+            args.json.write_text(json.dumps({"seeds": seeds, "studies": doc}, indent=2))
+        return 0
     studies = run_all(seed=args.seed, quick=args.quick)
     for study in studies:
         print(f"\n== {study['name']}: {study['claim']}  ({study['scans']} scans, seed {args.seed})")

@@ -71,47 +71,92 @@ def test_telegram_rows_measure_the_encoder() -> None:
 
 
 def test_markdown_escapes_pipes_and_has_one_line_per_row() -> None:
-    rows = [paper.Row("a", "|λ| ≤ 60°", "1", "2", "x | y"), paper.Row("b", "q", "p", "o", "h")]
+    rows = [
+        paper.Row("a", "|λ| ≤ 60°", "1", "2", "x | y"),
+        paper.Row("b", "q", "p", "o", "h", n=10),
+    ]
     lines = paper.markdown(rows).splitlines()
-    assert lines[:2] == ["| quantity | paper | ours | how measured |", "|---|---|---|---|"]
+    assert lines[:2] == [
+        "| quantity | paper | ours (mean ± sd over the seeds) | n | how measured |",
+        "|---|---|---|---|---|",
+    ]
     assert len(lines) == 4
-    assert lines[2] == "| \\|λ\\| ≤ 60° | 1 | 2 | x \\| y |"
+    assert lines[2] == "| \\|λ\\| ≤ 60° | 1 | 2 | exact | x \\| y |"
+    assert lines[3] == "| q | p | o | 10 seeds | h |"
 
 
-def test_filter_rows_report_the_study_figures(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_filter_rows_report_mean_and_sd_over_the_seeds(monkeypatch: pytest.MonkeyPatch) -> None:
     from experiments import filters_paper
 
-    figures = {"mixed_removed": 0.98, "n_mixed": 50, "lambda_2deg_removed": 0.5}
-    figures["valid_lost"] = 0.0123
-    study = {"figures": figures, "scans": 40}
-    monkeypatch.setattr(filters_paper, "fig4_static_mixed", lambda seed, quick: study)
-    rows = {r.key: r for r in paper.fig4_rows(3, quick=True)}
-    assert [rows[k].value for k in ("fig4_mixed_removed", "fig4_valid_lost")] == [0.98, 0.0123]
-    assert rows["fig4_mixed_removed"].ours == "98.0 % of 50"
-    assert rows["fig4_lambda2_removed"].ours == "50.0 %"
-    assert rows["fig4_valid_lost"].ours == "1.23 %"
-    assert "40 scans, seed 3" in rows["fig4_mixed_removed"].how
+    # a known answer per (seed, gap): mixed removed 0.97 / 0.99 at the 3 m gap, lower when shallow
+    def fake(seed, *, quick, gap, baselines):
+        assert baselines is False and quick is True
+        mixed = {3.0: [0.97, 0.99], 1.0: [0.96, 0.98], 0.5: [0.90, 0.90]}[gap][seed - 3]
+        figures = {
+            "mixed_removed": mixed,
+            "n_mixed": 50 + seed,
+            "lambda_2deg_removed": 0.5,
+            "valid_lost": 0.01 * seed,
+        }
+        return {"figures": figures, "scans": 40}
+
+    monkeypatch.setattr(filters_paper, "fig4_static_mixed", fake)
+    rows = {r.key: r for r in paper.fig4_rows([3, 4], quick=True)}
+    main = rows["fig4_mixed_removed"]
+    assert main.value == pytest.approx(0.98) and main.n == 2
+    assert main.extra["sd"] == pytest.approx(np.std([0.97, 0.99], ddof=1))
+    assert main.extra["per_seed"] == [0.97, 0.99]
+    assert main.ours == "98.0 ± 1.4 %"
+    assert "40 scans, seeds 3, 4" in main.how and "≥ 98 % in 1 of 2 seeds" in main.how
+    assert rows["fig4_lambda2_removed"].ours == "50.0 ± 0.0 %"
+    assert rows["fig4_valid_lost"].ours == "3.50 ± 0.71 %"
+    assert rows["fig4_gap_3m"].value == main.value
+    assert rows["fig4_gap_0.5m"].ours == "90.0 ± 0.0 %"
+    assert "does not hold: ≥ 98 % in 0 of 2 seeds" in rows["fig4_gap_0.5m"].how
+    assert "holds within 1 sd" in rows["fig4_gap_1m"].how  # 97.0 ± 1.4 %
+
+
+def test_paper_gradient_row_is_the_quantised_test() -> None:
+    row = paper.paper_gradient_row()
+    assert row.n == 0 and row.runs == "exact"
+    assert row.extra == {
+        "4cm": {"quanta": 2, "marked": False},
+        "5cm": {"quanta": 2, "marked": False},  # the paper's 5 cm: 2 quanta, not > 2
+        "6cm": {"quanta": 3, "marked": True},
+    }
+    assert "5 cm step: g = 2 quanta, not marked" in row.ours
 
 
 @pytest.mark.slow
 def test_quick_run_writes_every_row_with_measured_values(tmp_path) -> None:
     result = paper.run(tmp_path, quick=True, seed=0)
+    assert result["seeds"] == list(range(paper.QUICK_SEEDS))
     rows = result["rows"]
     assert [r.key for r in rows] == list(paper.ROW_KEYS)
     by_key = {r.key: r for r in rows}
 
     table = (tmp_path / "paper.md").read_text()
+    assert f"Seeds: {', '.join(map(str, result['seeds']))}" in table
     for r in rows:
         assert r.ours in table.replace("\\|", "|")
     saved = json.loads((tmp_path / "paper.json").read_text())
     assert [r["key"] for r in saved["rows"]] == list(paper.ROW_KEYS)
-    assert saved["quick"] is True
+    assert saved["quick"] is True and saved["seeds"] == result["seeds"]
 
-    # the filter rows: measured on the filter study's scenes (their mapping: the known answer
-    # of test_filter_rows_report_the_study_figures)
+    # every figure with a random draw is over the seeds, with its spread
+    for key in ("fig4_mixed_removed", "fig5_impulse_removed", "fig6_objects", "fig6_height_rmse"):
+        assert by_key[key].n == paper.QUICK_SEEDS, key
+        assert by_key[key].extra["sd"] >= 0.0
+        assert "±" in by_key[key].ours
+    assert by_key["eq10_delta"].runs == "exact" and by_key["garbling_undetected"].runs == "1 run"
+
+    # the filter rows: measured on the filter study's scenes
     assert 0.9 < by_key["fig4_mixed_removed"].value <= 1.0
     assert 0.0 <= by_key["fig4_valid_lost"].value < 0.5
     assert by_key["fig5_impulse_removed"].value > 0.9
+    # a shallow edge: its mixed pixels lie near both surfaces, fewer are removed
+    assert by_key["fig4_gap_0.5m"].value < by_key["fig4_gap_3m"].value
+    assert by_key["fig4_gap_3m"].value == by_key["fig4_mixed_removed"].value
 
     # the link: garbling was injected and none got through
     garbling = by_key["garbling_undetected"]
@@ -119,16 +164,20 @@ def test_quick_run_writes_every_row_with_measured_values(tmp_path) -> None:
     assert garbling.value == 0.0
     assert garbling.extra["rejected"] + garbling.extra["delivered"] > garbling.extra["injected"]
 
-    # Fig. 6: both speeds driven and scored against the ground truth
-    runs = by_key["fig6_objects"].extra["runs"]
-    assert [r["speed"] for r in runs] == list(paper.FIG6_SPEEDS)
-    for run in runs:
-        names = {o["name"]: o for o in run["objects"] if o["seen"]}
-        assert "box-5cm" in names and "box-3cm" in names  # the quick stretch passes both
-        assert run["free_cells"] > 1000
-        assert 0.0 < run["height_rmse_m"] < 0.05
-        assert run["objects_found_strict"] <= run["objects_found"] <= run["objects_seen"]
-    assert 0.0 <= by_key["fig6_objects"].extra["strict"] <= by_key["fig6_objects"].value <= 1.0
+    # Fig. 6: both speeds, every seed, both maps, scored against the ground truth
+    for key, mode in (("fig6_objects", "metric"), ("fig6_objects_paper_map", "paper")):
+        runs = by_key[key].extra["runs"]
+        assert [(r["seed"], r["speed"]) for r in runs] == [
+            (s, v) for s in result["seeds"] for v in paper.FIG6_SPEEDS
+        ]
+        for run in runs:
+            assert run["mode"] == mode
+            names = {o["name"]: o for o in run["objects"] if o["seen"]}
+            assert "box-5cm" in names and "box-3cm" in names  # the quick stretch passes both
+            assert run["free_cells"] > 1000
+            assert 0.0 < run["height_rmse_m"] < 0.05
+            assert run["objects_found_strict"] <= run["objects_found"] <= run["objects_seen"]
+        assert 0.0 <= by_key[key].extra["strict"] <= by_key[key].value <= 1.0
 
     figures = {p.name for p in result["figures"]}
     assert {
@@ -146,4 +195,4 @@ def test_quick_run_writes_every_row_with_measured_values(tmp_path) -> None:
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert "paper.md" in manifest["outputs"]
     assert f"figures/{sorted(figures)[0]}" in manifest["outputs"]
-    assert manifest["seeds"] == {"seed": 0}
+    assert manifest["seeds"] == {"seeds": result["seeds"]}
