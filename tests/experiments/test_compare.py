@@ -15,11 +15,13 @@ from workbench.config import CONFIG_DIR, ConfigError
 from workbench.maplayers import MapLayers
 from workbench.study.compare import (
     SCORE_KEYS,
+    FilterSweep,
     grid_cells,
     load_compare_config,
     map_metrics,
     run_compare,
 )
+from workbench.study.tables import mark_pareto, pareto_front
 
 SHIPPED = CONFIG_DIR / "experiments" / "compare.toml"
 
@@ -39,6 +41,11 @@ method = "none"
 method = "daf"
 param = "sigma"
 values = [0.01, 0.05]
+[[filters]]
+method = "daf"
+name = "daf+v"
+grid = { sigma = [0.01], v_target = [0.0, 1.0] }
+fixed = { v_robot = "pose" }
 """
 
 
@@ -51,14 +58,111 @@ def _write(tmp_path: Path, text: str) -> Path:
 def test_shipped_config_grid() -> None:
     config = load_compare_config(SHIPPED)
     drives, cells = grid_cells(config)
-    assert len(drives) == 2 * 2 * 2  # artifact levels x robot speeds x pedestrian speeds
-    n_settings = sum(max(len(f.values), 1) for f in config.filters)
+    assert len(drives) == 2 * 2 * 1  # artifact levels x robot speeds x pedestrian speeds
+    n_settings = sum(len(f.settings()) for f in config.filters)
     assert len(cells) == len(drives) * n_settings
     assert len({d["seed"] for d in drives}) == len(drives)
     # seeds come from the config and the cell: the same grid again gives the same seeds
     assert [d["seed"] for d in grid_cells(config)[0]] == [d["seed"] for d in drives]
     labels = {c["label"] for c in cells}
-    assert {"none", "daf sigma=0.03", "daf+velocity sigma=0.03", "sor std_ratio=2.0"} <= labels
+    assert {
+        "none",
+        "daf sigma=0.03",
+        "daf+velocity sigma=0.03 v_target=1.0",
+        "daf-default",
+        "sor nb_neighbors=30 std_ratio=2.0",
+        "sor-dedup std_ratio=2.0",
+        "cas sigma_z=0.02 c_min=3",
+    } <= labels
+    # every family sweeps more than one parameter value: no baseline is one design point
+    families = {c["family"] for c in cells}
+    assert families == {
+        "none",
+        "daf",
+        "median",
+        "temporal-median",
+        "shadow",
+        "speckle",
+        "sor",
+        "ror",
+        "cas",
+    }
+    for family in families - {"none"}:
+        swept = {c["label"] for c in cells if c["family"] == family}
+        assert len(swept) >= 6, family
+    assert all(c["dedup"] == (c["filter"] == "sor-dedup") for c in cells)
+
+
+def test_a_grid_sweeps_every_combination() -> None:
+    sweep = FilterSweep(
+        "median", grid={"k": [2.0, 3.0], "sigma": [0.01, 0.02, 0.03]}, fixed={"x": 1}
+    )
+    settings = sweep.settings()
+    assert [tuple(s["swept"].values()) for s in settings] == [
+        (k, s) for k in (2.0, 3.0) for s in (0.01, 0.02, 0.03)
+    ]
+    assert settings[4]["params"] == {"x": 1, "k": 3.0, "sigma": 0.02}
+    assert sweep.family == "median"
+    assert FilterSweep("daf", name="daf+v", param="sigma", values=(0.01,)).family == "daf"
+    assert FilterSweep("none").settings() == [{"swept": {}, "params": {}}]
+
+
+def test_pareto_front_known_answers() -> None:
+    # cost (lost) down, benefit (removed) up; (0.3, 0.8) is dominated by (0.2, 0.8)
+    cost = [0.0, 0.1, 0.2, 0.3, 0.2, math.nan, 0.5]
+    benefit = [0.0, 0.6, 0.8, 0.8, 0.8, 1.0, 0.99]
+    assert pareto_front(cost, benefit).tolist() == [True, True, True, False, True, False, True]
+    assert pareto_front([], []).tolist() == []
+    rows = [
+        {"family": "a", "valid_lost": 0.1, "valid_lost_obstacle": 0.2, "artefacts_removed": 0.5},
+        {"family": "a", "valid_lost": 0.2, "valid_lost_obstacle": 0.1, "artefacts_removed": 0.4},
+        {"family": "b", "valid_lost": 0.3, "valid_lost_obstacle": 0.3, "artefacts_removed": 0.45},
+    ]
+    mark_pareto(rows)
+    assert [r["pareto_valid"] for r in rows] == [True, False, True]  # b alone is its own front
+    assert [r["pareto_valid_all"] for r in rows] == [True, False, False]
+    assert [r["pareto_obstacle"] for r in rows] == [True, True, True]
+    assert [r["pareto_obstacle_all"] for r in rows] == [True, True, False]
+
+
+def _static_cloud_block():
+    """A still scanner seeing a wall 2 m ahead for 30 scans (every code repeats: exact copies)
+    and one stray impulse."""
+    from workbench.scan import ScanBlock
+
+    n_scans, n_beams = 30, 41
+    angles = np.deg2rad(np.linspace(-10, 10, n_beams))
+    ranges = np.round(2.0 / np.cos(angles), 2)[None, :].repeat(n_scans, axis=0)
+    labels = np.zeros(ranges.shape, np.uint8)
+    ranges[10, 20], labels[10, 20] = 7.5, 2  # an impulse far behind the wall
+    return ScanBlock(
+        t=np.arange(n_scans) * 0.04,
+        ranges=ranges,
+        angles=angles,
+        pan=np.zeros(n_scans),
+        tilt=np.zeros(n_scans),
+        labels=labels,
+    )
+
+
+def test_open3d_sor_drops_exact_copies_and_dedup_keeps_them() -> None:
+    from workbench.filters.sor import SorParams, sor_filter
+    from workbench.geometry import Mount
+    from workbench.study.dedup import dedup_keep, duplicate_fraction, duplicates
+
+    block, mount = _static_cloud_block(), Mount()
+    valid = block.labels == 0
+    assert duplicate_fraction(block, mount, valid) == 1.0  # every valid point repeats 29 times
+    assert duplicates(np.array([[0.0, 0, 0], [1, 0, 0], [0, 0, 0]])).tolist() == [True, False, True]
+    plain = sor_filter(block, mount=mount, nb_neighbors=20, std_ratio=2.0)
+    # Open3D keeps a point only when its mean k-NN distance is > 0: 20 copies of it are nearer
+    # than any other point, so every valid reading is dropped; the zeros still count in the
+    # cloud's mean distance (not its sum), so the threshold collapses and the impulse goes too
+    assert not plain.any()
+    dedup = dedup_keep(block, "sor", SorParams(), mount=mount)
+    assert dedup[valid].all() and not dedup[10, 20]
+    with pytest.raises(ValueError, match="only sor, ror"):
+        dedup_keep(block, "daf", SorParams(), mount=mount)
 
 
 @pytest.mark.parametrize(
@@ -70,6 +174,9 @@ def test_shipped_config_grid() -> None:
         ('scenes = ["yard"]', r"scenes\[0\]: no scene 'atlantis'"),
         ("robot_speeds = [0.25]", r"robot_speeds\[0\]: must be in \(0, 2\] m/s, got 9\.0"),
         ('param = "sigma"', "values: param and values go together"),
+        ('name = "daf+v"', "grid: give either param/values or grid, not both"),
+        ("v_target = [0.0, 1.0]", r"grid\.v_target: must be a non-empty list"),
+        ('method = "daf"\nname', "dedup: only sor, ror run on de-duplicated points"),
     ],
 )
 def test_config_errors_name_the_key(tmp_path: Path, edit: str, match: str) -> None:
@@ -80,6 +187,9 @@ def test_config_errors_name_the_key(tmp_path: Path, edit: str, match: str) -> No
         'scenes = ["yard"]': 'scenes = ["atlantis"]',
         "robot_speeds = [0.25]": "robot_speeds = [9.0]",
         'param = "sigma"': 'param = ""',
+        'name = "daf+v"': 'name = "daf+v"\nparam = "k"\nvalues = [1]',
+        "v_target = [0.0, 1.0]": "v_target = []",
+        'method = "daf"\nname': 'method = "median"\ndedup = true\nname',
     }[edit]
     with pytest.raises(ConfigError, match=match):
         load_compare_config(_write(tmp_path, TINY.replace(edit, bad, 1)))
@@ -166,7 +276,7 @@ def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
         == 0
     )
     printed = capsys.readouterr().out
-    assert "1 drives x 3 filter settings = 3 cells (0 failed)" in printed
+    assert "1 drives x 5 filter settings = 5 cells (0 failed)" in printed
     a = json.loads((tmp_path / "a" / "results.json").read_text())
     run_compare(load_compare_config(cfg), tmp_path / "b", scheduler="serial", render=False)
     # a re-run reproduces every score byte for byte; the timings live apart
@@ -176,7 +286,7 @@ def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
     assert "readings_per_s" not in a["cells"][0]
     timings = (tmp_path / "a" / "timings.csv").read_text().splitlines()
     assert timings[0] == "id,label,readings_per_s,filter_seconds,map_seconds"
-    assert timings[1].startswith("acq000,(simulation),") and len(timings) == 1 + 1 + 3
+    assert timings[1].startswith("acq000,(simulation),") and len(timings) == 1 + 1 + 5
     by_label = {r["label"]: r for r in a["cells"]}
     assert by_label["none"]["valid_lost"] == 0.0 and by_label["none"]["impulse_removed"] == 0.0
     assert by_label["daf sigma=0.01"]["impulse_removed"] > 0.5
@@ -187,16 +297,39 @@ def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
     assert csv_head.startswith("id,scene,artifacts,robot_speed,target_speed,seed,filter")
     manifest = json.loads((run / "manifest.json").read_text())
     assert manifest["seeds"] == {"acq000": grid_cells(load_compare_config(cfg))[0][0]["seed"]}
+    assert by_label["daf+v sigma=0.01 v_target=1.0"]["family"] == "daf"
+    assert by_label["daf+v sigma=0.01 v_target=0.0"]["param"] == "sigma,v_target"
+    # the summary: artefacts removed = recall of "reject", Pareto flags per family and overall
+    summary = {r["label"]: r for r in a["summary"]}
+    assert summary["none"]["artefacts_removed"] == 0.0
+    assert summary["none"]["pareto_valid"] and summary["none"]["pareto_valid_all"]  # loses 0
+    daf = [r for r in a["summary"] if r["family"] == "daf"]
+    assert any(r["pareto_valid"] for r in daf) and any(r["pareto_obstacle"] for r in daf)
+    for r in daf:  # a dominated setting has a family member at least as good on both
+        if not r["pareto_valid"]:
+            assert any(
+                o["valid_lost"] <= r["valid_lost"]
+                and o["artefacts_removed"] >= r["artefacts_removed"]
+                for o in daf
+                if o is not r
+            )
+    assert "Pareto-optimal settings per family" in (run / "summary.md").read_text()
     assert sorted(p.name for p in (run / "figures").glob("*.png")) == [
         "overview.png",
+        "pareto_daf.png",
+        "pareto_fronts.png",
+        "pareto_none.png",
         "sweep_daf.png",
+        "sweep_daf_v.png",
         "sweep_none.png",
     ]
     page = _Page()
-    page.feed((run / "report.html").read_text())
-    assert len(page.images) == 3 and all(
+    text = (run / "report.html").read_text()
+    page.feed(text)
+    assert len(page.images) == 7 and all(
         s.startswith("data:image/png;base64,") for s in page.images
     )
+    assert "Pareto front" in text and "pareto_fronts.png" in text
     assert all((run / link).exists() for link in page.links)
     assert {"results.csv", "cells.md", "timings.csv"} <= set(page.links)
 

@@ -52,7 +52,7 @@ SCORE_KEYS = (
 TIMING_KEYS = ("readings_per_s", "filter_seconds", "map_seconds")
 ARTIFACTS = ("mixed", "impulse", "garbled", "dropout")
 CELL_KEYS = ("id", "scene", "artifacts", "robot_speed", "target_speed", "seed")
-SETTING_KEYS = ("filter", "param", "value", "label")
+SETTING_KEYS = ("filter", "family", "param", "value", "label")
 
 
 def grid_cells(config: CompareConfig) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
@@ -80,18 +80,21 @@ def grid_cells(config: CompareConfig) -> tuple[list[dict[str, Any]], list[dict[s
         acquisitions.append(cell)
     settings = []
     for sweep in config.filters:
-        for value in sweep.values or (None,):
-            params = dict(sweep.fixed)
-            if sweep.param:
-                params[sweep.param] = value
-            label = sweep.name if not sweep.param else f"{sweep.name} {sweep.param}={value}"
+        for setting in sweep.settings():
+            swept = setting["swept"]
+            label = " ".join([sweep.name, *(f"{k}={v}" for k, v in swept.items())])
             settings.append(
                 {
                     "filter": sweep.name,
+                    "family": sweep.family,
                     "method": sweep.method,
-                    "param": sweep.param or None,
-                    "value": value,
-                    "params": params,
+                    "dedup": sweep.dedup,
+                    # one swept parameter: its name and value; a grid: "k,sigma" and "2.0,0.01"
+                    "param": ",".join(swept) or None,
+                    "value": next(iter(swept.values()))
+                    if len(swept) == 1
+                    else ",".join(map(str, swept.values())) or None,
+                    "params": setting["params"],
                     "label": label,
                 }
             )
@@ -170,7 +173,12 @@ def evaluate_cell(cell: dict[str, Any]) -> dict[str, Any]:
     spec_ = registry.get(cell["method"])
     params = spec_.make_params(cell["params"], source=f"compare cell {cell['label']}")
     start = time.perf_counter()
-    keep = spec_.batch(block, params, mount=mount)
+    if cell.get("dedup"):
+        from workbench.study.dedup import dedup_keep
+
+        keep = dedup_keep(block, cell["method"], params, mount=mount)
+    else:
+        keep = spec_.batch(block, params, mount=mount)
     filter_s = time.perf_counter() - start
     scores = score_readings(block, keep, obstacle_mask=truth["obstacle"])
     latency = _latency_scans(spec_, params, block, mount)

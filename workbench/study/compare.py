@@ -5,7 +5,9 @@ A grid over scenes × artifact levels × robot and target speeds (simulated driv
 filters × parameter values (`workbench.study.config`). Per cell (`workbench.study.cells`): the
 per-reading scores and the map scores of `workbench.metrics`, and the filter's throughput and
 streaming latency; tables in `workbench.study.tables`, figures and the HTML page in
-`workbench.study.report`, the grid run by `workbench.study.grid`. A study, not core: it imports
+`workbench.study.report` (per filter family the Pareto front of artefacts removed against valid
+and obstacle readings lost), the grid run by `workbench.study.grid`; `workbench.study.dedup` runs
+SOR / ROR on de-duplicated points. A study, not core: it imports
 the simulator, the pipeline and matplotlib lazily.
 """
 
@@ -36,12 +38,14 @@ from workbench.study.config import (
     load_compare_config,
     scene_path,
 )
-from workbench.study.report import plot_overview, plot_sweeps, write_report
+from workbench.study.report import plot_overview, plot_pareto, plot_sweeps, write_report
 from workbench.study.tables import (
     CSV_COLUMNS,
     TIMING_COLUMNS,
     markdown_cells,
+    markdown_pareto,
     markdown_summary,
+    pareto_front,
     summarise,
     write_csv,
 )
@@ -57,7 +61,9 @@ __all__ = [
     "load_compare_config",
     "map_metrics",
     "markdown_cells",
+    "markdown_pareto",
     "markdown_summary",
+    "pareto_front",
     "run_compare",
     "summarise",
 ]
@@ -144,8 +150,14 @@ def run_compare(
         "table",
     )
     summary_md = markdown_summary(summary)
+    pareto_md = markdown_pareto(summary) if summary else ""
     manifest.add_output(
-        write_text_atomic(out / "summary.md", f"# Comparative filter study\n\n{summary_md}\n"),
+        write_text_atomic(
+            out / "summary.md",
+            f"# Comparative filter study\n\n{summary_md}\n\n"
+            "## Pareto-optimal settings per family (artefacts removed vs readings lost)\n\n"
+            f"{pareto_md}\n",
+        ),
         "table",
     )
     manifest.add_output(
@@ -154,6 +166,7 @@ def run_compare(
     figures: list[Path] = []
     if render and summary:
         figures.append(plot_overview(summary, out / "figures" / "overview.png"))
+        figures.extend(plot_pareto(summary, out / "figures"))
         figures.extend(plot_sweeps(results, out / "figures"))
     meta = {
         "drives": len(acquisitions),
@@ -164,7 +177,9 @@ def run_compare(
         "workers": workers,
         "scheduler": scheduler or "processes",
     }
-    report = write_report(out, config=config, summary_md=summary_md, figures=figures, meta=meta)
+    report = write_report(
+        out, config=config, summary_md=summary_md, figures=figures, meta=meta, pareto_md=pareto_md
+    )
     for fig in figures:
         manifest.add_output(fig, "figure")
     manifest.add_output(report, "report")

@@ -40,28 +40,70 @@ class ArtifactLevel:
 
 @dataclass(frozen=True)
 class FilterSweep:
-    """A filter and the values of one parameter to sweep (a threshold-sweep curve).
+    """A filter and the parameter values to run it with (a sweep: one curve, or a grid).
 
     method : a registered filter name. name : the curve's name in tables and plots (default the
     method; give one when a method is swept twice, e.g. the DAF with and without its velocity
     term). param : the swept parameter (omit for a single run at `fixed`). values : its values,
-    in the order of the curve. fixed : the other parameters.
+    in the order of the curve. grid : instead of param/values, several parameters swept together
+    — ``{k = [2.0, 3.0], sigma = [0.01, 0.02]}`` runs every combination (the last key varies
+    fastest). fixed : the other parameters. dedup : run `sor` / `ror` on the cloud's unique
+    points (`workbench.study.dedup`: Open3D's SOR drops exact copies).
+    family : the group whose settings are compared in the Pareto plots (default the method:
+    the DAF with and without its velocity term are one family).
     """
 
     method: str
     name: str = ""
     param: str = ""
     values: tuple[Any, ...] = ()
+    grid: dict[str, Any] = field(default_factory=dict)
     fixed: dict[str, Any] = field(default_factory=dict)
+    dedup: bool = False
+    family: str = ""
 
     def __post_init__(self) -> None:
         if not self.name:
             object.__setattr__(self, "name", self.method)
+        if not self.family:
+            object.__setattr__(self, "family", self.method)
         if bool(self.param) != bool(self.values):
             raise ConfigValueError(
                 "values",
                 f"param and values go together: param={self.param!r}, values={self.values!r}",
             )
+        if self.grid and self.param:
+            raise ConfigValueError("grid", "give either param/values or grid, not both")
+        for key, vals in self.grid.items():
+            if not isinstance(vals, list | tuple) or not vals:
+                raise ConfigValueError(
+                    f"grid.{key}", f"must be a non-empty list of values, got {vals!r}"
+                )
+            if key in self.fixed:
+                raise ConfigValueError(f"grid.{key}", "is also in fixed")
+        if self.dedup:
+            from workbench.study.dedup import DEDUP_METHODS
+
+            if self.method not in DEDUP_METHODS:
+                raise ConfigValueError(
+                    "dedup", f"only {', '.join(DEDUP_METHODS)} run on de-duplicated points"
+                )
+
+    def settings(self) -> list[dict[str, Any]]:
+        """Every parameter set of the sweep, in order: ``{"swept": {name: value}, "params":
+        {...fixed, ...swept}}``."""
+        import itertools
+
+        if self.grid:
+            keys = list(self.grid)
+            combos = [
+                dict(zip(keys, c, strict=True)) for c in itertools.product(*self.grid.values())
+            ]
+        elif self.param:
+            combos = [{self.param: v} for v in self.values]
+        else:
+            combos = [{}]
+        return [{"swept": c, "params": {**self.fixed, **c}} for c in combos]
 
 
 @dataclass(frozen=True)
@@ -121,11 +163,10 @@ def load_compare_config(path: str | Path) -> CompareConfig:
                 f"unknown filter {sweep.method!r}; known filters: {', '.join(registry.REGISTRY)}",
             )
         spec_ = registry.get(sweep.method)
-        for value in sweep.values or (None,):
-            params = dict(sweep.fixed)
-            if sweep.param:
-                params[sweep.param] = value
-            spec_.make_params(params, source=source, prefix=prefix)
+        for setting in sweep.settings():
+            params = spec_.make_params(setting["params"], source=source, prefix=prefix)
+            if sweep.dedup and getattr(params, "window", 0):
+                raise ConfigError(source, f"{prefix}.dedup", "needs window = 0 (the whole cloud)")
     for i, scene in enumerate(config.scenes):
         if not scene_path(scene).exists():
             raise ConfigError(source, f"scenes[{i}]", f"no scene {scene!r} ({scene_path(scene)})")

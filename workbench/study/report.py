@@ -14,9 +14,16 @@ from workbench.io._atomic import write_text_atomic
 from workbench.manifest import jsonable
 from workbench.study.cells import ARTIFACTS
 from workbench.study.config import CompareConfig
-from workbench.study.tables import _finite, _mean
+from workbench.study.tables import PARETO_AXES, _finite, _mean
 
-__all__ = ["plot_overview", "plot_sweeps", "write_report"]
+__all__ = ["plot_overview", "plot_pareto", "plot_sweeps", "write_report"]
+
+#: the Pareto plots' axis labels
+_AXIS_LABEL = {
+    "valid_lost": "valid readings lost (fraction, symlog)",
+    "valid_lost_obstacle": "obstacle readings lost (fraction, symlog)",
+    "artefacts_removed": "artefacts removed (mixed + impulse + garbled, fraction)",
+}
 
 
 def _figure(width: float, height: float) -> Any:
@@ -72,7 +79,7 @@ def plot_sweeps(results: list[dict[str, Any]], folder: Path) -> list[Path]:
                 for s, (x, y) in zip(settings, pts, strict=True):
                     if _finite(x) and _finite(y):
                         ax.annotate(
-                            s.split("=", 1)[-1],
+                            s[len(curve) :].strip() if "," in param else s.split("=", 1)[-1],
                             (x, y),
                             fontsize=7,
                             xytext=(3, 3),
@@ -92,8 +99,112 @@ def plot_sweeps(results: list[dict[str, Any]], folder: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8, loc="lower right")
-        slug = "".join(c if c.isalnum() or c in "-_" else "_" for c in curve)
-        paths.append(_save(fig, folder / f"sweep_{slug}.png"))
+        paths.append(_save(fig, folder / f"sweep_{_slug(curve)}.png"))
+    return paths
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in text)
+
+
+def _front_line(ax: Any, xs: list[float], ys: list[float], **kw: Any) -> None:
+    """The Pareto front as a staircase (cost up, benefit up) through its points."""
+    pts = sorted((x, y) for x, y in zip(xs, ys, strict=True))
+    if pts:
+        ax.step(*zip(*pts, strict=True), where="post", **kw)
+
+
+def _pareto_axes(ax: Any, cost: str, benefit: str) -> None:
+    ax.set_xscale("symlog", linthresh=1e-3)
+    ax.set_xlim(left=0)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel(_AXIS_LABEL[cost])
+    ax.set_ylabel(_AXIS_LABEL[benefit])
+    ax.grid(alpha=0.3)
+
+
+def plot_pareto(summary: list[dict[str, Any]], folder: Path) -> list[Path]:
+    """Per filter family (`pareto_<family>.png`): every setting's artefacts removed against its
+    valid readings lost (left) and its obstacle readings lost (right), means over the drives,
+    the family's Pareto front marked (filled, joined); and `pareto_fronts.png`: every family's
+    front on the same axes, the front over all families dashed black."""
+    from matplotlib import colormaps
+
+    paths = []
+    families = list(dict.fromkeys(r["family"] for r in summary))
+    axes_items = list(PARETO_AXES.items())
+    for family in families:
+        rows = [r for r in summary if r["family"] == family]
+        fig = _figure(11.0, 4.6)
+        for k, (axis, (cost, benefit)) in enumerate(axes_items):
+            ax = fig.add_subplot(1, len(axes_items), k + 1)
+            on = [r for r in rows if r.get(f"pareto_{axis}")]
+            off = [r for r in rows if not r.get(f"pareto_{axis}")]
+            ax.scatter(
+                [r[cost] for r in off],
+                [r[benefit] for r in off],
+                s=22,
+                facecolors="none",
+                edgecolors="#888888",
+                label="dominated",
+            )
+            ax.scatter(
+                [r[cost] for r in on],
+                [r[benefit] for r in on],
+                s=36,
+                color="#c62828",
+                zorder=3,
+                label="Pareto front",
+            )
+            _front_line(
+                ax, [r[cost] for r in on], [r[benefit] for r in on], color="#c62828", lw=1.2
+            )
+            for r in rows:
+                if _finite(r[cost]) and _finite(r[benefit]):
+                    text = r["label"][len(r["filter"]) :].strip() or r["filter"]
+                    if r["filter"] != family:
+                        text = f"{r['filter']} {text}" if text != r["filter"] else text
+                    ax.annotate(
+                        text,
+                        (r[cost], r[benefit]),
+                        fontsize=6,
+                        xytext=(3, 2),
+                        textcoords="offset points",
+                        color="#333333" if r.get(f"pareto_{axis}") else "#999999",
+                    )
+            _pareto_axes(ax, cost, benefit)
+            ax.set_title(
+                f"{family}: artefacts removed vs {'valid' if axis == 'valid' else 'obstacle'} "
+                "readings lost",
+                fontsize=10,
+            )
+            if k == 0:
+                ax.legend(fontsize=7, loc="lower right")
+        paths.append(_save(fig, folder / f"pareto_{_slug(family)}.png"))
+    cmap = colormaps["tab10"]
+    fig = _figure(12.0, 5.0)
+    for k, (axis, (cost, benefit)) in enumerate(axes_items):
+        ax = fig.add_subplot(1, len(axes_items), k + 1)
+        for i, family in enumerate(families):
+            on = [r for r in summary if r["family"] == family and r.get(f"pareto_{axis}")]
+            xs, ys = [r[cost] for r in on], [r[benefit] for r in on]
+            ax.scatter(xs, ys, s=20, color=cmap(i % 10), label=family, zorder=3)
+            _front_line(ax, xs, ys, color=cmap(i % 10), lw=1.2)
+        best = [r for r in summary if r.get(f"pareto_{axis}_all")]
+        _front_line(
+            ax,
+            [r[cost] for r in best],
+            [r[benefit] for r in best],
+            color="black",
+            ls="--",
+            lw=1.0,
+            label="front over all",
+        )
+        _pareto_axes(ax, cost, benefit)
+        ax.set_title(f"Pareto fronts per family ({axis} readings lost)", fontsize=10)
+        if k == 0:
+            ax.legend(fontsize=7, loc="lower right")
+    paths.append(_save(fig, folder / "pareto_fronts.png"))
     return paths
 
 
@@ -129,18 +240,49 @@ def write_report(
     summary_md: str,
     figures: list[Path],
     meta: dict[str, Any],
+    pareto_md: str = "",
 ) -> Path:
-    """A self-contained HTML page: the configuration, the summary table, every figure inline."""
-    table = ["<table>"]
-    for i, line in enumerate(summary_md.splitlines()):
-        if i == 1:
-            continue
-        cells = [html.escape(c.strip()) for c in line.strip().strip("|").split("|")]
-        tag = "th" if i == 0 else "td"
-        table.append("<tr>" + "".join(f"<{tag}>{c}</{tag}>" for c in cells) + "</tr>")
-    table.append("</table>")
+    """A self-contained HTML page: the configuration, the summary table, the Pareto-optimal
+    settings per family, their trade-off plots and every other figure inline."""
+
+    def html_table(md: str) -> str:
+        table = ["<table>"]
+        for i, line in enumerate(md.splitlines()):
+            if i == 1:
+                continue
+            cells = [html.escape(c.strip()) for c in line.strip().strip("|").split("|")]
+            tag = "th" if i == 0 else "td"
+            table.append("<tr>" + "".join(f"<{tag}>{c}</{tag}>" for c in cells) + "</tr>")
+        table.append("</table>")
+        return "".join(table)
+
+    def inline(figs: list[Path]) -> str:
+        imgs = []
+        for fig in figs:
+            data = base64.b64encode(Path(fig).read_bytes()).decode()
+            name = html.escape(Path(fig).name)
+            imgs.append(
+                f'<figure><img alt="{name}" src="data:image/png;base64,{data}">'
+                f"<figcaption>{name}</figcaption></figure>"
+            )
+        return "".join(imgs)
+
+    pareto_figs = [f for f in figures if Path(f).name.startswith("pareto_")]
+    other_figs = [f for f in figures if f not in pareto_figs]
+    pareto = ""
+    if pareto_md or pareto_figs:
+        pareto = (
+            "<h2>Trade-offs: artefacts removed against readings lost, per filter family</h2>\n"
+            "<p>Means over the drives. A setting is on its family's Pareto front (●) when no "
+            "other setting of the family removes at least as many artefacts (mixed, impulse, "
+            "garbled readings) for no more lost readings, one of them strictly; "
+            "“(all)”: also on the front over every family. Left: valid readings lost; right: "
+            "readings on obstacles lost.</p>\n"
+            + (html_table(pareto_md) if pareto_md else "")
+            + inline(pareto_figs)
+        )
     imgs = []
-    for fig in figures:
+    for fig in other_figs:
         data = base64.b64encode(Path(fig).read_bytes()).decode()
         name = html.escape(Path(fig).name)
         imgs.append(
@@ -165,7 +307,8 @@ pre{{background:#f6f6f6;padding:1em;font-size:12px}}</style>
 <a href="results.csv">results.csv</a> and <a href="cells.md">cells.md</a>, the timings in
 <a href="timings.csv">timings.csv</a>.</p>
 <h2>Summary</h2>
-{"".join(table)}
+{html_table(summary_md)}
+{pareto}
 <h2>Removed vs lost, per filter and artifact class</h2>
 {"".join(imgs)}
 <h2>Configuration</h2>

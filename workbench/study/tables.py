@@ -21,9 +21,13 @@ from workbench.study.cells import (
 
 __all__ = [
     "CSV_COLUMNS",
+    "PARETO_AXES",
     "TIMING_COLUMNS",
+    "mark_pareto",
     "markdown_cells",
+    "markdown_pareto",
     "markdown_summary",
+    "pareto_front",
     "summarise",
     "write_csv",
 ]
@@ -71,19 +75,102 @@ def _mean(values: list[Any]) -> float:
     return float(np.mean(finite)) if finite else math.nan
 
 
+#: the trade-offs of the Pareto plots: (cost to minimise, benefit to maximise); "artefacts
+#: removed" is the recall of "reject" — the share of the readings with a range that are mixed,
+#: impulse or garbled and were removed
+PARETO_AXES = {
+    "valid": ("valid_lost", "artefacts_removed"),
+    "obstacle": ("valid_lost_obstacle", "artefacts_removed"),
+}
+
+
+def pareto_front(cost: Any, benefit: Any) -> np.ndarray:
+    """(n,) bool — the points no other point dominates (cost no higher and benefit no lower,
+    one of them strictly); a point with a NaN coordinate is never on the front, and of equal
+    points every one is.
+
+    >>> pareto_front([0.1, 0.2, 0.05, 0.3], [0.9, 0.8, 0.5, 0.95]).tolist()
+    [True, False, True, True]
+    """
+    c = np.asarray(cost, np.float64)
+    b = np.asarray(benefit, np.float64)
+    ok = np.isfinite(c) & np.isfinite(b)
+    front = ok.copy()
+    for i in np.flatnonzero(ok):
+        others = ok & (c <= c[i]) & (b >= b[i]) & ((c < c[i]) | (b > b[i]))
+        front[i] = not others.any()
+    return front
+
+
+def mark_pareto(summary: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Set ``pareto_<axis>`` (on the front within its family) and ``pareto_<axis>_all`` (over
+    every setting) for each axis of `PARETO_AXES` on the summary rows, in place."""
+    for axis, (cost, benefit) in PARETO_AXES.items():
+        xs = [r.get(cost, math.nan) for r in summary]
+        ys = [r.get(benefit, math.nan) for r in summary]
+        overall = pareto_front(xs, ys)
+        for r, on in zip(summary, overall, strict=True):
+            r[f"pareto_{axis}_all"] = bool(on)
+        for family in dict.fromkeys(r["family"] for r in summary):
+            idx = [i for i, r in enumerate(summary) if r["family"] == family]
+            front = pareto_front([xs[i] for i in idx], [ys[i] for i in idx])
+            for i, on in zip(idx, front, strict=True):
+                summary[i][f"pareto_{axis}"] = bool(on)
+    return summary
+
+
 def summarise(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per filter setting: the scores averaged over every drive of the grid."""
+    """One row per filter setting: the scores averaged over every drive of the grid, with the
+    artefacts removed (recall of "reject") and the Pareto flags of `mark_pareto`."""
     out = []
     labels = list(dict.fromkeys(r["label"] for r in results if "error" not in r))
     for label in labels:
         rows = [r for r in results if r.get("label") == label and "error" not in r]
-        row: dict[str, Any] = {k: rows[0][k] for k in SETTING_KEYS}
+        row: dict[str, Any] = {k: rows[0].get(k) for k in SETTING_KEYS}
+        row["family"] = row["family"] or row["filter"]
         for key in (*SCORE_KEYS, "readings_per_s", "latency_s", "false_obstacles"):
             row[key] = _mean([r.get(key) for r in rows])
+        row["artefacts_removed"] = row["recall"]
         row["latency_capped"] = any(r.get("latency_scans") == LATENCY_PROBE for r in rows)
         row["cells"] = len(rows)
         out.append(row)
-    return out
+    return mark_pareto(out)
+
+
+def markdown_pareto(summary: list[dict[str, Any]]) -> str:
+    """Per family, its Pareto-optimal settings: artefacts removed against valid readings lost
+    and against obstacle readings lost (● on the front, ○ not)."""
+    head = [
+        "family",
+        "setting",
+        "artefacts removed",
+        "valid lost",
+        "front (valid lost)",
+        "obstacle readings lost",
+        "front (obstacle lost)",
+        "false obstacles (cells/drive)",
+        "objects found (any / strict)",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for family in dict.fromkeys(r["family"] for r in summary):
+        for r in (r for r in summary if r["family"] == family):
+            if not (r.get("pareto_valid") or r.get("pareto_obstacle")):
+                continue
+            cells = [
+                family,
+                r["label"],
+                _pct(r["artefacts_removed"]),
+                _pct(r["valid_lost"]),
+                ("●" if r.get("pareto_valid") else "○")
+                + (" (all)" if r.get("pareto_valid_all") else ""),
+                _pct(r["valid_lost_obstacle"]),
+                ("●" if r.get("pareto_obstacle") else "○")
+                + (" (all)" if r.get("pareto_obstacle_all") else ""),
+                _scaled(r["false_obstacles"], 1, ".1f"),
+                f"{_pct(r['object_recall'])} / {_pct(r['object_recall_strict'])}",
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def _pct(v: Any) -> str:
@@ -98,6 +185,7 @@ def markdown_summary(summary: list[dict[str, Any]]) -> str:
     """The summary as a Markdown table (means over the drives)."""
     head = [
         "filter setting",
+        "artefacts removed",
         "mixed removed",
         "impulse removed",
         "valid lost",
@@ -117,6 +205,7 @@ def markdown_summary(summary: list[dict[str, Any]]) -> str:
     for r in summary:
         cells = [
             r["label"],
+            _pct(r["artefacts_removed"]),
             _pct(r["mixed_removed"]),
             _pct(r["impulse_removed"]),
             _pct(r["valid_lost"]),
@@ -145,6 +234,7 @@ def markdown_cells(results: list[dict[str, Any]]) -> str:
         "v robot",
         "v target",
         "filter setting",
+        "artefacts removed",
         "mixed removed",
         "impulse removed",
         "valid lost",
