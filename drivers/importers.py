@@ -327,10 +327,9 @@ def save_3dtk_scan(path: str | Path, block: ScanBlock) -> Path:
     pts = robot_to_threedtk(robot).reshape(-1, 3)
     buf = io.StringIO()
     np.savetxt(buf, pts, fmt="%.8g")  # 1 µm at 30 m
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(buf.getvalue())
-    tmp.replace(path)
-    return path
+    from workbench.atomic import write_text_atomic
+
+    return write_text_atomic(path, buf.getvalue())
 
 
 # -- CARMEN --------------------------------------------------------------------------------------
@@ -571,43 +570,3 @@ def load_carmen_log(
         codes=codes,
         meta=meta,
     )
-
-
-# -- URL sources: uos://scan000.3d, carmen://intel.log.gz?max_scans=100&scans=10 -----------------
-def _query_int(query: dict[str, str], key: str, default: int | None) -> int | None:
-    if key not in query:
-        return default
-    try:
-        return int(query[key])
-    except ValueError as err:
-        msg = f"{key} must be an integer, got {query[key]!r}"
-        raise RecordingImportError(msg) from err
-
-
-@contextlib.contextmanager
-def _open_3dtk(target: str, query: dict[str, str]) -> Iterator[Iterator[ScanBlock]]:
-    block = load_3dtk_scan(target, beams_per_line=_query_int(query, "beams_per_line", None))
-    step = _query_int(query, "scans", block.n_scans) or block.n_scans
-    yield (block.scans(slice(i, i + step)) for i in range(0, block.n_scans, step))
-
-
-@contextlib.contextmanager
-def _open_carmen(target: str, query: dict[str, str]) -> Iterator[Iterator[ScanBlock]]:
-    block = load_carmen_log(
-        target,
-        _query_int(query, "max_scans", None),
-        message=query.get("message", "FLASER"),
-        pose_fields=query.get("pose", "laser"),
-    )
-    step = _query_int(query, "scans", 1) or 1
-    yield (block.scans(slice(i, i + step)) for i in range(0, block.n_scans, step))
-
-
-def _register() -> None:
-    from drivers.sources import register_scheme
-
-    register_scheme("uos", _open_3dtk)
-    register_scheme("carmen", _open_carmen)
-
-
-_register()

@@ -798,7 +798,7 @@ def run(
 ) -> dict[str, Any]:
     """Measure every row over `seeds` (default `N_SEEDS` from `seed`, `QUICK_SEEDS` with
     `quick`), write paper.md, paper.json, figures/ (of the first seed) and manifest.json to `out`."""
-    from workbench.io._atomic import write_text_atomic
+    from workbench.atomic import write_text_atomic
     from workbench.manifest import Manifest
 
     seeds = list(seeds) if seeds else seed_list(seed, QUICK_SEEDS if quick else N_SEEDS)

@@ -29,8 +29,8 @@ from typing import Literal, NamedTuple, Protocol
 import numpy as np
 
 from drivers.sim.raycast import Hits
-from workbench.config import spec
 from workbench.scan import Label
+from workbench.schema import spec
 
 __all__ = [
     "ABOVE_MAX",

@@ -43,7 +43,7 @@ from drivers.sim.spec import (
     parse_objects,
 )
 from drivers.sim.truth import GroundTruth
-from workbench.config import from_mapping, read_toml
+from workbench.schema import from_mapping, read_toml
 
 __all__ = [
     "GROUND_ID",

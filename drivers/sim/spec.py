@@ -18,7 +18,7 @@ from typing import Any, Literal
 import numpy as np
 
 from drivers.sim.formula import Formula
-from workbench.config import ConfigError, ConfigValueError, from_mapping, spec
+from workbench.schema import ConfigError, ConfigValueError, from_mapping, spec
 
 __all__ = [
     "GROUND_ID",

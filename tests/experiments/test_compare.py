@@ -72,7 +72,8 @@ def test_shipped_config_grid() -> None:
         "daf-default",
         "sor nb_neighbors=30 std_ratio=2.0",
         "sor-dedup std_ratio=2.0",
-        "cas sigma_z=0.02 c_min=3",
+        "cas delta_h=0.06 c_min=3",
+        "cas-support neighbourhood=2 min_neighbours=6",
     } <= labels
     # every family sweeps more than one parameter value: no baseline is one design point
     families = {c["family"] for c in cells}

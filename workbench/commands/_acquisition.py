@@ -6,9 +6,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -238,18 +235,10 @@ class LiveMap:
 def _save_npz_atomic(path: Path, arrays: dict[str, Any]) -> Path:
     import numpy as np
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; run outputs are for sharing
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from workbench.atomic import atomic_path
+
+    with atomic_path(path) as tmp, tmp.open("wb") as fh:
+        np.savez_compressed(fh, **arrays)
     return path
 
 
@@ -270,9 +259,9 @@ def acquire_and_write(
     the obstacles so far); DIR/map.npz and DIR/obstacles.json are written at the end and the
     map's summary is ``manifest.results["map"]`` (and `live_map.summary`)."""
     import numpy as np
-    from tqdm import tqdm
 
     from drivers.acquire import observed_ground_truth
+    from workbench import progress
     from workbench.cloud import block_to_cloud
     from workbench.io import save_range_log, write_ply
     from workbench.manifest import Manifest
@@ -281,13 +270,8 @@ def acquire_and_write(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sim = via in ("pty", "inprocess")
-    bar = tqdm(
-        total=acq.n_scans,
-        unit="scan",
-        desc=f"{command} ({via})",
-        file=sys.stderr,
-        disable=quiet,
-        leave=False,
+    bar = progress.bar(
+        total=acq.n_scans, unit="scan", desc=f"{command} ({via})", disable=quiet, leave=False
     )
     on_block = None
     if live_map is not None:

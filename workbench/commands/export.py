@@ -53,7 +53,7 @@ def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
     if fmt.name == "pcd":
         opts["data"] = "ascii" if args.ascii else "binary"
         opts["organized"] = args.organized
-    if fmt.kind == "mesh":
+    if fmt.kind == "mesh" or args.method is not None:  # a method always means a mesh
         opts["method"] = args.method
         opts["depth"] = args.depth
         opts["voxel"] = args.voxel
@@ -61,6 +61,7 @@ def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from workbench import progress
     from workbench.cli import CommandError
     from workbench.io import formats
     from workbench.io.formats import export, format_for, load
@@ -87,14 +88,15 @@ def run(args: argparse.Namespace) -> int:
         if not args.input.is_dir():
             msg = "--format all needs a run directory as INPUT"
             raise CommandError(msg)
-        results = export_bundle(args.input, out, mount=mount)
+        with progress.step(f"export: every format of {args.input} -> {out}"):
+            results = export_bundle(args.input, out, mount=mount)
         if not results:
             msg = f"{args.input}: nothing to export (no range log, cloud or map found)"
             raise CommandError(msg)
     else:
         if args.input.is_dir():
             run_dir = find_run(args.input)
-            fmt = format_for(out, None, args.fmt)
+            fmt = format_for(out, "mesh" if args.method else None, args.fmt)
             if fmt.kind == "mesh" and args.method is None:
                 obj = run_dir.load_map()
             elif fmt.kind == "block":
@@ -108,14 +110,15 @@ def run(args: argparse.Namespace) -> int:
                 raise CommandError(msg)
         else:
             obj = load(args.input)
-            fmt = format_for(out, _kind(obj, args), args.fmt)
+            fmt = format_for(out, "mesh" if args.method else _kind(obj, args), args.fmt)
         if fmt.kind == "mesh" and args.method is not None and hasattr(obj, "layers"):
             msg = "--method builds a surface mesh from a cloud; INPUT is a map (drop --method for the terrain mesh)"
             raise CommandError(msg)
         opts = _options(args, fmt)
         if mount is not None:
             opts["mount"] = mount
-        results = [export(obj, out, fmt.name, **opts)]
+        with progress.step(f"export: {fmt.name} -> {out}"):
+            results = [export(obj, out, fmt.name, **opts)]
     run_dir_path = _manifest_dir(args.input, out, args.fmt == "all")
     manifest = Manifest(
         run_dir_path,

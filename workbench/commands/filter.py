@@ -63,8 +63,9 @@ def parse_param(text: str) -> tuple[str, Any]:
 
 def _chain_from_args(args: argparse.Namespace) -> list[dict[str, Any]]:
     from workbench.cli import CommandError
+    from workbench.commands._filterfiles import load_chain, resolve_sigma_file
     from workbench.config import ConfigError, read_toml
-    from workbench.filters import REGISTRY, load_chain
+    from workbench.filters import REGISTRY
 
     params = dict(parse_param(p) for p in args.param)
     if args.config is not None:
@@ -82,17 +83,17 @@ def _chain_from_args(args: argparse.Namespace) -> list[dict[str, Any]]:
             table = {k: v for k, v in data.items() if k not in REGISTRY and k != "description"}
         if not isinstance(table, dict):
             raise ConfigError(str(args.config), args.method, f"expected a table, got {table!r}")
-        sigma = table.get("sigma")
-        if isinstance(sigma, str) and not Path(sigma).is_absolute():
-            local = args.config.parent / sigma
-            if local.exists():
-                table = {**table, "sigma": str(local)}
+        source = str(args.config)
+        table = resolve_sigma_file(
+            table, base=args.config.parent, source=source, prefix=args.method
+        )
+        params = resolve_sigma_file(params, source="--param")
         entry = {"method": args.method, **table, **params}
     else:
         if not args.method:
             msg = "give --method NAME or --config CHAIN.toml"
             raise CommandError(msg)
-        entry = {"method": args.method, **params}
+        entry = {"method": args.method, **resolve_sigma_file(params, source="--param")}
     if entry["method"] not in REGISTRY:
         msg = f"unknown filter {entry['method']!r}; known filters: {', '.join(REGISTRY)}"
         raise CommandError(msg)
@@ -118,8 +119,8 @@ def read_log(source: str):
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
-    from tqdm import tqdm
 
+    from workbench import progress
     from workbench.cli import CommandError
     from workbench.config import load_robot
     from workbench.filters import build_chain, get
@@ -139,7 +140,9 @@ def run(args: argparse.Namespace) -> int:
     block = read_log(args.input).replace(keep=None)
     if args.stream:
         outs = []
-        for scan in tqdm(block, total=block.n_scans, desc="filter", unit="scan", leave=False):
+        for scan in progress.bar(
+            block, total=block.n_scans, desc="filter", unit="scan", leave=False
+        ):
             outs.append(chain.push(scan))
         outs.append(chain.flush())
         keep = ScanBlock.concat([o for o in outs if o is not None]).keep

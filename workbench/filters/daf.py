@@ -13,11 +13,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-from workbench.config import ConfigValueError, spec
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
+from workbench.filters.exact import decision_ranges
 from workbench.filters.sigma import SigmaTable, resolve_sigma
 from workbench.scan import ScanBlock
+from workbench.schema import ConfigValueError, spec
 
 __all__ = [
     "DafParams",
@@ -36,8 +37,9 @@ PAPER_PERIOD = 0.04
 class DafParams:
     """Parameters of the DAF (TOML table / ``--param`` keys).
 
-    sigma : metres, a `SigmaTable` ``{edges = [...], sigma = [...]}`` or the path of the σ TOML
-        written by ``workbench calibrate``. Default 0.01 m: the paper's static δ of Fig. 4.
+    sigma : metres or a `SigmaTable` ``{edges = [...], sigma = [...]}`` (a σ TOML written by
+        ``workbench calibrate`` is read by the caller: chain files and ``--param`` do). Default
+        0.01 m: the paper's static δ of Fig. 4.
     v_target : m/s — the fastest target to keep (paper: pedestrians, < 1 m/s).
     v_robot : m/s, or ``"pose"`` for the robot's own speed per scan from the block's poses.
     period : s — the time between two scans of the filter's input (paper: 0.04 s).
@@ -63,7 +65,7 @@ class DafParams:
 def threshold(
     rho: np.ndarray | float,
     *,
-    sigma: float | SigmaTable | str,
+    sigma: float | SigmaTable,
     v_target: float,
     v_robot: float | np.ndarray,
     period: float = PAPER_PERIOD,
@@ -73,7 +75,7 @@ def threshold(
     Parameters
     ----------
     rho : float or (n_scans, n_beams) float — metres.
-    sigma : metres, a `SigmaTable`, or the path of a σ TOML.
+    sigma : metres or a `SigmaTable`.
     v_target : m/s.
     v_robot : m/s, a number or (n_scans,) — one speed per scan (row of `rho`).
     period : s — the paper's 1/25 s is its 40 ms poll cycle.
@@ -130,8 +132,9 @@ def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
 
     Returns
     -------
-    (n_scans, n_beams) float64 — metres; NaN where the reading is NaN or has no valid neighbour
-    (outside the image is no neighbour; NaN readings are never neighbours).
+    (n_scans, n_beams) float64 — in the units of `ranges` (metres, or codes for an image of
+    integer codes: then exact); NaN where the reading is NaN or has no valid neighbour (outside
+    the image is no neighbour; NaN readings are never neighbours).
     """
     r = np.asarray(ranges, dtype=np.float64)
     if r.ndim != 2:
@@ -153,7 +156,7 @@ def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
 def daf(
     ranges: np.ndarray | ScanBlock,
     *,
-    sigma: float | SigmaTable | str,
+    sigma: float | SigmaTable,
     v_target: float = 0.0,
     v_robot: float | np.ndarray | str = 0.0,
     period: float = PAPER_PERIOD,
@@ -164,7 +167,7 @@ def daf(
     Parameters
     ----------
     ranges : (n_scans, n_beams) float — metres, NaN where no echo; or a `ScanBlock`.
-    sigma : metres, a `SigmaTable` (σ by range band), or the path of a σ TOML.
+    sigma : metres or a `SigmaTable` (σ by range band).
     v_target : m/s.
     v_robot : m/s — a number, (n_scans,) per scan, or ``"pose"`` (needs a ScanBlock with poses:
         the robot's speed from its poses, `robot_speed`).
@@ -174,7 +177,9 @@ def daf(
     Returns
     -------
     keep : (n_scans, n_beams) bool — False for noise, for NaN readings and for readings with no
-    valid neighbour.
+    valid neighbour. A block with ``codes`` and ``meta["units"]`` is decided on its integer codes,
+    anything else in metres with a 10⁻⁹ m tolerance (`workbench.filters.exact`): Δρ_min = δ is
+    kept either way, as eq. (9) says.
     """
     block = ranges if isinstance(ranges, ScanBlock) else None
     r = block.ranges if block is not None else np.asarray(ranges, dtype=np.float64)
@@ -190,16 +195,19 @@ def daf(
         msg = f"v_robot must have one speed per scan ({r.shape[0]},), got shape {np.shape(v_robot)}"
         raise ValueError(msg)
     sigma = resolve_sigma(sigma)
-    dmin = neighbour_dmin(r, neighbourhood=neighbourhood)
-    excess = dmin - _motion(v_target, v_robot, period, 2)  # NaN stays NaN: never kept
+    # decided on the integer codes when the block carries them (exact ties), else in metres
+    image, scale = decision_ranges(block if block is not None else r)
+    dmin = neighbour_dmin(image, neighbourhood=neighbourhood)
+    # NaN stays NaN: never kept
+    excess = dmin - scale.length(_motion(v_target, v_robot, period, 2))
     if not isinstance(sigma, SigmaTable):
-        return excess <= sigma
+        return scale.le(excess, scale.length(sigma))
     # a band table: only readings between the smallest and the largest σ need their band
     lo, hi = min(sigma.sigma), max(sigma.sigma)
-    keep = excess <= lo
-    unsure = (excess > lo) & (excess <= hi)
+    keep = scale.le(excess, scale.length(lo))
+    unsure = ~keep & scale.le(excess, scale.length(hi))
     if unsure.any():
-        keep[unsure] = excess[unsure] <= sigma(r[unsure])
+        keep[unsure] = scale.le(excess[unsure], scale.length(sigma(r[unsure])))
     return keep
 
 
@@ -235,7 +243,9 @@ class DynamicAdaptiveFilter:
     def __init__(self, params: DafParams | None = None, **overrides: Any) -> None:
         params = params or DafParams()
         self.params = dataclasses.replace(params, **overrides) if overrides else params
-        needs = ("ranges", "t", "pose") if self.params.v_robot == "pose" else ("ranges",)
+        needs = ("ranges", "codes")
+        if self.params.v_robot == "pose":
+            needs = (*needs, "t", "pose")
         self._stream = ScanWindowStream(self._decide, lookback=1, lookahead=1, needs=needs)
 
     @property
@@ -247,8 +257,9 @@ class DynamicAdaptiveFilter:
         if p.v_robot != "pose" and not isinstance(p.sigma, SigmaTable):
             # the live fast path: the same arithmetic as `daf`, without its argument handling
             motion = (abs(p.v_target) + abs(p.v_robot)) * p.period
-            dmin = neighbour_dmin(block.ranges, neighbourhood=p.neighbourhood)
-            return dmin - motion <= p.sigma
+            image, scale = decision_ranges(block)
+            dmin = neighbour_dmin(image, neighbourhood=p.neighbourhood)
+            return scale.le(dmin - scale.length(motion), scale.length(p.sigma))
         return daf_block(block, p)
 
     def push(self, block: ScanBlock) -> ScanBlock | None:
@@ -261,9 +272,8 @@ class DynamicAdaptiveFilter:
 def daf_block(block: ScanBlock, params: DafParams) -> np.ndarray:
     """`daf` on a block with its parameters in a `DafParams`."""
     p = params
-    source = block if p.v_robot == "pose" else block.ranges
     return daf(
-        source,
+        block,
         sigma=p.sigma,
         v_target=p.v_target,
         v_robot=p.v_robot,

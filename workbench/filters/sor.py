@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.config import spec
 from workbench.filters._cloud import scatter_keep, world_points
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ChunkedFilter, chunked_batch
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
+from workbench.schema import spec
 
 __all__ = ["SorParams", "StatisticalOutlierFilter", "open3d_sor", "sor_filter"]
 
@@ -37,13 +37,13 @@ class SorParams:
 
 def open3d_sor(points: np.ndarray, *, nb_neighbors: int, std_ratio: float) -> np.ndarray:
     """(m,) bool — Open3D's statistical outlier decision on `points` (m, 3), True = kept."""
-    import open3d as o3d
+    from workbench.io.o3d import to_pointcloud
 
     points = np.ascontiguousarray(points, dtype=np.float64)
     kept = np.zeros(len(points), dtype=bool)
     if len(points) == 0:
         return kept
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd = to_pointcloud(points)
     _, index = pcd.remove_statistical_outlier(nb_neighbors=int(nb_neighbors), std_ratio=std_ratio)
     kept[np.asarray(index, dtype=np.int64)] = True
     return kept

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from workbench.io._atomic import write_text_atomic
+from workbench.atomic import write_text_atomic
 from workbench.manifest import jsonable
 from workbench.study.cells import (
     CELL_KEYS,

@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from workbench.io._atomic import write_text_atomic
+from workbench.atomic import write_text_atomic
 from workbench.manifest import jsonable
 from workbench.study.cells import ARTIFACTS
 from workbench.study.config import CompareConfig
