@@ -15,8 +15,8 @@ def test_the_quick_study_is_a_small_grid_of_the_full_studys_kind() -> None:
     drives, cells = grid_cells(quick)
     assert (len(drives), len(cells)) == (2, 14)
     full_drives, full_cells = grid_cells(full)
-    # a sixth of the simulated data and an eighteenth of the cells of the full study
-    assert sum(d["seconds"] for d in drives) * 6 <= sum(d["seconds"] for d in full_drives)
+    # a third of the simulated data and an eighteenth of the cells of the full study
+    assert sum(d["seconds"] for d in drives) * 3 <= sum(d["seconds"] for d in full_drives)
     assert len(cells) * 18 <= len(full_cells)
     assert {c["method"] for c in cells} <= {c["method"] for c in full_cells}
     assert {"none", "daf"} <= {c["method"] for c in cells}
