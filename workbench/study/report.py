@@ -133,55 +133,68 @@ def plot_pareto(summary: list[dict[str, Any]], folder: Path) -> list[Path]:
     paths = []
     families = list(dict.fromkeys(r["family"] for r in summary))
     axes_items = list(PARETO_AXES.items())
+    cmap = colormaps["tab10"]
     for family in families:
         rows = [r for r in summary if r["family"] == family]
-        fig = _figure(11.0, 4.6)
+        curves = list(dict.fromkeys(r["filter"] for r in rows))
+        fig = _figure(12.0, 5.2)
         for k, (axis, (cost, benefit)) in enumerate(axes_items):
             ax = fig.add_subplot(1, len(axes_items), k + 1)
-            on = [r for r in rows if r.get(f"pareto_{axis}")]
-            off = [r for r in rows if not r.get(f"pareto_{axis}")]
-            ax.scatter(
-                [r[cost] for r in off],
-                [r[benefit] for r in off],
-                s=22,
-                facecolors="none",
-                edgecolors="#888888",
-                label="dominated",
-            )
-            ax.scatter(
-                [r[cost] for r in on],
-                [r[benefit] for r in on],
-                s=36,
-                color="#c62828",
-                zorder=3,
+            for i, curve in enumerate(curves):
+                mine = [r for r in rows if r["filter"] == curve]
+                on = [r for r in mine if r.get(f"pareto_{axis}")]
+                off = [r for r in mine if not r.get(f"pareto_{axis}")]
+                colour = cmap(i % 10)
+                ax.scatter(
+                    [r[cost] for r in on],
+                    [r[benefit] for r in on],
+                    s=40,
+                    color=colour,
+                    zorder=3,
+                    label=f"{curve} (filled: on the front)" if i == 0 else curve,
+                )
+                ax.scatter(
+                    [r[cost] for r in off],
+                    [r[benefit] for r in off],
+                    s=28,
+                    facecolors="none",
+                    edgecolors=colour,
+                    zorder=3,
+                )
+            front = [r for r in rows if r.get(f"pareto_{axis}")]
+            _front_line(
+                ax,
+                [r[cost] for r in front],
+                [r[benefit] for r in front],
+                color="black",
+                lw=1.0,
                 label="Pareto front",
             )
-            _front_line(
-                ax, [r[cost] for r in on], [r[benefit] for r in on], color="#c62828", lw=1.2
-            )
-            for r in rows:
+            for r in front:  # label the front only: the settings worth choosing
                 if _finite(r[cost]) and _finite(r[benefit]):
-                    text = r["label"][len(r["filter"]) :].strip() or r["filter"]
-                    if r["filter"] != family:
-                        text = f"{r['filter']} {text}" if text != r["filter"] else text
+                    text = r["label"][len(r["filter"]) :].strip()
+                    if len(curves) > 1 or not text:
+                        text = f"{r['filter']} {text}".strip()
                     ax.annotate(
                         text,
                         (r[cost], r[benefit]),
                         fontsize=6,
-                        xytext=(3, 2),
+                        xytext=(4, -3),
                         textcoords="offset points",
-                        color="#333333" if r.get(f"pareto_{axis}") else "#999999",
+                        rotation=-20,
                     )
             _pareto_axes(ax, cost, benefit)
+            ys = [r[benefit] for r in rows if _finite(r[benefit])]
+            if ys:
+                ax.set_ylim(max(-0.02, min(ys) - 0.05), 1.01)
             ax.set_title(
                 f"{family}: artefacts removed vs {'valid' if axis == 'valid' else 'obstacle'} "
-                "readings lost",
-                fontsize=10,
+                "readings lost (means over the drives)",
+                fontsize=9,
             )
             if k == 0:
                 ax.legend(fontsize=7, loc="lower right")
         paths.append(_save(fig, folder / f"pareto_{_slug(family)}.png"))
-    cmap = colormaps["tab10"]
     fig = _figure(12.0, 5.0)
     for k, (axis, (cost, benefit)) in enumerate(axes_items):
         ax = fig.add_subplot(1, len(axes_items), k + 1)
