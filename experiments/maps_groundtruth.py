@@ -9,7 +9,10 @@ fraction of the observed free ground cells (target ≤ 0.1 %); the height RMSE o
 cells; and what the walking pedestrian leaves behind. Obstacle cells are counted twice: in the
 final map (after forgetting) and "ever" (any obstacle observation during the drive).
 
-    python -m experiments.maps_groundtruth [--quick] [--out runs/maps_groundtruth] [--seed 0]
+    python -m experiments.maps_groundtruth [--quick] [--out runs/maps_groundtruth] [--seed 0 | --seeds 0-9]
+
+`--seeds` runs once per seed (``out/seed-N``) and reports every filter's figures as mean ± sd
+(`over_seeds`, ``seeds.md``).
 
 Writes `results.json`, `table.md` and the drive's range log (reused on a second run) to --out.
 """
@@ -37,7 +40,7 @@ from workbench.scan import ScanBlock
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 
-__all__ = ["evaluate", "main", "run"]
+__all__ = ["SEED_KEYS", "evaluate", "main", "over_seeds", "run"]
 
 SCENE = REPO / "configs" / "scenes" / "yard.toml"
 SPEED = 0.25
@@ -343,11 +346,69 @@ def table(results: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+#: the figures `over_seeds` reports as mean ± sd
+SEED_KEYS = (
+    "object_recall_ever",
+    "object_recall_strict_ever",
+    "object_recall_final",
+    "object_recall_strict_final",
+    "step_recall_ever",
+    "step_precision_ever",
+    "false_flat_fraction_ever",
+    "false_flat_fraction_final",
+    "height_rmse_m",
+)
+
+
+def over_seeds(out: Path, seeds: list[int], **kwargs: Any) -> dict[str, Any]:
+    """`run` once per seed (in ``out/seed-N``) and every filter's `SEED_KEYS` as mean ± sd over
+    the seeds (`experiments.seeds.Stat`); writes ``seeds.json`` and ``seeds.md`` to `out`."""
+    from experiments.seeds import Stat
+
+    per_seed = {seed: run(out / f"seed-{seed}", seed=seed, **kwargs) for seed in seeds}
+    names = list(dict.fromkeys(n for r in per_seed.values() for n in r["filters"]))
+    stats: dict[str, dict[str, Stat]] = {}
+    for name in names:
+        runs = [r["filters"].get(name, {}) for r in per_seed.values()]
+        runs = [r for r in runs if "object_recall_ever" in r]
+        stats[name] = {k: Stat.of(r[k] for r in runs) for k in SEED_KEYS}
+    head = (
+        f"Seeds: {', '.join(map(str, seeds))}; mean ± sd\n\n"
+        "| filter | objects found any / strict (ever) | objects found any / strict (final) | "
+        "step recall / precision (ever) | false flat cells (ever / final) | height RMSE |\n"
+        "|---|---|---|---|---|---|"
+    )
+    rows = [head]
+    for name, st in stats.items():
+        rows.append(
+            f"| {name} | {st['object_recall_ever'].pct()} / {st['object_recall_strict_ever'].pct()} | "
+            f"{st['object_recall_final'].pct()} / {st['object_recall_strict_final'].pct()} | "
+            f"{st['step_recall_ever'].pct()} / {st['step_precision_ever'].pct()} | "
+            f"{st['false_flat_fraction_ever'].pct(3)} / {st['false_flat_fraction_final'].pct(3)} | "
+            f"{st['height_rmse_m'].fmt(100, 2, 'cm')} |"
+        )
+    table_md = "\n".join(rows)
+    doc = {
+        "seeds": seeds,
+        "filters": {
+            n: {k: {"mean": v.mean, "sd": v.sd, "n": v.n} for k, v in st.items()}
+            for n, st in stats.items()
+        },
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "seeds.json").write_text(json.dumps(doc, indent=2, default=float) + "\n")
+    (out / "seeds.md").write_text(table_md + "\n")
+    return {"seeds": seeds, "stats": stats, "table": table_md}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a 20 s drive")
     parser.add_argument("--out", type=Path, default=REPO / "runs" / "maps_groundtruth")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--seeds", help="e.g. 0-9: one run per seed (out/seed-N) and the figures as mean ± sd"
+    )
     parser.add_argument(
         "--park", type=float, default=100.0, help="seconds standing at the end of the path (100)"
     )
@@ -357,6 +418,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     wanted = args.filters.split(",") if args.filters else None
+    if args.seeds:
+        from experiments.seeds import parse_seeds
+
+        seeds = parse_seeds(args.seeds)
+        print(f"seeds: {', '.join(map(str, seeds))}")
+        summary = over_seeds(
+            args.out,
+            seeds,
+            quick=args.quick,
+            filters=wanted,
+            park=args.park,
+            timeout=args.timeout,
+        )
+        print(summary["table"])
+        return 0
     results = run(
         args.out,
         quick=args.quick,

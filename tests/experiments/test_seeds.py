@@ -32,3 +32,22 @@ def test_seed_lists() -> None:
             parse_seeds(bad)
     with pytest.raises(ValueError):
         seed_list(0, 0)
+
+
+def test_maps_groundtruth_over_seeds_is_mean_and_sd_per_filter(tmp_path, monkeypatch) -> None:
+    from experiments import maps_groundtruth as mg
+
+    def fake_run(out, *, seed, **kwargs):
+        assert kwargs == {"quick": True}
+        figures = dict.fromkeys(mg.SEED_KEYS, 0.5)
+        figures["object_recall_strict_ever"] = 0.25 * (seed + 1)  # 0.25, 0.5
+        return {"filters": {"daf": figures, "ror": {"error": "took too long"}}}
+
+    monkeypatch.setattr(mg, "run", fake_run)
+    summary = mg.over_seeds(tmp_path, [0, 1], quick=True)
+    strict = summary["stats"]["daf"]["object_recall_strict_ever"]
+    assert (strict.mean, strict.n) == (0.375, 2)
+    assert strict.sd == pytest.approx(np.std([0.25, 0.5], ddof=1))
+    assert summary["stats"]["ror"]["height_rmse_m"].n == 0  # failed runs are not averaged
+    assert "| daf | 50.0 ± 0.0 % / 37.5 ± 17.7 % |" in (tmp_path / "seeds.md").read_text()
+    assert "Seeds: 0, 1" in summary["table"]
