@@ -12,6 +12,7 @@ help:
 	@echo "make test    run the test suite"
 	@echo "make lint    ruff check + format check"
 	@echo "make demo    the main job on the simulated yard through the virtual LMS291 -> runs/demo"
+	@echo "             (a fresh demo replaces runs/demo when complete: --force)"
 	@echo "make bench   throughput table (medians, x sensor rate, x Open3D SOR) -> bench.json"
 	@echo "make paper   the paper's results beside ours (table + figures in runs/paper)"
 
@@ -47,7 +48,7 @@ bench: install
 	$(BIN)/python -m experiments.bench --out bench.json
 
 demo: install
-	$(BIN)/workbench demo --out runs/demo
+	$(BIN)/workbench demo --out runs/demo --force
 
 paper: install
 	$(BIN)/python -m experiments.paper --out runs/paper

@@ -60,8 +60,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     was_quiet = progress.is_quiet()  # a command run by another one (the demo's steps) stays quiet
     progress.set_quiet(was_quiet or args.quiet)
+    from workbench.outputs import scope
+
     try:
-        return int(args.run(args) or 0)
+        with scope():  # a failing command leaves no staged run directory behind
+            return int(args.run(args) or 0)
     except CommandError as err:
         print(f"workbench: error: {err}", file=sys.stderr)
         return 2

@@ -105,9 +105,11 @@ class Manifest:
 
     def add_output(self, path: str | Path, kind: str, **info: Any) -> Path:
         """Record a file written by the run (hashed now), keyed by its path relative to run_dir."""
+        from workbench.outputs import final_path
+
         path = Path(path)
-        try:
-            key = str(path.resolve().relative_to(self.run_dir.resolve()))
+        try:  # keyed where the file ends up (a staged run directory is renamed into place)
+            key = str(final_path(path).resolve().relative_to(final_path(self.run_dir).resolve()))
         except ValueError:
             key = str(path)
         self.outputs[key] = {
@@ -137,8 +139,10 @@ class Manifest:
         """Write `run_dir/manifest.json` atomically as standard JSON (NaN and ±inf as ``null``,
         paths and other objects as strings), readable by everyone like the other outputs."""
         from workbench.atomic import write_text_atomic
+        from workbench.outputs import unstage
 
-        doc = jsonable(self.to_dict())
+        # paths name the files where they end up, not the staging directory they are written in
+        doc = unstage(jsonable(self.to_dict()))
         text = json.dumps(doc, indent=2, sort_keys=True, allow_nan=False, default=str)
         return write_text_atomic(self.run_dir / "manifest.json", text + "\n")
 

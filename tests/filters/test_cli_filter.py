@@ -68,6 +68,7 @@ def test_filter_with_a_chain_config_and_a_method_table(log, tmp_path, capsys) ->
         str(log),
         "-o",
         str(out),
+        "--force",  # out.npz exists from the chain above
     ]
     assert main(argv) == 0
     want = get("speckle").batch(block, {"max_range": 80.0, "filter_window": 3})

@@ -56,6 +56,9 @@ def add_common_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--robot", type=Path, default=None, help="robot TOML (default morcs1)")
     p.add_argument("--out", "-o", type=Path, required=True, help="run directory to write")
+    from workbench.outputs import add_force_argument
+
+    add_force_argument(p, what="a run directory of the same command")
 
 
 def lidar_overrides(items: list[str]) -> dict[str, Any]:
@@ -251,13 +254,36 @@ def acquire_and_write(
     inputs: dict[str, str],
     quiet: bool = False,
     live_map: LiveMap | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Run `acq` (a `drivers.acquire.Acquisition`) via `via`, write the run directory, return
     the results recorded in the manifest.
 
     With `live_map`, every block the acquisition yields is mapped as it arrives (the bar shows
     the obstacles so far); DIR/map.npz and DIR/obstacles.json are written at the end and the
-    map's summary is ``manifest.results["map"]`` (and `live_map.summary`)."""
+    map's summary is ``manifest.results["map"]`` (and `live_map.summary`).
+
+    An existing non-empty `out_dir` is refused before the acquisition starts unless `force`
+    (and then only a run of the same `command`: a drive never replaces a survey's scans); the
+    directory is written beside it and renamed into place at the end (`workbench.outputs`)."""
+    from workbench.outputs import run_directory
+
+    with run_directory(out_dir, command=command, force=force) as stage:
+        return _acquire_and_write(
+            acq, stage, command=command, via=via, inputs=inputs, quiet=quiet, live_map=live_map
+        )
+
+
+def _acquire_and_write(
+    acq: Any,
+    out_dir: Path,
+    *,
+    command: str,
+    via: str,
+    inputs: dict[str, str],
+    quiet: bool = False,
+    live_map: LiveMap | None = None,
+) -> dict[str, Any]:
     import numpy as np
 
     from drivers.acquire import observed_ground_truth

@@ -6,6 +6,8 @@ import argparse
 import itertools
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 #: the sensor counts as static below these spreads over the recording
 PAN_TILT_TOLERANCE_DEG = 0.01
 POSITION_TOLERANCE_M = 0.01
@@ -53,6 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="accept a recording in which the turret or the robot moves (not recommended)",
     )
+    add_force_argument(p, what="the σ table and the plot")
     p.set_defaults(run=run)
 
 
@@ -123,7 +126,10 @@ def run(args: argparse.Namespace) -> int:
     )
     from workbench.cli import CommandError
     from workbench.commands.filter import read_log
+    from workbench.outputs import check_file
 
+    check_file(args.out, force=args.force)
+    check_file(args.plot, force=args.force)
     edges = _edges(args.bands)
     if args.quantum == "auto":
         quantum = None

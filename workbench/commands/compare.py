@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -32,27 +34,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workers", type=int, default=2, help="local pool size (default 2)")
     p.add_argument("--no-plots", action="store_true", help="tables and report without figures")
+    add_force_argument(p, what="a compare run directory")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from workbench.config import CONFIG_DIR
+    from workbench.outputs import StagedDir
     from workbench.study.compare import load_compare_config, run_compare
 
+    stage = StagedDir(args.out, command="compare", force=args.force)
     path = args.config or CONFIG_DIR / "experiments" / "compare.toml"
     config = load_compare_config(path)
     done = run_compare(
         config,
-        args.out,
+        stage.path,
         scheduler=args.scheduler,
         workers=args.workers,
         config_path=path,
         render=not args.no_plots,
     )
+    stage.commit()
     print(done["summary_md"])
     print(
         f"\n{args.out}: {done['drives']} drives x {done['settings']} filter settings = "
         f"{done['cells']} cells ({done['failed']} failed) in {done['seconds']:.0f} s; "
-        f"report {done['report']}"
+        f"report {stage.final_of(done['report'])}"
     )
     return 0

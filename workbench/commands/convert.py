@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -21,6 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="robot config TOML (mount offsets); default configs/robot/morcs1.toml",
     )
+    add_force_argument(p)
     p.set_defaults(run=run)
 
 
@@ -29,7 +32,9 @@ def run(args: argparse.Namespace) -> int:
     from workbench.cloud import block_to_cloud, cloud_to_block
     from workbench.config import load_robot
     from workbench.io import load_range_log, read_ply, save_range_log, write_ply
+    from workbench.outputs import check_file
 
+    check_file(args.out, force=args.force)
     src, dst = args.input.suffix.lower(), args.out.suffix.lower()
     if src == ".npz" and dst == ".ply":
         block = load_range_log(args.input)

@@ -1,5 +1,12 @@
 """`workbench demo`: the main job end to end on the simulated yard, as a list of steps.
 
+The demo is written into a staging directory beside DIR and renamed into place when every step
+has run (`workbench.outputs`): an existing DIR is refused unless ``--force`` (a fresh demo
+replaces it at the end; `make demo` passes it, so `make demo` twice works) or ``--resume`` (the
+existing demo is the starting point: ``--steps map,report --resume`` redoes those steps). The
+steps write only inside the demo's own staging directory, so they pass ``--force`` to the
+commands they run (a resumed demo redoes its own outputs).
+
 Each step is a `Step(name, help, fn)` with `fn(ctx: DemoContext) -> dict` (the step's results,
 recorded in DIR/manifest.json). The acquisition steps come first; later steps (filter, map,
 exports, report) are appended to `STEPS` and read what earlier steps wrote through `ctx`
@@ -13,6 +20,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from workbench.outputs import add_force_argument
 
 
 @dataclass
@@ -53,6 +62,7 @@ def _survey(ctx: DemoContext) -> dict[str, Any]:
         acq,
         out,
         command="survey",
+        force=True,
         via=ctx.via,
         inputs={"scene": str(ctx.scene_path), "plan": str(plan), "via": ctx.via},
     )
@@ -71,6 +81,7 @@ def _drive(ctx: DemoContext) -> dict[str, Any]:
         acq,
         out,
         command="drive",
+        force=True,
         via=ctx.via,
         inputs={"scene": str(ctx.scene_path), "path": "default", "via": ctx.via},
     )
@@ -81,9 +92,11 @@ def _drive(ctx: DemoContext) -> dict[str, Any]:
 def _cli(argv: list[str]) -> None:
     """Run one `workbench` command as a step: the demo composes the commands a user would run."""
     from workbench.cli import CommandError, main
+    from workbench.outputs import unstage
 
-    print("  $ workbench " + " ".join(argv))
-    status = main(argv)
+    print("  $ workbench " + " ".join(unstage(argv)))
+    # the steps write inside the demo's own staging directory: replacing is always theirs to do
+    status = main([*argv, "--force"])
     if status != 0:
         msg = f"demo step failed: workbench {' '.join(argv)} exited with {status}"
         raise CommandError(msg)
@@ -159,7 +172,8 @@ def _exports(ctx: DemoContext) -> dict[str, Any]:
                 str(ctx.out / name / "exports"),
             ]
         )
-        written[name] = sorted(p.name for p in (ctx.out / name / "exports").iterdir())
+        exports = (ctx.out / name / "exports").iterdir()
+        written[name] = sorted(p.name for p in exports if not p.name.startswith("."))
     mesh = ctx.out / "survey" / "exports" / "surface-poisson.ply"
     _cli(
         ["export", str(ctx.out / "survey" / "cloud.ply"), "--method", "poisson", "--out", str(mesh)]
@@ -211,6 +225,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         + "; ".join(f"{s.name}: {s.help}" for s in STEPS),
     )
     p.add_argument("--out", "-o", type=Path, required=True, help="run directory")
+    add_force_argument(p, resume=True, what="an existing demo run directory (at the end)")
     p.add_argument("--quick", action="store_true", help="a short survey and a 15 s drive")
     p.add_argument(
         "--via",
@@ -234,6 +249,7 @@ def run(args: argparse.Namespace) -> int:
 
     from workbench.cli import CommandError
     from workbench.manifest import Manifest
+    from workbench.outputs import StagedDir
 
     steps = STEPS
     if args.steps:
@@ -246,10 +262,12 @@ def run(args: argparse.Namespace) -> int:
             )
             raise CommandError(msg)
         steps = [s for s in STEPS if s.name in wanted]
-    ctx = DemoContext(
-        out=args.out, quick=args.quick, via=args.via, seed=args.seed, scene=args.scene
+    stage = StagedDir(
+        args.out, command="demo", force=args.force, resume=args.resume, resumable=True
     )
-    ctx.out.mkdir(parents=True, exist_ok=True)
+    ctx = DemoContext(
+        out=stage.path, quick=args.quick, via=args.via, seed=args.seed, scene=args.scene
+    )
     timings: dict[str, float] = {}
 
     def record() -> None:
@@ -275,5 +293,6 @@ def run(args: argparse.Namespace) -> int:
         ctx.results[step.name] = step.fn(ctx)
         timings[step.name] = round(time.perf_counter() - t0, 2)
         record()
-    print(f"demo: {len(steps)} steps in {time.perf_counter() - start:.1f} s -> {ctx.out}")
+    stage.commit()
+    print(f"demo: {len(steps)} steps in {time.perf_counter() - start:.1f} s -> {args.out}")
     return 0

@@ -75,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     results = acquire_and_write(
         acq,
         args.out,
+        force=args.force,
         command="drive",
         via=via,
         inputs={

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -38,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--depth", type=int, default=None, help="Poisson octree depth (default 8)")
     p.add_argument("--robot", type=Path, default=None, help="robot config TOML (mount offsets)")
+    add_force_argument(p, what="the output file (or the bundle folder of --format all)")
     p.set_defaults(run=run)
 
 
@@ -67,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.io.formats import export, format_for, load
     from workbench.io.runs import export_bundle, find_run
     from workbench.manifest import Manifest
+    from workbench.outputs import StagedDir, check_file
 
     if args.list:
         for f in formats().values():
@@ -84,16 +88,19 @@ def run(args: argparse.Namespace) -> int:
 
         mount = load_robot(args.robot).mount.to_mount()
     out = args.out
+    stage = None
     if args.fmt == "all":
         if not args.input.is_dir():
             msg = "--format all needs a run directory as INPUT"
             raise CommandError(msg)
+        stage = StagedDir(out, command="export", force=args.force)  # renamed into place at the end
         with progress.step(f"export: every format of {args.input} -> {out}"):
-            results = export_bundle(args.input, out, mount=mount)
+            results = export_bundle(args.input, stage.path, mount=mount)
         if not results:
             msg = f"{args.input}: nothing to export (no range log, cloud or map found)"
             raise CommandError(msg)
     else:
+        check_file(out, force=args.force)
         if args.input.is_dir():
             run_dir = find_run(args.input)
             fmt = format_for(out, "mesh" if args.method else None, args.fmt)
@@ -120,8 +127,10 @@ def run(args: argparse.Namespace) -> int:
         with progress.step(f"export: {fmt.name} -> {out}"):
             results = [export(obj, out, fmt.name, **opts)]
     run_dir_path = _manifest_dir(args.input, out, args.fmt == "all")
+    if stage is not None and run_dir_path != out.resolve():
+        stage.commit()  # a bundle inside the run: the folder first, then the run's manifest
     manifest = Manifest(
-        run_dir_path,
+        stage.path if stage is not None and not stage.committed else run_dir_path,
         "export",
         inputs={"input": str(args.input)},
         config={"format": args.fmt, "out": str(out)},
@@ -129,9 +138,15 @@ def run(args: argparse.Namespace) -> int:
     for res in results:
         for k, path in enumerate(res.paths):
             info = dict(res.info) if k == 0 else {}
+            if stage is not None and stage.committed:
+                path = stage.final_of(path)
             manifest.add_output(path, "export", format=res.format, **_jsonable(info))
-            print(f"{path}  ({res.format})")
+            print(
+                f"{stage.final_of(path) if stage and not stage.committed else path}  ({res.format})"
+            )
     manifest.write()
+    if stage is not None:
+        stage.commit()
     return 0
 
 

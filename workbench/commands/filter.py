@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -40,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=Path,
         help=".npy bool (n_scans, n_beams): valid readings on obstacles, for the metrics split",
     )
+    add_force_argument(p)
     p.set_defaults(run=run)
 
 
@@ -126,8 +129,10 @@ def run(args: argparse.Namespace) -> int:
     from workbench.filters import build_chain, get
     from workbench.io import save_range_log
     from workbench.metrics import format_metrics, reading_metrics
+    from workbench.outputs import check_file
     from workbench.scan import ScanBlock
 
+    check_file(args.output, force=args.force)
     chain_spec = _chain_from_args(args)
     source = str(args.config) if args.config else "--param"
     if args.method:  # one filter: errors name it (daf.sigma), not a chain entry

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -46,6 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="3dtk: points per scan line (default: found)",
     )
+    add_force_argument(p)
     p.set_defaults(run=run)
 
 
@@ -55,11 +58,13 @@ def run(args: argparse.Namespace) -> int:
     from drivers.importers import load_3dtk_scan, load_carmen_log
     from workbench.cli import CommandError
     from workbench.io import save_range_log
+    from workbench.outputs import check_file
     from workbench.scan import ScanBlock
 
     if args.out.suffix.lower() != ".npz":
         msg = f"--out {args.out}: a range log must end in .npz"
         raise CommandError(msg)
+    check_file(args.out, force=args.force)
     blocks = []
     for path in args.inputs:
         if not path.is_file():

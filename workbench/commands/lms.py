@@ -97,6 +97,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _port_options(stream, switch=True)
     stream.add_argument("--count", type=int, required=True, help="number of scans")
     stream.add_argument("--out", "-o", type=Path, required=True, help="output range log (.npz)")
+    stream.add_argument("--force", action="store_true", help="replace --out if it exists")
     stream.add_argument(
         "--clock",
         choices=("device", "host"),
@@ -176,6 +177,9 @@ def run_stream(args: argparse.Namespace) -> int:
     if args.out.suffix.lower() != ".npz":
         msg = f"--out {args.out}: a range log must end in .npz"
         raise CommandError(msg)
+    from workbench.outputs import check_file
+
+    check_file(args.out, force=args.force)
     if (args.fov_deg is None) != (args.res_deg is None):
         msg = "--fov-deg and --res-deg go together"
         raise CommandError(msg)

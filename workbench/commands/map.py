@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -41,6 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--max-obstacles", type=int, default=20, help="obstacles listed in the summary (20)"
     )
+    add_force_argument(p, what="the run directory")
     p.set_defaults(run=run)
 
 
@@ -77,8 +80,11 @@ def run(args: argparse.Namespace) -> int:
     from workbench.io.mapfile import save_map
     from workbench.io.obstacles import write_obstacles_json
     from workbench.manifest import Manifest
+    from workbench.outputs import StagedDir
     from workbench.pipeline import MapPipeline, load_map_config
 
+    # refused now if --out exists (without --force); written beside it, renamed in at the end
+    stage = StagedDir(args.out, command="map", force=args.force)
     robot = load_robot(args.robot)
     config = load_map_config(args.config)
     if args.filters is not None:
@@ -111,8 +117,7 @@ def run(args: argparse.Namespace) -> int:
         msg = f"{args.input}: the source yielded no scans"
         raise CommandError(msg)
 
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = stage.path
     layers.meta.update({"input": str(args.input), "robot": robot.name})
     map_path = save_map(out / "map.npz", layers)
     obstacles_path = write_obstacles_json(out / "obstacles.json", layers)
@@ -136,7 +141,9 @@ def run(args: argparse.Namespace) -> int:
         "seconds": elapsed,
         "scans_per_s": pipe.stats.scans_mapped / elapsed if elapsed > 0 else None,
     }
-    manifest.write()
+    manifest.write()  # last, then the whole directory appears at once
+    stage.commit()
+    map_path, obstacles_path = stage.final_of(map_path), stage.final_of(obstacles_path)
 
     n_x, n_y = layers.shape
     x0, x1, y0, y1 = layers.extent()

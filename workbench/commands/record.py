@@ -33,8 +33,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="an LMS: /dev/ttyUSB0, socket://host:port, lms://...; or a source: sim://scene.toml, npz://log.npz, replay://old.mcap",
     )
     p.add_argument(
-        "--out", "-o", type=Path, required=True, help="the new recording (.mcap; never overwritten)"
+        "--out",
+        "-o",
+        type=Path,
+        required=True,
+        help="the new recording (.mcap; an existing one is replaced only with --force)",
     )
+    p.add_argument("--force", action="store_true", help="replace --out if it exists")
     stop = p.add_mutually_exclusive_group()
     stop.add_argument("--count", type=int, default=None, help="stop after N scans")
     stop.add_argument("--duration", type=float, default=None, help="stop after S seconds")
@@ -70,6 +75,10 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         msg = f"--duration {args.duration}: must be > 0 seconds"
         raise CommandError(msg)
+    from workbench.outputs import check_file
+
+    if check_file(args.out, force=args.force).exists():  # --force: the old recording goes
+        args.out.unlink()
     for sig in (signal.SIGTERM, signal.SIGINT):  # end the recording cleanly, also in the background
         signal.signal(sig, _terminate)
     deadline = None if args.duration is None else time.monotonic() + args.duration

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -33,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--map", type=Path, default=None, help="map .npz for --color class")
     p.add_argument("--title", default=None)
     p.add_argument("--robot", type=Path, default=None, help="robot config TOML (mount offsets)")
+    add_force_argument(p)
     p.set_defaults(run=run)
 
 
@@ -56,9 +59,11 @@ def run(args: argparse.Namespace) -> int:
     from workbench.io.formats import convert, kind_of, load
     from workbench.io.runs import find_run
     from workbench.manifest import Manifest
+    from workbench.outputs import check_file
     from workbench.viz.renders import render_cloud, render_map, render_mesh
 
     size = _size(args.size)
+    check_file(args.out, force=args.force)
     if not args.input.exists():
         msg = f"{args.input}: no such file or directory"
         raise CommandError(msg)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -20,6 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--out", "-o", type=Path, default=None, help="write the scans as a range log (.npz)"
     )
     p.add_argument("--max-scans", type=int, default=None, help="read at most N scans")
+    add_force_argument(p)
     p.set_defaults(run=run)
 
 
@@ -32,11 +35,13 @@ def run(args: argparse.Namespace) -> int:
     from workbench import progress
     from workbench.cli import CommandError
     from workbench.io import save_range_log
+    from workbench.outputs import check_file
     from workbench.scan import ScanBlock
 
     if args.out is not None and args.out.suffix.lower() != ".npz":
         msg = f"--out {args.out}: a range log must end in .npz"
         raise CommandError(msg)
+    check_file(args.out, force=args.force)
     blocks = []
     for block in progress.bar(read_recording(args.recording), unit="scan"):
         blocks.append(block)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -16,15 +18,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", "-o", type=Path, default=None, help="default RUN_DIR/report.html")
+    add_force_argument(p, what="the report")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from workbench.cli import CommandError
+    from workbench.outputs import check_file
     from workbench.report import write_report
 
     if not args.run_dir.is_dir():
         msg = f"{args.run_dir}: not a run directory"
         raise CommandError(msg)
+    check_file(args.out or args.run_dir / "report.html", force=args.force)
     print(write_report(args.run_dir, out=args.out))
     return 0

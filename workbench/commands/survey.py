@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     results = acquire_and_write(
         acq,
         args.out,
+        force=args.force,
         command="survey",
         via=via,
         inputs={"scene": str(scene_path), "plan": str(plan_path), "via": via},
