@@ -337,11 +337,11 @@ class StagedDir:
         self.final = self.given.absolute()
         self.command, self.force, self.resume = command, force, resume
         self.resumable = resumable or resume
-        _check_dir(self.final, command, force=force, resume=resume, resumable=self.resumable)
         self.final.parent.mkdir(parents=True, exist_ok=True)
-        with dir_lock(self.final):
+        with dir_lock(self.final):  # what killed runs left: rolled back or removed
             _recover(self.final)
             clean_stale(self.final)
+        _check_dir(self.final, command, force=force, resume=resume, resumable=self.resumable)
         self._lock_fd, self.path = self._make_stage()
         self.committed = False
         _ACTIVE[str(self.path)] = str(self.final)
