@@ -39,6 +39,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="surface mesh from the cloud instead of the terrain mesh from the map",
     )
     p.add_argument("--depth", type=int, default=None, help="Poisson octree depth (default 8)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds a Poisson or ball-pivoting run may take before it is stopped with an error "
+        "(default 300; 0: no limit)",
+    )
     p.add_argument("--robot", type=Path, default=None, help="robot config TOML (mount offsets)")
     add_force_argument(p, what="the output file (or the bundle folder of --format all)")
     p.set_defaults(run=run)
@@ -59,6 +67,7 @@ def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
     if fmt.kind == "mesh" or args.method is not None:  # a method always means a mesh
         opts["method"] = args.method
         opts["depth"] = args.depth
+        opts["timeout"] = args.timeout
         opts["voxel"] = args.voxel
     return opts
 

@@ -27,6 +27,10 @@ __all__ = [
 
 MESH_FORMATS = ("ply", "obj", "stl", "glb")
 
+#: seconds a Poisson or ball-pivoting reconstruction may take before it is stopped (`export
+#: --timeout`); it runs in a worker process, so a hang or a crash inside Open3D is an error
+MESH_TIMEOUT_S = 300.0
+
 
 class MeshError(FormatError):
     """A mesh cannot be built from the input or written in a format."""
@@ -134,6 +138,7 @@ def surface_mesh(
     density_quantile: float = 0.05,
     radii: tuple[float, ...] | None = None,
     viewpoint: tuple[float, float, float] | None = None,
+    timeout: float | None = MESH_TIMEOUT_S,
 ) -> Any:
     """A surface mesh from a survey cloud with Open3D, as a `trimesh.Trimesh`.
 
@@ -149,13 +154,16 @@ def surface_mesh(
     normal_radius : radius (m) of the normal estimation; default 3 × the median spacing.
     depth : Poisson octree depth. radii : ball radii (m); default (1, 2, 4) × the median spacing.
     viewpoint : where the scanner stood (normals face it); default normals face up.
+    timeout : seconds the reconstruction may take (default `MESH_TIMEOUT_S`; None or 0: no
+        limit); it runs in a worker process, and a run past the limit or a crash of Open3D is a
+        `MeshError` saying so.
     """
-    import open3d as o3d
     import trimesh
+
+    from workbench.worker import WorkerError, run_in_worker
 
     from workbench.io.cloud_fields import finite_cloud, xyz_of
     from workbench.io.clouds import voxel_downsample
-    from workbench.io.o3d import mesh_arrays, to_pointcloud
 
     if method not in ("poisson", "ball-pivoting"):
         msg = f"surface_mesh: method must be 'poisson' or 'ball-pivoting', got {method!r}"
@@ -173,6 +181,58 @@ def surface_mesh(
         if dropped:
             msg += f" ({dropped} points with a NaN or inf coordinate were dropped)"
         raise MeshError(msg)
+    try:
+        vertices, faces, spacing, trim = run_in_worker(
+            _open3d_surface,
+            {
+                "xyz": xyz,
+                "method": method,
+                "normal_radius": normal_radius,
+                "depth": depth,
+                "density_quantile": density_quantile,
+                "radii": radii,
+                "viewpoint": viewpoint,
+            },
+            timeout=timeout,
+            what=f"surface_mesh: {method} on {xyz.shape[0]} points",
+        )
+    except WorkerError as err:
+        hint = "; raise --timeout, down-sample with --voxel or lower --depth"
+        raise MeshError(f"{err}{hint if 'time limit' in str(err) else ''}", field="method") from err
+    if faces.size == 0:
+        msg = f"surface_mesh: {method} produced no triangles from {xyz.shape[0]} points"
+        raise MeshError(msg)
+    out = trimesh.Trimesh(
+        vertices=vertices,
+        faces=faces,
+        vertex_colors=height_colours(vertices[:, 2]),
+        process=False,
+    )
+    out.vertex_attributes["height"] = vertices[:, 2].astype(np.float32)
+    out.metadata.update({"method": method, "points": int(xyz.shape[0]), "spacing_m": spacing})
+    if method == "poisson":
+        out.metadata.update(trim)
+    if dropped:
+        out.metadata["dropped_nonfinite"] = dropped
+    return out
+
+
+def _open3d_surface(
+    *,
+    xyz: np.ndarray,
+    method: str,
+    normal_radius: float | None,
+    depth: int,
+    density_quantile: float,
+    radii: tuple[float, ...] | None,
+    viewpoint: tuple[float, float, float] | None,
+) -> tuple[np.ndarray, np.ndarray, float, dict[str, float]]:
+    """The Open3D part of `surface_mesh` (run in its worker): vertices, faces, the median point
+    spacing and the Poisson trim record."""
+    import open3d as o3d
+
+    from workbench.io.o3d import mesh_arrays, to_pointcloud
+
     pcd = to_pointcloud(xyz)
     spacing = float(np.median(np.asarray(pcd.compute_nearest_neighbor_distance())))
     spacing = spacing if spacing > 0 else 0.01
@@ -190,6 +250,7 @@ def surface_mesh(
             )
         mesh, trim = _trim_poisson(mesh, np.asarray(densities), pcd, xyz, depth, density_quantile)
     else:
+        trim = {}
         radii = radii or tuple(spacing * k for k in (1.0, 2.0, 4.0))
         mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
             pcd, o3d.utility.DoubleVector(list(radii))
@@ -197,22 +258,7 @@ def surface_mesh(
     mesh.remove_degenerate_triangles()
     mesh.remove_unreferenced_vertices()
     vertices, faces = mesh_arrays(mesh)
-    if faces.size == 0:
-        msg = f"surface_mesh: {method} produced no triangles from {xyz.shape[0]} points"
-        raise MeshError(msg)
-    out = trimesh.Trimesh(
-        vertices=vertices,
-        faces=faces,
-        vertex_colors=height_colours(vertices[:, 2]),
-        process=False,
-    )
-    out.vertex_attributes["height"] = vertices[:, 2].astype(np.float32)
-    out.metadata.update({"method": method, "points": int(xyz.shape[0]), "spacing_m": spacing})
-    if method == "poisson":
-        out.metadata.update(trim)
-    if dropped:
-        out.metadata["dropped_nonfinite"] = dropped
-    return out
+    return np.asarray(vertices), np.asarray(faces), spacing, trim
 
 
 def _trim_poisson(

@@ -169,7 +169,7 @@ def convert(obj: Any, kind: str, **options: Any) -> Any:
 
     mesh_opts = {
         k: options[k]
-        for k in ("method", "voxel", "depth", "density_quantile", "radii", "viewpoint")
+        for k in ("method", "voxel", "depth", "density_quantile", "radii", "viewpoint", "timeout")
         if options.get(k) is not None
     }
     return surface_mesh(obj, **mesh_opts)
@@ -185,6 +185,7 @@ _CONVERT_OPTIONS = {
     "density_quantile",
     "radii",
     "viewpoint",
+    "timeout",
 }
 
 
