@@ -43,7 +43,7 @@ def test_the_worker_returns_raises_and_reports_a_crash() -> None:
 
 def test_a_run_past_the_limit_is_stopped_with_a_clear_error() -> None:
     # a spawned interpreter cannot even start within a millisecond: the limit always passes
-    with pytest.raises(WorkerTimeout, match="time limit of 0.001 s"):
+    with pytest.raises(WorkerTimeout, match=r"time limit of 0\.001 s"):
         run_in_worker(_add, {"a": 1, "b": 1}, timeout=0.001, what="add")
     with pytest.raises(MeshError, match=r"poisson on 400 points: no result within .*--timeout"):
         surface_mesh(_cloud(), method="poisson", timeout=0.001)
