@@ -120,7 +120,7 @@ def test_lms_stream_record_and_replay(
     assert back.n_scans == 15 and back.t[0] == 0.0
     # record refuses to clobber the recording
     assert main(["record", "--port", port, "--out", str(run), "--count", "1"]) == 2
-    assert "exists already" in capsys.readouterr().err
+    assert "exists; pass --force" in capsys.readouterr().err
 
 
 def test_record_a_source_and_replay_it(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
