@@ -10,8 +10,10 @@ from __future__ import annotations
 import contextlib
 import gzip
 import io
+import itertools
 import logging
 import math
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -374,13 +376,28 @@ def _numbers(words: list[str], where: str) -> list[float]:
         raise CarmenError(msg) from err
 
 
+#: beams a CARMEN laser line may have (an LMS has at most 721; a count beyond this is garbage)
+CARMEN_MAX_BEAMS = 100_000
+
+
+def _count(word: str, where: str, what: str = "beam count", low: int = 1) -> int:
+    """A count field: an integer in low … CARMEN_MAX_BEAMS (never negative, inf or NaN)."""
+    try:
+        value = float(word)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value == int(value) and low <= value <= CARMEN_MAX_BEAMS):
+        msg = f"{where}: {what} must be an integer {low} … {CARMEN_MAX_BEAMS}, got {word[:20]!r}"
+        raise CarmenError(msg)
+    return int(value)
+
+
 def _parse_flaser(words: list[str], where: str) -> _Parsed:
     """`FLASER n r_1..r_n x y θ odom_x odom_y odom_θ ipc_timestamp host logger_timestamp`."""
-    try:
-        n = int(words[1])
-    except (IndexError, ValueError) as err:
+    if len(words) < 2:
         msg = f"{where} must start with the beam count, got {' '.join(words)[:60]!r}"
-        raise CarmenError(msg) from err
+        raise CarmenError(msg)
+    n = _count(words[1], where)
     if len(words) != n + 11:
         msg = (
             f"{where} with {n} beams needs {n + 11} fields (n, ranges, x y θ, odom x y θ, "
@@ -400,11 +417,11 @@ def _parse_robotlaser(words: list[str], where: str) -> _Parsed:
     if head is None:
         msg = f"{where}: too short ({len(words)} fields)"
         raise CarmenError(msg)
-    n = int(head[7])
+    n = _count(words[8], where)
     if len(words) < 10 + n:
         msg = f"{where} with {n} beams is cut short: {len(words)} fields"
         raise CarmenError(msg)
-    m = int(_numbers([words[9 + n]], where)[0])
+    m = _count(words[9 + n], where, "remission count", low=0)
     expect = 9 + n + 1 + m + 14
     if len(words) != expect:
         msg = f"{where} with {n} beams and {m} remissions needs {expect} fields, got {len(words)}"
@@ -415,17 +432,52 @@ def _parse_robotlaser(words: list[str], where: str) -> _Parsed:
     return ranges, (tail[0], tail[1], tail[2]), (tail[3], tail[4], tail[5]), tail[11], layout
 
 
+#: the longest line (bytes) and the most text (bytes, after gzip) a CARMEN log may have: a
+#: decompression bomb (2 MB of gzip inflating to GiBs on one line) fails at once, in bounded memory
+CARMEN_MAX_LINE = 1 << 20
+CARMEN_MAX_BYTES = 8 << 30
+
+
 @contextlib.contextmanager
-def _open_text(path: Path) -> Iterator[io.TextIOBase]:
+def _open_text(
+    path: Path, *, max_line: int | None = None, max_bytes: int | None = None
+) -> Iterator[Iterator[str]]:
+    """The lines of a CARMEN log (plain or gzip) as text, each at most `max_line` bytes and all
+    together at most `max_bytes` (default `CARMEN_MAX_LINE`, `CARMEN_MAX_BYTES`)."""
+    max_line = CARMEN_MAX_LINE if max_line is None else max_line
+    max_bytes = CARMEN_MAX_BYTES if max_bytes is None else max_bytes
     try:
         with path.open("rb") as raw:
             gz = raw.read(2) == b"\x1f\x8b"
     except OSError as err:
         msg = f"{path}: cannot read CARMEN log: {err}"
         raise CarmenError(msg) from err
-    fh = gzip.open(path, "rt", errors="replace") if gz else path.open("rt", errors="replace")
-    with fh:
-        yield fh
+    what = "decompressed " if gz else ""
+
+    def lines(fh: Any) -> Iterator[str]:
+        seen = 0
+        for number in itertools.count(1):
+            try:
+                line = fh.readline(max_line + 1)
+            except (OSError, EOFError, zlib.error) as err:  # a cut or corrupt gzip stream
+                msg = f"{path}: line {number} (byte offset {seen} of the {what}text): {err}"
+                raise CarmenError(msg) from err
+            if not line:
+                return
+            if len(line) > max_line:
+                msg = (
+                    f"{path}: line {number} (byte offset {seen} of the {what}text) is longer "
+                    f"than {max_line} bytes: not a CARMEN log (or a decompression bomb)"
+                )
+                raise CarmenError(msg)
+            seen += len(line)
+            if seen > max_bytes:
+                msg = f"{path}: more than {max_bytes} bytes of {what}text (line {number}): refused"
+                raise CarmenError(msg)
+            yield line.decode("utf-8", errors="replace")
+
+    with gzip.open(path, "rb") if gz else path.open("rb") as fh:
+        yield lines(fh)
 
 
 def load_carmen_log(

@@ -82,7 +82,9 @@ class Manifest:
             # several commands may write into one run directory (demo): keep what is recorded
             try:
                 old = json.loads(existing.read_text())
-            except (OSError, json.JSONDecodeError):
+            except (OSError, ValueError):  # unreadable, not JSON, not UTF-8: replaced
+                old = {}
+            if not isinstance(old, dict):  # e.g. a list: nothing to keep
                 old = {}
             first = old.get("command")
             later = first is not None and first != self.command
@@ -150,7 +152,17 @@ class Manifest:
 def load_manifest(run_dir: str | Path) -> dict[str, Any]:
     path = Path(run_dir) / "manifest.json"
     try:
-        return json.loads(path.read_text())
+        doc = json.loads(path.read_text())
     except FileNotFoundError as err:
         msg = f"{path}: no manifest (is {run_dir} a run directory?)"
         raise FileNotFoundError(msg) from err
+    except UnicodeDecodeError as err:
+        msg = f"{path}: not UTF-8 text (byte offset {err.start})"
+        raise ValueError(msg) from err
+    except json.JSONDecodeError as err:
+        msg = f"{path}: not valid JSON: {err}"
+        raise ValueError(msg) from err
+    if not isinstance(doc, dict):
+        msg = f"{path}: expected a JSON object, got {type(doc).__name__}"
+        raise ValueError(msg)
+    return doc

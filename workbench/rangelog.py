@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -55,8 +56,8 @@ def load_range_log(path: str | Path) -> ScanBlock:
     except FileNotFoundError as err:
         msg = f"{path}: no such range log"
         raise RangeLogError(msg) from err
-    except (OSError, ValueError, zipfile.BadZipFile) as err:
-        msg = f"{path}: not a range log (.npz): {err}"
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        msg = f"{path}: not a range log (.npz): {err or type(err).__name__}"
         raise RangeLogError(msg) from err
     with npz:
         keys = set(npz.files)
@@ -70,7 +71,7 @@ def load_range_log(path: str | Path) -> ScanBlock:
             raise RangeLogError(msg)
         try:
             fields: dict[str, Any] = {k: npz[k] for k in keys if k != "meta"}
-        except (ValueError, zipfile.BadZipFile, OSError) as err:
+        except (ValueError, EOFError, zipfile.BadZipFile, zlib.error, OSError) as err:
             msg = f"{path}: corrupt array data: {err}"
             raise RangeLogError(msg) from err
         meta: dict[str, Any] = {}

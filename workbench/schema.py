@@ -183,6 +183,11 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(source, "", "file not found") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(source, "", f"not valid TOML: {err}") from err
+    except UnicodeDecodeError as err:  # TOML is UTF-8
+        msg = f"not UTF-8 text: byte 0x{err.object[err.start]:02x} at byte offset {err.start}"
+        raise ConfigError(source, "", msg) from err
+    except OSError as err:
+        raise ConfigError(source, "", err.strerror or str(err)) from err
 
 
 def load_config(path: str | Path, cls: type[T], *, table: str | None = None) -> T:

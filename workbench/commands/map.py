@@ -49,6 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _source(text: str) -> tuple[str, int | None]:
     """The URL to open and, for a range log, its number of scans (for the progress bar)."""
+    import zipfile
+
     import numpy as np
 
     from drivers.sources import split_url
@@ -63,8 +65,8 @@ def _source(text: str) -> tuple[str, int | None]:
         try:
             with np.load(path, allow_pickle=False) as npz:
                 total = int(npz["t"].shape[0]) if "t" in npz.files else None
-        except (OSError, ValueError):
-            total = None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+            total = None  # the source says what is wrong with the file
         return (text if "://" in text else f"npz://{text}"), total
     return text, total
 

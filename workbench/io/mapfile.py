@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,38 +43,81 @@ def load_map(path: str | Path) -> MapLayers:
     except FileNotFoundError as err:
         msg = f"{path}: no such map file"
         raise MapFileError(msg, path=path) from err
-    except (OSError, ValueError, zipfile.BadZipFile) as err:
-        msg = f"{path}: not a map file (.npz): {err}"
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        msg = f"{path}: not a map file (.npz): {err or type(err).__name__}"
         raise MapFileError(msg, path=path) from err
     with npz:
-        for key in ("origin", "cell", "quantum", "layer_height"):
-            if key not in npz.files:
-                msg = f"{path}: missing key {key!r}"
+        return _read_map(path, npz)
+
+
+def _array(path: Path, npz: Any, key: str) -> np.ndarray:
+    try:
+        return npz[key]
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        msg = f"{path}: key {key!r}: corrupt array data: {err}"
+        raise MapFileError(msg, path=path, field=key) from err
+
+
+def _number(path: Path, npz: Any, key: str) -> float:
+    value = _array(path, npz, key)
+    if value.ndim != 0 or value.dtype.kind not in "iuf":
+        msg = f"{path}: key {key!r} must be one number, got dtype {value.dtype} shape {value.shape}"
+        raise MapFileError(msg, path=path, field=key)
+    return float(value)
+
+
+def _json(path: Path, npz: Any, key: str, kind: type) -> Any:
+    if key not in npz.files:
+        return kind()
+    raw = _array(path, npz, key)
+    if raw.dtype.kind != "U" or raw.ndim != 0:
+        msg = f"{path}: key {key!r} must be a JSON string, got dtype {raw.dtype} shape {raw.shape}"
+        raise MapFileError(msg, path=path, field=key)
+    try:
+        value = json.loads(str(raw))
+    except json.JSONDecodeError as err:
+        msg = f"{path}: key {key!r} is not valid JSON: {err}"
+        raise MapFileError(msg, path=path, field=key) from err
+    if not isinstance(value, kind):
+        want = "object" if kind is dict else "array"
+        msg = f"{path}: key {key!r} must be a JSON {want}, got {type(value).__name__}"
+        raise MapFileError(msg, path=path, field=key)
+    return value
+
+
+def _read_map(path: Path, npz: Any) -> MapLayers:
+    for key in ("origin", "cell", "quantum", "layer_height"):
+        if key not in npz.files:
+            msg = f"{path}: missing key {key!r}"
+            raise MapFileError(msg, path=path)
+    layers = {}
+    for key in npz.files:
+        if key.startswith("layer_"):
+            name = key.removeprefix("layer_")
+            if name not in LAYER_DTYPES:
+                msg = f"{path}: unknown layer key {key!r}"
                 raise MapFileError(msg, path=path)
-        layers = {}
-        for key in npz.files:
-            if key.startswith("layer_"):
-                name = key.removeprefix("layer_")
-                if name not in LAYER_DTYPES:
-                    msg = f"{path}: unknown layer key {key!r}"
-                    raise MapFileError(msg, path=path)
-                layers[name] = npz[key]
-        try:
-            obstacles = json.loads(str(npz["obstacles"])) if "obstacles" in npz.files else []
-            meta = json.loads(str(npz["meta"])) if "meta" in npz.files else {}
-        except json.JSONDecodeError as err:
-            msg = f"{path}: key 'obstacles' or 'meta' is not valid JSON: {err}"
-            raise MapFileError(msg, path=path) from err
-        meta.pop("format", None)
-        try:
-            return MapLayers(
-                origin=npz["origin"],
-                cell=float(npz["cell"]),
-                quantum=float(npz["quantum"]),
-                layers=layers,
-                obstacles=obstacles,
-                meta=meta,
-            )
-        except MapLayersError as err:
-            msg = f"{path}: {err}"
-            raise MapFileError(msg, path=path) from err
+            layers[name] = _array(path, npz, key)
+            if layers[name].dtype.kind not in "biuf":
+                msg = f"{path}: key {key!r} has dtype {layers[name].dtype}, expected numbers"
+                raise MapFileError(msg, path=path, field=key)
+    obstacles = _json(path, npz, "obstacles", list)
+    meta = _json(path, npz, "meta", dict)
+    meta.pop("format", None)
+    origin = _array(path, npz, "origin")
+    if origin.shape != (2,) or origin.dtype.kind not in "iuf":
+        msg = f"{path}: key 'origin' must be 2 numbers (x, y), got dtype {origin.dtype} shape {origin.shape}"
+        raise MapFileError(msg, path=path, field="origin")
+    cell, quantum = _number(path, npz, "cell"), _number(path, npz, "quantum")
+    try:
+        return MapLayers(
+            origin=origin,
+            cell=cell,
+            quantum=quantum,
+            layers=layers,
+            obstacles=obstacles,
+            meta=meta,
+        )
+    except (MapLayersError, ValueError) as err:
+        msg = f"{path}: {err}"
+        raise MapFileError(msg, path=path) from err

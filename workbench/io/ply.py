@@ -97,22 +97,38 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
     if not data.startswith(b"ply") or end < 0:
         msg = f"{path}: not a PLY file (no 'ply' magic or no end_header)"
         raise PlyError(msg, path=path)
-    body_start = data.index(b"\n", end) + 1
+    newline = data.find(b"\n", end)
+    body_start = len(data) if newline < 0 else newline + 1
     lines = data[:end].decode("ascii", errors="replace").splitlines()
     fmt, elements, current = None, [], None
+    offset = 0
     for lineno, line in enumerate(lines, start=1):
+        at, offset = offset, offset + len(line.encode("ascii", errors="replace")) + 1
         parts = line.split()
         if not parts or parts[0] in ("ply", "comment", "obj_info"):
             continue
+        where = f"{path}: header line {lineno} (byte offset {at})"
         if parts[0] == "format":
+            if len(parts) != 3:
+                msg = f"{where}: expected 'format TYPE VERSION', got {line.strip()!r}"
+                raise PlyError(msg, path=path, field="format", offset=at)
             fmt = parts[1]
         elif parts[0] == "element":
-            current = [parts[1], int(parts[2]), []]
+            count = parts[2] if len(parts) == 3 else ""
+            if not count.isdigit():  # no sign, no exponent, no inf: a count of vertices
+                msg = (
+                    f"{where}: expected 'element NAME COUNT' with COUNT >= 0, got {line.strip()!r}"
+                )
+                raise PlyError(msg, path=path, field="element", offset=at)
+            current = [parts[1], int(count), []]
             elements.append(current)
         elif parts[0] == "property":
             if current is None:
                 msg = f"{path}: header line {lineno}: property before any element"
                 raise PlyError(msg, path=path)
+            if len(parts) < 3 or (parts[1] == "list" and len(parts) != 5):
+                msg = f"{where}: expected 'property TYPE NAME', got {line.strip()!r}"
+                raise PlyError(msg, path=path, field="property", offset=at)
             if parts[1] == "list":
                 current[2].append((parts[-1], None))
             else:
@@ -136,8 +152,23 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
         table = np.frombuffer(data, dtype=dtype, count=n, offset=body_start)
         return {name: table[name].copy() for name, _ in props}
     if fmt == "ascii":
-        text = data[body_start:].decode("ascii").split()
-        values = np.array(text[: n * len(props)], dtype=np.float64).reshape(n, len(props))
+        try:
+            text = data[body_start:].decode("ascii").split()
+        except UnicodeDecodeError as err:
+            msg = f"{path}: byte offset {body_start + err.start}: not ASCII in an ASCII PLY body"
+            raise PlyError(msg, path=path, field="vertex", offset=body_start + err.start) from err
+        need = n * len(props)
+        if len(text) < need:
+            msg = (
+                f"{path}: truncated: {n} vertices x {len(props)} properties need {need} values, "
+                f"the body has {len(text)}"
+            )
+            raise PlyError(msg, path=path, field="vertex", offset=body_start)
+        try:
+            values = np.array(text[:need], dtype=np.float64).reshape(n, len(props))
+        except ValueError as err:
+            msg = f"{path}: a vertex value is not a number: {err}"
+            raise PlyError(msg, path=path, field="vertex", offset=body_start) from err
         return {name: values[:, k].astype(code) for k, (name, code) in enumerate(props)}
     msg = f"{path}: unsupported PLY format {fmt!r} (binary_little_endian or ascii)"
     raise PlyError(msg, path=path)

@@ -247,7 +247,13 @@ def load(path: str | Path, fmt: str | None = None) -> Any:
     if f.loader is None:
         msg = f"{path}: format {f.name!r} is export-only"
         raise ExportError(msg)
-    return f.loader(path)
+    obj = f.loader(path)
+    if f.kind == "cloud" and isinstance(obj, dict):
+        missing = [k for k in ("x", "y", "z") if k not in obj]
+        if missing:
+            msg = f"{path}: a cloud needs fields x, y, z; missing {', '.join(missing)}"
+            raise ExportError(msg, path=path, field=missing[0])
+    return obj
 
 
 def _ply_has_faces(path: Path) -> bool:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import logging
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -100,7 +101,7 @@ def _npz_keys(path: Path) -> set[str]:
     try:
         with np.load(path, allow_pickle=False) as npz:
             return set(npz.files)
-    except (OSError, ValueError):
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
         return set()
 
 
@@ -119,6 +120,15 @@ def find_run(run_dir: str | Path) -> RunContents:
         except json.JSONDecodeError as err:
             msg = f"{run_dir / 'manifest.json'}: not valid JSON: {err}"
             raise ValueError(msg) from err
+        except UnicodeDecodeError as err:
+            msg = f"{run_dir / 'manifest.json'}: not UTF-8 text (byte offset {err.start})"
+            raise ValueError(msg) from err
+        if not isinstance(manifest, dict):
+            msg = f"{run_dir / 'manifest.json'}: expected a JSON object, got {type(manifest).__name__}"
+            raise ValueError(msg)
+        if not isinstance(manifest.get("outputs", {}), dict):
+            msg = f"{run_dir / 'manifest.json'}: key 'outputs' must be an object"
+            raise ValueError(msg)
     run = RunContents(run_dir=run_dir, manifest=manifest)
     outputs = manifest.get("outputs", {})
     by_kind: dict[str, list[Path]] = {}
