@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 APT_PACKAGES := libusb-1.0-0 libgomp1 libvulkan1 mesa-vulkan-drivers
 
-.PHONY: help test lint format sysdeps install test-browser clean bench paper demo
+.PHONY: help test lint format sysdeps install test-browser clean bench paper demo faults
 
 help:
 	@echo "make test    run the test suite"
@@ -14,6 +14,7 @@ help:
 	@echo "make demo    the main job on the simulated yard through the virtual LMS291 -> runs/demo"
 	@echo "             (a fresh demo replaces runs/demo when complete: --force)"
 	@echo "make bench   throughput table (medians, x sensor rate, x Open3D SOR) -> bench.json"
+	@echo "make faults  fault campaign: garbling, kill -9, bit flips, fuzzer -> runs/faults/faults.json"
 	@echo "make paper   the paper's results beside ours (table + figures in runs/paper)"
 
 sysdeps:
@@ -46,6 +47,9 @@ test: install
 
 bench: install
 	$(BIN)/python -m experiments.bench --out bench.json
+
+faults: install
+	$(BIN)/python -m experiments.faults --out runs/faults/faults.json --force
 
 demo: install
 	$(BIN)/workbench demo --out runs/demo --force

@@ -82,4 +82,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m workbench.cli`: run the imported module's main, so CommandError (raised by the
+    # commands as workbench.cli.CommandError) is the class caught there, not a __main__ copy
+    from workbench.cli import main as _main
+
+    sys.exit(_main())
