@@ -295,7 +295,7 @@ def kill_outputs(trials: int, seed: int, work: Path) -> list[Row]:
     }
     for name, case in cases.items():
         row = Row(fault=f"kill -9 of {name} ({trials}x)")
-        durations = []
+        durations, landed = [], 0
         for k in range(trials):
             argv, check, folder = case(k)
             start = time.perf_counter()
@@ -307,6 +307,7 @@ def kill_outputs(trials: int, seed: int, work: Path) -> list[Row]:
             except subprocess.TimeoutExpired:
                 proc.send_signal(signal.SIGKILL)
                 proc.wait()
+                landed += 1
             row.injected += 1
             ok = check()
             # the next run into the same place works and cleans what the killed one left
@@ -317,7 +318,11 @@ def kill_outputs(trials: int, seed: int, work: Path) -> list[Row]:
             ok = ok and rc == 0 and check() and not _leftovers(folder)
             row.survived += ok
             row.lost += not ok
-        row.note = "no partial or mixed output under a final name; the next run cleans up"
+        row.details = {"kills_mid_run": landed, "finished_first": trials - landed}
+        row.note = (
+            f"{landed} kills landed mid-run; no partial or mixed output under a final name; "
+            "the next run cleans up"
+        )
         rows.append(row)
     return rows
 

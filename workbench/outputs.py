@@ -271,6 +271,8 @@ def _recover(path: Path) -> None:
 
 #: staging directory -> final directory, for every staged directory of this process
 _ACTIVE: dict[str, str] = {}
+#: staging directory -> pid of the process that made it (a forked child never removes it)
+_OWNER: dict[str, int] = {}
 _SCOPES: list[list[StagedDir]] = []
 
 
@@ -345,6 +347,7 @@ class StagedDir:
         self._lock_fd, self.path = self._make_stage()
         self.committed = False
         _ACTIVE[str(self.path)] = str(self.final)
+        _OWNER[str(self.path)] = os.getpid()
         if _SCOPES:
             _SCOPES[-1].append(self)
         if resume and self.final.is_dir():
@@ -436,6 +439,7 @@ class StagedDir:
 
     def _release(self) -> None:
         _ACTIVE.pop(str(self.path), None)
+        _OWNER.pop(str(self.path), None)
         if self._lock_fd is not None:
             lock = self.path.with_name(self.path.name + ".lock")
             lock.unlink(missing_ok=True)
@@ -490,5 +494,7 @@ def scope() -> Iterator[None]:
 @atexit.register
 def _abort_all() -> None:
     for stage in list(_ACTIVE):
+        if _OWNER.get(stage) != os.getpid():
+            continue
         shutil.rmtree(stage, ignore_errors=True)
         Path(stage + ".lock").unlink(missing_ok=True)
