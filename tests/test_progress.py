@@ -60,7 +60,13 @@ def test_quiet_is_a_global_option(tmp_path, capsys) -> None:
     from workbench.io import save_range_log
 
     log = save_range_log(tmp_path / "scans.npz", make_block(4, 31, seed=1, full=True))
-    argv = ["export", str(log), "--out", str(tmp_path / "c.ply")]
+    argv = [
+        "export",
+        str(log),
+        "--out",
+        str(tmp_path / "c.ply"),
+        "--force",
+    ]  # the second run replaces
     assert main(argv) == 0
     loud = capsys.readouterr()
     assert "export: ply -> " in loud.err and "c.ply" in loud.out
