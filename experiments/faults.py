@@ -295,15 +295,16 @@ def kill_outputs(trials: int, seed: int, work: Path) -> list[Row]:
     }
     for name, case in cases.items():
         row = Row(fault=f"kill -9 of {name} ({trials}x)")
-        durations, landed = [], 0
+        landed = 0
+        argv, _, _ = case("-clean")  # how long one run takes, start-up included
+        start = time.perf_counter()
+        _run(*argv)
+        duration = time.perf_counter() - start
         for k in range(trials):
             argv, check, folder = case(k)
-            start = time.perf_counter()
             proc = _workbench(*argv)
-            delay = float(gen.uniform(0.3, 1.0)) * (np.median(durations) if durations else 3.0)
-            try:
-                proc.wait(timeout=delay)
-                durations.append(time.perf_counter() - start)  # finished before the kill
+            try:  # anywhere from the imports to the rename into place
+                proc.wait(timeout=float(gen.uniform(0.2, 1.0)) * duration)
             except subprocess.TimeoutExpired:
                 proc.send_signal(signal.SIGKILL)
                 proc.wait()
@@ -318,10 +319,14 @@ def kill_outputs(trials: int, seed: int, work: Path) -> list[Row]:
             ok = ok and rc == 0 and check() and not _leftovers(folder)
             row.survived += ok
             row.lost += not ok
-        row.details = {"kills_mid_run": landed, "finished_first": trials - landed}
+        row.details = {
+            "kills_mid_run": landed,
+            "finished_first": trials - landed,
+            "run_seconds": round(duration, 2),
+        }
         row.note = (
-            f"{landed} kills landed mid-run; no partial or mixed output under a final name; "
-            "the next run cleans up"
+            f"{landed} kills within a {duration:.0f} s run; no partial or mixed output under "
+            "a final name; the next run cleans up"
         )
         rows.append(row)
     return rows
