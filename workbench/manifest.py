@@ -82,7 +82,9 @@ class Manifest:
             # several commands may write into one run directory (demo): keep what is recorded
             try:
                 old = json.loads(existing.read_text())
-            except (OSError, json.JSONDecodeError):
+            except (OSError, ValueError):  # unreadable, not JSON, not UTF-8: replaced
+                old = {}
+            if not isinstance(old, dict):  # e.g. a list: nothing to keep
                 old = {}
             first = old.get("command")
             later = first is not None and first != self.command
@@ -105,9 +107,11 @@ class Manifest:
 
     def add_output(self, path: str | Path, kind: str, **info: Any) -> Path:
         """Record a file written by the run (hashed now), keyed by its path relative to run_dir."""
+        from workbench.outputs import final_path
+
         path = Path(path)
-        try:
-            key = str(path.resolve().relative_to(self.run_dir.resolve()))
+        try:  # keyed where the file ends up (a staged run directory is renamed into place)
+            key = str(final_path(path).resolve().relative_to(final_path(self.run_dir).resolve()))
         except ValueError:
             key = str(path)
         self.outputs[key] = {
@@ -137,8 +141,10 @@ class Manifest:
         """Write `run_dir/manifest.json` atomically as standard JSON (NaN and ±inf as ``null``,
         paths and other objects as strings), readable by everyone like the other outputs."""
         from workbench.atomic import write_text_atomic
+        from workbench.outputs import unstage
 
-        doc = jsonable(self.to_dict())
+        # paths name the files where they end up, not the staging directory they are written in
+        doc = unstage(jsonable(self.to_dict()))
         text = json.dumps(doc, indent=2, sort_keys=True, allow_nan=False, default=str)
         return write_text_atomic(self.run_dir / "manifest.json", text + "\n")
 
@@ -146,7 +152,17 @@ class Manifest:
 def load_manifest(run_dir: str | Path) -> dict[str, Any]:
     path = Path(run_dir) / "manifest.json"
     try:
-        return json.loads(path.read_text())
+        doc = json.loads(path.read_text())
     except FileNotFoundError as err:
         msg = f"{path}: no manifest (is {run_dir} a run directory?)"
         raise FileNotFoundError(msg) from err
+    except UnicodeDecodeError as err:
+        msg = f"{path}: not UTF-8 text (byte offset {err.start})"
+        raise ValueError(msg) from err
+    except json.JSONDecodeError as err:
+        msg = f"{path}: not valid JSON: {err}"
+        raise ValueError(msg) from err
+    if not isinstance(doc, dict):
+        msg = f"{path}: expected a JSON object, got {type(doc).__name__}"
+        raise ValueError(msg)
+    return doc

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -50,6 +52,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="surface mesh from the cloud instead of the terrain mesh from the map",
     )
     p.add_argument("--depth", type=int, default=None, help="Poisson octree depth (default 8)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds a Poisson or ball-pivoting run may take before it is stopped with an error "
+        "(default 300; 0: no limit)",
+    )
     p.add_argument("--robot", type=Path, default=None, help="robot config TOML (mount offsets)")
     p.add_argument(
         "--crs",
@@ -65,6 +75,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="with --crs: where the map frame's (0, 0) lies (metres of the CRS) and the map's +x "
         "axis, degrees counter-clockwise from grid east (default 0,0,0)",
     )
+    add_force_argument(p, what="the output file (or the bundle folder of --format all)")
     p.set_defaults(run=run)
 
 
@@ -124,6 +135,7 @@ def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
     if fmt.kind == "mesh" or args.method is not None:  # a method always means a mesh
         opts["method"] = args.method
         opts["depth"] = args.depth
+        opts["timeout"] = args.timeout
         opts["voxel"] = args.voxel
     return opts
 
@@ -135,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.io.formats import export, format_for, load
     from workbench.io.runs import export_bundle, find_run
     from workbench.manifest import Manifest
+    from workbench.outputs import StagedDir, check_file
 
     if args.list:
         for f in formats().values():
@@ -154,35 +167,39 @@ def run(args: argparse.Namespace) -> int:
         mount = load_robot(args.robot).mount.to_mount()
     out = args.out
     georef = _georef(args)
+    stage = None
     wants_mcap = args.fmt == "mcap" or (args.fmt is None and out.suffix.lower() == ".mcap")
-    if wants_mcap or (args.fmt == "all" and args.input.is_dir()):
+
+    def run_mcap(target: Path) -> Exported:
         from workbench.commands._foxglove import export_run_mcap
         from workbench.config import load_robot
 
         if not args.input.is_dir():
             msg = f"{args.input}: the MCAP export takes a run directory"
             raise CommandError(msg)
-        robot = load_robot(args.robot)
-        mcap_out = out if wants_mcap else out / "run.mcap"
-        mcap_out.parent.mkdir(parents=True, exist_ok=True)
+        target.parent.mkdir(parents=True, exist_ok=True)
         try:
-            mcap_path, mcap_info = export_run_mcap(args.input, mcap_out, robot=robot)
+            path, info = export_run_mcap(args.input, target, robot=load_robot(args.robot))
         except FileNotFoundError as err:
             raise CommandError(str(err)) from err
-        mcap_result = Exported("mcap", (mcap_path,), mcap_info)
+        return Exported("mcap", (path,), info)
+
     if wants_mcap:
-        results = [mcap_result]
+        check_file(out, force=args.force)
+        results = [run_mcap(out)]
     elif args.fmt == "all":
         if not args.input.is_dir():
             msg = "--format all needs a run directory as INPUT"
             raise CommandError(msg)
+        stage = StagedDir(out, command="export", force=args.force)  # renamed into place at the end
         with progress.step(f"export: every format of {args.input} -> {out}"):
-            results = export_bundle(args.input, out, mount=mount, georef=georef)
+            results = export_bundle(args.input, stage.path, mount=mount, georef=georef)
         if not results:
             msg = f"{args.input}: nothing to export (no range log, cloud or map found)"
             raise CommandError(msg)
-        results.append(mcap_result)
+        results.append(run_mcap(stage.path / "run.mcap"))
     else:
+        check_file(out, force=args.force)
         if args.input.is_dir():
             run_dir = find_run(args.input)
             fmt = format_for(out, "mesh" if args.method else None, args.fmt)
@@ -216,8 +233,10 @@ def run(args: argparse.Namespace) -> int:
         with progress.step(f"export: {fmt.name} -> {out}"):
             results = [export(obj, out, fmt.name, **opts)]
     run_dir_path = _manifest_dir(args.input, out, args.fmt == "all")
+    if stage is not None and run_dir_path != out.resolve():
+        stage.commit()  # a bundle inside the run: the folder first, then the run's manifest
     manifest = Manifest(
-        run_dir_path,
+        stage.path if stage is not None and not stage.committed else run_dir_path,
         "export",
         inputs={"input": str(args.input)},
         config={"format": args.fmt, "out": str(out)},
@@ -225,9 +244,15 @@ def run(args: argparse.Namespace) -> int:
     for res in results:
         for k, path in enumerate(res.paths):
             info = dict(res.info) if k == 0 else {}
+            if stage is not None and stage.committed:
+                path = stage.final_of(path)
             manifest.add_output(path, "export", format=res.format, **_jsonable(info))
-            print(f"{path}  ({res.format})")
+            print(
+                f"{stage.final_of(path) if stage and not stage.committed else path}  ({res.format})"
+            )
     manifest.write()
+    if stage is not None:
+        stage.commit()
     return 0
 
 

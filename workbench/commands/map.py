@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.outputs import add_force_argument
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -80,11 +82,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     from workbench.commands._foxglove import add_live_argument
 
     add_live_argument(p)
+    add_force_argument(p, what="the run directory")
     p.set_defaults(run=run)
 
 
 def _source(text: str) -> tuple[str, int | None]:
     """The URL to open and, for a range log, its number of scans (for the progress bar)."""
+    import zipfile
+
     import numpy as np
 
     from drivers.sources import split_url
@@ -99,8 +104,8 @@ def _source(text: str) -> tuple[str, int | None]:
         try:
             with np.load(path, allow_pickle=False) as npz:
                 total = int(npz["t"].shape[0]) if "t" in npz.files else None
-        except (OSError, ValueError):
-            total = None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+            total = None  # the source says what is wrong with the file
         return (text if "://" in text else f"npz://{text}"), total
     return text, total
 
@@ -149,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.cloudmap import map_config_with
     from workbench.io.cloud_readers import is_cloud_path
     from workbench.maps.pipeline import DROP_COUNTS
+    from workbench.outputs import StagedDir
     from workbench.pipeline import MapPipeline, load_map_config
     from workbench.rig import resolve_rig
 
@@ -172,8 +178,10 @@ def run(args: argparse.Namespace) -> int:
                 msg = f"--{key.replace('_', '-')}: must be a number of metres >= 0, got {value!r}"
                 raise CommandError(msg)
         config = dataclasses.replace(config, grid=dataclasses.replace(config.grid, **grid))
+    # refused now if --out exists (without --force); written beside it, renamed in at the end
+    stage = StagedDir(args.out, command="map", force=args.force)
     if is_cloud_path(args.input):
-        return _run_cloud(args, config)
+        return _run_cloud(args, config, stage)
     if args.filters is not None:
         from workbench.filters import load_chain
 
@@ -228,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
         "scans_per_s": pipe.stats.scans_mapped / elapsed if elapsed > 0 else None,
     }
     inputs = {"source": str(args.input), "robot": str(args.robot or rig.origin)}
-    _write_run(args, config, layers, results, inputs)
+    _write_run(args, stage, config, layers, results, inputs)
     filters = " + ".join(f["method"] for f in layers.meta.get("filters", [])) or "none"
     print(
         f"  {pipe.stats.scans_mapped} scans, {pipe.stats.points} points through {filters}, "
@@ -240,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_cloud(args: argparse.Namespace, config) -> int:
+def _run_cloud(args: argparse.Namespace, config, stage) -> int:
     """`map --input CLOUD`: the survey form of the map (`workbench.cloudmap`)."""
     import time
 
@@ -261,7 +269,6 @@ def _run_cloud(args: argparse.Namespace, config) -> int:
     fields = read_cloud(args.input)
     layers = map_point_cloud(fields, config, source=args.input)
     elapsed = time.perf_counter() - started
-    args.out.mkdir(parents=True, exist_ok=True)
     # the cloud beside the map (export/render/report take the run directory)
     keep = {
         k: v
@@ -272,7 +279,7 @@ def _run_cloud(args: argparse.Namespace, config) -> int:
         if v.dtype == np.bool_ or v.dtype.str.lstrip("<>|=") not in _PLY_OK:
             keep[k] = v.astype(np.float64 if v.dtype.kind == "f" else np.int32)
     cloud_path = write_ply(
-        args.out / "cloud.ply", keep, comments=(f"workbench map --input {Path(args.input).name}",)
+        stage.path / "cloud.ply", keep, comments=(f"workbench map --input {Path(args.input).name}",)
     )
     results = {
         "points": layers.meta.get("points"),
@@ -283,11 +290,13 @@ def _run_cloud(args: argparse.Namespace, config) -> int:
         "seconds": elapsed,
     }
     inputs = {"cloud": str(args.input)}
-    _write_run(args, config, layers, results, inputs, extra=[(cloud_path, "cloud", "cloud (PLY)")])
+    _write_run(
+        args, stage, config, layers, results, inputs, extra=[(cloud_path, "cloud", "cloud (PLY)")]
+    )
     print(
         f"  {layers.meta.get('points')} of {layers.meta.get('points_in')} points mapped "
         f"(survey form, mode {config.mode}, threshold {config.terrain.threshold:g} m), "
-        f"{elapsed:.2f} s; {cloud_path}"
+        f"{elapsed:.2f} s; {stage.final_of(cloud_path)}"
     )
     _print_obstacles(args, layers)
     return 0
@@ -296,14 +305,13 @@ def _run_cloud(args: argparse.Namespace, config) -> int:
 _PLY_OK = ("f4", "f8", "i1", "u1", "i2", "u2", "i4", "u4")
 
 
-def _write_run(args, config, layers, results, inputs, extra=()) -> None:
+def _write_run(args, stage, config, layers, results, inputs, extra=()) -> None:
     from workbench.io.mapfile import save_map
     from workbench.io.obstacles import write_obstacles_json
     from workbench.manifest import Manifest
     from workbench.maps.layers import map_counts
 
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = stage.path
     layers.meta.setdefault("input", str(args.input))
     map_path = save_map(out / "map.npz", layers)
     obstacles_path = write_obstacles_json(out / "obstacles.json", layers)
@@ -323,7 +331,9 @@ def _write_run(args, config, layers, results, inputs, extra=()) -> None:
         **results,
         **counts,
     }
-    manifest.write()
+    manifest.write()  # last, then the whole directory appears at once
+    stage.commit()
+    map_path, obstacles_path = stage.final_of(map_path), stage.final_of(obstacles_path)
     n_x, n_y = layers.shape
     x0, x1, y0, y1 = layers.extent()
     print(

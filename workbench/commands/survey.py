@@ -141,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
         results = acquire_and_write(
             acq,
             args.out,
+            force=args.force,
             command="survey",
             via=via,
             inputs={"scene": str(scene_path), "plan": str(plan_path), "via": via},
@@ -209,6 +210,7 @@ def _run_stations(args, scene_path, plan, plan_path, stations, robot, via) -> in
         results = acquire_and_write(
             acq,
             run_dir,
+            force=args.force,
             command="survey",
             via=via,
             inputs={
@@ -229,7 +231,7 @@ def _run_stations(args, scene_path, plan, plan_path, stations, robot, via) -> in
                 "points": results["points"],
             }
         )
-    from workbench.io._atomic import atomic_path
+    from workbench.atomic import atomic_path
 
     path = out / "stations.json"
     with atomic_path(path) as tmp:
