@@ -26,6 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="stations, datum first")
     p.add_argument("--out", "-o", type=Path, required=True, help="directory to write")
+    from workbench.outputs import add_force_argument
+
+    add_force_argument(p, what="the run directory of an earlier register")
     p.add_argument(
         "--method",
         choices=("point-to-plane", "generalized"),
@@ -136,10 +139,10 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
+    from workbench.atomic import atomic_path
     from workbench.cli import CommandError
     from workbench.cloudmap import map_config_with, map_point_cloud
     from workbench.geometry import pose_matrix
-    from workbench.io._atomic import atomic_path
     from workbench.io.mapfile import save_map
     from workbench.io.obstacles import write_obstacles_json
     from workbench.io.ply import write_ply
@@ -162,6 +165,10 @@ def run(args: argparse.Namespace) -> int:
         if not path.exists():
             msg = f"{path}: no such run, range log or cloud"
             raise CommandError(msg)
+    from workbench.outputs import StagedDir
+
+    # refused now if --out exists (without --force); written beside it, renamed in at the end
+    stage = StagedDir(args.out, command="register", force=args.force)
     started = time.perf_counter()
     stations = [_station(p, args.robot, args.min_range) for p in args.runs]
     if len({s["name"] for s in stations}) < len(stations):  # DIR/scans.npz, DIR2/scans.npz
@@ -187,8 +194,7 @@ def run(args: argparse.Namespace) -> int:
     except RegistrationError as err:
         raise CommandError(str(err)) from err
     elapsed = time.perf_counter() - started
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out = stage.path
     records = []
     for s, fit in zip(stations, fits, strict=True):
         rec = fit.as_dict()
@@ -273,7 +279,8 @@ def run(args: argparse.Namespace) -> int:
         ],
         "seconds": elapsed,
     }
-    manifest.write()
+    manifest.write()  # last, then the directory is renamed into place
+    stage.commit()
     for rec, fit in zip(records, fits, strict=True):
         p = pose_from_matrix(fit.matrix)
         line = (
@@ -289,7 +296,11 @@ def run(args: argparse.Namespace) -> int:
                 f"(guess {100 * t['guess_error_m']:.1f} cm / {t['guess_error_deg']:.2f} deg)"
             )
         print(line)
-    print(f"{stations_path}\n{cloud_path}: {xyz.shape[0]} points\n{map_path}\n{obstacles_path}")
+    final = stage.final_of
+    print(
+        f"{final(stations_path)}\n{final(cloud_path)}: {xyz.shape[0]} points\n"
+        f"{final(map_path)}\n{final(obstacles_path)}"
+    )
     return 0
 
 
