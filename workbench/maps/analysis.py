@@ -15,7 +15,7 @@ from workbench.maps.heightmap import HeightMap
 from workbench.maps.layers import MapLayers
 from workbench.maps.memory import ObstacleMemory
 from workbench.maps.segmentation import segment_obstacles
-from workbench.maps.smoothing import fill_gaps, smooth
+from workbench.maps.smoothing import fill_gaps, gaussian_kernel, smooth
 
 __all__ = ["analyse"]
 
@@ -37,6 +37,7 @@ def analyse(
     connectivity: Literal[4, 8] = 8,
     max_cells: int = 100_000_000,
     min_hits: int | None = None,
+    kernels: bool | None = None,
 ) -> MapLayers:
     """Every layer of the map over `bounds` (default: all hit cells), with the obstacle list.
 
@@ -47,12 +48,41 @@ def analyse(
     streaming `ObstacleMemory` when given, else a single observation of every cell with at least
     `min_hits` points (the survey path: eq. 13's `step` from unknown, min(`increment`, `cap`)
     where g > threshold, 0 elsewhere; −1 for the rest).
+
+    `kernels` : compute the smoothed and gradient layers with the compiled
+    `_kernels.dense_terrain` (one pass, each smoothing only where it is read; the same numbers)
+    or with scipy.ndimage (the reference); None: the kernels unless ``WORKBENCH_MAPS_KERNELS=0``.
     """
     _check_mode(mode)
     if bounds is None:
         bounds = height_map.bounds() or (0, 0, 0, 0)
     m0, m1, n0, n1 = (int(v) for v in bounds)
     pad = 2
+    min_hits = height_map.min_hits if min_hits is None else int(min_hits)
+    if kernels is None:
+        from workbench.maps._switch import kernels_enabled
+
+        kernels = kernels_enabled()
+    if kernels:
+        layers = _dense_layers(
+            height_map, (m0, m1, n0, n1), pad, mode, radius, k, min_weight, min_hits, max_cells
+        )
+        meta = {
+            "aggregate": height_map.aggregate,
+            "revisit_gap": height_map.revisit_gap,
+            "smoothing": {
+                "radius": radius,
+                "k": k,
+                "mode": "paper" if mode == "paper" else "normalised",
+                "min_weight": min_weight,
+            },
+            "cell_bounds": [m0, m1, n0, n1],
+            "anchor": list(height_map.anchor),
+        }
+        return _finish(
+            height_map, layers, (m0, m1, n0, n1), meta, mode, threshold, memory, increment, cap,
+            min_hits, min_memory, min_cells, connectivity,
+        )  # fmt: skip
     big = height_map.to_layers(
         (m0 - pad, m1 + pad, n0 - pad, n1 + pad),
         radius=radius,
@@ -62,7 +92,6 @@ def analyse(
         max_cells=max_cells,
     )
     crop = np.s_[pad : big.shape[0] - pad, pad : big.shape[1] - pad]
-    min_hits = height_map.min_hits if min_hits is None else int(min_hits)
     seen = big.layers["hits"] >= min_hits
     heights = np.where(seen, big.layers["height"], np.nan)
     if mode == "paper":
@@ -74,12 +103,84 @@ def analyse(
         g = gradient(fill_gaps(heights, smoothed), mode="metric", quantum=height_map.quantum)
     layers = {name: arr[crop] for name, arr in big.layers.items()}
     layers["gradient"] = g[crop]
+    return _finish(
+        height_map, layers, (m0, m1, n0, n1), dict(big.meta), mode, threshold, memory, increment,
+        cap, min_hits, min_memory, min_cells, connectivity,
+    )  # fmt: skip
+
+
+def _dense_layers(
+    height_map: HeightMap,
+    bounds: tuple[int, int, int, int],
+    pad: int,
+    mode: str,
+    radius: int,
+    k: float,
+    min_weight: float,
+    min_hits: int,
+    max_cells: int,
+) -> dict[str, np.ndarray]:
+    """height, height_smoothed, hits, last_hit, unknown and gradient over `bounds` with the
+    compiled `dense_terrain` (what `to_layers` and the reference lines of `analyse` give)."""
+    from workbench.maps import _kernels
+
+    m0, m1, n0, n1 = bounds
+    if m1 < m0 or n1 < n0:
+        msg = f"HeightMap.to_layers: empty or inverted bounds {(m0 - pad, m1 + pad, n0 - pad, n1 + pad)!r}"
+        raise ValueError(msg)
+    span = (m1 - m0 + 2 * pad) * (n1 - n0 + 2 * pad)
+    if span > max_cells:
+        msg = (
+            f"HeightMap.to_layers: bounds {(m0 - pad, m1 + pad, n0 - pad, n1 + pad)!r} span "
+            f"{span} cells, more than max_cells={max_cells}; ask for a window"
+        )
+        raise ValueError(msg)
+    grid = height_map.grid
+    e = pad + radius
+    padded = grid.dense("height", m0 - e, m1 + e, n0 - e, n1 + e)
+    hits_padded = grid.dense("hits", m0 - e, m1 + e, n0 - e, n1 + e)
+    weights = gaussian_kernel(radius, k)
+    total = weights.sum()
+    smoothed, g = _kernels.dense_terrain(
+        padded, hits_padded, radius, pad, min_hits, np.ascontiguousarray(weights.ravel()),
+        min_weight * total, total, 1 if mode == "paper" else 0, height_map.quantum,
+    )  # fmt: skip
+    crop = np.s_[e : padded.shape[0] - e, e : padded.shape[1] - e]
+    hits = hits_padded[crop]
+    return {
+        "height": padded[crop],
+        "height_smoothed": smoothed,
+        "hits": hits,
+        "last_hit": grid.dense("last_hit", m0, m1, n0, n1),
+        "unknown": hits == 0,
+        "gradient": g,
+    }
+
+
+def _finish(
+    height_map: HeightMap,
+    layers: dict[str, np.ndarray],
+    bounds: tuple[int, int, int, int],
+    meta: dict,
+    mode: str,
+    threshold: float,
+    memory: ObstacleMemory | None,
+    increment: int,
+    cap: int,
+    min_hits: int,
+    min_memory: int,
+    min_cells: int,
+    connectivity: Literal[4, 8],
+) -> MapLayers:
+    """The memory layer and the obstacle list over the dense layers of `bounds`."""
+    m0, m1, n0, n1 = bounds
     if memory is not None:
         layers["memory"] = memory.values((m0, m1, n0, n1))
     else:
         obst = is_obstacle(layers["gradient"], threshold, mode=mode, quantum=height_map.quantum)
         once = eq13.step(np.full(obst.shape, eq13.UNKNOWN), obst, increment=increment, cap=cap)
-        layers["memory"] = np.where(seen[crop], once, eq13.UNKNOWN).astype(np.int8)
+        seen = layers["hits"] >= min_hits
+        layers["memory"] = np.where(seen, once, eq13.UNKNOWN).astype(np.int8)
     origin = np.array(height_map.cell_corner(m0, n0))
     obstacles = segment_obstacles(
         layers["memory"],
@@ -92,7 +193,6 @@ def analyse(
         min_cells=min_cells,
         connectivity=connectivity,
     )
-    meta = dict(big.meta)
     meta["cell_bounds"] = [m0, m1, n0, n1]
     meta["terrain"] = {"mode": mode, "threshold": threshold}
     return MapLayers(

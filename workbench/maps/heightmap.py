@@ -134,6 +134,9 @@ class HeightMap:
     anchor : (2,) float — world (x, y) of the corner of cell (0, 0); fixed for the map's life.
     min_hits : int — terrain analysis sees a cell once it holds this many points (`surface`):
         the aggregate of one or two noisy points is not yet a height to compare steps with.
+    store_surface : bool — keep those heights as a field of their own (``surface``, read by the
+        numpy path of the map pipeline); False saves its 8 bytes a cell where the reader derives
+        them from ``height`` and ``hits`` (the compiled path, `workbench.maps._kernels`).
 
     Points are assumed to arrive in time order across calls of `add_points`; inside one call any
     order is fine (they are sorted by cell and time).
@@ -149,6 +152,7 @@ class HeightMap:
         tile: int = 64,
         anchor: tuple[float, float] = (0.0, 0.0),
         min_hits: int = 1,
+        store_surface: bool = True,
     ) -> None:
         if not (isinstance(cell, int | float) and math.isfinite(cell) and cell > 0):
             msg = f"HeightMap: cell must be a finite number > 0 (metres), got {cell!r}"
@@ -176,7 +180,7 @@ class HeightMap:
             "hits": (np.int32, 0),
             "last_hit": (np.float64, np.nan),
         }
-        if min_hits > 1:
+        if min_hits > 1 and store_surface:
             fields["surface"] = (np.float64, np.nan)
         if aggregate == "mean":
             fields["zsum"] = (np.int64, 0)  # micrometres
@@ -303,9 +307,11 @@ class HeightMap:
         data["height"][idx] = running[ends - 1]
         data["hits"][idx] = new_hits
         data["last_hit"][idx] = np.fmax(old_last, np.maximum.reduceat(ts, starts))
-        if self.min_hits > 1:
+        if "surface" in data:
             before = data["surface"][idx]
             data["surface"][idx] = np.where(new_hits >= self.min_hits, running[ends - 1], np.nan)
+        elif self.min_hits > 1:  # the surface as terrain analysis sees it, derived
+            before = np.where(old_hits >= self.min_hits, before, np.nan)
         self.n_points += n_pts
         if tk is None:
             return TickHistory(cells, before, index=idx)

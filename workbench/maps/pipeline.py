@@ -66,7 +66,7 @@ log = logging.getLogger(__name__)
 _GEOMETRY_CHUNK = 256
 
 
-def _height_map(cfg: MapConfig) -> HeightMap:
+def _height_map(cfg: MapConfig, *, store_surface: bool = True) -> HeightMap:
     g = cfg.grid
     return HeightMap(
         cell=g.cell,
@@ -75,7 +75,14 @@ def _height_map(cfg: MapConfig) -> HeightMap:
         revisit_gap=g.revisit_gap if g.revisit_gap > 0 else math.inf,
         tile=g.tile,
         min_hits=cfg.terrain.min_hits,
+        store_surface=store_surface,
     )
+
+
+def _kernels_enabled() -> bool:
+    from workbench.maps._switch import kernels_enabled
+
+    return kernels_enabled()
 
 
 def _analyse(
@@ -166,6 +173,9 @@ class MapPipeline:
     config : MapConfig (default: the defaults of `configs/maps/default.toml`).
     filters : a filter name (``"daf"``), a chain ``[{"method": "daf", ...}, ...]`` as for
         `workbench.filters.build_chain`, a chain object with push/flush, or None (``none``).
+    kernels : map with the compiled kernels (`workbench.maps.stream`, `maps._kernels`) or the
+        numpy reference path; None (default): the kernels unless ``WORKBENCH_MAPS_KERNELS=0``.
+        Both give the same obstacle cells and memory (heights within 1e-12 m; oracle tests).
 
     The pipeline honours the chain's delay (the DAF holds one scan) and adds none of its own
     when the chain already holds a scan; with ``none`` it holds one scan to deskew the newest
@@ -177,13 +187,18 @@ class MapPipeline:
         mount: Mount | RobotConfig | None = None,
         config: MapConfig | None = None,
         filters: Any = None,
+        *,
+        kernels: bool | None = None,
     ) -> None:
         if isinstance(mount, RobotConfig):
             mount = mount.mount.to_mount()
         self.mount = mount or Mount()
         self.config = config or MapConfig()
         self.chain = _chain(filters, self.mount)
-        self.height_map = _height_map(self.config)
+        if kernels is None:
+            kernels = _kernels_enabled()
+        self.kernels = bool(kernels)
+        self.height_map = _height_map(self.config, store_surface=not self.kernels)
         t = self.config.terrain
         self.memory = ObstacleMemory(
             increment=t.increment,
@@ -214,6 +229,12 @@ class MapPipeline:
         self._dm = np.repeat(off, p)
         self._dn = np.tile(off, p)
         self._patch = p
+        self._t_last = -math.inf
+        self._mapper = None
+        if self.kernels:
+            from workbench.maps.stream import TickMapper
+
+            self._mapper = TickMapper(self.height_map, self.memory, self.config, self.mount)
 
     # -- input -------------------------------------------------------------------------------
     def push(self, block: ScanBlock) -> UpdateInfo:
@@ -227,6 +248,15 @@ class MapPipeline:
         info = UpdateInfo(scans_in=block.n_scans)
         if block.n_scans == 0:
             return info
+        self._check(block)
+        mapper = self._mapper
+        if mapper is not None:
+            mapper.record(block)
+            out = self.chain.push(block)
+            if out is not None and out.n_scans:
+                mapper.store(out)
+            self._map_compiled(info, final=False)
+            return info
         self._record(block)
         out = self.chain.push(block)
         if out is not None and out.n_scans:
@@ -238,9 +268,14 @@ class MapPipeline:
         """Flush the chain, map what is left and return every layer with the obstacle list."""
         if not self.finished:
             out = self.chain.flush()
-            if out is not None and out.n_scans:
-                self._filtered.append(out)
-            self._map(UpdateInfo(), final=True)
+            if self._mapper is not None:
+                if out is not None and out.n_scans:
+                    self._mapper.store(out)
+                self._map_compiled(UpdateInfo(), final=True)
+            else:
+                if out is not None and out.n_scans:
+                    self._filtered.append(out)
+                self._map(UpdateInfo(), final=True)
             self.finished = True
         return self.layers()
 
@@ -275,23 +310,46 @@ class MapPipeline:
             return [{"method": type(self.chain).__name__}]
 
     # -- bookkeeping ---------------------------------------------------------------------------
-    def _record(self, block: ScanBlock) -> None:
+    def _check(self, block: ScanBlock) -> None:
+        """The stream's first beam layout and time order (one check per push)."""
         if self._angles is None:
             self._angles = block.angles
             self._beam_time = block.beam_time
             self._t_first = float(block.t[0])
-        elif block.n_beams != self._angles.size or not np.array_equal(block.angles, self._angles):
+        elif block.angles is not self._angles and (
+            block.n_beams != self._angles.size or not np.array_equal(block.angles, self._angles)
+        ):
             msg = (
                 f"MapPipeline.push: block with {block.n_beams} beams and a different beam layout "
                 f"than the stream's first ({self._angles.size} beams)"
             )
             raise ValueError(msg)
-        if self._kt.size and block.t[0] <= self._kt[-1]:
+        t0 = float(block.t[0])
+        if t0 <= self._t_last:
             msg = (
-                f"MapPipeline.push: scan time {float(block.t[0])!r} s is not after the previous "
-                f"scan's {float(self._kt[-1])!r} s"
+                f"MapPipeline.push: scan time {t0!r} s is not after the previous "
+                f"scan's {self._t_last!r} s"
             )
             raise ValueError(msg)
+        self._t_last = float(block.t[-1])
+
+    def _map_compiled(self, info: UpdateInfo, *, final: bool) -> None:
+        mapper = self._mapper
+        scans, counts = mapper.map(final=final)
+        if scans:
+            points, ticks, observed, obstacles = (int(c) for c in counts)
+            self.height_map.n_points += points
+            for target in (info, self.stats):
+                target.scans_mapped += scans
+                target.ticks += ticks
+                target.points += points
+                target.cells_observed += observed
+                target.obstacle_cells += obstacles
+                if ticks:
+                    target.t_data = float(mapper.clock[2])
+        info.held = mapper.held
+
+    def _record(self, block: ScanBlock) -> None:
         period = self.config.terrain.update_period
         if period > 0:
             ticks = np.floor((block.t - self._t_first) / period).astype(np.int64)

@@ -171,6 +171,11 @@ class TileGrid:
             out[rows, cols] = self.index(far)
         return out
 
+    def directory(self) -> tuple[np.ndarray, np.ndarray]:
+        """(tile keys, ascending; their slots), both (n_tiles,) int64: the lookup a compiled
+        kernel searches. Read-only by contract; replaced (not updated) when tiles are created."""
+        return self._sorted_keys, self._sorted_slots
+
     def local(self, keys: np.ndarray) -> np.ndarray:
         """Flat index of each key inside its tile."""
         return keys & (self.size - 1)

@@ -1,0 +1,696 @@
+"""Compiled kernels (numba) for the map pipeline's hot paths, each beside the numpy reference it
+replaces (DESIGN §1): the references stay the definitions, oracle tests hold the two together
+(tests/maps/test_kernels.py).
+
+==========================  ===============================================  =====================
+kernel                      what it replaces (the reference)                 agreement
+==========================  ===============================================  =====================
+`deskew_points`             `maps.deskew.deskewed_points` (eq. 1–6, per      points within 1e-12 m
+                            beam); the trigonometry once per scan where
+                            pan, tilt and heading are constant in a scan
+`map_scans`                 the pipeline's tick loop: `HeightMap.            same cells, hits,
+                            add_points_ticked` (the lexsort), `TickHistory.  memory, obstacle
+                            replay`, `TileGrid.neighbour_index`,             decisions; heights
+                            `gradient_at` and `ObstacleMemory.observe_keys`  within 1e-12 m
+                            / `advance` (eq. 7, 12, 13), one tick at a time
+                            in time order
+`dense_terrain`             `analysis.analyse`'s dense part: `smooth`        bit for bit
+                            (eq. 11, both smoothings in one pass) and
+                            `gradient` (eq. 12)
+==========================  ===============================================  =====================
+
+The tolerances come from the trigonometry (numba's libm and numpy's SIMD loops may differ in
+the last bit, and a constant pan interpolated between two equal values is not always the value
+itself) and from the order of the gap-filling sums (BLAS in the reference); none changes a cell
+or a decision on the test drives.
+
+Every kernel is compiled on first use and cached on disk (``cache=True``); `compile_all` compiles
+them up front (the benchmark reports its time). ``WORKBENCH_MAPS_KERNELS=0`` in the environment
+makes the map pipeline and `analyse` take the numpy reference path (`enabled`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+
+from workbench.maps._switch import kernels_enabled as enabled
+from workbench.maps.tiles import _TILE_BITS_AXIS, _TILE_OFFSET
+
+__all__ = [
+    "AGGREGATES",
+    "KIN_FIELDS",
+    "compile_all",
+    "dense_terrain",
+    "deskew_points",
+    "enabled",
+    "map_scans",
+]
+
+#: the per-scan kinematics row of the pipeline's ring buffer: (C, 10) float64
+KIN_FIELDS = ("t", "pan", "tilt", "x", "y", "z", "heading", "pitch", "roll", "tick")
+#: aggregate codes of `map_scans`
+AGGREGATES = {"max": 0, "mean": 1, "last": 2}
+
+# the float parameters of `map_scans` (fp) and the integer ones (ip), by position
+FP_AX, FP_AY, FP_CELL, FP_QUANTUM, FP_GAP, FP_THRESHOLD, FP_LEAST = range(7)
+FP_D0, FP_D1, FP_D2, FP_FORGET_PERIOD = range(7, 11)
+FP_SIZE = 11
+IP_BITS, IP_AGGREGATE, IP_MIN_HITS, IP_MODE, IP_INCREMENT, IP_CAP = range(6)
+IP_RADIUS, IP_FORGET_WINDOW, IP_DESKEW = range(6, 9)
+IP_SIZE = 9
+
+_MEAN_SCALE = 1e6  # as heightmap._MEAN_SCALE
+_QUANTISE_EPS = 1e-9  # as heightmap.QUANTISE_EPS
+_TILE_MASK_AXIS = (1 << _TILE_BITS_AXIS) - 1
+
+
+# -- geometry (eq. 1–6 with per-beam deskew) ---------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _wrap(angle):
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+@njit(cache=True, inline="always")
+def _rotation(heading, pitch, roll, r):
+    """geometry._rotation (eq. 5–6) into r[0:9]."""
+    ratio = math.sin(roll) / math.cos(pitch)
+    ph = math.asin(min(max(ratio, -1.0), 1.0))
+    ct, st = math.cos(heading), math.sin(heading)
+    ca, sa, cf, sf = math.cos(pitch), math.sin(pitch), math.cos(ph), math.sin(ph)
+    r[0] = ct * ca
+    r[1] = -ct * sa * sf - st * cf
+    r[2] = -ct * sa * cf + st * sf
+    r[3] = st * ca
+    r[4] = -st * sa * sf + ct * cf
+    r[5] = -st * sa * cf - ct * sf
+    r[6] = sa
+    r[7] = ca * sf
+    r[8] = ca * cf
+
+
+@njit(cache=True)
+def deskew_points(
+    ranges, kin, a, b, n_rows, deskew, cos_l, sin_l, beam_time, order, mount, out, row_ptr
+):
+    """World points of the finite readings of scans [a, b), each at its own beam time.
+
+    The fast form of `maps.deskew.deskewed_points` (eq. 1–6): pan, tilt and pose interpolated per
+    beam between scan i and i + 1 (i − 1 and i for the last row of the buffer, held for a lone
+    scan), but the sines and cosines taken once per scan when pan and tilt (and heading, pitch,
+    roll) are equal in both scans, per beam otherwise.
+
+    Parameters
+    ----------
+    ranges : (C, n_beams) float64 — metres; NaN = not mapped (no echo, filtered, beyond range).
+    kin : (C, 10) float64 — per scan `KIN_FIELDS` (s, rad, m, rad).
+    a, b : rows to map. n_rows : rows with kinematics (a scan's successor must be below it).
+    deskew : bool — interpolate per beam (False: each scan at its own pose, beam times 0 or
+        none). cos_l, sin_l : (n_beams,) — of the beam angles. beam_time : (n_beams,) s.
+    order : (n_beams,) int64 — beams by beam time (stable), the order of the output.
+    mount : (3,) float64 — d0, d1, d2 (m).
+    out : (≥ k, 4) float64 — written: x, y, z (m, world), t (s) per reading, scan by scan,
+        each scan's readings in time order. row_ptr : (≥ b − a + 1,) int64 — written: the
+        first output row of each scan.
+
+    Returns
+    -------
+    int — k, the number of points written.
+    """
+    d0, d1, d2 = mount[0], mount[1], mount[2]
+    rot = np.empty(9)
+    k = 0
+    for r in range(a, b):
+        row_ptr[r - a] = k
+        if deskew:
+            if r + 1 < n_rows:
+                lo, hi = r, r + 1
+            elif r >= 1:
+                lo, hi = r - 1, r
+            else:
+                lo, hi = r, r
+        else:
+            lo, hi = r, r
+        hold = lo == hi
+        t_r = kin[r, 0]
+        t1 = kin[lo, 0]
+        span = 1.0 if hold else kin[hi, 0] - t1
+        pan1, pan2 = kin[lo, 1], kin[hi, 1]
+        tilt1, tilt2 = kin[lo, 2], kin[hi, 2]
+        x1, x2 = kin[lo, 3], kin[hi, 3]
+        y1, y2 = kin[lo, 4], kin[hi, 4]
+        z1, z2 = kin[lo, 5], kin[hi, 5]
+        h1 = kin[lo, 6]
+        h2 = h1 + _wrap(kin[hi, 6] - h1)
+        p1, p2 = kin[lo, 7], kin[hi, 7]
+        f1, f2 = kin[lo, 8], kin[hi, 8]
+        turret_fixed = hold or (pan1 == pan2 and tilt1 == tilt2)
+        heading_fixed = hold or h1 == h2
+        level = p1 == 0.0 and p2 == 0.0 and f1 == 0.0 and f2 == 0.0
+        attitude_fixed = hold or (p1 == p2 and f1 == f2 and heading_fixed)
+        cp = sp = ch = sh = ct = st = 0.0
+        if turret_fixed:
+            cp, sp = math.cos(-tilt1), math.sin(-tilt1)
+            ch, sh = math.cos(pan1), math.sin(pan1)
+        if level and heading_fixed:
+            ct, st = math.cos(h1), math.sin(h1)
+        if not level and attitude_fixed:
+            _rotation(h1, p1, f1, rot)
+        for jj in range(order.size):
+            j = order[jj]
+            rho = ranges[r, j]
+            if not math.isfinite(rho):
+                continue
+            tb = t_r + beam_time[j]
+            w = 0.0 if hold else (tb - t1) / span
+            v = 1.0 - w
+            if not turret_fixed:
+                gh = pan1 * (1 - w) + pan2 * w
+                gp = -(tilt1 * (1 - w) + tilt2 * w)
+                cp, sp = math.cos(gp), math.sin(gp)
+                ch, sh = math.cos(gh), math.sin(gh)
+            cl, sl = cos_l[j], sin_l[j]
+            xr = rho * (cl * cp * ch - sl * sh) + d2 * cp * ch + d1 * sp * ch
+            yr = rho * (cl * cp * sh + sl * ch) + d2 * cp * sh + d1 * sp * sh
+            zr = -rho * cl * sp - d2 * sp + d1 * cp + d0
+            px = x1 * v + x2 * w
+            py = y1 * v + y2 * w
+            pz = z1 * v + z2 * w
+            if level:
+                if not heading_fixed:
+                    hb = h1 * v + h2 * w
+                    ct, st = math.cos(hb), math.sin(hb)
+                out[k, 0] = ct * xr + (-st) * yr + px
+                out[k, 1] = st * xr + ct * yr + py
+                out[k, 2] = zr + pz
+            else:
+                if not attitude_fixed:
+                    _rotation(h1 * v + h2 * w, p1 * v + p2 * w, f1 * v + f2 * w, rot)
+                out[k, 0] = rot[0] * xr + rot[2] * zr + rot[1] * yr + px
+                out[k, 1] = rot[3] * xr + rot[5] * zr + rot[4] * yr + py
+                out[k, 2] = rot[6] * xr + rot[8] * zr + rot[7] * yr + pz
+            out[k, 3] = tb
+            k += 1
+    row_ptr[b - a] = k
+    return k
+
+
+# -- tiles --------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _tile_key(tm, tn):
+    return ((tm + _TILE_OFFSET) << _TILE_BITS_AXIS) | (tn + _TILE_OFFSET)
+
+
+@njit(cache=True, inline="always")
+def _find(keys, slots, key):
+    """The slot of tile `key` in the sorted `keys` (TileGrid.directory), −1 if absent."""
+    lo, hi = 0, keys.size
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < keys.size and keys[lo] == key:
+        return slots[lo]
+    return -1
+
+
+@njit(cache=True)
+def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing):
+    """Tile keys the points fall in that either grid lacks (into `missing`); −1 for a cell beyond
+    the grids' reach, −2 when `missing` is full."""
+    n_missing = 0
+    last = -1
+    for i in range(k):
+        m = np.int64(math.floor((pts[i, 0] - ax) / cell))
+        n = np.int64(math.floor((pts[i, 1] - ay) / cell))
+        if m < -limit or m >= limit or n < -limit or n >= limit:
+            return -1
+        key = _tile_key(m >> bits, n >> bits)
+        if key == last:
+            continue
+        last = key
+        if _find(hm_keys, hm_keys, key) == key and _find(mem_keys, mem_keys, key) == key:
+            continue  # (a directory's keys as its own slots: the key when present)
+        known = False
+        for q in range(n_missing):
+            if missing[q] == key:
+                known = True
+                break
+        if not known:
+            if n_missing == missing.size:
+                return -2
+            missing[n_missing] = key
+            n_missing += 1
+    return n_missing
+
+
+# -- eq. (12) at one cell ------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals):
+    """The (P, P) surface heights around cell (m, n) (P = 2·radius + 3), row-major, NaN unknown:
+    heights of cells with at least `min_hits` points. Inside one tile by offsets, across tiles
+    by lookups."""
+    half = radius + 1
+    p = 2 * half + 1
+    t = np.int64(1) << bits
+    tmask = t - 1
+    lm, ln = m & tmask, n & tmask
+    if lm >= half and lm + half < t and ln >= half and ln + half < t:
+        base = slot * size + (lm - half) * t + (ln - half)
+        for i in range(p):
+            row = base + i * t
+            for j in range(p):
+                f = row + j
+                vals[i * p + j] = height[f] if hits[f] >= min_hits else np.nan
+        return
+    last_key, last_slot = _tile_key(m >> bits, n >> bits), slot
+    for i in range(p):
+        mm = m + i - half
+        for j in range(p):
+            nn = n + j - half
+            key = _tile_key(mm >> bits, nn >> bits)
+            if key != last_key:
+                last_key = key
+                last_slot = _find(keys, slots, key)
+            if last_slot < 0:
+                vals[i * p + j] = np.nan
+            else:
+                f = last_slot * size + ((mm & tmask) << bits) + (nn & tmask)
+                vals[i * p + j] = height[f] if hits[f] >= min_hits else np.nan
+
+
+@njit(cache=True)
+def _step_metric(vals, radius, weights, least):
+    """`gradient_at` (metric) of one patch: `fill_gaps_at` then max |A − centre| over 3×3."""
+    p = 2 * radius + 3
+    centre = vals[(radius + 1) * p + radius + 1]
+    g = 0.0
+    span = 2 * radius + 1
+    for qa in range(3):
+        for qb in range(3):
+            v = vals[(radius + qa) * p + radius + qb]
+            if not math.isfinite(v):
+                # eq. (11) normalised over the known cells around the hole
+                num = 0.0
+                den = 0.0
+                for ti in range(span):
+                    for tj in range(span):
+                        u = vals[(qa + ti) * p + qb + tj]
+                        if math.isfinite(u):
+                            wt = weights[ti * span + tj]
+                            num += wt * u
+                            den += wt
+                if den >= least and den > 0:
+                    v = num / den
+                else:
+                    continue
+            d = abs(v - centre)
+            if d > g:
+                g = d
+    return g
+
+
+@njit(cache=True)
+def _step_paper(vals, radius, quantum):
+    """`gradient_at` (paper) of one patch: quantised heights, unknown = 0, in metres."""
+    p = 2 * radius + 3
+    ac = math.floor(vals[(radius + 1) * p + radius + 1] / quantum + _QUANTISE_EPS)
+    g = 0.0
+    for qa in range(3):
+        for qb in range(3):
+            v = vals[(radius + qa) * p + radius + qb]
+            a = math.floor(v / quantum + _QUANTISE_EPS) if math.isfinite(v) else 0.0
+            d = abs(a - ac)
+            if d > g:
+                g = d
+    return g * quantum
+
+
+# -- eq. (13): forgetting --------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _forget(mem, mem_keys, mem_slots, bits, size, m_c, n_c, window, steps):
+    """ObstacleMemory.forget: obstacle cells of the window around (m_c, n_c) lose `steps`."""
+    t = 1 << bits
+    m0 = m_c - window // 2
+    n0 = n_c - window // 2
+    m1, n1 = m0 + window, n0 + window
+    for i in range(mem_keys.size):
+        key = mem_keys[i]
+        tm = (key >> _TILE_BITS_AXIS) - _TILE_OFFSET
+        tn = (key & _TILE_MASK_AXIS) - _TILE_OFFSET
+        a0, a1 = max(m0, tm * t), min(m1, tm * t + t)
+        b0, b1 = max(n0, tn * t), min(n1, tn * t + t)
+        if a0 >= a1 or b0 >= b1:
+            continue
+        base = mem_slots[i] * size
+        for mm in range(a0, a1):
+            row = base + (mm - tm * t) * t - tn * t
+            for nn in range(b0, b1):
+                v = mem[row + nn]
+                if v >= 1:
+                    mem[row + nn] = max(v - steps, 0)
+
+
+# -- the tick loop: eq. (7), (12), (13) ------------------------------------------------------------
+
+
+@njit(cache=True)
+def map_scans(
+    ranges,
+    kin,
+    a,
+    b,
+    n_rows,
+    cos_l,
+    sin_l,
+    beam_time,
+    order,
+    height,
+    hits,
+    last_hit,
+    zsum,
+    vcount,
+    hm_keys,
+    hm_slots,
+    mem,
+    mem_keys,
+    mem_slots,
+    fp,
+    ip,
+    weights,
+    clock,
+    pts,
+    row_ptr,
+    touched,
+    mark,
+    missing,
+    counts,
+):
+    """Map scans [a, b) (whole ticks, ticks in order): per tick, its points into the height map
+    (eq. 7) in time order, the data clock (forgetting, eq. 13), then every cell the tick touched
+    observed once — g of eq. (12) on the map as it stands after the tick, +increment or 0.
+
+    The same updates as the numpy path of `MapPipeline` (`HeightMap.add_points_ticked`,
+    `TickHistory.replay`, `gradient_at`, `ObstacleMemory.observe_keys` and `advance`), one tick at
+    a time, so any cut of a stream into calls gives the same map.
+
+    ranges, kin, a, b, n_rows, cos_l, sin_l, beam_time, order : as for `deskew_points`
+        (`kin[:, 9]` is the tick of each scan).
+    height, hits, last_hit, zsum, vcount : the height map's pools (`TileGrid.data`; zsum and
+        vcount only for the mean). hm_keys, hm_slots : its `TileGrid.directory()`.
+    mem, mem_keys, mem_slots : the obstacle memory's pool and directory.
+    fp, ip : (FP_SIZE,) float64 / (IP_SIZE,) int64 parameters (the FP_* / IP_* positions).
+    weights : ((2R+1)²,) float64 — eq. (11)'s kernel, row-major.
+    clock : (3,) float64 — in/out: the memory's t0 (NaN before the first tick), its
+        forgettings, and the data time of the last tick mapped.
+    pts, row_ptr, touched, mark, missing : scratch — (≥ readings, 4), (≥ b − a + 1,),
+        (≥ readings, 3) int64, (≥ height.size,) uint8 all zero, (m,) int64.
+    counts : (4,) int64 — out, added to: points, ticks, cells observed, obstacle observations.
+
+    Returns
+    -------
+    int — 0 when mapped; n > 0 when n tiles are missing (their keys in `missing[:n]`, nothing
+    changed: create them and call again); −1 for a point beyond the grids' reach, −2 when
+    `missing` is too small (nothing changed).
+    """
+    ax, ay, cell = fp[FP_AX], fp[FP_AY], fp[FP_CELL]
+    quantum, gap, threshold, least = fp[FP_QUANTUM], fp[FP_GAP], fp[FP_THRESHOLD], fp[FP_LEAST]
+    forget_period = fp[FP_FORGET_PERIOD]
+    bits, aggregate, min_hits, mode = ip[IP_BITS], ip[IP_AGGREGATE], ip[IP_MIN_HITS], ip[IP_MODE]
+    increment, cap, radius = ip[IP_INCREMENT], ip[IP_CAP], ip[IP_RADIUS]
+    window = ip[IP_FORGET_WINDOW]
+    size = np.int64(1) << (2 * bits)
+    tmask = (np.int64(1) << bits) - 1
+    limit = np.int64(_TILE_OFFSET) << bits
+    k = deskew_points(
+        ranges, kin, a, b, n_rows, ip[IP_DESKEW] != 0, cos_l, sin_l, beam_time, order,
+        fp[FP_D0 : FP_D2 + 1], pts, row_ptr,
+    )  # fmt: skip
+    n_missing = _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing)
+    if n_missing != 0:
+        return n_missing
+    p = 2 * radius + 3
+    vals = np.empty(p * p)
+    r = a
+    while r < b:
+        tick = kin[r, 9]
+        e = r + 1
+        while e < b and kin[e, 9] == tick:
+            e += 1
+        p0, p1 = row_ptr[r - a], row_ptr[e - a]
+        t_tick = kin[e - 1, 0]
+        # the data clock: forgetting before this tick's observations
+        if math.isnan(clock[0]):
+            clock[0] = t_tick
+        elif math.isfinite(forget_period):
+            due = math.floor((t_tick - clock[0]) / forget_period)
+            if due > clock[1]:
+                m_c = np.int64(math.floor((kin[e - 1, 3] - ax) / cell))
+                n_c = np.int64(math.floor((kin[e - 1, 4] - ay) / cell))
+                _forget(mem, mem_keys, mem_slots, bits, size, m_c, n_c, window, int(due - clock[1]))
+                clock[1] = due
+        # eq. (7): the tick's points in time order (stable: ties keep scan, beam-time order)
+        ordered = True
+        for i in range(p0 + 1, p1):
+            if pts[i, 3] < pts[i - 1, 3]:
+                ordered = False
+                break
+        perm = (
+            np.empty(0, np.int64) if ordered else p0 + np.argsort(pts[p0:p1, 3], kind="mergesort")
+        )
+        n_touched = 0
+        last_key, last_slot = np.int64(-1), np.int64(-1)
+        for ii in range(p1 - p0):
+            i = p0 + ii if ordered else perm[ii]
+            x, y, z, t = pts[i, 0], pts[i, 1], pts[i, 2], pts[i, 3]
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+                continue
+            m = np.int64(math.floor((x - ax) / cell))
+            n = np.int64(math.floor((y - ay) / cell))
+            key = _tile_key(m >> bits, n >> bits)
+            if key != last_key:
+                last_key = key
+                last_slot = _find(hm_keys, hm_slots, key)
+            flat = last_slot * size + ((m & tmask) << bits) + (n & tmask)
+            h = hits[flat]
+            if aggregate == 2:
+                height[flat] = z
+            else:
+                new_visit = h == 0 or t - last_hit[flat] > gap
+                if aggregate == 0:
+                    height[flat] = z if new_visit else max(height[flat], z)
+                else:
+                    micro = np.int64(np.rint(z * _MEAN_SCALE))
+                    if new_visit:
+                        zsum[flat] = micro
+                        vcount[flat] = 1
+                    else:
+                        zsum[flat] += micro
+                        vcount[flat] += 1
+                    height[flat] = zsum[flat] / (vcount[flat] * _MEAN_SCALE)
+            hits[flat] = h + 1
+            if not t <= last_hit[flat]:  # fmax: NaN (never hit) or later
+                last_hit[flat] = t
+            if mark[flat] == 0:
+                mark[flat] = 1
+                touched[n_touched, 0] = flat
+                touched[n_touched, 1] = m
+                touched[n_touched, 2] = n
+                n_touched += 1
+            counts[0] += 1
+        # eq. (12) and (13) at every cell the tick touched, on the map after the tick
+        last_mkey, last_mslot = np.int64(-1), np.int64(-1)
+        for q in range(n_touched):
+            flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
+            mark[flat] = 0
+            if hits[flat] < min_hits:
+                continue
+            slot = flat >> (2 * bits)
+            _patch(height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius, vals)
+            if mode == 0:
+                obstacle = _step_metric(vals, radius, weights, least) > threshold
+            else:
+                g = _step_paper(vals, radius, quantum)
+                obstacle = np.rint(g / quantum) > threshold / quantum + 1e-9
+            key = _tile_key(m >> bits, n >> bits)
+            if key != last_mkey:
+                last_mkey = key
+                last_mslot = _find(mem_keys, mem_slots, key)
+            mflat = last_mslot * size + (flat & (size - 1))
+            if obstacle:
+                mem[mflat] = min(max(mem[mflat], 0) + increment, cap)
+                counts[3] += 1
+            else:
+                mem[mflat] = 0
+            counts[2] += 1
+        counts[1] += 1
+        clock[2] = t_tick
+        r = e
+    return 0
+
+
+# -- the final dense analysis: eq. (11) and (12) on a window ------------------------------------
+
+
+@njit(cache=True)
+def dense_terrain(padded, hits, radius, pad, min_hits, weights, least, total, mode, quantum):
+    """The dense layers `analysis.analyse` derives from the height map, in one pass: the smoothed
+    heights (eq. 11: `smooth` of the heights, normalised, or the paper's) and the gradient (eq.
+    12: `gradient` of `fill_gaps(seen heights, smooth(seen heights))`, or of the quantised seen
+    heights) — each smoothing only where it is read.
+
+    Parameters
+    ----------
+    padded : (H + 2·pad + 2·radius, W + 2·pad + 2·radius) float64 — heights (m, NaN unknown)
+        around the (H, W) window, as `analyse` reads them (`HeightMap.to_layers` of the window
+        grown by `pad`, plus the smoothing radius).
+    hits : same shape, int32 — hits per cell.
+    radius, weights (row-major (2R+1)²), least (= min_weight · total), total : eq. (11).
+    pad : int — the margin `analyse` computes the gradient in (2).
+    min_hits : cells with fewer hits are unknown to eq. (12). mode : 0 metric, 1 paper.
+
+    Returns
+    -------
+    smoothed, gradient : (H, W) float64 — the window's `height_smoothed` and `gradient` layers;
+    the same numbers as the reference (the sums taken in `scipy.ndimage.correlate`'s order).
+    """
+    r = radius
+    span = 2 * r + 1
+    h_all, w_all = padded.shape
+    off = r + pad  # the window's first row/column in `padded`
+    hh, ww = h_all - 2 * off, w_all - 2 * off
+    smoothed = np.full((hh, ww), np.nan)
+    gradient = np.full((hh, ww), np.nan)
+    # the heights eq. (12) sees over the window and one cell around it (the 3×3)
+    fh, fw = hh + 2, ww + 2
+    filled = np.full((fh, fw), np.nan)
+    for i in range(fh):
+        pi = off - 1 + i
+        for j in range(fw):
+            pj = off - 1 + j
+            seen = hits[pi, pj] >= min_hits
+            if mode == 1:
+                if seen:
+                    filled[i, j] = padded[pi, pj]
+                continue
+            if seen:
+                filled[i, j] = padded[pi, pj]
+                continue
+            # a hole: smooth(seen heights) over the window grown by `pad` (beyond it unknown)
+            num = 0.0
+            den = 0.0
+            for ti in range(span):
+                qi = pi + ti - r
+                for tj in range(span):
+                    qj = pj + tj - r
+                    if qi < r or qi >= h_all - r or qj < r or qj >= w_all - r:
+                        continue
+                    if hits[qi, qj] >= min_hits:
+                        wt = weights[ti * span + tj]
+                        num += padded[qi, qj] * wt
+                        den += wt
+            if den >= least and den > 0:
+                filled[i, j] = num / den
+    for i in range(hh):
+        pi = off + i
+        for j in range(ww):
+            pj = off + j
+            # the smoothed layer: eq. (11) over every hit cell
+            num = 0.0
+            den = 0.0
+            for ti in range(span):
+                for tj in range(span):
+                    v = padded[pi + ti - r, pj + tj - r]
+                    wt = weights[ti * span + tj]
+                    if mode == 1:
+                        if math.isfinite(v):
+                            num += (math.floor(v / quantum + _QUANTISE_EPS) * quantum) * wt
+                    elif math.isfinite(v):
+                        num += v * wt
+                        den += wt
+            if mode == 1:
+                smoothed[i, j] = num / total
+            elif (math.isfinite(padded[pi, pj]) or den >= least) and den > 0:
+                smoothed[i, j] = num / den
+            # eq. (12)
+            c = filled[i + 1, j + 1]
+            if not math.isfinite(c):
+                continue
+            if mode == 1:
+                ac = math.floor(c / quantum + _QUANTISE_EPS)
+                hi = ac
+                lo = ac
+                for di in range(3):
+                    for dj in range(3):
+                        u = filled[i + di, j + dj]
+                        au = math.floor(u / quantum + _QUANTISE_EPS) if math.isfinite(u) else 0.0
+                        hi = max(hi, au)
+                        lo = min(lo, au)
+                gradient[i, j] = max(hi - ac, ac - lo) * quantum
+            else:
+                hi = c
+                lo = c
+                for di in range(3):
+                    for dj in range(3):
+                        u = filled[i + di, j + dj]
+                        if math.isfinite(u):
+                            hi = max(hi, u)
+                            lo = min(lo, u)
+                gradient[i, j] = max(hi - c, c - lo)
+    return smoothed, gradient
+
+
+def compile_all() -> float:
+    """Compile (or load from the on-disk cache) every kernel on tiny inputs; returns seconds."""
+    start = time.perf_counter()
+    beams = 3
+    ranges = np.array([[1.0, 2.0, np.nan], [1.5, 2.5, 3.0]])
+    kin = np.zeros((2, len(KIN_FIELDS)))
+    kin[1, 0] = 0.04
+    kin[:, 2] = -0.5
+    angles = np.array([-0.5, 0.0, 0.5])
+    cos_l, sin_l = np.cos(angles), np.sin(angles)
+    beam_time = np.array([0.0, 0.01, 0.005])
+    order = np.argsort(beam_time, kind="stable")
+    fp = np.zeros(FP_SIZE)
+    fp[[FP_CELL, FP_QUANTUM, FP_GAP, FP_THRESHOLD, FP_LEAST]] = (0.03, 0.02, 1.0, 0.04, 1.2)
+    fp[[FP_D0, FP_D1, FP_D2, FP_FORGET_PERIOD]] = (0.8, 0.025, 0.075, 10.0)
+    ip = np.zeros(IP_SIZE, np.int64)
+    ip[[IP_BITS, IP_MIN_HITS, IP_INCREMENT, IP_CAP, IP_RADIUS, IP_FORGET_WINDOW, IP_DESKEW]] = (
+        2, 1, 2, 9, 1, 10, 1,
+    )  # fmt: skip
+    size = 16
+    hm_keys = np.array([_tile_key_py(0, 0)], np.int64)
+    slots = np.zeros(1, np.int64)
+    weights = np.ones(9)
+    for aggregate in AGGREGATES.values():
+        ip[IP_AGGREGATE] = aggregate
+        map_scans(
+            ranges, kin, 0, 2, 2, cos_l, sin_l, beam_time, order,
+            np.full(size, np.nan), np.zeros(size, np.int32), np.full(size, np.nan),
+            np.zeros(size, np.int64), np.zeros(size, np.int32), hm_keys, slots,
+            np.full(size, -1, np.int8), hm_keys.copy(), slots.copy(), fp, ip, weights,
+            np.array([np.nan, 0.0, np.nan]), np.empty((2 * beams, 4)), np.empty(3, np.int64),
+            np.empty((2 * beams, 3), np.int64), np.zeros(size, np.uint8), np.empty(4, np.int64),
+            np.zeros(4, np.int64),
+        )  # fmt: skip
+    heights = np.zeros((7, 7))
+    dense_terrain(heights, np.ones((7, 7), np.int32), 1, 2, 1, weights, 1.2, 9.0, 0, 0.02)
+    return time.perf_counter() - start
+
+
+def _tile_key_py(tm: int, tn: int) -> int:
+    return ((tm + _TILE_OFFSET) << _TILE_BITS_AXIS) | (tn + _TILE_OFFSET)

@@ -1,0 +1,16 @@
+"""The switch between the compiled kernels and the numpy reference path of the maps
+(``WORKBENCH_MAPS_KERNELS=0`` selects the reference); light: reading it imports no numba."""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["ENV", "kernels_enabled"]
+
+#: the environment variable; 0, false, no or off select the numpy reference path
+ENV = "WORKBENCH_MAPS_KERNELS"
+
+
+def kernels_enabled() -> bool:
+    """True unless ``WORKBENCH_MAPS_KERNELS`` is ``0`` (or ``false``/``no``/``off``)."""
+    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")

@@ -1,0 +1,257 @@
+"""The compiled path of the map pipeline: scans in, map updates out, without per-push machinery.
+
+`TickMapper` keeps the scans it has not mapped yet in preallocated ring buffers (kinematics
+rows of `_kernels.KIN_FIELDS`, filtered ranges with NaN where a reading is not mapped), takes one
+decision per push (which ticks are now complete) and maps them with one call of
+`_kernels.map_scans` per run of finished ticks (live: one per tick). The update rule is
+`workbench.maps.pipeline`'s (ticks of data time, each mapped once its scans are filtered and the
+next scan's pose is known), so the map does not depend on how the stream was cut into blocks.
+Pure numpy + numba.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from workbench.geometry import Mount, corrected_roll
+from workbench.maps import _kernels as kern
+from workbench.maps.heightmap import HeightMap
+from workbench.maps.memory import ObstacleMemory
+from workbench.maps.smoothing import gaussian_kernel
+from workbench.scan import ScanBlock
+
+__all__ = ["TickMapper"]
+
+#: scans per kernel call when many ticks are ready at once (bounds the scratch buffers)
+CHUNK_SCANS = 256
+
+
+class TickMapper:
+    """Ring buffers and the kernel calls behind `MapPipeline` (the compiled path).
+
+    Parameters
+    ----------
+    height_map : HeightMap — built with ``store_surface=False`` (the kernel derives the surface).
+    memory : ObstacleMemory — same tile size as the height map.
+    config : MapConfig. mount : Mount.
+
+    Scans are counted from the start of the stream: `n_in` recorded, `n_filtered` out of the
+    filter chain, `n_mapped` in the map; buffer row i holds scan `k0 + i`.
+    """
+
+    def __init__(self, height_map: HeightMap, memory: ObstacleMemory, config: Any, mount: Mount):
+        if memory.grid.tile != height_map.grid.tile:
+            msg = "TickMapper: the memory's tile size must be the height map's"
+            raise ValueError(msg)
+        self.height_map = height_map
+        self.memory = memory
+        self.config = config
+        grid, terrain, smoothing = config.grid, config.terrain, config.smoothing
+        self.period = float(terrain.update_period)
+        weights = gaussian_kernel(smoothing.radius, smoothing.k)
+        self.weights = np.ascontiguousarray(weights.ravel())
+        fp = np.zeros(kern.FP_SIZE)
+        fp[kern.FP_AX], fp[kern.FP_AY] = height_map.anchor
+        fp[kern.FP_CELL], fp[kern.FP_QUANTUM] = height_map.cell, height_map.quantum
+        fp[kern.FP_GAP] = height_map.revisit_gap
+        fp[kern.FP_THRESHOLD] = terrain.threshold
+        fp[kern.FP_LEAST] = smoothing.min_weight * weights.ravel().sum()
+        fp[kern.FP_D0], fp[kern.FP_D1], fp[kern.FP_D2] = mount.d0, mount.d1, mount.d2
+        fp[kern.FP_FORGET_PERIOD] = memory.forget_period
+        ip = np.zeros(kern.IP_SIZE, np.int64)
+        ip[kern.IP_BITS] = height_map.grid.bits
+        ip[kern.IP_AGGREGATE] = kern.AGGREGATES[height_map.aggregate]
+        ip[kern.IP_MIN_HITS] = height_map.min_hits
+        ip[kern.IP_MODE] = 1 if config.mode == "paper" else 0
+        ip[kern.IP_INCREMENT], ip[kern.IP_CAP] = memory.increment, memory.cap
+        ip[kern.IP_RADIUS] = smoothing.radius
+        ip[kern.IP_FORGET_WINDOW] = memory.forget_window
+        self.fp, self.ip = fp, ip
+        self.range_max = grid.range_max or math.inf
+        # the stream: counts, beam layout, ring buffers
+        self.k0 = self.n_in = self.n_filtered = self.n_mapped = 0
+        self.t_first: float | None = None
+        self.angles: np.ndarray | None = None
+        self.kin = np.empty((0, len(kern.KIN_FIELDS)))
+        self.ranges = np.empty((0, 0))
+        self.clock = np.array([math.nan, 0.0, math.nan])
+        self.counts = np.zeros(4, np.int64)
+        self._missing = np.empty(64, np.int64)
+        self._pts = np.empty((0, 4))
+        self._touched = np.empty((0, 3), np.int64)
+        self._row_ptr = np.empty(0, np.int64)
+        self._mark = np.zeros(0, np.uint8)
+
+    # -- input ---------------------------------------------------------------------------------
+    def start(self, block: ScanBlock) -> None:
+        """Take the beam layout of the stream's first block."""
+        self.angles = block.angles
+        self.t_first = float(block.t[0])
+        beams = block.n_beams
+        self.cos_l = np.cos(block.angles)
+        self.sin_l = np.sin(block.angles)
+        bt = block.beam_time
+        self.deskew = bt is not None and bool(np.any(bt))
+        self.beam_time = np.zeros(beams) if bt is None else np.ascontiguousarray(bt, np.float64)
+        self.order = np.argsort(self.beam_time, kind="stable").astype(np.int64)
+        self.ip[kern.IP_DESKEW] = int(self.deskew)
+        self.kin = np.empty((64, len(kern.KIN_FIELDS)))
+        self.ranges = np.empty((64, beams))
+
+    def _room(self, n: int) -> None:
+        """Make room for n more rows: drop rows no longer needed (all but the previous scan of
+        the first unmapped one), then grow if that is not enough."""
+        if self.n_in + n - self.k0 <= self.kin.shape[0]:
+            return
+        keep_from = max(self.n_mapped - 1, self.k0)
+        cut = keep_from - self.k0
+        live = self.n_in - keep_from
+        if cut > 0:
+            self.kin[:live] = self.kin[cut : cut + live]
+            self.ranges[:live] = self.ranges[cut : cut + live]
+            self.k0 = keep_from
+        need = live + n
+        if need > self.kin.shape[0]:
+            cap = max(need, 2 * self.kin.shape[0])
+            kin = np.empty((cap, self.kin.shape[1]))
+            kin[:live] = self.kin[:live]
+            ranges = np.empty((cap, self.ranges.shape[1]))
+            ranges[:live] = self.ranges[:live]
+            self.kin, self.ranges = kin, ranges
+
+    def record(self, block: ScanBlock) -> None:
+        """The kinematics of the scans of `block` (checked by the caller: layout, time order)."""
+        n = block.n_scans
+        if self.angles is None:
+            self.start(block)
+        self._room(n)
+        rows = self.kin[self.n_in - self.k0 : self.n_in - self.k0 + n]
+        rows[:, 0] = block.t
+        rows[:, 1] = block.pan
+        rows[:, 2] = block.tilt
+        if block.pose is None:
+            rows[:, 3:9] = 0.0
+        else:
+            rows[:, 3:9] = block.pose
+            if block.pose[:, 4:].any():  # eq. (6) refuses a non-physical inclinometer pair
+                corrected_roll(block.pose[:, 4], block.pose[:, 5])
+        if self.period > 0:
+            rows[:, 9] = np.floor((block.t - self.t_first) / self.period)
+        else:
+            rows[:, 9] = np.arange(self.n_in, self.n_in + n)
+        self.n_in += n
+
+    def store(self, out: ScanBlock) -> None:
+        """Filtered scans (the chain's output, in stream order): the ranges to map, NaN where a
+        reading is not mapped (no echo, dropped by the chain, beyond range_max)."""
+        a = self.n_filtered - self.k0
+        dst = self.ranges[a : a + out.n_scans]
+        ranges = out.ranges
+        with np.errstate(invalid="ignore"):
+            valid = ranges <= self.range_max
+        if out.keep is not None:
+            valid &= out.keep
+        dst.fill(np.nan)
+        np.copyto(dst, ranges, where=valid)
+        self.n_filtered += out.n_scans
+
+    # -- mapping -------------------------------------------------------------------------------
+    def ready(self, *, final: bool) -> int:
+        """The scan up to which every tick is complete: filtered, a later scan recorded."""
+        f0, f1 = self.n_mapped, self.n_filtered
+        if final or f1 == f0:
+            return f1
+        ticks = self.kin[f0 - self.k0 : f1 - self.k0, 9]
+        row = (f1 if f1 < self.n_in else self.n_in - 1) - self.k0
+        limit = self.kin[row, 9]
+        if ticks[-1] < limit:
+            return f1
+        return f0 + int(np.searchsorted(ticks, limit, side="left"))
+
+    def map(self, *, final: bool) -> tuple[int, np.ndarray]:
+        """Map every complete tick; returns (scans mapped, counts added: points, ticks, cells
+        observed, obstacle observations)."""
+        stop = self.ready(final=final)
+        start = self.n_mapped
+        before = self.counts.copy()
+        a = start
+        while a < stop:
+            b = min(stop, a + CHUNK_SCANS)
+            if b < stop:  # whole ticks: extend to the end of the tick
+                tick = self.kin[b - 1 - self.k0, 9]
+                while b < stop and self.kin[b - self.k0, 9] == tick:
+                    b += 1
+            n_rows = (stop if final else self.n_in) - self.k0
+            self._call(a - self.k0, b - self.k0, n_rows)
+            a = b
+        self.n_mapped = stop
+        return stop - start, self.counts - before
+
+    def _scratch(self, rows: int) -> None:
+        readings = rows * self.ranges.shape[1]
+        if self._pts.shape[0] < readings:
+            self._pts = np.empty((readings, 4))
+            self._touched = np.empty((readings, 3), np.int64)
+        if self._row_ptr.size < rows + 1:
+            self._row_ptr = np.empty(rows + 1, np.int64)
+        pool = self.height_map.grid.data["height"].size
+        if self._mark.size < pool:
+            self._mark = np.zeros(pool, np.uint8)
+
+    def _call(self, a: int, b: int, n_rows: int) -> None:
+        hm, mem = self.height_map, self.memory
+        self._scratch(b - a)
+        while True:
+            data = hm.grid.data
+            hm_keys, hm_slots = hm.grid.directory()
+            mem_keys, mem_slots = mem.grid.directory()
+            mean = hm.aggregate == "mean"
+            status = kern.map_scans(
+                self.ranges, self.kin, a, b, n_rows, self.cos_l, self.sin_l, self.beam_time,
+                self.order, data["height"], data["hits"], data["last_hit"],
+                data["zsum"] if mean else _NO_I64, data["vcount"] if mean else _NO_I32,
+                hm_keys, hm_slots, mem.grid.data["memory"], mem_keys, mem_slots, self.fp,
+                self.ip, self.weights, self.clock, self._pts, self._row_ptr, self._touched,
+                self._mark, self._missing, self.counts,
+            )  # fmt: skip
+            if status == 0:
+                break
+            if status > 0:  # new ground: create the tiles, then map again
+                cells = self._missing[:status] << (2 * hm.grid.bits)
+                hm.grid.index(cells, create=True)
+                mem.grid.index(cells, create=True)
+                self._scratch(b - a)
+            elif status == -2:
+                self._missing = np.empty(4 * self._missing.size, np.int64)
+            else:  # beyond the grid's reach: the TileGrid's own error
+                k = int(self._row_ptr[b - a])
+                m, n = hm.cell_of(self._pts[:k, 0], self._pts[:k, 1])
+                hm.grid.keys(m, n)
+                msg = "TickMapper: a point beyond the grid's reach"  # pragma: no cover
+                raise ValueError(msg)  # pragma: no cover
+        if not math.isnan(self.clock[0]):
+            mem.t0 = float(self.clock[0])
+        mem.forgettings = int(self.clock[1])
+
+    @property
+    def held(self) -> int:
+        """Scans recorded but not mapped yet."""
+        return self.n_in - self.n_mapped
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the ring buffers and scratch arrays (the maps' own are theirs)."""
+        return sum(
+            a.nbytes
+            for a in (
+                self.kin, self.ranges, self._pts, self._touched, self._row_ptr, self._mark,
+                self._missing,
+            )
+        )  # fmt: skip
+
+
+_NO_I64 = np.zeros(0, np.int64)
+_NO_I32 = np.zeros(0, np.int32)
