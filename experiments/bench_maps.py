@@ -1,10 +1,15 @@
 """Map throughput and memory: a range log end to end through the DAF, the per-beam geometry, the
-height map, terrain and obstacle memory (offline and one scan per push); the height map's point
-rate; and the memory of a simulated one-hour drive (bounded by the area seen, not the duration).
+height map, terrain and obstacle memory (offline and one scan per push, compiled and numpy
+reference), beside what a user would write on the same drive (plain numpy; Open3D per scan +
+numpy; a bare-numpy floor); the kernels' compile time; the height map's point rate; and the memory
+of a simulated one-hour drive (bounded by the area seen, not the duration).
 
-Rows for `make bench` (experiments/bench.py); medians over ≥ 5 repeats, one process (numpy on
-one core). The drive is analytic (flat ground seen at tilt −45°, 5 mm range noise, per-beam times
-of the 0.5° interlaced LMS291), so the figures do not depend on the simulator.
+Rows for `make bench` (experiments/bench.py); medians over ≥ 5 rounds in one process, the
+pipelines taking turns within each round so that their ratios share the machine's load (the
+1-minute load average of every round is in the notes and in `load_average`; `vs` holds each
+pipeline's ratio to the users' rows). The drive is analytic (flat ground seen at tilt −45°,
+5 mm range noise, per-beam times of the 0.5° interlaced LMS291), so the figures do not depend on
+the simulator.
 
     python -m experiments.bench_maps [--quick]
 """
@@ -23,13 +28,21 @@ from drivers.lms2xx.timing import beam_layout
 from experiments.bench import measure
 from workbench.geometry import Mount, ground_ranges
 from workbench.heightmap import HeightMap
-from workbench.pipeline import MapConfig, MapPipeline, TerrainConfig, build_map
+from workbench.pipeline import MapConfig, MapPipeline, TerrainConfig
 from workbench.scan import ScanBlock
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 
-__all__ = ["bench", "drive_block", "main"]
+__all__ = [
+    "bench",
+    "drive_block",
+    "main",
+    "measure_interleaved",
+    "numpy_floor",
+    "user_numpy_map",
+    "user_open3d_map",
+]
 
 BEAMS = 361
 DAF = [{"method": "daf", "sigma": 0.02, "v_target": 1.0, "v_robot": 0.25}]
@@ -101,66 +114,273 @@ def _memory_drive(minutes: float, checkpoints: int, *, loop_radius: float | None
                 drive_block(n, loop_radius=loop_radius, t0=done * layout.scan_period, seed=done)
             )
             done += n
-        out.append((pipe.height_map.nbytes + pipe.memory.nbytes) / 1e6)
+        held = pipe._mapper.nbytes if pipe._mapper is not None else 0
+        out.append((pipe.height_map.nbytes + pipe.memory.nbytes + held) / 1e6)
     return out
 
 
+# -- what a user would write (the rows our maps are compared with) ------------------------------
+
+#: the users' obstacle test: a Sobel step of 4 cm per cell (the same 2 quanta as eq. 12)
+USER_STEP = 0.04
+
+
+def _user_grid_sobel(world: np.ndarray, cell: float) -> np.ndarray:
+    """The users' map: a max-height grid over the cloud's bounding box (``np.maximum.at``),
+    the Sobel gradient magnitude and a threshold. Returns the obstacle mask."""
+    from scipy import ndimage
+
+    m = np.floor(world[:, 0] / cell).astype(np.int64)
+    n = np.floor(world[:, 1] / cell).astype(np.int64)
+    m -= m.min()
+    n -= n.min()
+    grid = np.full((int(m.max()) + 1, int(n.max()) + 1), -np.inf)
+    np.maximum.at(grid, (m, n), world[:, 2])
+    grid[np.isinf(grid)] = np.nan
+    g = np.hypot(ndimage.sobel(grid, 0), ndimage.sobel(grid, 1)) / 8.0
+    with np.errstate(invalid="ignore"):
+        return g > USER_STEP
+
+
+def user_numpy_map(block: ScanBlock, mount: Mount, cell: float = 0.03) -> np.ndarray:
+    """A user's plain numpy map: eq. (1)–(3) for every reading with each scan's pan and tilt
+    (broadcast, trigonometry per scan), eq. (5) with each scan's pose matrix (a batched ``@``),
+    no deskew, no filter; then `_user_grid_sobel`."""
+    from workbench.geometry import pose_matrix
+
+    rho = block.ranges
+    lam = block.angles[None, :]
+    gp, gh = -block.tilt[:, None], block.pan[:, None]
+    cl, sl, cp, sp, ch, sh = (
+        np.cos(lam),
+        np.sin(lam),
+        np.cos(gp),
+        np.sin(gp),
+        np.cos(gh),
+        np.sin(gh),
+    )
+    pts = np.empty((*rho.shape, 3))
+    pts[..., 0] = rho * (cl * cp * ch - sl * sh) + mount.d2 * cp * ch + mount.d1 * sp * ch
+    pts[..., 1] = rho * (cl * cp * sh + sl * ch) + mount.d2 * cp * sh + mount.d1 * sp * sh
+    pts[..., 2] = -rho * cl * sp - mount.d2 * sp + mount.d1 * cp + mount.d0
+    pose = pose_matrix(block.poses())
+    world = pts @ pose[:, :3, :3].transpose(0, 2, 1) + pose[:, None, :3, 3]
+    return _user_grid_sobel(world[np.isfinite(rho)], cell)
+
+
+def _turret_matrices(pan: np.ndarray, tilt: np.ndarray, mount: Mount) -> np.ndarray:
+    """Eq. (2) for every scan at once, (n, 4, 4): Trans(0,0,d0)·Rot(z,pan)·Rot(y,−tilt)·
+    Trans(d2,0,d1), as `geometry.tilt_to_robot_matrix` per scan."""
+    cp, sp = np.cos(-tilt), np.sin(-tilt)
+    ch, sh = np.cos(pan), np.sin(pan)
+    out = np.zeros((pan.size, 4, 4))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = ch * cp, -sh, ch * sp
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = sh * cp, ch, sh * sp
+    out[:, 2, 0], out[:, 2, 2] = -sp, cp
+    out[:, :3, 3] = out[:, :3, :3] @ np.array([mount.d2, 0.0, mount.d1])
+    out[:, 2, 3] += mount.d0
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def user_open3d_map(block: ScanBlock, mount: Mount, cell: float = 0.03) -> np.ndarray:
+    """A user's Open3D map: the 4 × 4 of every scan (pose · eq. 2) at once, then per scan the
+    scan-plane points into a `PointCloud`, one ``transform``, back to numpy; then
+    `_user_grid_sobel`."""
+    import open3d as o3d
+
+    from workbench.geometry import pose_matrix
+
+    cl, sl = np.cos(block.angles), np.sin(block.angles)
+    transforms = pose_matrix(block.poses()) @ _turret_matrices(block.pan, block.tilt, mount)
+    parts = []
+    for i in range(block.n_scans):
+        rho = block.ranges[i]
+        ok = np.isfinite(rho)
+        plane = np.zeros((int(ok.sum()), 3))
+        plane[:, 0] = rho[ok] * cl[ok]
+        plane[:, 1] = rho[ok] * sl[ok]
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(plane))
+        cloud.transform(transforms[i])
+        parts.append(np.asarray(cloud.points))
+    return _user_grid_sobel(np.concatenate(parts), cell)
+
+
+def numpy_floor(block: ScanBlock, mount: Mount, cell: float = 0.03) -> np.ndarray:
+    """The least any numpy map does (a floor, not a map): per-scan × per-beam coefficients
+    (trigonometry once per scan, a level robot), x, y, z as one multiply-add each over the
+    ranges, the cell index, one scatter of z (last write wins: no max), one 3 × 3 max filter."""
+    from scipy import ndimage
+
+    rho = block.ranges
+    pose = block.poses()
+    cl, sl = np.cos(block.angles)[None, :], np.sin(block.angles)[None, :]
+    gp, gh, th = -block.tilt[:, None], block.pan[:, None], pose[:, 3:4]
+    cp, sp = np.cos(gp), np.sin(gp)
+    ch, sh, ct, st = np.cos(gh), np.sin(gh), np.cos(th), np.sin(th)
+    # world = R(θ)·(ρ·u + v) + p with u the beam direction, v the offsets of eq. (3)
+    ux, uy = cl * cp * ch - sl * sh, cl * cp * sh + sl * ch
+    vx, vy = mount.d2 * cp * ch + mount.d1 * sp * ch, mount.d2 * cp * sh + mount.d1 * sp * sh
+    x = rho * (ct * ux - st * uy) + (ct * vx - st * vy + pose[:, 0:1])
+    y = rho * (st * ux + ct * uy) + (st * vx + ct * vy + pose[:, 1:2])
+    z = rho * (-cl * sp) + (mount.d1 * cp - mount.d2 * sp + mount.d0 + pose[:, 2:3])
+    ok = np.isfinite(rho)
+    m = np.floor(x[ok] / cell).astype(np.int64)
+    n = np.floor(y[ok] / cell).astype(np.int64)
+    m -= m.min()
+    n -= n.min()
+    width = int(n.max()) + 1
+    grid = np.zeros((int(m.max()) + 1, width))
+    grid.ravel()[m * width + n] = z[ok]
+    return ndimage.maximum_filter(grid, size=3)
+
+
+def measure_interleaved(
+    fns: dict[str, Any], repeats: int
+) -> tuple[dict[str, float], list[list[float]]]:
+    """Median seconds of each of `fns` over `repeats` rounds, the functions taking turns within
+    each round (after one untimed round), with the 1-minute load average of every round: the
+    ratios between rows are then measured under the same load."""
+    import os
+    import statistics
+    import time
+
+    for fn in fns.values():
+        fn()
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    loads = []
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+        loads.append(list(os.getloadavg()))
+    return {name: statistics.median(v) for name, v in times.items()}, loads
+
+
+def compile_seconds() -> tuple[float, float]:
+    """(cold, cached) seconds of `workbench.maps._kernels.compile_all` in fresh processes: first
+    with an empty numba cache directory (compiling), then with the cache it wrote (loading)."""
+    import os
+    import subprocess
+    import tempfile
+
+    code = "from workbench.maps import _kernels as k; print(k.compile_all())"
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(REPO)}
+        for _ in range(2):
+            proc = subprocess.run(
+                [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+            )
+            out.append(float(proc.stdout.strip().splitlines()[-1]))
+    return out[0], out[1]
+
+
 def bench(quick: bool = False) -> list[dict[str, Any]]:
+    import os
+
     repeats = 5
     n_scans = 300 if quick else 1500
     block = drive_block(n_scans)
-    rows = []
-
-    sec, _ = measure(lambda: build_map(block, filters=DAF), repeats=repeats)
-    rows.append(
-        _row(
-            "maps end to end, offline (DAF + geometry + maps)",
-            n_scans / sec,
-            "scans/s",
-            n_scans * BEAMS / sec,
-            repeats,
-            f"{n_scans} scans of 361 beams as one block; ticks of 0.04 s (the paper's cycle), "
-            "per-beam deskew, height map, eq. (12) and (13) per tick; target >= 5,000",
-        )
-    )
-
     scans = list(block)
-
-    def streaming() -> None:
-        pipe = MapPipeline(None, None, DAF)
-        for scan in scans:
-            pipe.push(scan)
-        pipe.finish()
-
-    sec, _ = measure(streaming, repeats=repeats)
+    mount = Mount()
+    rows = []
+    cold, cached = compile_seconds()
     rows.append(
         _row(
-            "maps end to end, live (one scan per push)",
-            n_scans / sec,
-            "scans/s",
-            n_scans * BEAMS / sec,
-            repeats,
-            "the same log pushed scan by scan: identical map; adds the per-push overhead",
+            "maps kernels: compile (first call, then cached)",
+            cold,
+            "s",
+            None,
+            1,
+            f"numba, cache=True: {cold:.1f} s compiling in a fresh process with an empty cache, "
+            f"{cached:.2f} s loading the cache in the next; excluded from every rate below",
         )
     )
+
+    def offline(kernels: bool, config: MapConfig | None = None):
+        def run() -> None:
+            pipe = MapPipeline(None, config, DAF, kernels=kernels)
+            pipe.push(block)
+            pipe.finish()
+
+        return run
+
+    def live(kernels: bool):
+        def run() -> None:
+            pipe = MapPipeline(None, None, DAF, kernels=kernels)
+            for scan in scans:
+                pipe.push(scan)
+            pipe.finish()
+
+        return run
 
     coarse = MapConfig(terrain=TerrainConfig(update_period=0.2))
-    sec, _ = measure(lambda: build_map(block, filters=DAF, config=coarse), repeats=repeats)
-    rows.append(
-        _row(
-            "maps end to end, offline, terrain every 0.2 s",
-            n_scans / sec,
+    fns = {
+        "offline": offline(True),
+        "live": live(True),
+        "coarse": offline(True, coarse),
+        "numpy offline": offline(False),
+        "numpy live": live(False),
+        "user numpy": lambda: user_numpy_map(block, mount),
+        "user open3d": lambda: user_open3d_map(block, mount),
+        "floor": lambda: numpy_floor(block, mount),
+    }
+    sec, loads = measure_interleaved(fns, repeats)
+    rate = {name: n_scans / s for name, s in sec.items()}
+    load_note = "load " + ", ".join(f"{v[0]:.1f}" for v in loads)
+
+    def vs(name: str) -> dict[str, float]:
+        return {
+            "user numpy": rate[name] / rate["user numpy"],
+            "Open3D + numpy": rate[name] / rate["user open3d"],
+            "numpy floor": rate[name] / rate["floor"],
+        }
+
+    def ratios(name: str) -> str:
+        return ", ".join(f"{v:.2f}× {k}" for k, v in vs(name).items())
+
+    described = [
+        ("offline", "maps end to end, offline (DAF + geometry + maps)",
+         f"{n_scans} scans of 361 beams as one block: DAF, per-beam deskew, eq. (7), (12), (13) "
+         "every 0.04 s of data, final analysis; compiled kernels"),
+        ("live", "maps end to end, live (one scan per push)",
+         f"the same log pushed scan by scan, the same map bit for bit; "
+         f"{rate['live'] / rate['offline']:.2f}× offline (target >= 2/3)"),
+        ("coarse", "maps end to end, offline, terrain every 0.2 s",
+         "update_period = 0.2 s (5 Hz map updates) instead of 0.04 s"),
+        ("numpy offline", "maps end to end, offline, numpy reference path",
+         "MapPipeline(kernels=False): the lexsort, tick replay, neighbour index and closed-form "
+         "memory the kernels replace (WORKBENCH_MAPS_KERNELS=0)"),
+        ("numpy live", "maps end to end, live, numpy reference path",
+         f"kernels=False, one scan per push; {rate['numpy live'] / rate['numpy offline']:.2f}× "
+         "its offline"),
+        ("user numpy", "user's plain numpy map (transform all, max-grid, Sobel, threshold)",
+         "eq. (1)–(5) broadcast per scan (no deskew, no filter), np.maximum.at grid, "
+         "scipy Sobel, > 4 cm"),
+        ("user open3d", "user's Open3D transform per scan + numpy grid and Sobel",
+         "per scan a PointCloud of the scan plane, transform(pose · eq. 2), np.asarray; "
+         "then the same grid and Sobel"),
+        ("floor", "bare numpy passes over the same arrays (a floor for numpy)",
+         "coefficients per scan x per beam, 3 multiply-adds, cell index, one scatter "
+         "(no max), one 3x3 filter: less than any map"),
+    ]  # fmt: skip
+    for key, name, note in described:
+        row = _row(
+            name,
+            rate[key],
             "scans/s",
-            n_scans * BEAMS / sec,
+            rate[key] * BEAMS,
             repeats,
-            "update_period = 0.2 s (5 Hz map updates) instead of 0.04 s",
+            f"{note}; {ratios(key)}; {load_note}",
         )
-    )
+        row["vs"] = vs(key)
+        row["load_average"] = loads
+        rows.append(row)
 
     from workbench.filters import apply_chain
     from workbench.geometry import scan_to_world
-
-    mount = Mount()
 
     def height_map_only() -> None:
         keep = apply_chain(block, DAF, mount=mount)
@@ -171,15 +391,16 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
             ok = keep[a : a + 256] & np.isfinite(part.ranges)
             hm.add_points(xyz[ok], part.beam_times()[ok])
 
-    sec, _ = measure(height_map_only, repeats=repeats)
+    sec1, _ = measure(height_map_only, repeats=repeats)
     rows.append(
         _row(
-            "DAF + geometry + height map (no terrain)",
-            n_scans / sec,
+            "DAF + geometry + height map (no terrain, numpy)",
+            n_scans / sec1,
             "scans/s",
-            n_scans * BEAMS / sec,
+            n_scans * BEAMS / sec1,
             repeats,
-            "DAF batch, scan_to_world and HeightMap.add_points in blocks of 256 scans",
+            "DAF batch, scan_to_world and HeightMap.add_points in blocks of 256 scans; "
+            f"load {os.getloadavg()[0]:.1f}",
         )
     )
 
@@ -194,13 +415,13 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
         def add(aggregate: str = aggregate) -> None:
             HeightMap(aggregate=aggregate).add_points(xyz, times)
 
-        sec, _ = measure(add, repeats=repeats)
+        sec1, _ = measure(add, repeats=repeats)
         rows.append(
             _row(
                 f"height map add_points ({aggregate})",
-                n_pts / sec,
+                n_pts / sec1,
                 "points/s",
-                n_pts / sec,
+                n_pts / sec1,
                 repeats,
                 f"{n_pts} points (256 scans) over 4 m x 5 m into a fresh tiled map",
             )
@@ -215,7 +436,8 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
             "MB",
             None,
             1,
-            f"height map + obstacle memory tiles after each sixth of the drive (circle of 4 m "
+            f"height map + obstacle memory tiles + the pipeline's ring buffers and scratch after "
+            f"each sixth of the drive (circle of 4 m "
             f"radius at 0.25 m/s, 100 s a lap): {', '.join(f'{v:.1f}' for v in loop)} MB "
             "— flat after the first lap: bounded by the area seen, not the duration",
         )

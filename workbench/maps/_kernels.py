@@ -256,11 +256,11 @@ def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
 # -- eq. (12) at one cell ------------------------------------------------------------------------
 
 
-@njit(cache=True)
-def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals):
-    """The (P, P) surface heights around cell (m, n) (P = 2·radius + 3), row-major, NaN unknown:
-    heights of cells with at least `min_hits` points. Inside one tile by offsets, across tiles
-    by lookups."""
+@njit(cache=True, inline="always")
+def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known):
+    """The (P, P) surface around cell (m, n) (P = 2·radius + 3), row-major: `vals` the heights of
+    cells with at least `min_hits` points and 0 elsewhere, `known` 1.0 / 0.0. Inside one tile by
+    offsets, across tiles by lookups."""
     half = radius + 1
     p = 2 * half + 1
     t = np.int64(1) << bits
@@ -272,7 +272,9 @@ def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, 
             row = base + i * t
             for j in range(p):
                 f = row + j
-                vals[i * p + j] = height[f] if hits[f] >= min_hits else np.nan
+                ok = hits[f] >= min_hits
+                vals[i * p + j] = height[f] if ok else 0.0
+                known[i * p + j] = 1.0 if ok else 0.0
         return
     last_key, last_slot = _tile_key(m >> bits, n >> bits), slot
     for i in range(p):
@@ -283,58 +285,75 @@ def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, 
             if key != last_key:
                 last_key = key
                 last_slot = _find(keys, slots, key)
-            if last_slot < 0:
-                vals[i * p + j] = np.nan
-            else:
+            ok = False
+            f = 0
+            if last_slot >= 0:
                 f = last_slot * size + ((mm & tmask) << bits) + (nn & tmask)
-                vals[i * p + j] = height[f] if hits[f] >= min_hits else np.nan
+                ok = hits[f] >= min_hits
+            vals[i * p + j] = height[f] if ok else 0.0
+            known[i * p + j] = 1.0 if ok else 0.0
 
 
-@njit(cache=True)
-def _step_metric(vals, radius, weights, least):
-    """`gradient_at` (metric) of one patch: `fill_gaps_at` then max |A − centre| over 3×3."""
+@njit(cache=True, inline="always")
+def _step_metric(vals, known, radius, weights, least):
+    """`gradient_at` (metric) of one patch: max |A − centre| over the 3×3, the holes filled by
+    `fill_gaps_at` (eq. 11 normalised over the known cells; the known weight summed tap by tap as
+    there, the weighted heights in tap order where the reference uses a matrix product)."""
     p = 2 * radius + 3
     centre = vals[(radius + 1) * p + radius + 1]
     g = 0.0
     span = 2 * radius + 1
     for qa in range(3):
         for qb in range(3):
-            v = vals[(radius + qa) * p + radius + qb]
-            if not math.isfinite(v):
-                # eq. (11) normalised over the known cells around the hole
+            q = (radius + qa) * p + radius + qb
+            if known[q] != 0.0:
+                v = vals[q]
+            else:
                 num = 0.0
                 den = 0.0
                 for ti in range(span):
+                    row = (qa + ti) * p + qb
                     for tj in range(span):
-                        u = vals[(qa + ti) * p + qb + tj]
-                        if math.isfinite(u):
-                            wt = weights[ti * span + tj]
-                            num += wt * u
-                            den += wt
-                if den >= least and den > 0:
-                    v = num / den
-                else:
+                        wt = weights[ti * span + tj]
+                        num += wt * vals[row + tj]
+                        den += wt * known[row + tj]
+                if not (den >= least and den > 0):
                     continue
+                v = num / den
             d = abs(v - centre)
             if d > g:
                 g = d
     return g
 
 
-@njit(cache=True)
-def _step_paper(vals, radius, quantum):
+@njit(cache=True, inline="always")
+def _step_paper(vals, known, radius, quantum):
     """`gradient_at` (paper) of one patch: quantised heights, unknown = 0, in metres."""
     p = 2 * radius + 3
     ac = math.floor(vals[(radius + 1) * p + radius + 1] / quantum + _QUANTISE_EPS)
     g = 0.0
     for qa in range(3):
         for qb in range(3):
-            v = vals[(radius + qa) * p + radius + qb]
-            a = math.floor(v / quantum + _QUANTISE_EPS) if math.isfinite(v) else 0.0
+            q = (radius + qa) * p + radius + qb
+            a = math.floor(vals[q] / quantum + _QUANTISE_EPS) if known[q] != 0.0 else 0.0
             d = abs(a - ac)
             if d > g:
                 g = d
     return g * quantum
+
+
+@njit(cache=True, inline="always")
+def _decide(
+    height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known, mode,
+    weights, least, quantum, threshold,
+):  # fmt: skip
+    """Eq. (12)'s obstacle test at cell (m, n) on the map as it stands (`is_obstacle` of
+    `gradient_at`)."""
+    _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known)
+    if mode == 0:
+        return _step_metric(vals, known, radius, weights, least) > threshold
+    g = _step_paper(vals, known, radius, quantum)
+    return np.rint(g / quantum) > threshold / quantum + 1e-9
 
 
 # -- eq. (13): forgetting --------------------------------------------------------------------------
@@ -444,6 +463,7 @@ def map_scans(
         return n_missing
     p = 2 * radius + 3
     vals = np.empty(p * p)
+    known = np.empty(p * p)
     r = a
     while r < b:
         tick = kin[r, 9]
@@ -519,12 +539,16 @@ def map_scans(
             if hits[flat] < min_hits:
                 continue
             slot = flat >> (2 * bits)
-            _patch(height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius, vals)
-            if mode == 0:
-                obstacle = _step_metric(vals, radius, weights, least) > threshold
+            if radius == 1:  # the default, with constant loop bounds (unrolled)
+                obstacle = _decide(
+                    height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, 1, vals,
+                    known, mode, weights, least, quantum, threshold,
+                )  # fmt: skip
             else:
-                g = _step_paper(vals, radius, quantum)
-                obstacle = np.rint(g / quantum) > threshold / quantum + 1e-9
+                obstacle = _decide(
+                    height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius,
+                    vals, known, mode, weights, least, quantum, threshold,
+                )  # fmt: skip
             key = _tile_key(m >> bits, n >> bits)
             if key != last_mkey:
                 last_mkey = key
@@ -545,111 +569,119 @@ def map_scans(
 # -- the final dense analysis: eq. (11) and (12) on a window ------------------------------------
 
 
+@njit(cache=True, inline="always")
+def _correlate_at(values, known, weights, r, i, j):
+    """(Σ w·values, Σ w·known) over the (2r+1)² window around (i, j), the taps in row-major
+    order: `scipy.ndimage.correlate`'s sums in its order (unknown cells add 0, as there).
+    `known` is 0/1 (bool), `values` 0 where unknown: no branch per tap."""
+    span = 2 * r + 1
+    num = 0.0
+    den = 0.0
+    for ti in range(span):
+        for tj in range(span):
+            wt = weights[ti * span + tj]
+            q = known[i + ti - r, j + tj - r]
+            num += values[i + ti - r, j + tj - r] * q * wt
+            den += q * wt
+    return num, den
+
+
+@njit(cache=True, inline="always")
+def _sums(values, known, weights, r, i, j):
+    if r == 1:  # the default, with constant loop bounds (unrolled)
+        return _correlate_at(values, known, weights, 1, i, j)
+    return _correlate_at(values, known, weights, r, i, j)
+
+
 @njit(cache=True)
-def dense_terrain(padded, hits, radius, pad, min_hits, weights, least, total, mode, quantum):
+def dense_terrain(
+    heights, values, known, seen, radius, pad, weights, least, total, mode, quantum, refill
+):  # fmt: skip
     """The dense layers `analysis.analyse` derives from the height map, in one pass: the smoothed
     heights (eq. 11: `smooth` of the heights, normalised, or the paper's) and the gradient (eq.
     12: `gradient` of `fill_gaps(seen heights, smooth(seen heights))`, or of the quantised seen
-    heights) — each smoothing only where it is read.
+    heights), the second smoothing only at the holes near a hit cell, where it is read.
 
     Parameters
     ----------
-    padded : (H + 2·pad + 2·radius, W + 2·pad + 2·radius) float64 — heights (m, NaN unknown)
-        around the (H, W) window, as `analyse` reads them (`HeightMap.to_layers` of the window
-        grown by `pad`, plus the smoothing radius).
-    hits : same shape, int32 — hits per cell.
+    heights : (H + 2·pad + 2·radius, W + 2·pad + 2·radius) float64 — the heights (m, NaN
+        unknown) around the (H, W) window, as `analyse` reads them (`HeightMap.to_layers` of the
+        window grown by `pad`, plus the smoothing radius).
+    values : same shape, float64 — what eq. (11) sums: the heights (paper: the quantised heights
+        × quantum), 0 where unknown.
+    known : same shape, bool — a finite height (a hit cell).
+    seen : same shape, bool — a cell eq. (12) sees (at least min_hits hits); with `refill`,
+        only inside the window grown by `pad` (the reference smooths the seen heights on that
+        array, beyond it unknown) and the holes are filled from the seen cells alone (min_hits
+        > 1); without, from the smoothed layer's sums.
     radius, weights (row-major (2R+1)²), least (= min_weight · total), total : eq. (11).
-    pad : int — the margin `analyse` computes the gradient in (2).
-    min_hits : cells with fewer hits are unknown to eq. (12). mode : 0 metric, 1 paper.
+    pad : int — the margin `analyse` computes the gradient in (2). mode : 0 metric, 1 paper.
 
     Returns
     -------
     smoothed, gradient : (H, W) float64 — the window's `height_smoothed` and `gradient` layers;
-    the same numbers as the reference (the sums taken in `scipy.ndimage.correlate`'s order).
+    the same numbers as the reference, bit for bit (the sums taken in
+    `scipy.ndimage.correlate`'s order, x·1 and x·0 exact).
     """
     r = radius
-    span = 2 * r + 1
-    h_all, w_all = padded.shape
-    off = r + pad  # the window's first row/column in `padded`
+    h_all, w_all = values.shape
+    off = r + pad  # the window's first row/column in `values`
     hh, ww = h_all - 2 * off, w_all - 2 * off
     smoothed = np.full((hh, ww), np.nan)
-    gradient = np.full((hh, ww), np.nan)
-    # the heights eq. (12) sees over the window and one cell around it (the 3×3)
+    # the heights eq. (12) sees over the window and the ring around it (its 3×3)
     fh, fw = hh + 2, ww + 2
     filled = np.full((fh, fw), np.nan)
     for i in range(fh):
         pi = off - 1 + i
+        ring_i = i == 0 or i == fh - 1
         for j in range(fw):
             pj = off - 1 + j
-            seen = hits[pi, pj] >= min_hits
-            if mode == 1:
-                if seen:
-                    filled[i, j] = padded[pi, pj]
+            inner = not (ring_i or j == 0 or j == fw - 1)
+            hole = not seen[pi, pj]
+            if not hole:
+                filled[i, j] = heights[pi, pj]
+            elif mode == 1 and not inner:
                 continue
-            if seen:
-                filled[i, j] = padded[pi, pj]
+            if not inner and not hole:
                 continue
-            # a hole: smooth(seen heights) over the window grown by `pad` (beyond it unknown)
-            num = 0.0
-            den = 0.0
-            for ti in range(span):
-                qi = pi + ti - r
-                for tj in range(span):
-                    qj = pj + tj - r
-                    if qi < r or qi >= h_all - r or qj < r or qj >= w_all - r:
-                        continue
-                    if hits[qi, qj] >= min_hits:
-                        wt = weights[ti * span + tj]
-                        num += padded[qi, qj] * wt
-                        den += wt
+            # eq. (11) over every hit cell: the smoothed layer (the gap filling at min_hits 1)
+            num, den = _sums(values, known, weights, r, pi, pj)
+            if inner:
+                if mode == 1:
+                    smoothed[i - 1, j - 1] = num / total
+                elif (known[pi, pj] or den >= least) and den > 0:
+                    smoothed[i - 1, j - 1] = num / den
+            if not hole or mode == 1 or not den > 0:
+                continue
+            if refill:  # smooth(seen heights): the same sums over the seen cells only
+                num, den = _sums(values, seen, weights, r, pi, pj)
             if den >= least and den > 0:
                 filled[i, j] = num / den
+    # eq. (12): the largest 3×3 step (paper: in whole quanta, unknown = 0)
+    gradient = np.full((hh, ww), np.nan)
     for i in range(hh):
-        pi = off + i
         for j in range(ww):
-            pj = off + j
-            # the smoothed layer: eq. (11) over every hit cell
-            num = 0.0
-            den = 0.0
-            for ti in range(span):
-                for tj in range(span):
-                    v = padded[pi + ti - r, pj + tj - r]
-                    wt = weights[ti * span + tj]
-                    if mode == 1:
-                        if math.isfinite(v):
-                            num += (math.floor(v / quantum + _QUANTISE_EPS) * quantum) * wt
-                    elif math.isfinite(v):
-                        num += v * wt
-                        den += wt
-            if mode == 1:
-                smoothed[i, j] = num / total
-            elif (math.isfinite(padded[pi, pj]) or den >= least) and den > 0:
-                smoothed[i, j] = num / den
-            # eq. (12)
             c = filled[i + 1, j + 1]
             if not math.isfinite(c):
                 continue
             if mode == 1:
-                ac = math.floor(c / quantum + _QUANTISE_EPS)
-                hi = ac
-                lo = ac
-                for di in range(3):
-                    for dj in range(3):
-                        u = filled[i + di, j + dj]
-                        au = math.floor(u / quantum + _QUANTISE_EPS) if math.isfinite(u) else 0.0
-                        hi = max(hi, au)
-                        lo = min(lo, au)
-                gradient[i, j] = max(hi - ac, ac - lo) * quantum
-            else:
-                hi = c
-                lo = c
-                for di in range(3):
-                    for dj in range(3):
-                        u = filled[i + di, j + dj]
-                        if math.isfinite(u):
-                            hi = max(hi, u)
-                            lo = min(lo, u)
-                gradient[i, j] = max(hi - c, c - lo)
+                c = math.floor(c / quantum + _QUANTISE_EPS)
+            hi = c
+            lo = c
+            for di in range(3):
+                for dj in range(3):
+                    u = filled[i + di, j + dj]
+                    if math.isfinite(u):
+                        if mode == 1:
+                            u = math.floor(u / quantum + _QUANTISE_EPS)
+                    elif mode == 1:
+                        u = 0.0
+                    else:
+                        continue
+                    hi = max(hi, u)
+                    lo = min(lo, u)
+            step = max(hi - c, c - lo)
+            gradient[i, j] = step * quantum if mode == 1 else step
     return smoothed, gradient
 
 
@@ -687,8 +719,9 @@ def compile_all() -> float:
             np.empty((2 * beams, 3), np.int64), np.zeros(size, np.uint8), np.empty(4, np.int64),
             np.zeros(4, np.int64),
         )  # fmt: skip
-    heights = np.zeros((7, 7))
-    dense_terrain(heights, np.ones((7, 7), np.int32), 1, 2, 1, weights, 1.2, 9.0, 0, 0.02)
+    heights, cells = np.zeros((7, 7)), np.ones((7, 7), bool)
+    for mode in (0, 1):
+        dense_terrain(heights, heights, cells, cells, 1, 2, weights, 1.2, 9.0, mode, 0.02, True)
     return time.perf_counter() - start
 
 
