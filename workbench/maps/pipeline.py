@@ -335,9 +335,8 @@ class MapPipeline:
 
     def _map_compiled(self, info: UpdateInfo, *, final: bool) -> None:
         mapper = self._mapper
-        scans, counts = mapper.map(final=final)
+        scans, (points, ticks, observed, obstacles) = mapper.map(final=final)
         if scans:
-            points, ticks, observed, obstacles = (int(c) for c in counts)
             self.height_map.n_points += points
             for target in (info, self.stats):
                 target.scans_mapped += scans

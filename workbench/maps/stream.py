@@ -127,17 +127,33 @@ class TickMapper:
         n = block.n_scans
         if self.angles is None:
             self.start(block)
-        self._room(n)
-        rows = self.kin[self.n_in - self.k0 : self.n_in - self.k0 + n]
+        if self.n_in + n - self.k0 > self.kin.shape[0]:
+            self._room(n)
+        i = self.n_in - self.k0
+        pose = block.pose
+        if n == 1:  # one scan per push: scalars, no temporaries
+            row = self.kin[i]
+            t = float(block.t[0])
+            row[0], row[1], row[2] = t, block.pan[0], block.tilt[0]
+            if pose is None:
+                row[3:9] = 0.0
+            else:
+                row[3:9] = pose[0]
+                if pose[0, 4] != 0.0 or pose[0, 5] != 0.0:
+                    corrected_roll(pose[:, 4], pose[:, 5])  # refuses a non-physical pair
+            row[9] = math.floor((t - self.t_first) / self.period) if self.period > 0 else self.n_in
+            self.n_in += 1
+            return
+        rows = self.kin[i : i + n]
         rows[:, 0] = block.t
         rows[:, 1] = block.pan
         rows[:, 2] = block.tilt
-        if block.pose is None:
+        if pose is None:
             rows[:, 3:9] = 0.0
         else:
-            rows[:, 3:9] = block.pose
-            if block.pose[:, 4:].any():  # eq. (6) refuses a non-physical inclinometer pair
-                corrected_roll(block.pose[:, 4], block.pose[:, 5])
+            rows[:, 3:9] = pose
+            if pose[:, 4:].any():  # eq. (6) refuses a non-physical inclinometer pair
+                corrected_roll(pose[:, 4], pose[:, 5])
         if self.period > 0:
             rows[:, 9] = np.floor((block.t - self.t_first) / self.period)
         else:
@@ -148,15 +164,22 @@ class TickMapper:
         """Filtered scans (the chain's output, in stream order): the ranges to map, NaN where a
         reading is not mapped (no echo, dropped by the chain, beyond range_max)."""
         a = self.n_filtered - self.k0
-        dst = self.ranges[a : a + out.n_scans]
-        ranges = out.ranges
-        with np.errstate(invalid="ignore"):
-            valid = ranges <= self.range_max
-        if out.keep is not None:
-            valid &= out.keep
-        dst.fill(np.nan)
-        np.copyto(dst, ranges, where=valid)
-        self.n_filtered += out.n_scans
+        n = out.n_scans
+        dst = self.ranges[a : a + n]
+        ranges, keep = out.ranges, out.keep
+        if self.range_max < math.inf:
+            with np.errstate(invalid="ignore"):
+                valid = ranges <= self.range_max
+            if keep is not None:
+                valid &= keep
+            dst.fill(np.nan)
+            np.copyto(dst, ranges, where=valid)
+        elif keep is None:
+            dst[:] = ranges  # NaN (no echo) stays NaN
+        else:
+            dst.fill(np.nan)
+            np.copyto(dst, ranges, where=keep)
+        self.n_filtered += n
 
     # -- mapping -------------------------------------------------------------------------------
     def ready(self, *, final: bool) -> int:
@@ -164,19 +187,26 @@ class TickMapper:
         f0, f1 = self.n_mapped, self.n_filtered
         if final or f1 == f0:
             return f1
-        ticks = self.kin[f0 - self.k0 : f1 - self.k0, 9]
-        row = (f1 if f1 < self.n_in else self.n_in - 1) - self.k0
-        limit = self.kin[row, 9]
-        if ticks[-1] < limit:
+        kin, k0 = self.kin, self.k0
+        limit = kin[(f1 if f1 < self.n_in else self.n_in - 1) - k0, 9]
+        if kin[f1 - 1 - k0, 9] < limit:
             return f1
-        return f0 + int(np.searchsorted(ticks, limit, side="left"))
+        if f1 - f0 <= 4:  # the live case: a scan or two
+            stop = f0
+            while stop < f1 and kin[stop - k0, 9] < limit:
+                stop += 1
+            return stop
+        return f0 + int(np.searchsorted(kin[f0 - k0 : f1 - k0, 9], limit, side="left"))
 
-    def map(self, *, final: bool) -> tuple[int, np.ndarray]:
-        """Map every complete tick; returns (scans mapped, counts added: points, ticks, cells
+    def map(self, *, final: bool) -> tuple[int, tuple[int, int, int, int]]:
+        """Map every complete tick; returns (scans mapped, what was added: points, ticks, cells
         observed, obstacle observations)."""
         stop = self.ready(final=final)
         start = self.n_mapped
-        before = self.counts.copy()
+        if stop == start:
+            return 0, (0, 0, 0, 0)
+        counts = self.counts
+        before = (int(counts[0]), int(counts[1]), int(counts[2]), int(counts[3]))
         a = start
         while a < stop:
             b = min(stop, a + CHUNK_SCANS)
@@ -188,7 +218,12 @@ class TickMapper:
             self._call(a - self.k0, b - self.k0, n_rows)
             a = b
         self.n_mapped = stop
-        return stop - start, self.counts - before
+        return stop - start, (
+            int(counts[0]) - before[0],
+            int(counts[1]) - before[1],
+            int(counts[2]) - before[2],
+            int(counts[3]) - before[3],
+        )
 
     def _scratch(self, rows: int) -> None:
         readings = rows * self.ranges.shape[1]
@@ -203,9 +238,14 @@ class TickMapper:
 
     def _call(self, a: int, b: int, n_rows: int) -> None:
         hm, mem = self.height_map, self.memory
-        self._scratch(b - a)
         while True:
             data = hm.grid.data
+            if (
+                (b - a) * self.ranges.shape[1] > self._pts.shape[0]
+                or self._row_ptr.size <= b - a
+                or self._mark.size < data["height"].size  # tiles made elsewhere, too
+            ):
+                self._scratch(b - a)
             hm_keys, hm_slots = hm.grid.directory()
             mem_keys, mem_slots = mem.grid.directory()
             mean = hm.aggregate == "mean"
@@ -223,7 +263,6 @@ class TickMapper:
                 cells = self._missing[:status] << (2 * hm.grid.bits)
                 hm.grid.index(cells, create=True)
                 mem.grid.index(cells, create=True)
-                self._scratch(b - a)
             elif status == -2:
                 self._missing = np.empty(4 * self._missing.size, np.int64)
             else:  # beyond the grid's reach: the TileGrid's own error
@@ -232,8 +271,9 @@ class TickMapper:
                 hm.grid.keys(m, n)
                 msg = "TickMapper: a point beyond the grid's reach"  # pragma: no cover
                 raise ValueError(msg)  # pragma: no cover
-        if not math.isnan(self.clock[0]):
-            mem.t0 = float(self.clock[0])
+        t0 = float(self.clock[0])
+        if t0 == t0:  # started
+            mem.t0 = t0
         mem.forgettings = int(self.clock[1])
 
     @property
