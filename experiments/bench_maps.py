@@ -183,16 +183,22 @@ def _turret_matrices(pan: np.ndarray, tilt: np.ndarray, mount: Mount) -> np.ndar
     return out
 
 
-def user_open3d_map(block: ScanBlock, mount: Mount, cell: float = 0.03) -> np.ndarray:
-    """A user's Open3D map: the 4 × 4 of every scan (pose · eq. 2) at once, then per scan the
-    scan-plane points into a `PointCloud`, one ``transform``, back to numpy; then
-    `_user_grid_sobel`."""
+def user_open3d_map(
+    block: ScanBlock, mount: Mount, cell: float = 0.03, *, batched: bool = False
+) -> np.ndarray:
+    """A user's Open3D map: per scan, the scan-plane points into a `PointCloud`, one
+    ``transform`` by the scan's 4 × 4 (pose · eq. 2), back to numpy; then `_user_grid_sobel`.
+
+    The 4 × 4s come from `geometry.pose_matrix` and `geometry.tilt_to_robot_matrix` in the loop
+    (as a user writes it), or with `batched` all at once before it (a tuned user)."""
     import open3d as o3d
 
-    from workbench.geometry import pose_matrix
+    from workbench.geometry import pose_matrix, tilt_to_robot_matrix
 
     cl, sl = np.cos(block.angles), np.sin(block.angles)
-    transforms = pose_matrix(block.poses()) @ _turret_matrices(block.pan, block.tilt, mount)
+    poses = block.poses()
+    if batched:
+        transforms = pose_matrix(poses) @ _turret_matrices(block.pan, block.tilt, mount)
     parts = []
     for i in range(block.n_scans):
         rho = block.ranges[i]
@@ -201,7 +207,12 @@ def user_open3d_map(block: ScanBlock, mount: Mount, cell: float = 0.03) -> np.nd
         plane[:, 0] = rho[ok] * cl[ok]
         plane[:, 1] = rho[ok] * sl[ok]
         cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(plane))
-        cloud.transform(transforms[i])
+        if batched:
+            cloud.transform(transforms[i])
+        else:
+            cloud.transform(
+                pose_matrix(poses[i]) @ tilt_to_robot_matrix(block.pan[i], block.tilt[i], mount)
+            )
         parts.append(np.asarray(cloud.points))
     return _user_grid_sobel(np.concatenate(parts), cell)
 
@@ -325,6 +336,7 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
         "numpy live": live(False),
         "user numpy": lambda: user_numpy_map(block, mount),
         "user open3d": lambda: user_open3d_map(block, mount),
+        "user open3d batched": lambda: user_open3d_map(block, mount, batched=True),
         "floor": lambda: numpy_floor(block, mount),
     }
     sec, loads = measure_interleaved(fns, repeats)
@@ -335,6 +347,7 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
         return {
             "user numpy": rate[name] / rate["user numpy"],
             "Open3D + numpy": rate[name] / rate["user open3d"],
+            "Open3D + numpy, batched 4x4": rate[name] / rate["user open3d batched"],
             "numpy floor": rate[name] / rate["floor"],
         }
 
@@ -360,8 +373,10 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
          "eq. (1)–(5) broadcast per scan (no deskew, no filter), np.maximum.at grid, "
          "scipy Sobel, > 4 cm"),
         ("user open3d", "user's Open3D transform per scan + numpy grid and Sobel",
-         "per scan a PointCloud of the scan plane, transform(pose · eq. 2), np.asarray; "
-         "then the same grid and Sobel"),
+         "per scan: pose_matrix · tilt_to_robot_matrix, a PointCloud of the scan plane, "
+         "transform, np.asarray; then the same grid and Sobel"),
+        ("user open3d batched", "user's Open3D transform per scan, 4x4s batched, + numpy grid",
+         "as above with every scan's 4x4 computed at once before the loop (a tuned user)"),
         ("floor", "bare numpy passes over the same arrays (a floor for numpy)",
          "coefficients per scan x per beam, 3 multiply-adds, cell index, one scatter "
          "(no max), one 3x3 filter: less than any map"),

@@ -627,61 +627,70 @@ def dense_terrain(
     h_all, w_all = values.shape
     off = r + pad  # the window's first row/column in `values`
     hh, ww = h_all - 2 * off, w_all - 2 * off
-    smoothed = np.full((hh, ww), np.nan)
-    # the heights eq. (12) sees over the window and the ring around it (its 3×3)
-    fh, fw = hh + 2, ww + 2
-    filled = np.full((fh, fw), np.nan)
+    fh, fw = hh + 2, ww + 2  # the window and the ring around it (eq. 12's 3×3 reads it)
+    # eq. (11) over every hit cell, branch-free (vectorised over a row)
+    num = np.empty((fh, fw))
+    den = np.empty((fh, fw))
     for i in range(fh):
-        pi = off - 1 + i
-        ring_i = i == 0 or i == fh - 1
         for j in range(fw):
-            pj = off - 1 + j
-            inner = not (ring_i or j == 0 or j == fw - 1)
-            hole = not seen[pi, pj]
-            if not hole:
-                filled[i, j] = heights[pi, pj]
-            elif mode == 1 and not inner:
-                continue
-            if not inner and not hole:
-                continue
-            # eq. (11) over every hit cell: the smoothed layer (the gap filling at min_hits 1)
-            num, den = _sums(values, known, weights, r, pi, pj)
-            if inner:
-                if mode == 1:
-                    smoothed[i - 1, j - 1] = num / total
-                elif (known[pi, pj] or den >= least) and den > 0:
-                    smoothed[i - 1, j - 1] = num / den
-            if not hole or mode == 1 or not den > 0:
-                continue
-            if refill:  # smooth(seen heights): the same sums over the seen cells only
-                num, den = _sums(values, seen, weights, r, pi, pj)
-            if den >= least and den > 0:
-                filled[i, j] = num / den
-    # eq. (12): the largest 3×3 step (paper: in whole quanta, unknown = 0)
-    gradient = np.full((hh, ww), np.nan)
+            num[i, j], den[i, j] = _sums(values, known, weights, r, off - 1 + i, off - 1 + j)
+    smoothed = np.empty((hh, ww))
     for i in range(hh):
         for j in range(ww):
-            c = filled[i + 1, j + 1]
-            if not math.isfinite(c):
-                continue
+            n_, d_ = num[i + 1, j + 1], den[i + 1, j + 1]
             if mode == 1:
-                c = math.floor(c / quantum + _QUANTISE_EPS)
-            hi = c
-            lo = c
-            for di in range(3):
-                for dj in range(3):
-                    u = filled[i + di, j + dj]
-                    if math.isfinite(u):
-                        if mode == 1:
-                            u = math.floor(u / quantum + _QUANTISE_EPS)
-                    elif mode == 1:
-                        u = 0.0
-                    else:
-                        continue
-                    hi = max(hi, u)
-                    lo = min(lo, u)
+                smoothed[i, j] = n_ / total
+            elif (known[off + i, off + j] or d_ >= least) and d_ > 0:
+                smoothed[i, j] = n_ / d_
+            else:
+                smoothed[i, j] = np.nan
+    # the heights eq. (12) sees: the seen heights, the holes filled by smooth(seen heights)
+    # (at min_hits = 1 the smoothed layer's sums themselves; paper: unfilled)
+    filled = np.empty((fh, fw))
+    for i in range(fh):
+        pi = off - 1 + i
+        for j in range(fw):
+            pj = off - 1 + j
+            if seen[pi, pj]:
+                filled[i, j] = heights[pi, pj]
+                continue
+            filled[i, j] = np.nan
+            if mode == 1 or not den[i, j] > 0:
+                continue
+            n_, d_ = num[i, j], den[i, j]
+            if refill:
+                n_, d_ = _sums(values, seen, weights, r, pi, pj)
+            if d_ >= least and d_ > 0:
+                filled[i, j] = n_ / d_
+    # eq. (12): the largest 3×3 step (paper: in whole quanta, unknown = 0); num and den now
+    # hold what the 3×3 max and min read
+    for i in range(fh):
+        for j in range(fw):
+            v = filled[i, j]
+            ok = math.isfinite(v)
+            if mode == 1:
+                level = math.floor(v / quantum + _QUANTISE_EPS) if ok else 0.0
+                num[i, j] = level
+                den[i, j] = level
+            else:
+                num[i, j] = v if ok else -np.inf
+                den[i, j] = v if ok else np.inf
+    gradient = np.empty((hh, ww))
+    for i in range(hh):
+        for j in range(ww):
+            hi = max(max(max(num[i, j], num[i, j + 1]), max(num[i, j + 2], num[i + 1, j])),
+                     max(max(num[i + 1, j + 1], num[i + 1, j + 2]),
+                         max(max(num[i + 2, j], num[i + 2, j + 1]), num[i + 2, j + 2])))  # fmt: skip
+            lo = min(min(min(den[i, j], den[i, j + 1]), min(den[i, j + 2], den[i + 1, j])),
+                     min(min(den[i + 1, j + 1], den[i + 1, j + 2]),
+                         min(min(den[i + 2, j], den[i + 2, j + 1]), den[i + 2, j + 2])))  # fmt: skip
+            c = num[i + 1, j + 1]
             step = max(hi - c, c - lo)
             gradient[i, j] = step * quantum if mode == 1 else step
+    for i in range(hh):
+        for j in range(ww):
+            if not math.isfinite(filled[i + 1, j + 1]):
+                gradient[i, j] = np.nan
     return smoothed, gradient
 
 

@@ -25,8 +25,9 @@ from workbench.scan import ScanBlock
 
 __all__ = ["TickMapper"]
 
-#: scans per kernel call when many ticks are ready at once (bounds the scratch buffers)
-CHUNK_SCANS = 256
+#: scans per kernel call when many ticks are ready at once: bounds the scratch buffers (fresh
+#: pages cost more than the calls they save)
+CHUNK_SCANS = 32
 
 
 class TickMapper:
