@@ -227,7 +227,8 @@ def test_ring_buffers_compact_and_grow(log):
         assert np.array_equal(got.layers[name], arr, equal_nan=arr.dtype.kind == "f"), name
     mapper = live._mapper
     assert mapper.kin.shape[0] == 64 and mapper.k0 > 600  # compacted, never grown
-    assert one._mapper.kin.shape[0] >= 700
+    assert one._mapper.kin.shape[0] == 64  # grown for the block, given back once mapped
+    assert one._mapper.nbytes < 1_000_000
 
 
 def test_kernel_path_errors_match_the_reference():

@@ -436,7 +436,8 @@ def map_scans(
     clock : (3,) float64 — in/out: the memory's t0 (NaN before the first tick), its
         forgettings, and the data time of the last tick mapped.
     pts, row_ptr, touched, mark, missing : scratch — (≥ readings, 4), (≥ b − a + 1,),
-        (≥ readings, 3) int64, (≥ height.size,) uint8 all zero, (m,) int64.
+        (≥ readings, 3) int64, (≥ height.size / 8,) uint8 all zero (a bit per cell), (m,)
+        int64.
     counts : (4,) int64 — out, added to: points, ticks, cells observed, obstacle observations.
 
     Returns
@@ -524,8 +525,9 @@ def map_scans(
             hits[flat] = h + 1
             if not t <= last_hit[flat]:  # fmax: NaN (never hit) or later
                 last_hit[flat] = t
-            if mark[flat] == 0:
-                mark[flat] = 1
+            bit = np.uint8(1) << np.uint8(flat & 7)
+            if mark[flat >> 3] & bit == 0:
+                mark[flat >> 3] |= bit
                 touched[n_touched, 0] = flat
                 touched[n_touched, 1] = m
                 touched[n_touched, 2] = n
@@ -535,7 +537,7 @@ def map_scans(
         last_mkey, last_mslot = np.int64(-1), np.int64(-1)
         for q in range(n_touched):
             flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
-            mark[flat] = 0
+            mark[flat >> 3] = 0  # (every cell of the byte was touched this tick, or is clear)
             if hits[flat] < min_hits:
                 continue
             slot = flat >> (2 * bits)

@@ -99,8 +99,8 @@ class TickMapper:
         self.beam_time = np.zeros(beams) if bt is None else np.ascontiguousarray(bt, np.float64)
         self.order = np.argsort(self.beam_time, kind="stable").astype(np.int64)
         self.ip[kern.IP_DESKEW] = int(self.deskew)
-        self.kin = np.empty((64, len(kern.KIN_FIELDS)))
-        self.ranges = np.empty((64, beams))
+        self.kin = np.empty((_ROWS, len(kern.KIN_FIELDS)))
+        self.ranges = np.empty((_ROWS, beams))
 
     def _room(self, n: int) -> None:
         """Make room for n more rows: drop rows no longer needed (all but the previous scan of
@@ -122,6 +122,19 @@ class TickMapper:
             ranges = np.empty((cap, self.ranges.shape[1]))
             ranges[:live] = self.ranges[:live]
             self.kin, self.ranges = kin, ranges
+
+    def _shrink(self) -> None:
+        """Give back the rows a large block needed once it is mapped."""
+        keep_from = max(self.n_mapped - 1, self.k0)
+        live = self.n_in - keep_from
+        cap = max(_ROWS, 2 * live)
+        cut = keep_from - self.k0
+        self.kin = _grown(self.kin[cut : cut + live], cap)
+        self.ranges = _grown(self.ranges[cut : cut + live], cap)
+        self.k0 = keep_from
+        if self._pts.shape[0] > CHUNK_SCANS * self.ranges.shape[1]:
+            self._pts = np.empty((0, 4))
+            self._touched = np.empty((0, 3), np.int64)
 
     def record(self, block: ScanBlock) -> None:
         """The kinematics of the scans of `block` (checked by the caller: layout, time order)."""
@@ -219,6 +232,9 @@ class TickMapper:
             self._call(a - self.k0, b - self.k0, n_rows)
             a = b
         self.n_mapped = stop
+        needed = self.n_in - max(self.n_mapped - 1, self.k0)
+        if self.kin.shape[0] > 4 * _ROWS and needed < self.kin.shape[0] // 8:
+            self._shrink()
         return stop - start, (
             int(counts[0]) - before[0],
             int(counts[1]) - before[1],
@@ -234,8 +250,8 @@ class TickMapper:
         if self._row_ptr.size < rows + 1:
             self._row_ptr = np.empty(rows + 1, np.int64)
         pool = self.height_map.grid.data["height"].size
-        if self._mark.size < pool:
-            self._mark = np.zeros(pool, np.uint8)
+        if self._mark.size * 8 < pool:
+            self._mark = np.zeros((pool + 7) // 8, np.uint8)
 
     def _call(self, a: int, b: int, n_rows: int) -> None:
         hm, mem = self.height_map, self.memory
@@ -244,7 +260,7 @@ class TickMapper:
             if (
                 (b - a) * self.ranges.shape[1] > self._pts.shape[0]
                 or self._row_ptr.size <= b - a
-                or self._mark.size < data["height"].size  # tiles made elsewhere, too
+                or self._mark.size * 8 < data["height"].size  # tiles made elsewhere, too
             ):
                 self._scratch(b - a)
             hm_keys, hm_slots = hm.grid.directory()
@@ -293,6 +309,15 @@ class TickMapper:
             )
         )  # fmt: skip
 
+
+def _grown(rows: np.ndarray, capacity: int) -> np.ndarray:
+    out = np.empty((capacity, *rows.shape[1:]), rows.dtype)
+    out[: rows.shape[0]] = rows
+    return out
+
+
+#: rows of the ring buffers to start with (a live stream never needs more)
+_ROWS = 64
 
 _NO_I64 = np.zeros(0, np.int64)
 _NO_I32 = np.zeros(0, np.int32)
