@@ -47,6 +47,7 @@ __all__ = [
     "SENSOR_READINGS_PER_S",
     "discover",
     "format_table",
+    "format_versus",
     "main",
     "measure",
     "reference_sor",
@@ -341,6 +342,38 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def format_versus(rows: Sequence[dict[str, Any]]) -> str:
+    """The rows that carry `vs` (their ratio to other rows of the same run, e.g. the maps against
+    what a user would write) as a second Markdown table: name | median | × sensor rate | one
+    column per compared row | 1-minute load average over the rounds (min–max)."""
+    rows = [r for r in rows if isinstance(r.get("vs"), dict)]
+    if not rows:
+        return ""
+    against = list(dict.fromkeys(k for r in rows for k in r["vs"]))
+    head = ["name", "median", "× sensor rate", *(f"× {k}" for k in against), "load"]
+    body = []
+    for r in rows:
+        loads = [v[0] for v in r.get("load_average") or [] if v]
+        load = f"{min(loads):.1f}–{max(loads):.1f}" if loads else "—"
+        body.append(
+            [
+                r["name"],
+                f"{_num(r['value'])} {r['unit']}",
+                _times(r.get("x_sensor")),
+                *(_times(r["vs"].get(k)) for k in against),
+                load,
+            ]
+        )
+    widths = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
+
+    out = [line(head), "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
+    out.extend(line(b) for b in body)
+    return "\n".join(out)
+
+
 def _git_commit(repo: Path) -> dict[str, Any]:
     try:
         commit = subprocess.run(
@@ -480,11 +513,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         timeout=args.timeout,
     )
     print(format_table(document["rows"]))
+    versus = format_versus(document["rows"])
+    if versus:
+        print("\n" + versus)
     ref = document["reference"]
     print(
         f"\nsensor rate = 361 x 37.5 = {SENSOR_READINGS_PER_S:.0f} readings/s; "
         f"Open3D SOR reference = {_num(ref.get('readings_per_s'))} readings/s ({ref.get('note') or ref.get('error')})"
     )
+    load = document["machine"].get("load_average")
+    if load:
+        print(
+            f"load average at the start: {' '.join(f'{v:.2f}' for v in load)} ({document['machine']['cores']} cores)"
+        )
     failed = [r for r in document["rows"] if "error" in r]
     write_json(args.out, document)
     print(

@@ -465,6 +465,7 @@ def map_scans(
     p = 2 * radius + 3
     vals = np.empty(p * p)
     known = np.empty(p * p)
+    n_points = n_ticks = n_observed = n_obstacles = 0
     r = a
     while r < b:
         tick = kin[r, 9]
@@ -532,7 +533,7 @@ def map_scans(
                 touched[n_touched, 1] = m
                 touched[n_touched, 2] = n
                 n_touched += 1
-            counts[0] += 1
+            n_points += 1
         # eq. (12) and (13) at every cell the tick touched, on the map after the tick
         last_mkey, last_mslot = np.int64(-1), np.int64(-1)
         for q in range(n_touched):
@@ -558,13 +559,17 @@ def map_scans(
             mflat = last_mslot * size + (flat & (size - 1))
             if obstacle:
                 mem[mflat] = min(max(mem[mflat], 0) + increment, cap)
-                counts[3] += 1
+                n_obstacles += 1
             else:
                 mem[mflat] = 0
-            counts[2] += 1
-        counts[1] += 1
+            n_observed += 1
+        n_ticks += 1
         clock[2] = t_tick
         r = e
+    counts[0] += n_points
+    counts[1] += n_ticks
+    counts[2] += n_observed
+    counts[3] += n_obstacles
     return 0
 
 

@@ -329,24 +329,26 @@ class HeightMap:
     # -- reading -----------------------------------------------------------------------------
     def bounds(self) -> tuple[int, int, int, int] | None:
         """(m0, m1, n0, n1): the tight cell range [m0, m1) × [n0, n1) of all hit cells."""
-        lo_m = lo_n = None
-        hi_m = hi_n = None
-        t = self.grid.tile
-        for (tm, tn), slot in self.grid.items():
-            hit = self.grid.view("hits", slot) > 0
-            rows = np.flatnonzero(hit.any(axis=1))
-            if rows.size == 0:
-                continue
-            cols = np.flatnonzero(hit.any(axis=0))
-            a0, a1 = tm * t + int(rows[0]), tm * t + int(rows[-1]) + 1
-            b0, b1 = tn * t + int(cols[0]), tn * t + int(cols[-1]) + 1
-            lo_m = a0 if lo_m is None else min(lo_m, a0)
-            hi_m = a1 if hi_m is None else max(hi_m, a1)
-            lo_n = b0 if lo_n is None else min(lo_n, b0)
-            hi_n = b1 if hi_n is None else max(hi_n, b1)
-        if lo_m is None:
+        grid = self.grid
+        if grid.n_tiles == 0:
             return None
-        return (lo_m, hi_m, lo_n, hi_n)  # type: ignore[return-value]
+        t = grid.tile
+        keys, slots = grid.directory()
+        hit = grid.data["hits"][: grid.n_tiles * grid.size].reshape(grid.n_tiles, t, t)[slots] > 0
+        rows, cols = hit.any(axis=2), hit.any(axis=1)  # (tiles, T) each
+        used = rows.any(axis=1)
+        if not used.any():
+            return None
+        rows, cols, keys = rows[used], cols[used], keys[used]
+        tm, tn = grid.tile_index(keys)
+        first_row, last_row = rows.argmax(axis=1), t - 1 - rows[:, ::-1].argmax(axis=1)
+        first_col, last_col = cols.argmax(axis=1), t - 1 - cols[:, ::-1].argmax(axis=1)
+        return (
+            int((tm * t + first_row).min()),
+            int((tm * t + last_row).max()) + 1,
+            int((tn * t + first_col).min()),
+            int((tn * t + last_col).max()) + 1,
+        )
 
     def heights_at(self, keys: np.ndarray) -> np.ndarray:
         """Heights (m; NaN unknown) at cell keys of any shape."""

@@ -115,9 +115,11 @@ class TileGrid:
         need = len(self.slots) + len(new)
         if need > self._capacity:
             cap = max(need, 2 * self._capacity, 4)
+            used = self._capacity * self.size
             for name, (dt, fill) in self.fields.items():
-                grown = np.full(cap * self.size, fill, dt)
-                grown[: self._capacity * self.size] = self.data[name]
+                grown = np.empty(cap * self.size, dt)  # each page written once
+                grown[:used] = self.data[name]
+                grown[used:] = fill
                 self.data[name] = grown
             self._capacity = cap
         for k in new:
