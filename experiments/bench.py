@@ -406,7 +406,7 @@ def machine_info() -> dict[str, Any]:
     except OSError:
         pass
     versions = {"python": platform.python_version()}
-    for dist in ("numpy", "scipy", "open3d-cpu", "open3d", "turret-workbench"):
+    for dist in ("numpy", "scipy", "numba", "open3d-cpu", "open3d", "turret-workbench"):
         try:
             versions[dist] = version(dist)
         except PackageNotFoundError:
