@@ -230,8 +230,11 @@ def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
     n_missing = 0
     last = -1
     for i in range(k):
-        m = np.int64(math.floor((pts[i, 0] - ax) / cell))
-        n = np.int64(math.floor((pts[i, 1] - ay) / cell))
+        x, y = pts[i, 0], pts[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(pts[i, 2])):
+            continue  # not mapped (as the reference drops rows with a NaN)
+        m = np.int64(math.floor((x - ax) / cell))
+        n = np.int64(math.floor((y - ay) / cell))
         if m < -limit or m >= limit or n < -limit or n >= limit:
             return -1
         key = _tile_key(m >> bits, n >> bits)
@@ -498,7 +501,9 @@ def map_scans(
         for ii in range(p1 - p0):
             i = p0 + ii if ordered else perm[ii]
             x, y, z, t = pts[i, 0], pts[i, 1], pts[i, 2], pts[i, 3]
-            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            if not (
+                math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(t)
+            ):
                 continue
             m = np.int64(math.floor((x - ax) / cell))
             n = np.int64(math.floor((y - ay) / cell))
