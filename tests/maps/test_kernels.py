@@ -289,4 +289,3 @@ def test_the_switch_selects_the_reference_path(monkeypatch, log):
 def test_compile_all_reports_seconds():
     seconds = kern.compile_all()
     assert math.isfinite(seconds) and seconds >= 0
-
