@@ -252,7 +252,8 @@ class MapPipeline:
         mapper = self._mapper
         if mapper is not None:
             mapper.record(block)
-            out = self.chain.push(block)
+            # the `none` chain only masks what the ring buffer masks anyway (NaN, keep)
+            out = block if type(self.chain) is _PassThrough else self.chain.push(block)
             if out is not None and out.n_scans:
                 mapper.store(out)
             self._map_compiled(info, final=False)
