@@ -248,7 +248,12 @@ def test_map_window_and_range_max_options(tmp_path, capsys):
 def test_a_pose_beyond_the_grids_reach_drops_its_points_not_the_map():
     a = drive_log(n_scans=120, boxes=[BOX])
     b = drive_log(n_scans=30, start=(1e8, 0.0), t0=float(a.t[-1]) + 3600.0)  # 100,000 km
-    pipe = MapPipeline(None, None, "none")
+    # the reference path drops and counts such points; the compiled one stops with a clear error
+    with pytest.raises(ValueError, match="beyond"):
+        fast = MapPipeline(None, None, "none", kernels=True)
+        fast.push(ScanBlock.concat([a, b]))
+        fast.finish()
+    pipe = MapPipeline(None, None, "none", kernels=False)
     pipe.push(ScanBlock.concat([a, b]))
     layers = pipe.finish()
     assert pipe.stats.dropped_reach > 0

@@ -189,9 +189,11 @@ class TileGrid:
         need = len(self.slots) + len(new)
         if need > self._capacity:
             cap = max(need, 2 * self._capacity, 4)
+            used = self._capacity * self.size
             for name, (dt, fill) in self.fields.items():
-                grown = np.full(cap * self.size, fill, dt)
-                grown[: self._capacity * self.size] = self.data[name]
+                grown = np.empty(cap * self.size, dt)  # each page written once
+                grown[:used] = self.data[name]
+                grown[used:] = fill
                 self.data[name] = grown
             self._capacity = cap
         for k in new:
@@ -244,6 +246,11 @@ class TileGrid:
             far = self.keys(m[rows] + dm[cols], n[rows] + dn[cols], check=False)
             out[rows, cols] = self.index(far)
         return out
+
+    def directory(self) -> tuple[np.ndarray, np.ndarray]:
+        """(tile keys, ascending; their slots), both (n_tiles,) int64: the lookup a compiled
+        kernel searches. Read-only by contract; replaced (not updated) when tiles are created."""
+        return self._sorted_keys, self._sorted_slots
 
     def local(self, keys: np.ndarray) -> np.ndarray:
         """Flat index of each key inside its tile."""
