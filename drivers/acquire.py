@@ -446,7 +446,8 @@ class Acquisition:
             )
         elif via == "pty":
             with self._pty_blocks() as raw:
-                yield self._rechunk(self._attach_all(raw, sim=True), scans_per_block)
+                # the client's one-scan blocks are joined first: poses and truth per block
+                yield self._attach_all(self._rechunk(raw, scans_per_block), sim=True)
         elif "://" in via:
             from drivers.sources import open_source
 

@@ -3,6 +3,9 @@
 The simulator implements it (ray casting a scene, with the beam model's artifacts); so does a
 range-log player. The virtual LMS291 calls `measure` once per mirror turn with the times and
 angles of the beams that turn measures, so a scene moves between the two turns of a 0.5° scan.
+A source whose readings depend only on each beam's time and angle (and its turn) says so with
+``many_turns = True``: the unpaced device then asks it for many turns in one call (consecutive
+turns in time order), for the same readings in fewer calls.
 """
 
 from __future__ import annotations
@@ -32,7 +35,11 @@ class Measurement:
 
 @runtime_checkable
 class RangeSource(Protocol):
-    """A source of range readings, queried beam by beam in time order."""
+    """A source of range readings, queried beam by beam in time order.
+
+    Optional: ``many_turns = True`` — `measure` accepts the beams of several complete mirror
+    turns at once and answers every beam exactly as one call per turn would.
+    """
 
     def measure(self, times: np.ndarray, angles: np.ndarray) -> Measurement:
         """times : (n,) float64 s (absolute, non-decreasing); angles : (n,) float64 rad λ."""

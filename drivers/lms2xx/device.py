@@ -12,6 +12,13 @@ k/75 s counted from the first request for continuous output; complete scan i of 
 turns n·i … n·i + n − 1 and the source is asked for the times ``i * scan_period + beam_time``
 (`beam_layout`), the same float expression as `ScanBlock.beam_times()` on the client's
 ``t = i * scan_period``. The real-time scan index (config C bit 1) carries i mod 256.
+
+Unpaced, a source that declares ``many_turns = True`` (`drivers.source.RangeSource`: the
+simulator, the room, a range log) is asked for `batch_scans` scans per call: the scans the
+stream will send next (the link-skip rule included), their turns in time order, each beam at
+the same time as one call per turn would ask — so the same readings, the same telegrams, the
+same bytes; only the number of calls changes. Paced output measures each scan when it is due,
+one call per turn, as before.
 """
 
 from __future__ import annotations
@@ -98,7 +105,11 @@ class LMS291Device:
         type_string: str = TYPE_STRING,
         boot_s: float = 1.0,
         history: int = 4096,
+        batch_scans: int = 32,
     ) -> None:
+        if isinstance(batch_scans, bool) or not isinstance(batch_scans, int) or batch_scans < 1:
+            msg = f"VirtualLMS291: batch_scans must be an integer >= 1, got {batch_scans!r}"
+            raise ValueError(msg)
         if power_on_baud not in P.BAUD_CODES:
             msg = f"VirtualLMS291: power_on_baud must be one of {sorted(P.BAUD_CODES)}, got {power_on_baud!r}"
             raise ValueError(msg)
@@ -129,6 +140,10 @@ class LMS291Device:
         self.mode = int(P.Mode.REQUEST)
         self._parser = P.TelegramParser(replies=False)
         self._history_len = history
+        self.batch_scans = batch_scans
+        #: scans measured ahead (unpaced, `batch_scans` at a time): index → ranges, codes, labels
+        self._ahead: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
+        self._ahead_for: tuple[Any, BeamLayout] | None = None  # (source, layout) measured for
         self._sent: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         self._labels: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         # the mirror clock
@@ -191,7 +206,30 @@ class LMS291Device:
             return self._labels.get(scan_index)
 
     # -- the mirror --------------------------------------------------------------------------
-    def _measure_scan(self, i: int) -> np.ndarray:
+    def _measure_scan(self, i: int, upcoming: Callable[[], list[int]] | None = None) -> np.ndarray:
+        """The value words of scan `i`: measured ahead with the scans `upcoming()` lists when the
+        device batches (unpaced, a `many_turns` source), else one source call per turn."""
+        got = self._take_ahead(i)
+        if got is None and upcoming is not None and self._batching():
+            self._measure_ahead(upcoming())
+            got = self._take_ahead(i)
+        ranges, codes, labels = got if got is not None else self._measure_turns(i)
+        self.counters.scans_measured += 1
+        words = P.encode_ranges(
+            ranges, codes, units=self.units, measuring_mode=self._config.measuring_mode
+        )
+        self._remember(self._sent, i, words)
+        if labels is not None:
+            self._remember(self._labels, i, labels)
+        return words
+
+    def _check_measurement(self, m: Any, n: int) -> None:
+        if np.shape(m.ranges) != (n,) or np.shape(m.codes) != (n,):
+            msg = f"range source returned ranges {np.shape(m.ranges)} / codes {np.shape(m.codes)} for {n} beams"
+            raise ValueError(msg)
+
+    def _measure_turns(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Scan `i`, one source call per mirror turn (the device's own clock)."""
         lay = self._layout
         n = lay.n_beams
         ranges = np.empty(n)
@@ -201,23 +239,80 @@ class LMS291Device:
         for turn in range(lay.n_turns):
             sel = np.flatnonzero(lay.turn == turn)
             m = self.source.measure(t_scan + lay.beam_time[sel], lay.angles[sel])
-            if np.shape(m.ranges) != sel.shape or np.shape(m.codes) != sel.shape:
-                msg = f"range source returned ranges {np.shape(m.ranges)} / codes {np.shape(m.codes)} for {sel.size} beams"
-                raise ValueError(msg)
+            self._check_measurement(m, sel.size)
             ranges[sel] = m.ranges
             codes[sel] = m.codes
             if m.labels is not None:
                 if labels is None:
                     labels = np.zeros(n, np.uint8)
                 labels[sel] = m.labels
-        self.counters.scans_measured += 1
-        words = P.encode_ranges(
-            ranges, codes, units=self.units, measuring_mode=self._config.measuring_mode
+        return ranges, codes, labels
+
+    def _batching(self) -> bool:
+        return (
+            not self.paced
+            and self.batch_scans > 1
+            and bool(getattr(self.source, "many_turns", False))
         )
-        self._remember(self._sent, i, words)
-        if labels is not None:
-            self._remember(self._labels, i, labels)
-        return words
+
+    def _take_ahead(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
+        """Scan `i` if it was measured ahead (and still fits the source and layout)."""
+        if not self._ahead:
+            return None
+        source, layout = self._ahead_for or (None, None)
+        if source is not self.source or layout is not self._layout:
+            self._ahead.clear()
+            return None
+        got = self._ahead.pop(i, None)
+        for k in [k for k in self._ahead if k < i]:  # passed by (skipped, or asked out of turn)
+            del self._ahead[k]
+        return got
+
+    def _measure_ahead(self, indices: list[int]) -> None:
+        """Scans `indices` (increasing) in one source call: each scan's turns in time order,
+        each beam at ``i * scan_period + beam_time`` as `_measure_turns` asks."""
+        lay = self._layout
+        n = lay.n_beams
+        order = np.argsort(lay.turn, kind="stable")  # turn 0's beams, then turn 1's, ...
+        k = len(indices)
+        t = np.asarray(indices, dtype=np.int64) * lay.scan_period
+        times = (t[:, None] + lay.beam_time[order][None, :]).ravel()
+        m = self.source.measure(times, np.tile(lay.angles[order], k))
+        self._check_measurement(m, k * n)
+        ranges = np.empty((k, n))
+        codes = np.zeros((k, n), np.uint16)
+        ranges[:, order] = np.reshape(m.ranges, (k, n))
+        codes[:, order] = np.reshape(m.codes, (k, n))
+        labels = None
+        if m.labels is not None:
+            labels = np.zeros((k, n), np.uint8)
+            labels[:, order] = np.reshape(m.labels, (k, n))
+        self._ahead_for = (self.source, self._layout)
+        for r, i in enumerate(indices):
+            self._ahead[i] = (ranges[r], codes[r], None if labels is None else labels[r])
+
+    def _scan_bytes(self) -> int:
+        """Bytes on the link per streamed scan in the current mode and configuration."""
+        lay = self._layout
+        extra = 10 + (2 if self._config.realtime_indices else 0)  # framing, count word, status
+        if self.mode == P.Mode.PARTIAL:
+            return lay.n_turns * extra + 2 * lay.n_beams
+        return extra + 2 * lay.n_beams
+
+    def _upcoming(self, first: int, link_free: float) -> list[int]:
+        """The next `batch_scans` scans the unpaced stream sends from scan `first` on (sent
+        while the link was free from `link_free`): `_produce`'s skip rule, step by step."""
+        period = self._layout.scan_period
+        frame = self._frame_time(self._scan_bytes())
+        out: list[int] = []
+        i = first
+        while len(out) < self.batch_scans:
+            done = (i + 1) * period
+            if not done < link_free - 1e-12:
+                out.append(i)
+                link_free = done + frame
+            i += 1
+        return out
 
     def _remember(
         self, store: collections.OrderedDict[int, np.ndarray], i: int, value: np.ndarray
@@ -256,8 +351,9 @@ class LMS291Device:
         self._link_free = min(self._link_free, self._next_scan * period)
         self.mode = mode
 
-    def _produce(self, wall: float) -> list[tuple[float, bytes]]:
-        """The stream telegrams due by `wall` (paced) or the next one (unpaced): (device time, bytes)."""
+    def _produce(self, wall: float, limit: int = 1) -> list[tuple[float, bytes]]:
+        """The stream telegrams due by `wall` (paced) or the next `limit` (unpaced): (device
+        time, bytes)."""
         out: list[tuple[float, bytes]] = []
         if not self.streaming or self._booting_until is not None:
             return out
@@ -272,8 +368,10 @@ class LMS291Device:
             if done < self._link_free - 1e-12:
                 self.counters.scans_skipped += 1
                 continue
+            free = self._link_free
+            upcoming = None if self.paced else (lambda i=i, free=free: self._upcoming(i, free))
             if self.mode == P.Mode.PARTIAL:
-                words = self._measure_scan(i)
+                words = self._measure_scan(i, upcoming)
                 per = []
                 for turn in range(lay.n_turns):
                     sel = lay.turn == turn
@@ -284,11 +382,11 @@ class LMS291Device:
                     )
                 tel = b"".join(per)
             else:
-                tel = self._b0(self._measure_scan(i), i)
+                tel = self._b0(self._measure_scan(i, upcoming), i)
             self._link_free = done + self._frame_time(len(tel))
             out.append((done, self.faults.corrupt(tel, i)))
             self.counters.telegrams_sent += 1 if self.mode != P.Mode.PARTIAL else lay.n_turns
-            if not self.paced:
+            if not self.paced and len(out) >= limit:
                 break
         return out
 
@@ -431,6 +529,7 @@ class LMS291Device:
         self._link_free = 0.0
         self._request_scan = 0
         self._telegram_index = 0
+        self._ahead.clear()
         boot = self.boot_s if self.paced else 0.0
         self._booting_until = time.monotonic() + boot
 

@@ -153,6 +153,9 @@ class LogRangeSource:
         Beams further than this (rad) from any logged beam read 'no echo'.
     """
 
+    #: every beam is looked up on its own: many mirror turns per call give the same readings
+    many_turns = True
+
     def __init__(
         self, block: ScanBlock, *, loop: bool = True, max_angle_error: float = np.deg2rad(0.3)
     ) -> None:

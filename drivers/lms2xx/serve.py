@@ -31,6 +31,9 @@ __all__ = ["VirtualLMS291"]
 
 log = logging.getLogger(__name__)
 
+#: unpaced: the most bytes put into one write
+_MAX_WRITE = 1 << 16
+
 #: termios speed constant → baud
 _SPEEDS = {
     getattr(termios, f"B{b}"): b
@@ -280,12 +283,12 @@ class VirtualLMS291(LMS291Device):
             if self._booting_until is not None and now >= self._booting_until:
                 self._booting_until = None
                 self._queue.append([now, self._power_on_telegram()])
-            # unpaced, the mirror only turns when somebody listens (no racing ahead while silent)
-            listening = (
-                self._link is not None and len(self._queue) < 2 and now >= self._silent_until
-            )
+            # unpaced, the mirror only turns when somebody listens (no racing ahead while
+            # silent) and stays at most `_ahead_limit` telegrams ahead of the client
+            room = self._ahead_limit() - len(self._queue)
+            listening = self._link is not None and room > 0 and now >= self._silent_until
             if not down and (self.paced or listening):
-                for done, tel in self._produce(now):
+                for done, tel in self._produce(now, limit=max(1, room)):
                     self._enqueue(
                         tel, self._origin + done if self.paced and self._origin is not None else now
                     )
@@ -314,6 +317,10 @@ class VirtualLMS291(LMS291Device):
         if self._link is not None and self._link.fd in readable:
             self._read_link()
         self._blocked = False
+
+    def _ahead_limit(self) -> int:
+        """Unpaced: how many telegrams may wait for the client (two batches of measured scans)."""
+        return max(2, 2 * self.batch_scans)
 
     def _accept(self) -> None:
         assert self._listener is not None
@@ -406,8 +413,16 @@ class VirtualLMS291(LMS291Device):
                 if garbage is not None:
                     self._write_all(garbage, drop_on_block=True)
                 continue
-            pieces = self.faults.pieces(data)
             q.popleft()
+            if not self.paced and not self.split_writes:
+                # unpaced: what is queued behind goes out in the same write (fewer system calls)
+                more = [data]
+                size = len(data)
+                while q and size < _MAX_WRITE and isinstance(q[0][1], bytes | bytearray):
+                    size += len(q[0][1])
+                    more.append(q.popleft()[1])
+                data = b"".join(more) if len(more) > 1 else data
+            pieces = self.faults.pieces(data)
             for k, piece in enumerate(pieces):
                 rest = self._write_all(piece, drop_on_block=self.paced)
                 if rest:

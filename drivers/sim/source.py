@@ -1,8 +1,8 @@
 """The simulator as a `RangeSource`: what each LMS beam measures at its own time (`sim://` is
 `drivers.urlhandler.sim`).
 
-The virtual LMS291 calls `SimSource.measure(times, angles)` once per mirror turn; so does the
-in-process acquisition. Turret angles and robot pose are evaluated at every beam's time (they
+The virtual LMS291 calls `SimSource.measure(times, angles)` once per mirror turn when paced and
+for a batch of scans when unpaced (``many_turns``); the in-process acquisition 64 scans a call. Turret angles and robot pose are evaluated at every beam's time (they
 are deterministic functions of time), and each turn's randomness is keyed by (seed, turn
 index) so the same seed gives bit-identical readings whoever calls and however the calls are
 grouped. Labels and true ranges do not travel over the LMS protocol: the source keeps them
@@ -75,6 +75,9 @@ class SimSource:
     keep_truth : keep every turn's labels and true ranges for `truth()` (on by default).
     nthreads : Open3D ray-casting threads (0 = all cores).
     """
+
+    #: `measure` takes the beams of many mirror turns at once (drivers.source.RangeSource)
+    many_turns = True
 
     def __init__(
         self,
