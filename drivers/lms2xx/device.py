@@ -24,6 +24,7 @@ one call per turn, as before.
 from __future__ import annotations
 
 import collections
+import concurrent.futures
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -38,6 +39,11 @@ from drivers.lms2xx.timing import BeamLayout, beam_layout
 from drivers.source import RangeSource
 
 __all__ = ["BITS_PER_BYTE", "DEFAULT_CONFIG", "TYPE_STRING", "DeviceCounters", "LMS291Device"]
+
+#: one scan measured ahead: ranges, codes, labels (or None)
+_Scan = tuple[np.ndarray, np.ndarray, np.ndarray | None]
+#: scans measured ahead for (source, layout): index → scan
+_Rows = tuple[Any, BeamLayout, dict[int, _Scan]]
 
 TYPE_STRING = "LMS291;S05;V03.10    "  # 21 characters, like 'LMS200;301063;V02.06 '
 #: factory configuration (34 bytes): no blanking, standard sensitivity, real-time indices off,
@@ -142,8 +148,13 @@ class LMS291Device:
         self._history_len = history
         self.batch_scans = batch_scans
         #: scans measured ahead (unpaced, `batch_scans` at a time): index → ranges, codes, labels
-        self._ahead: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
+        self._ahead: dict[int, _Scan] = {}
         self._ahead_for: tuple[Any, BeamLayout] | None = None  # (source, layout) measured for
+        #: the worker measuring the next batch (`serve.VirtualLMS291` while serving) and its job
+        self._executor: concurrent.futures.Executor | None = None
+        self.workers = 0
+        self._pending: collections.deque[tuple[frozenset[int], concurrent.futures.Future[_Rows]]]
+        self._pending = collections.deque()
         self._sent: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         self._labels: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         # the mirror clock
@@ -206,13 +217,27 @@ class LMS291Device:
             return self._labels.get(scan_index)
 
     # -- the mirror --------------------------------------------------------------------------
-    def _measure_scan(self, i: int, upcoming: Callable[[], list[int]] | None = None) -> np.ndarray:
-        """The value words of scan `i`: measured ahead with the scans `upcoming()` lists when the
-        device batches (unpaced, a `many_turns` source), else one source call per turn."""
+    def _measure_scan(
+        self, i: int, upcoming: Callable[[int], list[int]] | None = None
+    ) -> np.ndarray:
+        """The value words of scan `i`. Batching (unpaced, a `many_turns` source), `upcoming(n)`
+        lists the next n scans the stream sends from `i` on: they are measured in one source
+        call, the batch after them ahead of time (on a worker thread while serving). Otherwise
+        one source call per turn."""
+        batching = upcoming is not None and self._batching()
         got = self._take_ahead(i)
-        if got is None and upcoming is not None and self._batching():
-            self._measure_ahead(upcoming())
+        if got is None and batching:
+            assert upcoming is not None
+            self._collect(i)
             got = self._take_ahead(i)
+            if got is None:
+                # with workers: a few scans now (the client waits for them), the rest ahead
+                now = self.batch_scans if self._executor is None else max(1, self.batch_scans // 8)
+                self._store(self._measure_rows(upcoming(now), self._layout))
+                got = self._take_ahead(i)
+        if batching and self._executor is not None and len(self._pending) < self.workers:
+            assert upcoming is not None
+            self._prefetch(i, upcoming)
         ranges, codes, labels = got if got is not None else self._measure_turns(i)
         self.counters.scans_measured += 1
         words = P.encode_ranges(
@@ -230,6 +255,7 @@ class LMS291Device:
 
     def _measure_turns(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Scan `i`, one source call per mirror turn (the device's own clock)."""
+        self._collect()
         lay = self._layout
         n = lay.n_beams
         ranges = np.empty(n)
@@ -255,8 +281,8 @@ class LMS291Device:
             and bool(getattr(self.source, "many_turns", False))
         )
 
-    def _take_ahead(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
-        """Scan `i` if it was measured ahead (and still fits the source and layout)."""
+    def _take_ahead(self, i: int) -> _Scan | None:
+        """Scan `i` if it was measured ahead (for this source and layout)."""
         if not self._ahead:
             return None
         source, layout = self._ahead_for or (None, None)
@@ -268,16 +294,17 @@ class LMS291Device:
             del self._ahead[k]
         return got
 
-    def _measure_ahead(self, indices: list[int]) -> None:
-        """Scans `indices` (increasing) in one source call: each scan's turns in time order,
-        each beam at ``i * scan_period + beam_time`` as `_measure_turns` asks."""
-        lay = self._layout
+    def _measure_rows(self, indices: list[int], lay: BeamLayout) -> _Rows:
+        """Scans `indices` (increasing) of layout `lay` in one source call: each scan's turns
+        in time order, each beam at ``i * scan_period + beam_time`` as `_measure_turns` asks.
+        Touches no device state (it may run on the worker thread)."""
+        source = self.source
         n = lay.n_beams
         order = np.argsort(lay.turn, kind="stable")  # turn 0's beams, then turn 1's, ...
         k = len(indices)
         t = np.asarray(indices, dtype=np.int64) * lay.scan_period
         times = (t[:, None] + lay.beam_time[order][None, :]).ravel()
-        m = self.source.measure(times, np.tile(lay.angles[order], k))
+        m = source.measure(times, np.tile(lay.angles[order], k))
         self._check_measurement(m, k * n)
         ranges = np.empty((k, n))
         codes = np.zeros((k, n), np.uint16)
@@ -287,9 +314,49 @@ class LMS291Device:
         if m.labels is not None:
             labels = np.zeros((k, n), np.uint8)
             labels[:, order] = np.reshape(m.labels, (k, n))
-        self._ahead_for = (self.source, self._layout)
-        for r, i in enumerate(indices):
-            self._ahead[i] = (ranges[r], codes[r], None if labels is None else labels[r])
+        rows = {
+            i: (ranges[r], codes[r], None if labels is None else labels[r])
+            for r, i in enumerate(indices)
+        }
+        return source, lay, rows
+
+    def _store(self, measured: _Rows) -> None:
+        source, lay, rows = measured
+        if source is not self.source or lay is not self._layout:
+            return  # measured for a source or a variant the device no longer has
+        held = self._ahead_for or (None, None)
+        if held[0] is not source or held[1] is not lay:
+            self._ahead.clear()
+            self._ahead_for = (source, lay)
+        self._ahead.update(rows)
+
+    def _prefetch(self, i: int, upcoming: Callable[[int], list[int]]) -> None:
+        """Keep `workers` batches of the scans after `i` being measured on the worker threads
+        (only while serving: the state machine alone starts no threads)."""
+        assert self._executor is not None
+        while len(self._pending) < self.workers:
+            planned = set(self._ahead).union(*(job[0] for job in self._pending))
+            plan = upcoming(sum(k > i for k in planned) + self.batch_scans + 1)
+            todo = [k for k in plan if k > i and k not in planned][: self.batch_scans]
+            if not todo:
+                return
+            job = self._executor.submit(self._measure_rows, todo, self._layout)
+            job.add_done_callback(lambda _: self._measured())
+            self._pending.append((frozenset(todo), job))
+
+    def _measured(self) -> None:
+        """A worker finished a batch (a transport wakes its loop here)."""
+
+    def _ready(self, i: int) -> bool:
+        """Whether scan `i` can be measured without waiting for a worker."""
+        return i in self._ahead or not self._pending or self._pending[0][1].done()
+
+    def _collect(self, i: int | None = None) -> None:
+        """Wait for the batches measured ahead, oldest first, until one has scan `i` (all of
+        them for None: one source call at a time outside the workers)."""
+        while self._pending and (i is None or i not in self._ahead):
+            _, job = self._pending.popleft()
+            self._store(job.result())  # a source error surfaces here, as if measured now
 
     def _scan_bytes(self) -> int:
         """Bytes on the link per streamed scan in the current mode and configuration."""
@@ -299,14 +366,14 @@ class LMS291Device:
             return lay.n_turns * extra + 2 * lay.n_beams
         return extra + 2 * lay.n_beams
 
-    def _upcoming(self, first: int, link_free: float) -> list[int]:
-        """The next `batch_scans` scans the unpaced stream sends from scan `first` on (sent
-        while the link was free from `link_free`): `_produce`'s skip rule, step by step."""
+    def _upcoming(self, first: int, link_free: float, count: int) -> list[int]:
+        """The next `count` scans the unpaced stream sends from scan `first` on (sent while
+        the link was free from `link_free`): `_produce`'s skip rule, step by step."""
         period = self._layout.scan_period
         frame = self._frame_time(self._scan_bytes())
         out: list[int] = []
         i = first
-        while len(out) < self.batch_scans:
+        while len(out) < count:
             done = (i + 1) * period
             if not done < link_free - 1e-12:
                 out.append(i)
@@ -364,12 +431,14 @@ class LMS291Device:
             done = (i + 1) * period
             if self.paced and done > self._device_now(wall):
                 break
+            if not self.paced and not self._ready(i):
+                break  # the worker is still measuring: send what there is first
             self._next_scan += 1
             if done < self._link_free - 1e-12:
                 self.counters.scans_skipped += 1
                 continue
             free = self._link_free
-            upcoming = None if self.paced else (lambda i=i, free=free: self._upcoming(i, free))
+            upcoming = None if self.paced else (lambda n, i=i, f=free: self._upcoming(i, f, n))
             if self.mode == P.Mode.PARTIAL:
                 words = self._measure_scan(i, upcoming)
                 per = []
@@ -529,6 +598,7 @@ class LMS291Device:
         self._link_free = 0.0
         self._request_scan = 0
         self._telegram_index = 0
+        self._collect()
         self._ahead.clear()
         boot = self.boot_s if self.paced else 0.0
         self._booting_until = time.monotonic() + boot

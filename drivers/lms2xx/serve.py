@@ -2,14 +2,16 @@
 
 `VirtualLMS291` is the state machine of `device.LMS291Device` plus its transports: the serving
 loop that reads the client's bytes, answers, paces the stream at the mirror and at the line
-speed (10 bits per byte at the current baud), sees the client's line speed on a pty (a
-mismatch turns into garbage or silence), and can pull the cable (`disconnect`) or go quiet
-(`silence`).
+speed (10 bits per byte at the current baud) — or, unpaced, keeps a bounded queue of telegrams
+ahead of the client and writes them as fast as the transport takes them while worker threads
+measure the next scans — sees the client's line speed on a pty (a mismatch turns into garbage
+or silence), and can pull the cable (`disconnect`) or go quiet (`silence`).
 """
 
 from __future__ import annotations
 
 import collections
+import concurrent.futures
 import contextlib
 import errno
 import logging
@@ -81,7 +83,9 @@ class VirtualLMS291(LMS291Device):
     paced : bool
         True: output follows the mirror (scan i leaves when complete, at device time
         (i + 1)·scan_period) and the link (10 bits per byte at the current baud), in wall time.
-        False: as fast as the client reads (same scans, same bytes, same scan indices).
+        False: as fast as the client reads (same scans, same bytes, same scan indices): the
+        scans are measured `batch_scans` per source call on worker threads, up to two batches
+        ahead, and up to ``2 * batch_scans`` telegrams wait for the client (no lock-step).
     seed : int
         Seeds the fault injection and the mismatch garbage.
     garble_rate, truncate_rate, noise_rate : float
@@ -103,6 +107,9 @@ class VirtualLMS291(LMS291Device):
         Seconds from a reset to the power-on telegram (paced mode only).
     history : int
         How many recent scans to keep (`sent_words`, `labels`) for checking a client.
+    batch_scans : int
+        Unpaced: scans per source call for a source with ``many_turns`` (1: one call per
+        mirror turn, as paced).
     """
 
     def __init__(self, source: RangeSource | None = None, **kwargs: Any) -> None:
@@ -120,6 +127,7 @@ class VirtualLMS291(LMS291Device):
         self._down_until: float | None = None
         self._silent_until = 0.0
         self._blocked = False
+        self._draining = False  # unpaced: the head of the queue is the rest of a partial write
 
     @property
     def serving(self) -> bool:
@@ -196,11 +204,19 @@ class VirtualLMS291(LMS291Device):
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         self._stop.clear()
+        # unpaced, the next batch of scans is measured here while the serving thread writes
+        self.workers = min(2, os.cpu_count() or 1)
+        self._executor = concurrent.futures.ThreadPoolExecutor(
+            self.workers, "virtual-lms291-mirror"
+        )
         with self._lock:
             # power-on: the ID telegram at the power-on baud
             self._queue.append([0.0, self._power_on_telegram()])
         self._thread = threading.Thread(target=self._run, name="virtual-lms291", daemon=True)
         self._thread.start()
+
+    def _measured(self) -> None:
+        self._wake()
 
     def _wake(self) -> None:
         if self._wake_w >= 0:
@@ -215,6 +231,10 @@ class VirtualLMS291(LMS291Device):
         self._wake()
         self._thread.join(timeout=5.0)
         self._thread = None
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+            self._pending.clear()
         self._close_pty() if self._kind == "pty" else self._close_tcp()
         for fd in (self._wake_r, self._wake_w):
             with contextlib.suppress(OSError):
@@ -262,6 +282,7 @@ class VirtualLMS291(LMS291Device):
             else:
                 self._close_tcp_client()
             self._queue.clear()
+            self._draining = False
             self._parser.reset()
         if now < self._down_until:
             return True
@@ -285,8 +306,15 @@ class VirtualLMS291(LMS291Device):
                 self._queue.append([now, self._power_on_telegram()])
             # unpaced, the mirror only turns when somebody listens (no racing ahead while
             # silent) and stays at most `_ahead_limit` telegrams ahead of the client
+            # and never measures while a telegram is half written: the client would see a pause
+            # inside a frame (longer than the LMS's 14 ms byte gap) and give the frame up
             room = self._ahead_limit() - len(self._queue)
-            listening = self._link is not None and room > 0 and now >= self._silent_until
+            listening = (
+                self._link is not None
+                and room > 0
+                and not self._draining
+                and now >= self._silent_until
+            )
             if not down and (self.paced or listening):
                 for done, tel in self._produce(now, limit=max(1, room)):
                     self._enqueue(
@@ -385,8 +413,8 @@ class VirtualLMS291(LMS291Device):
         if self.streaming and self._link is not None:
             if self.paced and self._origin is not None:
                 deadlines.append(self._origin + (self._next_scan + 1) * self._layout.scan_period)
-            elif not self.paced and not self._queue:
-                deadlines.append(now)
+            elif not self.paced and not self._queue and self._ready(self._next_scan):
+                deadlines.append(now)  # (else the worker's batch wakes the loop: `_measured`)
         return max(0.0, min(deadlines) - now) if not self._blocked else 0.05
 
     def _flush_due(self, now: float) -> None:
@@ -428,8 +456,9 @@ class VirtualLMS291(LMS291Device):
                 if rest:
                     # unpaced back-pressure: keep the unwritten tail at the head of the queue
                     q.appendleft([0.0, rest + b"".join(pieces[k + 1 :])])
-                    self._blocked = True
+                    self._blocked = self._draining = True
                     return
+                self._draining = False
                 if self.split_writes and len(pieces) > 1:
                     time.sleep(0.0002)
 
