@@ -1,6 +1,7 @@
 """Benchmarks of the simulator: ray-cast LMS291 beams per second (with their footprint sub-rays)
 on one core, and the ratio to real time of a survey and a drive of the yard, in-process (one
-core) and through the virtual LMS291 on a pty with the real client.
+core) and through the virtual LMS291 on a pty with the real client, and `workbench survey` /
+`workbench drive` as commands (target: >= 20x real time through the pty).
 
 Run alone: ``.venv/bin/python -m experiments.bench_sim [--quick]``.
 """
@@ -8,8 +9,14 @@ Run alone: ``.venv/bin/python -m experiments.bench_sim [--quick]``.
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +29,7 @@ from drivers.turret import VirtualTurret
 from workbench.config import CONFIG_DIR
 
 SENSOR_READINGS_PER_S = 361 * 37.5
+REPO = Path(__file__).resolve().parent.parent
 YARD = CONFIG_DIR / "scenes" / "yard.toml"
 REPEATS = 5
 
@@ -57,11 +65,18 @@ def bench_beams(quick: bool) -> dict:
     }
 
 
-def _run_ratio(make, via: str, repeats: int) -> tuple[float, float, float, int]:
-    """Median (ratio to real time, readings/s, wall-clock ratio, scans). In-process runs on one
-    thread and is timed in CPU time (the host is shared); the pty run has the device's thread
-    and the client's, and is timed on the wall clock."""
-    ratios, rates, walls = [], [], []
+def _load() -> str:
+    """The host's load average (1, 5, 15 min), for the notes: a shared 2-core host."""
+    if not hasattr(os, "getloadavg"):
+        return "load n/a"
+    return "load " + " ".join(f"{v:.1f}" for v in os.getloadavg())
+
+
+def _run_ratio(make, via: str, repeats: int) -> tuple[float, float, float, float, int]:
+    """Median (ratio to real time, readings/s, wall-clock ratio, CPU-time ratio, scans).
+    In-process runs on one thread and is timed in CPU time (the host is shared); the pty run
+    has the device's threads and the client's, and is timed on the wall clock."""
+    ratios, rates, walls, cpus = [], [], [], []
     n_scans = 0
     for rep in range(repeats):
         acq = make(rep)
@@ -75,10 +90,12 @@ def _run_ratio(make, via: str, repeats: int) -> tuple[float, float, float, int]:
         ratios.append(data / elapsed)
         rates.append(block.ranges.size / elapsed)
         walls.append(data / wall)
+        cpus.append(data / cpu)
     return (
         float(statistics.median(ratios)),
         float(statistics.median(rates)),
         float(statistics.median(walls)),
+        float(statistics.median(cpus)),
         n_scans,
     )
 
@@ -94,7 +111,7 @@ def bench_acquisition(quick: bool, kind: str, via: str) -> dict:
         return Acquisition.drive(YARD, seed=rep, seconds=seconds, nthreads=nthreads)
 
     repeats = REPEATS if via == "inprocess" or quick else 3
-    ratio, rate, wall, n_scans = _run_ratio(make, via, repeats)
+    ratio, rate, wall, cpu, n_scans = _run_ratio(make, via, repeats)
     what = (
         "full survey (3 stops, tilt -50 ... 15 deg)"
         if kind == "survey"
@@ -110,8 +127,39 @@ def bench_acquisition(quick: bool, kind: str, via: str) -> dict:
         + (
             f"CPU time ({wall:.1f}x on the wall clock of this host)"
             if via == "inprocess"
-            else "virtual LMS291 on a pty, real client, unpaced; wall clock"
+            else "virtual LMS291 on a pty, real client, unpaced; wall clock "
+            f"({cpu:.1f}x in CPU time of all threads); median of {repeats}; {_load()}"
         ),
+    }
+
+
+def bench_command(kind: str, repeats: int = 3) -> dict:
+    """`workbench survey` / `workbench drive` as a user runs them (the default --via pty, a
+    fresh process): the scan time they cover over the command's wall time (start-up, the
+    acquisition, writing the run directory), and the acquisition's own ratio (manifest)."""
+    ratios, acquisition = [], []
+    n_scans = 0
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "run"
+            cmd = [sys.executable, "-m", "workbench.cli", "-q", kind, "--out", str(out)]
+            w0 = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True, cwd=REPO)
+            wall = time.perf_counter() - w0
+            results = json.loads((out / "manifest.json").read_text())["results"][kind]
+            n_scans = int(results["scans"])
+            ratios.append(results["data_seconds"] / wall)
+            acquisition.append(results["realtime_ratio"])
+    ratio = float(statistics.median(ratios))
+    return {
+        "name": f"workbench {kind} (CLI, through the pty)",
+        "value": ratio,
+        "unit": "x real time",
+        "readings_per_s": ratio * SENSOR_READINGS_PER_S,
+        "repeats": repeats,
+        "note": f"{n_scans} scans; scan time / command wall time (process start-up and outputs "
+        f"included); the acquisition alone {statistics.median(acquisition):.1f}x (manifest); "
+        f"median of {repeats}; {_load()}",
     }
 
 
@@ -122,6 +170,8 @@ def bench(quick: bool = False) -> list[dict]:
     if not quick:
         for kind in ("survey", "drive"):
             out.append(bench_acquisition(quick, kind, "pty"))
+        for kind in ("survey", "drive"):
+            out.append(bench_command(kind))
     return out
 
 
