@@ -8,6 +8,7 @@ more than δ = σ(ρ) + (|v_target| + |v_robot|)·T (eq. 10; T = 0.04 s is the p
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
-from workbench.filters.exact import decision_ranges
+from workbench.filters.exact import RangeScale, decision_ranges
 from workbench.filters.sigma import SigmaTable, resolve_sigma
 from workbench.scan import ScanBlock
 from workbench.schema import ConfigValueError, spec
@@ -24,7 +25,9 @@ __all__ = [
     "DafParams",
     "DynamicAdaptiveFilter",
     "daf",
+    "daf_reference",
     "neighbour_dmin",
+    "neighbour_dmin_reference",
     "robot_speed",
     "threshold",
 ]
@@ -123,7 +126,9 @@ _PAIRS_8 = (*_PAIRS_4, ((_HEAD, _HEAD), (_TAIL, _TAIL)), ((_HEAD, _TAIL), (_TAIL
 
 
 def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
-    """Eq. (9): Δρ_min, the smallest |ρ(neighbour) − ρ(i, j)| over the valid direct neighbours.
+    """Eq. (9): Δρ_min, the smallest |ρ(neighbour) − ρ(i, j)| over the valid direct neighbours
+    (the compiled kernel `workbench.filters._kernels.neighbour_dmin`, bit for bit the numpy
+    `neighbour_dmin_reference`; ``WORKBENCH_FILTERS_KERNELS=0`` takes the reference).
 
     Parameters
     ----------
@@ -136,6 +141,15 @@ def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
     integer codes: then exact); NaN where the reading is NaN or has no valid neighbour (outside
     the image is no neighbour; NaN readings are never neighbours).
     """
+    r = _check_image(ranges, neighbourhood)
+    if _kernels_on():
+        from workbench.filters import _kernels
+
+        return _kernels.neighbour_dmin(np.ascontiguousarray(r), neighbourhood == 8)
+    return neighbour_dmin_reference(r, neighbourhood=neighbourhood)
+
+
+def _check_image(ranges: np.ndarray, neighbourhood: int) -> np.ndarray:
     r = np.asarray(ranges, dtype=np.float64)
     if r.ndim != 2:
         msg = f"ranges must be (n_scans, n_beams), got shape {r.shape}"
@@ -143,6 +157,22 @@ def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
     if neighbourhood not in (4, 8):
         msg = f"neighbourhood must be 4 or 8, got {neighbourhood!r}"
         raise ValueError(msg)
+    return r
+
+
+def _kernels_on() -> bool:
+    """The compiled kernels unless ``WORKBENCH_FILTERS_KERNELS=0`` (read without numba)."""
+    return os.environ.get("WORKBENCH_FILTERS_KERNELS", "1").strip().lower() not in (
+        "0",
+        "false",
+        "no",
+        "off",
+    )
+
+
+def neighbour_dmin_reference(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
+    """`neighbour_dmin` in numpy: the definition the compiled kernel is held to."""
+    r = _check_image(ranges, neighbourhood)
     dmin = np.full(r.shape, np.nan)
     # each difference is shared by the two readings it joins; fmin ignores NaN (no neighbour)
     for a, b in _PAIRS_8 if neighbourhood == 8 else _PAIRS_4:
@@ -181,6 +211,19 @@ def daf(
     anything else in metres with a 10⁻⁹ m tolerance (`workbench.filters.exact`): Δρ_min = δ is
     kept either way, as eq. (9) says.
     """
+    return _daf(ranges, sigma, v_target, v_robot, period, neighbourhood, kernels=_kernels_on())
+
+
+def _daf(
+    ranges: np.ndarray | ScanBlock,
+    sigma: float | SigmaTable,
+    v_target: float,
+    v_robot: float | np.ndarray | str,
+    period: float,
+    neighbourhood: int,
+    *,
+    kernels: bool,
+) -> np.ndarray:
     block = ranges if isinstance(ranges, ScanBlock) else None
     r = block.ranges if block is not None else np.asarray(ranges, dtype=np.float64)
     if isinstance(v_robot, str):
@@ -197,9 +240,50 @@ def daf(
     sigma = resolve_sigma(sigma)
     # decided on the integer codes when the block carries them (exact ties), else in metres
     image, scale = decision_ranges(block if block is not None else r)
-    dmin = neighbour_dmin(image, neighbourhood=neighbourhood)
+    motion = scale.length(_motion(v_target, v_robot, period, 2))
+    if not isinstance(sigma, SigmaTable) and kernels:
+        return _keep(image, motion, scale, scale.length(sigma), neighbourhood)
+    if kernels:
+        dmin = neighbour_dmin(image, neighbourhood=neighbourhood)
+    else:
+        dmin = neighbour_dmin_reference(image, neighbourhood=neighbourhood)
+    return _decide(dmin, scale, motion, sigma, r)
+
+
+def _keep(
+    image: np.ndarray, motion: Any, scale: RangeScale, limit: float, neighbourhood: int
+) -> np.ndarray:
+    """``scale.le(Δρ_min − motion, limit)`` in one compiled pass (`_kernels.daf_keep`): the same
+    float64 subtraction and comparison per reading as the numpy path, so the same decisions."""
+    from workbench.filters import _kernels
+
+    image = _check_image(image, neighbourhood)
+    rows = np.broadcast_to(np.asarray(motion, dtype=np.float64).reshape(-1), image.shape[:1])
+    bound = float(np.asarray(limit) + scale.tolerance)  # as `RangeScale.le` adds it
+    return _kernels.daf_keep(
+        np.ascontiguousarray(image), np.ascontiguousarray(rows), bound, neighbourhood == 8
+    )
+
+
+def daf_reference(
+    ranges: np.ndarray | ScanBlock,
+    *,
+    sigma: float | SigmaTable,
+    v_target: float = 0.0,
+    v_robot: float | np.ndarray | str = 0.0,
+    period: float = PAPER_PERIOD,
+    neighbourhood: int = 4,
+) -> np.ndarray:
+    """`daf` on the numpy reference path (no compiled kernel): the definition it is held to."""
+    return _daf(ranges, sigma, v_target, v_robot, period, neighbourhood, kernels=False)
+
+
+def _decide(
+    dmin: np.ndarray, scale: RangeScale, motion: Any, sigma: float | SigmaTable, r: np.ndarray
+) -> np.ndarray:
+    """Eq. (10) on Δρ_min in numpy (σ a number or a band table)."""
     # NaN stays NaN: never kept
-    excess = dmin - scale.length(_motion(v_target, v_robot, period, 2))
+    excess = dmin - motion
     if not isinstance(sigma, SigmaTable):
         return scale.le(excess, scale.length(sigma))
     # a band table: only readings between the smallest and the largest σ need their band
@@ -258,6 +342,10 @@ class DynamicAdaptiveFilter:
             # the live fast path: the same arithmetic as `daf`, without its argument handling
             motion = (abs(p.v_target) + abs(p.v_robot)) * p.period
             image, scale = decision_ranges(block)
+            if _kernels_on():
+                return _keep(
+                    image, scale.length(motion), scale, scale.length(p.sigma), p.neighbourhood
+                )
             dmin = neighbour_dmin(image, neighbourhood=p.neighbourhood)
             return scale.le(dmin - scale.length(motion), scale.length(p.sigma))
         return daf_block(block, p)
