@@ -18,7 +18,8 @@ import numpy as np
 
 from experiments.bench import measure, survey_block
 from workbench import filters
-from workbench.filters.daf import DynamicAdaptiveFilter, daf
+from workbench.filters import _kernels
+from workbench.filters.daf import DynamicAdaptiveFilter, daf, daf_reference
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
 
@@ -63,10 +64,24 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
     readings = survey.ranges.size
     rows: list[dict[str, Any]] = []
 
+    # the compiled kernels: first call (compile, or load from numba's cache), not in any rate
+    compile_s = _kernels.compile_all()
+    rows.append(
+        _row(
+            "daf kernels: compile / load",
+            compile_s,
+            "s",
+            None,
+            1,
+            "numba, cache=True: the first call of a process (excluded from every rate: warm-up)",
+        )
+    )
+
     # DAF batch on a large range image (the survey tiled): readings/s on one core
     n_big = 2_000 if quick else 28_000
     image = _big_image(n_big, survey)
     seconds, _ = measure(lambda: daf(image, sigma=0.03), repeats=repeats)
+    seconds_ref, _ = measure(lambda: daf_reference(image, sigma=0.03), repeats=repeats)
     rows.append(
         _row(
             "daf batch",
@@ -74,7 +89,9 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
             "readings/s",
             image.size / seconds,
             repeats,
-            f"daf(sigma=0.03) on {n_big} x 361 ({image.size / 1e6:.1f} M readings), numpy, one core; target >= 10 M/s",
+            f"daf(sigma=0.03) on {n_big} x 361 ({image.size / 1e6:.1f} M readings), compiled "
+            f"kernel, one core; {seconds_ref / seconds:.1f}x the numpy reference "
+            f"({image.size / seconds_ref / 1e6:.0f} M/s); target >= 200 M/s",
         )
     )
     table = filters.SigmaTable(edges=(0.0, 2.0, 4.0, 8.0, 81.92), sigma=(0.01, 0.012, 0.015, 0.025))

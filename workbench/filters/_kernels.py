@@ -126,16 +126,18 @@ def neighbour_dmin(r: np.ndarray, eight: bool) -> np.ndarray:
 def daf_keep(r: np.ndarray, motion: np.ndarray, limit: float, eight: bool) -> np.ndarray:
     """(n_scans, n_beams) bool: ``(Δρ_min − motion[i]) ≤ limit`` (False where Δρ_min is NaN).
 
-    r : C-contiguous float64 image (metres or integer codes); motion : (n_scans,) float64 in
-    the image's units; limit : σ in the image's units plus the tie tolerance. One scan's Δρ_min
-    at a time (a row buffer), so the image is read once and only the decisions are written.
+    r : C-contiguous float64 image (metres or integer codes); motion : (n_scans,) or (1,)
+    (one for every scan) float64 in the image's units; limit : σ in the image's units plus the
+    tie tolerance. One scan's Δρ_min at a time (a row buffer), so the image is read once and
+    only the decisions are written.
     """
     n, m = r.shape
     keep = np.empty((n, m), np.bool_)
     dmin = np.empty(m)
+    per_scan = motion.size > 1
     for i in range(n):
         _dmin_row(r, i, dmin, eight)
-        mi = motion[i]
+        mi = motion[i if per_scan else 0]
         out = keep[i]
         for j in range(m):
             out[j] = (dmin[j] - mi) <= limit  # NaN: False

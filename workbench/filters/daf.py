@@ -257,12 +257,20 @@ def _keep(
     float64 subtraction and comparison per reading as the numpy path, so the same decisions."""
     from workbench.filters import _kernels
 
-    image = _check_image(image, neighbourhood)
-    rows = np.broadcast_to(np.asarray(motion, dtype=np.float64).reshape(-1), image.shape[:1])
+    if not (
+        isinstance(image, np.ndarray)
+        and image.ndim == 2
+        and image.dtype == np.float64
+        and image.flags.c_contiguous
+        and neighbourhood in (4, 8)
+    ):
+        image = np.ascontiguousarray(_check_image(image, neighbourhood))
+    # one motion per scan, or one for all (the kernel reads motion[0] then)
+    rows = np.asarray(motion, dtype=np.float64).reshape(-1)
+    if rows.size not in (1, image.shape[0]):
+        rows = np.ascontiguousarray(np.broadcast_to(rows, image.shape[:1]))
     bound = float(np.asarray(limit) + scale.tolerance)  # as `RangeScale.le` adds it
-    return _kernels.daf_keep(
-        np.ascontiguousarray(image), np.ascontiguousarray(rows), bound, neighbourhood == 8
-    )
+    return _kernels.daf_keep(image, rows, bound, neighbourhood == 8)
 
 
 def daf_reference(
