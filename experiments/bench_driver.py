@@ -8,11 +8,13 @@ Run alone: ``.venv/bin/python -m experiments.bench_driver [--quick]``.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
 import numpy as np
 
+from drivers.lms2xx import _kernels
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.client import ClientCounters, LMS2xx, ScanAssembler
 from drivers.lms2xx.virtual import DEFAULT_CONFIG, VirtualLMS291
@@ -35,25 +37,41 @@ def bench_decode(quick: bool) -> dict:
         for i in range(256)
     ]
     stream = b"".join(tels[i % 256] for i in range(n))
-    runs = []
-    for _ in range(5):
+
+    def run() -> tuple[float, float]:
         parser = P.TelegramParser(events=False)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         decoded = 0
         for k in range(0, len(stream), 4096):
             for tel in parser.feed(stream[k : k + 4096]):
                 P.decode_measurement(tel)
                 decoded += 1
-        runs.append(decoded / (time.perf_counter() - t0))
         assert decoded == n
-    rate = _median_rate(runs)
+        return decoded / (time.perf_counter() - t0), decoded / (time.thread_time() - c0)
+
+    run()  # warm-up: the compiled CRC loads from numba's cache (or compiles) here
+    runs, cpu = zip(*(run() for _ in range(5)), strict=True)
+    rate = _median_rate(list(runs))
+    # the same with the numpy CRC (`crc16_frames`) instead of the compiled one
+    env = os.environ.get(_kernels.ENV)
+    os.environ[_kernels.ENV] = "0"
+    try:
+        numpy_rate = _median_rate([run()[0] for _ in range(5)])
+    finally:
+        if env is None:
+            del os.environ[_kernels.ENV]
+        else:
+            os.environ[_kernels.ENV] = env
+    load = " ".join(f"{v:.1f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
     return {
         "name": "lms2xx decode+CRC (361 values, one core)",
         "value": rate,
         "unit": "telegrams/s",
         "readings_per_s": rate * 361,
         "repeats": len(runs),
-        "note": f"{rate / 75:.0f}x the sensor's 75 Hz; parser fed 4 KiB chunks, every telegram decoded to metres",
+        "note": f"{rate / 75:.0f}x the sensor's 75 Hz; parser fed 4 KiB chunks, every telegram "
+        f"decoded to metres; {_median_rate(list(cpu)):,.0f}/s in CPU time; numpy CRC instead "
+        f"of the compiled one: {numpy_rate:,.0f}/s; target >= 50,000/s; load {load}",
     }
 
 

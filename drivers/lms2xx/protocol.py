@@ -9,6 +9,7 @@ the decoder in metres (``value / 100.0`` in cm units, ``value / 1000.0`` in mm),
 
 from __future__ import annotations
 
+import os
 import struct
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
@@ -39,6 +40,7 @@ __all__ = [
     "Telegram",
     "TelegramParser",
     "crc16",
+    "crc16_frames",
     "crc16_reference",
     "decode_config",
     "decode_config_written",
@@ -222,6 +224,49 @@ def crc16(data: bytes | bytearray | memoryview) -> int:
         return crc16_reference(data)
     d = np.frombuffer(data, dtype=np.uint8)
     return int(np.bitwise_xor.reduce(_CRC_TABLE[_CRC_BASE[-n:] + d]))
+
+
+def crc16_frames(
+    buf: bytes | bytearray | memoryview, starts: np.ndarray, lengths: np.ndarray
+) -> np.ndarray:
+    """`crc16` of many frames of one buffer in a few numpy passes (the parser's fast path).
+
+    Parameters
+    ----------
+    buf : bytes
+    starts, lengths : (k,) int — frame j is ``buf[starts[j] : starts[j] + lengths[j]]`` (STX
+        through the status byte, the CRC excluded), 1 ≤ length ≤ MAX_FRAME.
+
+    Returns
+    -------
+    (k,) uint16 — each frame's CRC, equal to ``crc16(frame)``. Frames of one length are done
+    together: a (frames, length) gather of the position-and-byte table, XOR-reduced per row.
+    """
+    d = np.frombuffer(buf, dtype=np.uint8)
+    starts = np.asarray(starts, dtype=np.intp)
+    lengths = np.asarray(lengths, dtype=np.intp)
+    if starts.size == 0:
+        return np.empty(0, dtype=np.uint16)
+    lo, hi = int(lengths.min()), int(lengths.max())
+    if lo < 1 or hi > _CRC_ROWS:
+        msg = f"crc16_frames: frame lengths must be 1 … {_CRC_ROWS}, got {lo} … {hi}"
+        raise ValueError(msg)
+    if lo == hi:  # the stream's telegrams: one gather for all
+        return _crc_rows(d, starts, lo)
+    out = np.empty(starts.size, dtype=np.uint16)
+    for n in np.unique(lengths):
+        sel = np.flatnonzero(lengths == n)
+        out[sel] = _crc_rows(d, starts[sel], int(n))
+    return out
+
+
+def _crc_rows(d: np.ndarray, starts: np.ndarray, n: int) -> np.ndarray:
+    """CRCs of the frames of length n at `starts` of the byte array d."""
+    table_index = _CRC_BASE[-n:] + d[starts[:, None] + _CRC_OFFSETS[:n]]
+    return np.bitwise_xor.reduce(_CRC_TABLE[table_index], axis=1)
+
+
+_CRC_OFFSETS = np.arange(_CRC_ROWS, dtype=np.intp)
 
 
 # -- frames ---------------------------------------------------------------------------------
@@ -639,6 +684,26 @@ class MeasurementTelegram:
         return int(self.values.size)
 
 
+_DECODE_TABLES: dict[tuple[int, str], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _decode_tables(mask: int, units: str) -> tuple[np.ndarray, np.ndarray]:
+    """For every 16-bit value word: its range in metres (NaN for a special code ≥ mask − 8)
+    and its special code (0 elsewhere) — `decode_measurement` looks words up (one gather each
+    instead of five passes; the same float64 division)."""
+    key = (mask, units)
+    tables = _DECODE_TABLES.get(key)
+    if tables is None:
+        values = (np.arange(0x10000, dtype=np.uint32) & mask).astype(np.uint16)
+        special = values >= mask - 8
+        ranges = values / _SCALE[units]
+        ranges[special] = np.nan
+        codes = np.where(special, values, 0).astype(np.uint16)
+        ranges.flags.writeable = codes.flags.writeable = False
+        tables = _DECODE_TABLES[key] = (ranges, codes)
+    return tables
+
+
 def decode_measurement(tel: Telegram, *, measuring_mode: int = 0) -> MeasurementTelegram:
     """B0: count word, values (masked by the measuring mode), optional real-time indices.
 
@@ -677,11 +742,10 @@ def decode_measurement(tel: Telegram, *, measuring_mode: int = 0) -> Measurement
     units = _UNITS_BY_BITS[unit_bits]
     mask = distance_mask(measuring_mode)
     words = np.frombuffer(data, dtype="<u2", count=n, offset=2)
-    values = (words & mask).astype(np.uint16)
-    special = values >= mask - 8
-    ranges = values / _SCALE[units]
-    ranges[special] = np.nan
-    codes = np.where(special, values, 0).astype(np.uint16)
+    values = (words & mask).astype(np.uint16, copy=False)
+    range_of, code_of = _decode_tables(mask, units)
+    ranges = range_of.take(words)  # = values / scale, NaN for the special codes
+    codes = code_of.take(words)  # the special code, 0 elsewhere
     shift = mask.bit_length()
     flags = (words >> shift).astype(np.uint16) if shift < 16 else np.zeros(n, np.uint16)
     return MeasurementTelegram(
@@ -775,6 +839,20 @@ class ParserCounters:
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
+
+
+#: buffers from this size on get their frames' CRCs in one call (`TelegramParser._frame_crcs`)
+_BATCH_BYTES = 512
+
+
+def _kernels_on() -> bool:
+    """The compiled CRC unless ``WORKBENCH_LMS2XX_KERNELS=0`` (read without importing numba)."""
+    return os.environ.get("WORKBENCH_LMS2XX_KERNELS", "1").strip().lower() not in (
+        "0",
+        "false",
+        "no",
+        "off",
+    )
 
 
 #: every byte except ACK and NAK, for bytes.translate(None, delete)
@@ -880,12 +958,40 @@ class TelegramParser:
             c.bytes_skipped += len(segment) - k
             self._synced = False
 
+    def _frame_crcs(self) -> dict[int, int]:
+        """CRCs of the complete frames back to back from the buffer's first STX (the common
+        case: a stream of telegrams) in one call — the compiled `_kernels.frame_crcs`, or
+        `crc16_frames` — as {start: crc}. Only a guess at where frames are: `_scan` decides,
+        and computes any other CRC itself."""
+        buf = self._buf
+        if _kernels_on():
+            from drivers.lms2xx import _kernels
+
+            starts, crcs = _kernels.frame_crcs(np.frombuffer(buf, np.uint8), STX, MAX_LEN)
+            return dict(zip(starts.tolist(), crcs.tolist(), strict=True))
+        n = len(buf)
+        starts, lengths = [], []
+        i = buf.find(STX)
+        while 0 <= i and i + 4 <= n:
+            length = buf[i + 2] | buf[i + 3] << 8
+            end = i + 6 + length
+            if end > n or length > MAX_LEN:
+                break
+            starts.append(i)
+            lengths.append(length + 4)
+            i = end if end < n and buf[end] == STX else buf.find(STX, end)
+        if len(starts) < 2:
+            return {}
+        return dict(zip(starts, crc16_frames(buf, starts, lengths).tolist(), strict=True))
+
     def _scan(self, *, final: bool) -> list[Telegram | Control]:
         buf = self._buf
         c = self.counters
         out: list[Telegram | Control] = []
         pos = 0
         n = len(buf)
+        # a stream (at least a B0 telegram's worth): every CRC in one call
+        crcs = self._frame_crcs() if n >= _BATCH_BYTES else {}
         while pos < n:
             i = buf.find(STX, pos)
             if i < 0:
@@ -905,7 +1011,8 @@ class TelegramParser:
                 length = buf[i + 2] | buf[i + 3] << 8
                 end = i + 6 + length
                 raw = bytes(buf[i:end])
-                if crc16(raw[:-2]) == (raw[-2] | raw[-1] << 8):
+                crc = crcs.get(i)
+                if (crc16(raw[:-2]) if crc is None else crc) == (raw[-2] | raw[-1] << 8):
                     c.good += 1
                     out.append(_split(raw, has_status=bool(raw[1] & REPLY_FLAG)))
                     self._synced = True
