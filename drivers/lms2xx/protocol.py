@@ -855,6 +855,20 @@ def _kernels_on() -> bool:
     )
 
 
+_WARM: list[bool] = []
+
+
+def _warm_kernels() -> None:
+    """Import numba and load the compiled CRC (from its cache, or compile it) once per process,
+    when a parser for LMS replies is made — not when the first stream arrives."""
+    if _WARM or not _kernels_on():
+        return
+    from drivers.lms2xx import _kernels
+
+    _kernels.frame_crcs(np.frombuffer(reply(Reply.MODE, b"\x00") * 2, np.uint8), STX, MAX_LEN)
+    _WARM.append(True)
+
+
 #: every byte except ACK and NAK, for bytes.translate(None, delete)
 _NOT_CONTROL = bytes(b for b in range(256) if b not in (ACK, NAK))
 
@@ -889,6 +903,8 @@ class TelegramParser:
         self.counters = ParserCounters()
         self._buf = bytearray()
         self._synced = True
+        if replies is not False:
+            _warm_kernels()  # not in the middle of a transaction's timeout
 
     @property
     def buffered(self) -> int:
