@@ -7,12 +7,15 @@ kernel            its reference (`drivers.lms2xx.protocol`)
 `frame_crcs`      `protocol.crc16_frames` (numpy, table-driven across frames) and
                   `protocol.crc16_reference` (the CRC16_GEN_POL 0x8005 loop): the
                   CRC of every complete frame back to back in a buffer
+`decode_words`    `protocol.decode_words` (numpy tables): a B0 telegram's values
+                  to ranges, masked values, special codes and flag bits
 ================  ==============================================================
 
 The loop is the reference loop itself, branch-free; the frame walk is only a guess at where
 the frames are (`TelegramParser._scan` decides, and computes any other CRC itself). Compiled
 on first use and cached on disk (``cache=True``). ``WORKBENCH_LMS2XX_KERNELS=0`` makes the
-parser use the numpy `crc16_frames`.
+parser use the numpy `crc16_frames`, and — when set before the first reply parser of the
+process loads the kernels (`protocol._warm_kernels`) — the decoder its tables.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import os
 import numpy as np
 from numba import njit
 
-__all__ = ["ENV", "enabled", "frame_crcs"]
+__all__ = ["ENV", "decode_words", "enabled", "frame_crcs"]
 
 #: the environment variable; 0, false, no or off select the numpy path
 ENV = "WORKBENCH_LMS2XX_KERNELS"
@@ -73,3 +76,27 @@ def frame_crcs(buf: np.ndarray, stx: int, max_len: int) -> tuple[np.ndarray, np.
         while i < n and buf[i] != stx:
             i += 1
     return starts[:k], crcs[:k]
+
+
+@njit(cache=True, nogil=True)
+def decode_words(
+    data: np.ndarray, n: int, mask: int, scale: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`protocol.decode_words` of B0 data bytes (uint8: the count word, then n words LE):
+    ranges = value / scale (NaN for a special code ≥ mask − 8), values, codes, flags."""
+    ranges = np.empty(n)
+    values = np.empty(n, np.uint16)
+    codes = np.empty(n, np.uint16)
+    flags = np.empty(n, np.uint16)
+    shift = 0
+    while shift < 16 and (mask >> shift) & 1:
+        shift += 1
+    for k in range(n):
+        w = np.int64(data[2 + 2 * k]) | (np.int64(data[3 + 2 * k]) << 8)
+        v = w & mask
+        values[k] = v
+        special = v >= mask - 8
+        ranges[k] = np.nan if special else v / scale
+        codes[k] = v if special else 0
+        flags[k] = (w >> shift) if shift < 16 else 0
+    return ranges, values, codes, flags

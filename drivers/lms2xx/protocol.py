@@ -13,6 +13,7 @@ import os
 import struct
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
@@ -704,6 +705,21 @@ def _decode_tables(mask: int, units: str) -> tuple[np.ndarray, np.ndarray]:
     return tables
 
 
+def decode_words(
+    data: bytes, n: int, mask: int, units: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The n value words after a B0 count word: (ranges m, masked values, special codes, flag
+    bits) — the reference of the compiled `_kernels.decode_words`."""
+    words = np.frombuffer(data, dtype="<u2", count=n, offset=2)
+    values = (words & mask).astype(np.uint16, copy=False)
+    range_of, code_of = _decode_tables(mask, units)
+    ranges = range_of.take(words)  # = values / scale, NaN for the special codes
+    codes = code_of.take(words)  # the special code, 0 elsewhere
+    shift = mask.bit_length()
+    flags = (words >> shift).astype(np.uint16) if shift < 16 else np.zeros(n, np.uint16)
+    return ranges, values, codes, flags
+
+
 def decode_measurement(tel: Telegram, *, measuring_mode: int = 0) -> MeasurementTelegram:
     """B0: count word, values (masked by the measuring mode), optional real-time indices.
 
@@ -741,13 +757,12 @@ def decode_measurement(tel: Telegram, *, measuring_mode: int = 0) -> Measurement
         raise ProtocolError(msg)
     units = _UNITS_BY_BITS[unit_bits]
     mask = distance_mask(measuring_mode)
-    words = np.frombuffer(data, dtype="<u2", count=n, offset=2)
-    values = (words & mask).astype(np.uint16, copy=False)
-    range_of, code_of = _decode_tables(mask, units)
-    ranges = range_of.take(words)  # = values / scale, NaN for the special codes
-    codes = code_of.take(words)  # the special code, 0 elsewhere
-    shift = mask.bit_length()
-    flags = (words >> shift).astype(np.uint16) if shift < 16 else np.zeros(n, np.uint16)
+    if _WARM:  # the compiled decoder (`_kernels.decode_words`), else the tables
+        ranges, values, codes, flags = _kernels_mod().decode_words(
+            np.frombuffer(data, np.uint8), n, mask, _SCALE[units]
+        )
+    else:
+        ranges, values, codes, flags = decode_words(data, n, mask, units)
     return MeasurementTelegram(
         ranges=ranges,
         values=values,
@@ -855,6 +870,8 @@ def _kernels_on() -> bool:
     )
 
 
+#: [True] once a reply parser loaded the kernels (with WORKBENCH_LMS2XX_KERNELS=0 at that time
+#: never): then `decode_measurement` uses the compiled decoder
 _WARM: list[bool] = []
 
 
@@ -863,10 +880,17 @@ def _warm_kernels() -> None:
     when a parser for LMS replies is made — not when the first stream arrives."""
     if _WARM or not _kernels_on():
         return
+    kernels = _kernels_mod()
+    kernels.frame_crcs(np.frombuffer(reply(Reply.MODE, b"\x00") * 2, np.uint8), STX, MAX_LEN)
+    kernels.decode_words(np.zeros(4, np.uint8), 1, 0x1FFF, 100.0)
+    _WARM.append(True)
+
+
+def _kernels_mod() -> ModuleType:
+    """`drivers.lms2xx._kernels` (it imports numba: only once a reply parser exists)."""
     from drivers.lms2xx import _kernels
 
-    _kernels.frame_crcs(np.frombuffer(reply(Reply.MODE, b"\x00") * 2, np.uint8), STX, MAX_LEN)
-    _WARM.append(True)
+    return _kernels
 
 
 #: every byte except ACK and NAK, for bytes.translate(None, delete)

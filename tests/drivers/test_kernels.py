@@ -84,14 +84,32 @@ def test_the_parser_finds_the_same_with_and_without_the_kernel(
 
 @pytest.mark.parametrize("mode", [0x00, 0x03, 0x05, 0x0F])
 @pytest.mark.parametrize("units", ["cm", "mm"])
-def test_decoding_through_tables_is_the_arithmetic(mode: int, units: str) -> None:
-    """Every 16-bit word (in telegrams of 400 values) decodes as the masked value / scale."""
+@pytest.mark.parametrize("compiled", [True, False])
+def test_decoding_is_the_arithmetic(
+    mode: int, units: str, compiled: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every 16-bit word (in telegrams of 400 values) decodes as the masked value / scale,
+    through the compiled decoder and through the tables."""
+    P.TelegramParser()  # loads the kernels
+    assert P._WARM
+    if not compiled:
+        monkeypatch.setattr(P, "_WARM", [])
     mask = P.distance_mask(mode)
     scale = {"cm": 100.0, "mm": 1000.0}[units]
     for words in np.array_split(np.arange(0x10000, dtype=np.uint16), 164):
         m = P.decode_measurement(
             P.parse_frame(P.encode_measurement(words, units=units)), measuring_mode=mode
         )
+        np.testing.assert_array_equal(m.flags, words >> mask.bit_length() if mask < 0xFFFF else 0)
+        for got, want in zip(
+            _kernels.decode_words(
+                np.frombuffer(m_data(words, units), np.uint8), words.size, mask, scale
+            ),
+            P.decode_words(m_data(words, units), words.size, mask, units),
+            strict=True,
+        ):
+            assert got.dtype == want.dtype
+            np.testing.assert_array_equal(got.view(np.uint8), want.view(np.uint8))
         values = (words & mask).astype(np.uint16)
         special = values >= mask - 8
         ranges = values / scale
@@ -100,3 +118,8 @@ def test_decoding_through_tables_is_the_arithmetic(mode: int, units: str) -> Non
         np.testing.assert_array_equal(m.ranges.view(np.uint64), ranges.view(np.uint64))
         np.testing.assert_array_equal(m.codes, np.where(special, values, 0))
     assert m.ranges.flags.writeable and m.codes.flags.writeable
+
+
+def m_data(words: np.ndarray, units: str) -> bytes:
+    """The data bytes (count word and values) of a B0 telegram of `words`."""
+    return P.parse_frame(P.encode_measurement(words, units=units)).data
