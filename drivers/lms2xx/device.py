@@ -12,11 +12,19 @@ k/75 s counted from the first request for continuous output; complete scan i of 
 turns n·i … n·i + n − 1 and the source is asked for the times ``i * scan_period + beam_time``
 (`beam_layout`), the same float expression as `ScanBlock.beam_times()` on the client's
 ``t = i * scan_period``. The real-time scan index (config C bit 1) carries i mod 256.
+
+Unpaced, a source that declares ``many_turns = True`` (`drivers.source.RangeSource`: the
+simulator, the room, a range log) is asked for `batch_scans` scans per call: the scans the
+stream will send next (the link-skip rule included), their turns in time order, each beam at
+the same time as one call per turn would ask — so the same readings, the same telegrams, the
+same bytes; only the number of calls changes. Paced output measures each scan when it is due,
+one call per turn, as before.
 """
 
 from __future__ import annotations
 
 import collections
+import concurrent.futures
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -31,6 +39,11 @@ from drivers.lms2xx.timing import BeamLayout, beam_layout
 from drivers.source import RangeSource
 
 __all__ = ["BITS_PER_BYTE", "DEFAULT_CONFIG", "TYPE_STRING", "DeviceCounters", "LMS291Device"]
+
+#: one scan measured ahead: ranges, codes, labels (or None)
+_Scan = tuple[np.ndarray, np.ndarray, np.ndarray | None]
+#: scans measured ahead for (source, layout): index → scan
+_Rows = tuple[Any, BeamLayout, dict[int, _Scan]]
 
 TYPE_STRING = "LMS291;S05;V03.10    "  # 21 characters, like 'LMS200;301063;V02.06 '
 #: factory configuration (34 bytes): no blanking, standard sensitivity, real-time indices off,
@@ -98,7 +111,11 @@ class LMS291Device:
         type_string: str = TYPE_STRING,
         boot_s: float = 1.0,
         history: int = 4096,
+        batch_scans: int = 32,
     ) -> None:
+        if isinstance(batch_scans, bool) or not isinstance(batch_scans, int) or batch_scans < 1:
+            msg = f"VirtualLMS291: batch_scans must be an integer >= 1, got {batch_scans!r}"
+            raise ValueError(msg)
         if power_on_baud not in P.BAUD_CODES:
             msg = f"VirtualLMS291: power_on_baud must be one of {sorted(P.BAUD_CODES)}, got {power_on_baud!r}"
             raise ValueError(msg)
@@ -129,6 +146,15 @@ class LMS291Device:
         self.mode = int(P.Mode.REQUEST)
         self._parser = P.TelegramParser(replies=False)
         self._history_len = history
+        self.batch_scans = batch_scans
+        #: scans measured ahead (unpaced, `batch_scans` at a time): index → ranges, codes, labels
+        self._ahead: dict[int, _Scan] = {}
+        self._ahead_for: tuple[Any, BeamLayout] | None = None  # (source, layout) measured for
+        #: the worker measuring the next batch (`serve.VirtualLMS291` while serving) and its job
+        self._executor: concurrent.futures.Executor | None = None
+        self.workers = 0
+        self._pending: collections.deque[tuple[frozenset[int], concurrent.futures.Future[_Rows]]]
+        self._pending = collections.deque()
         self._sent: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         self._labels: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         # the mirror clock
@@ -191,7 +217,45 @@ class LMS291Device:
             return self._labels.get(scan_index)
 
     # -- the mirror --------------------------------------------------------------------------
-    def _measure_scan(self, i: int) -> np.ndarray:
+    def _measure_scan(
+        self, i: int, upcoming: Callable[[int], list[int]] | None = None
+    ) -> np.ndarray:
+        """The value words of scan `i`. Batching (unpaced, a `many_turns` source), `upcoming(n)`
+        lists the next n scans the stream sends from `i` on: they are measured in one source
+        call, the batch after them ahead of time (on a worker thread while serving). Otherwise
+        one source call per turn."""
+        batching = upcoming is not None and self._batching()
+        got = self._take_ahead(i)
+        if got is None and batching:
+            assert upcoming is not None
+            self._collect(i)
+            got = self._take_ahead(i)
+            if got is None:
+                # with workers: a few scans now (the client waits for them), the rest ahead
+                now = self.batch_scans if self._executor is None else max(1, self.batch_scans // 8)
+                self._store(self._measure_rows(upcoming(now), self._layout))
+                got = self._take_ahead(i)
+        if batching and self._executor is not None and len(self._pending) < self.workers:
+            assert upcoming is not None
+            self._prefetch(i, upcoming)
+        ranges, codes, labels = got if got is not None else self._measure_turns(i)
+        self.counters.scans_measured += 1
+        words = P.encode_ranges(
+            ranges, codes, units=self.units, measuring_mode=self._config.measuring_mode
+        )
+        self._remember(self._sent, i, words)
+        if labels is not None:
+            self._remember(self._labels, i, labels)
+        return words
+
+    def _check_measurement(self, m: Any, n: int) -> None:
+        if np.shape(m.ranges) != (n,) or np.shape(m.codes) != (n,):
+            msg = f"range source returned ranges {np.shape(m.ranges)} / codes {np.shape(m.codes)} for {n} beams"
+            raise ValueError(msg)
+
+    def _measure_turns(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Scan `i`, one source call per mirror turn (the device's own clock)."""
+        self._collect()
         lay = self._layout
         n = lay.n_beams
         ranges = np.empty(n)
@@ -201,23 +265,121 @@ class LMS291Device:
         for turn in range(lay.n_turns):
             sel = np.flatnonzero(lay.turn == turn)
             m = self.source.measure(t_scan + lay.beam_time[sel], lay.angles[sel])
-            if np.shape(m.ranges) != sel.shape or np.shape(m.codes) != sel.shape:
-                msg = f"range source returned ranges {np.shape(m.ranges)} / codes {np.shape(m.codes)} for {sel.size} beams"
-                raise ValueError(msg)
+            self._check_measurement(m, sel.size)
             ranges[sel] = m.ranges
             codes[sel] = m.codes
             if m.labels is not None:
                 if labels is None:
                     labels = np.zeros(n, np.uint8)
                 labels[sel] = m.labels
-        self.counters.scans_measured += 1
-        words = P.encode_ranges(
-            ranges, codes, units=self.units, measuring_mode=self._config.measuring_mode
+        return ranges, codes, labels
+
+    def _batching(self) -> bool:
+        return (
+            not self.paced
+            and self.batch_scans > 1
+            and bool(getattr(self.source, "many_turns", False))
         )
-        self._remember(self._sent, i, words)
-        if labels is not None:
-            self._remember(self._labels, i, labels)
-        return words
+
+    def _take_ahead(self, i: int) -> _Scan | None:
+        """Scan `i` if it was measured ahead (for this source and layout)."""
+        if not self._ahead:
+            return None
+        source, layout = self._ahead_for or (None, None)
+        if source is not self.source or layout is not self._layout:
+            self._ahead.clear()
+            return None
+        got = self._ahead.pop(i, None)
+        for k in [k for k in self._ahead if k < i]:  # passed by (skipped, or asked out of turn)
+            del self._ahead[k]
+        return got
+
+    def _measure_rows(self, indices: list[int], lay: BeamLayout) -> _Rows:
+        """Scans `indices` (increasing) of layout `lay` in one source call: each scan's turns
+        in time order, each beam at ``i * scan_period + beam_time`` as `_measure_turns` asks.
+        Touches no device state (it may run on the worker thread)."""
+        source = self.source
+        n = lay.n_beams
+        order = np.argsort(lay.turn, kind="stable")  # turn 0's beams, then turn 1's, ...
+        k = len(indices)
+        t = np.asarray(indices, dtype=np.int64) * lay.scan_period
+        times = (t[:, None] + lay.beam_time[order][None, :]).ravel()
+        m = source.measure(times, np.tile(lay.angles[order], k))
+        self._check_measurement(m, k * n)
+        ranges = np.empty((k, n))
+        codes = np.zeros((k, n), np.uint16)
+        ranges[:, order] = np.reshape(m.ranges, (k, n))
+        codes[:, order] = np.reshape(m.codes, (k, n))
+        labels = None
+        if m.labels is not None:
+            labels = np.zeros((k, n), np.uint8)
+            labels[:, order] = np.reshape(m.labels, (k, n))
+        rows = {
+            i: (ranges[r], codes[r], None if labels is None else labels[r])
+            for r, i in enumerate(indices)
+        }
+        return source, lay, rows
+
+    def _store(self, measured: _Rows) -> None:
+        source, lay, rows = measured
+        if source is not self.source or lay is not self._layout:
+            return  # measured for a source or a variant the device no longer has
+        held = self._ahead_for or (None, None)
+        if held[0] is not source or held[1] is not lay:
+            self._ahead.clear()
+            self._ahead_for = (source, lay)
+        self._ahead.update(rows)
+
+    def _prefetch(self, i: int, upcoming: Callable[[int], list[int]]) -> None:
+        """Keep `workers` batches of the scans after `i` being measured on the worker threads
+        (only while serving: the state machine alone starts no threads)."""
+        assert self._executor is not None
+        while len(self._pending) < self.workers:
+            planned = set(self._ahead).union(*(job[0] for job in self._pending))
+            plan = upcoming(sum(k > i for k in planned) + self.batch_scans + 1)
+            todo = [k for k in plan if k > i and k not in planned][: self.batch_scans]
+            if not todo:
+                return
+            job = self._executor.submit(self._measure_rows, todo, self._layout)
+            job.add_done_callback(lambda _: self._measured())
+            self._pending.append((frozenset(todo), job))
+
+    def _measured(self) -> None:
+        """A worker finished a batch (a transport wakes its loop here)."""
+
+    def _ready(self, i: int) -> bool:
+        """Whether scan `i` can be measured without waiting for a worker."""
+        return i in self._ahead or not self._pending or self._pending[0][1].done()
+
+    def _collect(self, i: int | None = None) -> None:
+        """Wait for the batches measured ahead, oldest first, until one has scan `i` (all of
+        them for None: one source call at a time outside the workers)."""
+        while self._pending and (i is None or i not in self._ahead):
+            _, job = self._pending.popleft()
+            self._store(job.result())  # a source error surfaces here, as if measured now
+
+    def _scan_bytes(self) -> int:
+        """Bytes on the link per streamed scan in the current mode and configuration."""
+        lay = self._layout
+        extra = 10 + (2 if self._config.realtime_indices else 0)  # framing, count word, status
+        if self.mode == P.Mode.PARTIAL:
+            return lay.n_turns * extra + 2 * lay.n_beams
+        return extra + 2 * lay.n_beams
+
+    def _upcoming(self, first: int, link_free: float, count: int) -> list[int]:
+        """The next `count` scans the unpaced stream sends from scan `first` on (sent while
+        the link was free from `link_free`): `_produce`'s skip rule, step by step."""
+        period = self._layout.scan_period
+        frame = self._frame_time(self._scan_bytes())
+        out: list[int] = []
+        i = first
+        while len(out) < count:
+            done = (i + 1) * period
+            if not done < link_free - 1e-12:
+                out.append(i)
+                link_free = done + frame
+            i += 1
+        return out
 
     def _remember(
         self, store: collections.OrderedDict[int, np.ndarray], i: int, value: np.ndarray
@@ -256,8 +418,9 @@ class LMS291Device:
         self._link_free = min(self._link_free, self._next_scan * period)
         self.mode = mode
 
-    def _produce(self, wall: float) -> list[tuple[float, bytes]]:
-        """The stream telegrams due by `wall` (paced) or the next one (unpaced): (device time, bytes)."""
+    def _produce(self, wall: float, limit: int = 1) -> list[tuple[float, bytes]]:
+        """The stream telegrams due by `wall` (paced) or the next `limit` (unpaced): (device
+        time, bytes)."""
         out: list[tuple[float, bytes]] = []
         if not self.streaming or self._booting_until is not None:
             return out
@@ -268,12 +431,16 @@ class LMS291Device:
             done = (i + 1) * period
             if self.paced and done > self._device_now(wall):
                 break
+            if not self.paced and not self._ready(i):
+                break  # the worker is still measuring: send what there is first
             self._next_scan += 1
             if done < self._link_free - 1e-12:
                 self.counters.scans_skipped += 1
                 continue
+            free = self._link_free
+            upcoming = None if self.paced else (lambda n, i=i, f=free: self._upcoming(i, f, n))
             if self.mode == P.Mode.PARTIAL:
-                words = self._measure_scan(i)
+                words = self._measure_scan(i, upcoming)
                 per = []
                 for turn in range(lay.n_turns):
                     sel = lay.turn == turn
@@ -284,11 +451,11 @@ class LMS291Device:
                     )
                 tel = b"".join(per)
             else:
-                tel = self._b0(self._measure_scan(i), i)
+                tel = self._b0(self._measure_scan(i, upcoming), i)
             self._link_free = done + self._frame_time(len(tel))
             out.append((done, self.faults.corrupt(tel, i)))
             self.counters.telegrams_sent += 1 if self.mode != P.Mode.PARTIAL else lay.n_turns
-            if not self.paced:
+            if not self.paced and len(out) >= limit:
                 break
         return out
 
@@ -431,6 +598,8 @@ class LMS291Device:
         self._link_free = 0.0
         self._request_scan = 0
         self._telegram_index = 0
+        self._collect()
+        self._ahead.clear()
         boot = self.boot_s if self.paced else 0.0
         self._booting_until = time.monotonic() + boot
 
