@@ -1,0 +1,272 @@
+"""CARMEN logs (FLASER, RLASER, ROBOTLASER1; text, optionally gzip) as `ScanBlock`s."""
+
+from __future__ import annotations
+
+import contextlib
+import gzip
+import io
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from drivers.importers.errors import CarmenError
+from workbench.geometry import Mount
+from workbench.scan import ScanBlock
+
+__all__ = [
+    "CARMEN_MESSAGES",
+    "CARMEN_MOUNT",
+    "SICK_CM_CODE_MIN_M",
+    "carmen_angles",
+    "load_carmen_log",
+]
+
+log = logging.getLogger(__name__)
+
+#: A CARMEN FLASER pose is already the laser's pose (CARMEN adds the front-laser offset when it
+#: logs), so the scan centre is the pose itself.
+CARMEN_MOUNT = Mount(d0=0.0, d1=0.0, d2=0.0)
+#: In cm mode the LMS's values >= 8183 (81.83 m) are error/dazzle codes, never distances.
+SICK_CM_CODE_MIN_M = 81.83
+
+
+# -- CARMEN --------------------------------------------------------------------------------------
+def carmen_angles(n_beams: int, resolution_deg: float | None = None) -> np.ndarray:
+    """(n_beams,) beam angles λ in radians for a CARMEN laser message.
+
+    The old FLASER/RLASER lines carry no angles, only the count. We assume a 180° SICK LMS with
+    its first beam at −90° (right) and a fixed step: 180 beams -> 1° (−90 … +89°), 181 -> 1°
+    (−90 … +90°), 360 -> 0.5° (−90 … +89.5°), 361 -> 0.5° (−90 … +90°); any other count needs
+    `resolution_deg` (then λ_j = −90° + j·resolution).
+    """
+    if resolution_deg is None:
+        table = {180: 1.0, 181: 1.0, 360: 0.5, 361: 0.5}
+        if n_beams not in table:
+            msg = (
+                f"CARMEN laser with {n_beams} beams: unknown layout (known: 180/181 at 1°, "
+                "360/361 at 0.5°); give resolution_deg"
+            )
+            raise CarmenError(msg)
+        resolution_deg = table[n_beams]
+    if not (resolution_deg > 0 and (n_beams - 1) * resolution_deg <= 360.0):
+        msg = f"CARMEN laser: resolution_deg must be > 0 and span <= 360°, got {resolution_deg} for {n_beams} beams"
+        raise CarmenError(msg)
+    return np.deg2rad(-90.0 + resolution_deg * np.arange(n_beams))
+
+
+CARMEN_MESSAGES = ("FLASER", "RLASER", "ROBOTLASER1")
+_Parsed = tuple[
+    np.ndarray,
+    tuple[float, float, float],
+    tuple[float, float, float],
+    float,
+    tuple[float, float, float] | None,
+]
+
+
+def _numbers(words: list[str], where: str) -> list[float]:
+    try:
+        return [float(w) for w in words]
+    except ValueError as err:
+        msg = f"{where}: {err}"
+        raise CarmenError(msg) from err
+
+
+def _parse_flaser(words: list[str], where: str) -> _Parsed:
+    """`FLASER n r_1..r_n x y θ odom_x odom_y odom_θ ipc_timestamp host logger_timestamp`."""
+    try:
+        n = int(words[1])
+    except (IndexError, ValueError) as err:
+        msg = f"{where} must start with the beam count, got {' '.join(words)[:60]!r}"
+        raise CarmenError(msg) from err
+    if len(words) != n + 11:
+        msg = (
+            f"{where} with {n} beams needs {n + 11} fields (n, ranges, x y θ, odom x y θ, "
+            f"ipc_timestamp, host, logger_timestamp), got {len(words)}"
+        )
+        raise CarmenError(msg)
+    ranges = np.array(_numbers(words[2 : 2 + n], where))
+    nums = _numbers(words[2 + n : 2 + n + 7], where)
+    return ranges, (nums[0], nums[1], nums[2]), (nums[3], nums[4], nums[5]), nums[6], None
+
+
+def _parse_robotlaser(words: list[str], where: str) -> _Parsed:
+    """`ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r_1..r_n
+    m e_1..e_m laser_x laser_y laser_θ robot_x robot_y robot_θ tv rv forward_safety
+    side_safety turn_axis ipc_timestamp host logger_timestamp` (angles in radians)."""
+    head = _numbers(words[1:9], where) if len(words) >= 9 else None
+    if head is None:
+        msg = f"{where}: too short ({len(words)} fields)"
+        raise CarmenError(msg)
+    n = int(head[7])
+    if len(words) < 10 + n:
+        msg = f"{where} with {n} beams is cut short: {len(words)} fields"
+        raise CarmenError(msg)
+    m = int(_numbers([words[9 + n]], where)[0])
+    expect = 9 + n + 1 + m + 14
+    if len(words) != expect:
+        msg = f"{where} with {n} beams and {m} remissions needs {expect} fields, got {len(words)}"
+        raise CarmenError(msg)
+    ranges = np.array(_numbers(words[9 : 9 + n], where))
+    tail = _numbers(words[10 + n + m : 10 + n + m + 12], where)
+    layout = (head[1], head[3], head[4])  # start angle, resolution (rad), max range (m)
+    return ranges, (tail[0], tail[1], tail[2]), (tail[3], tail[4], tail[5]), tail[11], layout
+
+
+@contextlib.contextmanager
+def _open_text(path: Path) -> Iterator[io.TextIOBase]:
+    try:
+        with path.open("rb") as raw:
+            gz = raw.read(2) == b"\x1f\x8b"
+    except OSError as err:
+        msg = f"{path}: cannot read CARMEN log: {err}"
+        raise CarmenError(msg) from err
+    fh = gzip.open(path, "rt", errors="replace") if gz else path.open("rt", errors="replace")
+    with fh:
+        yield fh
+
+
+def load_carmen_log(
+    path: str | Path,
+    max_scans: int | None = None,
+    *,
+    message: str = "FLASER",
+    pose_fields: str = "laser",
+    resolution_deg: float | None = None,
+    max_range: float | None = None,
+) -> ScanBlock:
+    """The laser scans of a CARMEN log (text, optionally gzip) as a ScanBlock.
+
+    A line `FLASER n r_1 … r_n x y θ odom_x odom_y odom_θ ipc_timestamp host logger_timestamp`
+    is one scan: ranges in metres, the laser's pose (x, y, θ) and the odometry pose, time in
+    seconds. The newer `ROBOTLASER1` lines carry their own start angle, resolution and maximum
+    range, which are then used instead of the assumptions below. `ODOM`, `PARAM`, `NEFF`, `SYNC`
+    and comment lines are skipped.
+
+    Parameters
+    ----------
+    path : the `.log` or `.log.gz` file.
+    max_scans : stop after this many scans (None: all).
+    message : {'FLASER', 'RLASER', 'ROBOTLASER1'} — the front or the rear laser (old format),
+        or the new format's laser message.
+    pose_fields : {'laser', 'odom'} — which pose triple becomes `pose` (x, y, 0, θ, 0, 0)
+        (ROBOTLASER1: the laser pose or the robot pose).
+    resolution_deg : beam step; None infers it from the beam count (see `carmen_angles`) or
+        takes it from the ROBOTLASER1 line.
+    max_range : metres; readings at or above it are no return (NaN). None: readings >= 81.83 m
+        (the LMS's cm-mode codes) and, if the log's largest reading repeats (>= 0.1 % of readings),
+        everything within 6 cm of it (the logger's "no return" value, e.g. 50.00 m) is NaN.
+
+    Returns
+    -------
+    ScanBlock with `t (n_scans,)` s (the ipc time stamps; ties or steps back from a %g-rounded
+    log are moved 1 µs after the previous scan and counted in `meta['timestamps_repaired']`),
+    `ranges (n_scans, n_beams)` m, `angles` rad, `pan` = `tilt` = 0, `pose (n_scans, 6)`,
+    `codes (n_scans, n_beams)` uint16 — the reading in cm as the LMS reports it.
+    """
+    path = Path(path)
+    if message not in CARMEN_MESSAGES:
+        msg = (
+            f"load_carmen_log: message must be one of {', '.join(CARMEN_MESSAGES)}, got {message!r}"
+        )
+        raise CarmenError(msg)
+    if pose_fields not in ("laser", "odom"):
+        msg = f"load_carmen_log: pose_fields must be 'laser' or 'odom', got {pose_fields!r}"
+        raise CarmenError(msg)
+    if max_scans is not None and max_scans < 1:
+        msg = f"load_carmen_log: max_scans must be >= 1, got {max_scans}"
+        raise CarmenError(msg)
+    rows: list[np.ndarray] = []
+    poses: list[tuple[float, float, float]] = []
+    times: list[float] = []
+    n_beams: int | None = None
+    layout: tuple[float, float, float] | None = None  # ROBOTLASER1: start, step, max range
+    parse = _parse_robotlaser if message == "ROBOTLASER1" else _parse_flaser
+    with _open_text(path) as fh:
+        for number, line in enumerate(fh, start=1):
+            if not line.startswith(message):
+                continue
+            words = line.split()
+            if words[0] != message:
+                continue
+            where = f"{path}:{number}: {message}"
+            ranges, laser, odom, stamp, this_layout = parse(words, where)
+            if n_beams is None:
+                n_beams, layout = ranges.size, this_layout
+            elif ranges.size != n_beams:
+                msg = f"{where} has {ranges.size} beams, earlier scans {n_beams}"
+                raise CarmenError(msg)
+            elif this_layout != layout:
+                msg = f"{where}: beam layout {this_layout} differs from the first scan's {layout}"
+                raise CarmenError(msg)
+            rows.append(ranges)
+            poses.append(laser if pose_fields == "laser" else odom)
+            times.append(stamp)
+            if max_scans is not None and len(rows) >= max_scans:
+                break
+    if not rows:
+        msg = f"{path}: no {message} lines (is this a CARMEN log?)"
+        raise CarmenError(msg)
+    raw = np.vstack(rows)
+    if not np.isfinite(raw).all():
+        msg = f"{path}: {message} ranges must be finite numbers"
+        raise CarmenError(msg)
+    codes = np.clip(np.round(raw * 100.0), 0, 65535).astype(np.uint16)
+    no_return = (raw <= 0) | (raw >= SICK_CM_CODE_MIN_M - 1e-9)
+    threshold: float | None = max_range
+    if threshold is None and layout is not None and layout[2] > 0:
+        threshold = layout[2]  # ROBOTLASER1 states its maximum range
+    if threshold is None:
+        rest = raw[~no_return]
+        if rest.size:
+            top = float(rest.max())
+            near = int((rest >= top - 0.06).sum())
+            if near >= max(10, 0.001 * raw.size):
+                threshold = top - 0.06
+    if threshold is not None:
+        no_return |= raw >= threshold
+    ranges = np.where(no_return, np.nan, raw)
+    t = np.array(times)
+    repaired = 0
+    for i in range(1, t.size):
+        if t[i] <= t[i - 1]:
+            t[i] = t[i - 1] + 1e-6
+            repaired += 1
+    if repaired:
+        log.warning(
+            "%s: %d time stamps did not increase; moved 1 µs after the previous scan",
+            path,
+            repaired,
+        )
+    pose = np.zeros((t.size, 6))
+    p3 = np.array(poses)
+    pose[:, 0], pose[:, 1], pose[:, 3] = p3[:, 0], p3[:, 1], p3[:, 2]
+    if layout is not None and resolution_deg is None:
+        angles = layout[0] + layout[1] * np.arange(n_beams)
+    else:
+        angles = carmen_angles(n_beams, resolution_deg)
+    meta = {
+        "sensor": "SICK LMS (CARMEN log)",
+        "source": str(path),
+        "format": f"carmen-{message.lower()}",
+        "units": "m (codes: cm)",
+        "pose_fields": pose_fields,
+        "resolution_deg": float(np.degrees(angles[1] - angles[0])),
+        "angles_assumed": resolution_deg is None and layout is None,
+        "no_return_threshold_m": threshold if threshold is not None else SICK_CM_CODE_MIN_M,
+        "n_no_return": int(no_return.sum()),
+        "timestamps_repaired": repaired,
+        "mount": {"d0": 0.0, "d1": 0.0, "d2": 0.0},
+    }
+    return ScanBlock(
+        t=t,
+        ranges=ranges,
+        angles=angles,
+        pan=np.zeros(t.size),
+        tilt=np.zeros(t.size),
+        pose=pose,
+        codes=codes,
+        meta=meta,
+    )
