@@ -1,0 +1,9 @@
+"""The acquisition error: a run that cannot go as asked."""
+
+from __future__ import annotations
+
+__all__ = ["AcquisitionError"]
+
+
+class AcquisitionError(RuntimeError):
+    """An acquisition cannot run as asked (a missing driver, a bad mode, a device failure)."""
