@@ -26,10 +26,10 @@ STUDY = ("workbench.study", "workbench.compare", "workbench.grid")
 HEAVY = ("open3d", "trimesh", "matplotlib", "serial")
 
 #: arrows that stay by design: the Open3D baselines (SOR, ROR, DESIGN §4) reach Open3D through the
-#: one adapter, imported inside the function that runs them, never at module level
+#: one adapter, imported inside the one function that runs them (`_cloud.open3d_kept`), never at
+#: module level
 ALLOWED: set[tuple[str, str, str]] = {
-    ("core", "workbench/filters/ror.py", "workbench.io.o3d"),
-    ("core", "workbench/filters/sor.py", "workbench.io.o3d"),
+    ("core", "workbench/filters/_cloud.py", "workbench.io.o3d"),
 }
 
 #: today's wrong arrows as (rule, file, imported module); delete an entry when its fix lands: the
@@ -153,6 +153,11 @@ def test_import_contract(rule: str) -> None:
     assert not new, f"{rule}: wrong arrows:\n  " + "\n  ".join(new)
     fixed = sorted(known - found)
     assert not fixed, f"{rule}: fixed, delete from KNOWN_VIOLATIONS: {fixed}"
+
+
+def test_every_allowed_arrow_still_exists() -> None:
+    """ALLOWED stays exact: an entry whose import moved or went is deleted, not kept as cover."""
+    assert sorted(ALLOWED - FOUND) == []
 
 
 @pytest.mark.parametrize(

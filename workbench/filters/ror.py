@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.filters._cloud import scatter_keep, world_points
+from workbench.filters._cloud import decide_on_cloud, open3d_kept
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ChunkedFilter, chunked_batch
 from workbench.geometry import Mount
@@ -36,22 +36,15 @@ class RorParams:
 
 def open3d_ror(points: np.ndarray, *, nb_points: int, radius: float) -> np.ndarray:
     """(m,) bool — Open3D's radius outlier decision on `points` (m, 3), True = kept."""
-    from workbench.io.o3d import to_pointcloud
-
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    kept = np.zeros(len(points), dtype=bool)
-    if len(points) == 0:
-        return kept
-    pcd = to_pointcloud(points)
-    _, index = pcd.remove_radius_outlier(nb_points=int(nb_points), radius=float(radius))
-    kept[np.asarray(index, dtype=np.int64)] = True
-    return kept
+    return open3d_kept(
+        points, "remove_radius_outlier", nb_points=int(nb_points), radius=float(radius)
+    )
 
 
 def _decide(block: ScanBlock, params: RorParams, mount: Mount) -> np.ndarray:
-    points, flat = world_points(block, mount)
-    kept = open3d_ror(points, nb_points=params.nb_points, radius=params.radius)
-    return scatter_keep(block.ranges.shape, flat, kept)
+    return decide_on_cloud(
+        block, mount, lambda p: open3d_ror(p, nb_points=params.nb_points, radius=params.radius)
+    )
 
 
 def ror_filter(

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.filters._cloud import scatter_keep, world_points
+from workbench.filters._cloud import decide_on_cloud, open3d_kept
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ChunkedFilter, chunked_batch
 from workbench.geometry import Mount
@@ -37,22 +37,17 @@ class SorParams:
 
 def open3d_sor(points: np.ndarray, *, nb_neighbors: int, std_ratio: float) -> np.ndarray:
     """(m,) bool — Open3D's statistical outlier decision on `points` (m, 3), True = kept."""
-    from workbench.io.o3d import to_pointcloud
-
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    kept = np.zeros(len(points), dtype=bool)
-    if len(points) == 0:
-        return kept
-    pcd = to_pointcloud(points)
-    _, index = pcd.remove_statistical_outlier(nb_neighbors=int(nb_neighbors), std_ratio=std_ratio)
-    kept[np.asarray(index, dtype=np.int64)] = True
-    return kept
+    return open3d_kept(
+        points, "remove_statistical_outlier", nb_neighbors=int(nb_neighbors), std_ratio=std_ratio
+    )
 
 
 def _decide(block: ScanBlock, params: SorParams, mount: Mount) -> np.ndarray:
-    points, flat = world_points(block, mount)
-    kept = open3d_sor(points, nb_neighbors=params.nb_neighbors, std_ratio=params.std_ratio)
-    return scatter_keep(block.ranges.shape, flat, kept)
+    return decide_on_cloud(
+        block,
+        mount,
+        lambda p: open3d_sor(p, nb_neighbors=params.nb_neighbors, std_ratio=params.std_ratio),
+    )
 
 
 def sor_filter(
