@@ -143,28 +143,14 @@ def _read_las(path: Path) -> dict[str, np.ndarray]:
     every extra-bytes dimension; LAZ through laspy's lazrs backend."""
     import laspy
 
+    from workbench.io.las import las_fields
+
     try:
         las = laspy.read(str(path))
     except (OSError, laspy.errors.LaspyException) as err:
         msg = f"{path}: not a readable LAS/LAZ file: {err}"
         raise CloudReadError(msg) from err
-    out = {
-        "x": np.asarray(las.x, np.float64),
-        "y": np.asarray(las.y, np.float64),
-        "z": np.asarray(las.z, np.float64),
-    }
-    dims = set(las.point_format.dimension_names)
-    if "gps_time" in dims:
-        out["time"] = np.asarray(las.gps_time, np.float64)
-    for name in ("intensity", "classification", "return_number", "number_of_returns"):
-        if name in dims:
-            out[name] = np.asarray(las[name])
-    if {"red", "green", "blue"} <= dims:
-        for c in ("red", "green", "blue"):
-            out[c] = (np.asarray(las[c]) // 257).astype(np.uint8)
-    for name in las.point_format.extra_dimension_names:
-        out[name] = np.asarray(las[name])
-    return out
+    return las_fields(las, ("intensity", "classification", "return_number", "number_of_returns"))
 
 
 # -- E57 -----------------------------------------------------------------------------------------

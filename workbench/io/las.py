@@ -15,7 +15,7 @@ import numpy as np
 from workbench.atomic import atomic_path
 from workbench.io.cloud_fields import CloudFileError, check_cloud, finite_cloud
 
-__all__ = ["LAS_CLASSIFICATION", "LAS_REMOVED", "read_las", "write_las"]
+__all__ = ["LAS_CLASSIFICATION", "LAS_REMOVED", "las_fields", "read_las", "write_las"]
 
 #: ASPRS LAS classification codes used for the `class` field (64 = first user-definable code)
 LAS_CLASSIFICATION = {0: 1, 1: 2, 2: 64}
@@ -120,6 +120,13 @@ def read_las(path: str | Path) -> dict[str, np.ndarray]:
     except (OSError, laspy.errors.LaspyException) as err:
         msg = f"{path}: not a readable LAS file: {err}"
         raise CloudFileError(msg, path=path) from err
+    return las_fields(las)
+
+
+def las_fields(las: Any, standard: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+    """{field: array} of a read `laspy.LasData`: x y z (scaled, float64), time (gps_time), the
+    `standard` point-format dimensions present (e.g. intensity), 8-bit colours and every
+    extra-bytes dimension."""
     out = {
         "x": np.asarray(las.x, np.float64),
         "y": np.asarray(las.y, np.float64),
@@ -128,6 +135,9 @@ def read_las(path: str | Path) -> dict[str, np.ndarray]:
     dims = set(las.point_format.dimension_names)
     if "gps_time" in dims:
         out["time"] = np.asarray(las.gps_time, np.float64)
+    for name in standard:
+        if name in dims:
+            out[name] = np.asarray(las[name])
     if {"red", "green", "blue"} <= dims:
         for c in _COLOUR:
             out[c] = (np.asarray(las[c]) // 257).astype(np.uint8)
