@@ -169,7 +169,7 @@ def test_a_carmen_gzip_bomb_on_one_line_fails_at_the_line_cap(tmp_path, capsys) 
 
 
 def test_carmen_text_beyond_the_size_cap_is_refused(tmp_path) -> None:
-    from drivers.importers import CarmenError, _open_text
+    from drivers.importers.carmen import CarmenError, _open_text
 
     log = tmp_path / "many.log.gz"
     with gzip.open(log, "wt") as fh:
