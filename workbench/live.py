@@ -65,6 +65,8 @@ class _Listener:
     def on_subscribe(self, client: Any, channel: Any) -> None:
         # after the subscription is in place: resend the latched message of the channel
         threading.Timer(0.05, self.server._relatch, args=(str(channel.topic),)).start()
+        with self.server._lock:
+            self.server._subscribed_topics.add(str(channel.topic))
         self.server._subscribed.set()
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
@@ -95,6 +97,7 @@ class LiveServer:
         self._latched: dict[str, tuple[bytes, int]] = {}
         self._lock = threading.Lock()
         self._subscribed = threading.Event()
+        self._subscribed_topics: set[str] = set()
         try:
             self.server = foxglove.start_server(
                 name=name,
@@ -144,12 +147,24 @@ class LiveServer:
                 self._channel(m)
 
     def wait_for_client(self, timeout: float | None = None, *, settle: float = 0.5) -> bool:
-        """Block until a client subscribes to a channel (then `settle` s more, for the rest of
-        its subscriptions); False on timeout."""
+        """Block until a client has subscribed to every advertised channel (a client that takes
+        only some: until `settle` s after its first subscription passed with no new one); False
+        on timeout. Messages sent before a subscription is in place are lost to that client."""
+        import time
+
         if not self._subscribed.wait(timeout):
             return False
-        threading.Event().wait(settle)
-        return True
+        last, count = time.monotonic(), -1
+        while True:
+            with self._lock:
+                wanted, have = set(self._channels), set(self._subscribed_topics)
+            if wanted <= have:
+                return True
+            if len(have) != count:
+                last, count = time.monotonic(), len(have)
+            elif time.monotonic() - last >= settle:
+                return True
+            threading.Event().wait(0.02)
 
     def publish(self, m: Any) -> None:
         """Send one message to every client subscribed to its topic."""
