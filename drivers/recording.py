@@ -213,7 +213,10 @@ class Recorder:
         self.joint_states = joint_states
         self.frame_id = frame_id
         self.flush_interval = flush_interval
-        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        # chunks are closed here, between message groups (`_group_done`), never by the writer
+        # in the middle of one: a file cut after any chunk holds whole scans only
+        self.chunk_size = chunk_size
+        self._writer = Writer(self._fh, chunk_size=2**62, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library="turret-workbench drivers.recording")
         meta = {
             "format": FORMAT,
@@ -225,6 +228,8 @@ class Recorder:
         self._channels: dict[str, int] = {}
         self._writer.flush()
         self._lock = threading.Lock()
+        self._pending = 0  # message bytes in the chunk in progress
+        self._last_flush = time.monotonic()
         self._dirty = False
         self._closed = False
         self._seq = 0
@@ -249,8 +254,37 @@ class Recorder:
         """Close the chunk in progress and hand everything to the operating system."""
         with self._lock:
             if self._dirty and not self._closed:
-                self._writer.flush()
-                self._dirty = False
+                self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        self._writer.flush()
+        self._pending = 0
+        self._dirty = False
+        self._last_flush = time.monotonic()
+
+    def _group_done(self) -> None:
+        """One scan's messages are in: close the chunk when it is full or half a flush
+        interval old (the flusher thread covers a source that pauses)."""
+        self._dirty = True
+        if (
+            self._pending >= self.chunk_size
+            or time.monotonic() - self._last_flush >= self.flush_interval / 2
+        ):
+            self._flush_locked()
+
+    def _announce(self, topic: str, datatype: str, channel_id: int, schema_id: int) -> None:
+        """A metadata record (outside the chunks) naming the channel: a reader still decodes
+        its messages when the chunk holding the channel record is damaged."""
+        self._writer.add_metadata(
+            _CHANNEL_METADATA,
+            {
+                "id": str(channel_id),
+                "topic": topic,
+                "schema": datatype,
+                "schema_id": str(schema_id),
+                "encoding": "cdr",
+            },
+        )
 
     def _put(self, topic: str, message: dict[str, Any], log_ns: int, seq: int) -> None:
         if topic not in self._channels:  # schema and channel go into the chunk before the message
@@ -259,7 +293,9 @@ class Recorder:
             self._encoders[topic] = self._serialize(datatype, text)[datatype]
             schema = self._writer.register_schema(datatype, "ros2msg", text.encode())
             self._channels[topic] = self._writer.register_channel(topic, "cdr", schema)
+            self._announce(topic, datatype, self._channels[topic], schema)
         data = self._encoders[topic](message)
+        self._pending += len(data)
         self._writer.add_message(
             self._channels[topic], log_time=log_ns, data=data, publish_time=log_ns, sequence=seq
         )
@@ -350,7 +386,7 @@ class Recorder:
                         seq,
                     )
                 self.scans += 1
-            self._dirty = True
+                self._group_done()
 
     def close(self) -> None:
         """Finish the file (summary and footer) and close it."""
@@ -387,78 +423,350 @@ def read_recording(path: str | Path) -> Iterator[ScanBlock]:
 
 
 def _read_mcap(path: Path) -> Iterator[ScanBlock]:
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
+    """Scans of one of our MCAP recordings, message group by message group (the messages of
+    one scan share the MCAP ``sequence``).
+
+    Only complete groups are yielded: a group next to a cut (``kill -9``) or a damaged chunk
+    is checked against the topics of the last intact group and dropped when it lacks one. A
+    damaged chunk or record is skipped (`_mcap_records`: a warning gives its byte range) and
+    the replay goes on with the next intact chunk.
+    """
     from mcap_ros2.decoder import DecoderFactory
 
     factory = DecoderFactory()
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    decoders: dict[int, Any] = {}
     parser = P.TelegramParser(events=False)
     meta: dict[str, Any] = {"source": str(path)}
-    group: dict[str, Any] = {}
-    group_seq: int | None = None
     state = {"last_t": -math.inf, "n": 0}
-    cut: str | None = None
-
-    with open(path, "rb") as fh:
-        reader = StreamReader(fh, skip_magic=False, validate_crcs=True)
-        records = reader.records
-        while True:
-            try:
-                record = next(records)
-            except StopIteration:
-                break
-            except (McapError, EOFError, ValueError, OSError) as err:
-                log.warning(
-                    "%s: the recording ends in an incomplete record (%s); replayed %d scans",
-                    path,
-                    type(err).__name__,
-                    state["n"],
-                )
-                break
-            except Exception as err:  # zstd errors of a chunk cut in the middle
-                log.warning(
-                    "%s: the recording ends in a damaged chunk (%s); replayed %d scans",
-                    path,
-                    err,
-                    state["n"],
-                )
-                break
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                channels[record.id] = record
-            elif isinstance(record, Metadata) and record.name == "workbench":
-                meta.update({k: v for k, v in record.metadata.items() if k != "format"})
-            elif isinstance(record, Message):
-                ch = channels.get(record.channel_id)
-                if ch is None:
-                    continue
-                if record.sequence != group_seq and group:
-                    block = _group_to_block(group, parser, meta, state)
-                    if block is not None:
-                        yield block
-                    group = {}
-                group_seq = record.sequence
-                dec = decoders.get(ch.id)
-                if dec is None:
-                    dec = decoders[ch.id] = factory.decoder_for(
-                        ch.message_encoding, schemas.get(ch.schema_id)
-                    )
-                if dec is None:
-                    continue
-                group[ch.topic] = (dec(record.data), record.log_time)
-    if group:
+    reader = _GroupReader(path, factory)
+    for group in reader.groups(meta):
         block = _group_to_block(group, parser, meta, state)
         if block is not None:
             yield block
-    if cut is not None:  # a crash or kill -9 while recording: everything before the cut is back
-        log.warning(
-            "%s: the recording ends in %s; replayed %d scans up to it", path, cut, state["n"]
+    if reader.lost or reader.cut is not None or reader.dropped:
+        parts = []
+        if reader.lost:
+            parts.append(
+                f"{len(reader.lost)} damaged byte range(s) skipped "
+                f"({sum(b - a for a, b in reader.lost)} bytes)"
+            )
+        if reader.cut is not None and reader.cut < reader.size:
+            parts.append(
+                f"the file ends inside a record at byte {reader.cut} of {reader.size} "
+                "(a crash or kill -9 while recording)"
+            )
+        elif reader.cut is not None:
+            parts.append("the recording was not finished (no summary: a crash or kill -9)")
+        if reader.dropped:
+            parts.append(f"{reader.dropped} incomplete message group(s) dropped")
+        log.warning("%s: %s; replayed %d scans", path, "; ".join(parts), state["n"])
+
+
+class _GroupReader:
+    """Message groups of an MCAP file, decoded, from `_mcap_records` (see `_read_mcap`)."""
+
+    def __init__(self, path: Path, factory: Any) -> None:
+        self.path = path
+        self.factory = factory
+        self.lost: list[tuple[int, int]] = []
+        self.cut: int | None = None
+        self.size = path.stat().st_size
+        self.dropped = 0
+        self.schemas: dict[int, Any] = {}
+        self.channels: dict[int, Any] = {}
+        self.fallback_schemas: dict[int, Any] = {}
+        self.fallback_channels: dict[int, Any] = {}
+        self.decoders: dict[int, Any] = {}
+
+    def _channel(self, channel_id: int) -> Any:
+        ch = self.channels.get(channel_id)
+        if ch is None:  # its chunk was damaged: the summary's copy, or our announcement
+            ch = self.fallback_channels.get(channel_id)
+        return ch
+
+    def _decoder(self, ch: Any) -> Any:
+        dec = self.decoders.get(ch.id)
+        if dec is None:
+            schema = self.schemas.get(ch.schema_id) or self.fallback_schemas.get(ch.schema_id)
+            if schema is None:
+                return None
+            dec = self.decoders[ch.id] = self.factory.decoder_for(ch.message_encoding, schema)
+        return dec
+
+    def groups(self, meta: dict[str, Any]) -> Iterator[dict[str, Any]]:
+        from mcap.records import Channel, Message, Metadata, Schema
+
+        self._load_summary()
+        group: dict[str, Any] = {}
+        group_seq: int | None = None
+        suspect = False  # the open group touches a cut, a damaged range or an undecodable message
+        gap = False  # a cut or damaged range since the open group began: the next one is suspect
+        expected: frozenset[str] | None = None  # the topics of the last intact group
+
+        def close() -> Iterator[dict[str, Any]]:
+            nonlocal expected
+            topics = frozenset(group)
+            if suspect:
+                want = expected
+                if want is None:  # no intact group yet: every channel the data section defined
+                    want = frozenset(ch.topic for ch in self.channels.values())
+                if not topics >= want:
+                    self.dropped += 1
+                    log.warning(
+                        "%s: an incomplete message group (sequence %s: %s, lacks %s) next to a "
+                        "cut or damaged chunk; dropped",
+                        self.path,
+                        group_seq,
+                        ", ".join(sorted(topics)) or "nothing",
+                        ", ".join(sorted(want - topics)),
+                    )
+                    return
+            else:
+                expected = topics
+            yield group
+
+        for kind, item in _mcap_records(self.path, self._chunk_starts):
+            if kind == "lost":
+                a, b, why = item
+                self.lost.append((a, b))
+                log.warning(
+                    "%s: bytes %d-%d (%d bytes) are damaged (%s); skipped, replay resumes at "
+                    "byte %d",
+                    self.path,
+                    a,
+                    b,
+                    b - a,
+                    why,
+                    b,
+                )
+                suspect = suspect or bool(group)
+                gap = True
+                continue
+            if kind == "cut":
+                self.cut = int(item)
+                suspect = True
+                continue
+            record = item
+            if isinstance(record, Schema):
+                self.schemas[record.id] = record
+            elif isinstance(record, Channel):
+                self.channels[record.id] = record
+            elif isinstance(record, Metadata):
+                if record.name == "workbench":
+                    meta.update({k: v for k, v in record.metadata.items() if k != "format"})
+                elif record.name == _CHANNEL_METADATA:
+                    self._announced(record.metadata)
+            elif isinstance(record, Message):
+                if record.sequence != group_seq and group:
+                    yield from close()
+                    group = {}
+                if not group:  # a new group begins
+                    suspect, gap = gap, False
+                group_seq = record.sequence
+                ch = self._channel(record.channel_id)
+                dec = None if ch is None else self._decoder(ch)
+                try:
+                    if dec is None:
+                        msg = f"channel {record.channel_id} is not defined"
+                        raise RecordingError(msg)
+                    group[ch.topic] = (dec(record.data), record.log_time)
+                except Exception as err:  # its definition was in a damaged chunk, or garbage
+                    log.debug("%s: a message does not decode: %s", self.path, err)
+                    if group:
+                        suspect = True
+                    else:
+                        gap = True
+        if group:
+            yield from close()
+
+    def _announced(self, fields: dict[str, str]) -> None:
+        from mcap.records import Channel, Schema
+
+        try:
+            cid, sid, datatype = int(fields["id"]), int(fields["schema_id"]), fields["schema"]
+        except (KeyError, ValueError):
+            return
+        if datatype in MSGDEFS:
+            self.fallback_schemas.setdefault(
+                sid,
+                Schema(id=sid, name=datatype, encoding="ros2msg", data=MSGDEFS[datatype].encode()),
+            )
+        self.fallback_channels.setdefault(
+            cid,
+            Channel(
+                id=cid,
+                topic=fields.get("topic", ""),
+                message_encoding=fields.get("encoding", "cdr"),
+                schema_id=sid,
+                metadata={},
+            ),
         )
+
+    def _load_summary(self) -> None:
+        """Schemas, channels and chunk offsets from the summary of a finished file (the
+        library's seeking reader); a cut or damaged summary gives none."""
+        from mcap.reader import SeekingReader
+
+        self._chunk_starts: list[int] = []
+        try:
+            with open(self.path, "rb") as fh:
+                summary = SeekingReader(fh).get_summary()
+        except Exception:  # no footer (a cut file) or a damaged summary
+            return
+        if summary is None:
+            return
+        self.fallback_schemas.update(summary.schemas)
+        self.fallback_channels.update(summary.channels)
+        self._chunk_starts = sorted(c.chunk_start_offset for c in summary.chunk_indexes)
+
+
+#: metadata record announcing a channel outside the chunks (a damaged chunk loses its channels)
+_CHANNEL_METADATA = "workbench.channel"
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: opcode, record length, message start and end time, uncompressed size, CRC: then compression
+_CHUNK_FIXED = 1 + 8 + 8 + 8 + 8 + 4
+_CHUNK_SIGNATURES = (b"\x04\x00\x00\x00zstd", b"\x03\x00\x00\x00lz4", b"\x00\x00\x00\x00")
+
+
+def _next_chunk(view: Any, start: int, size: int, known: list[int]) -> int:
+    """Offset of the next plausible chunk record at or after `start` (`size` if none): the
+    next chunk the summary's index knows, or a chunk header found by its layout (opcode 0x06,
+    a record length that agrees with the compression name and the data length inside)."""
+    import bisect
+    import struct
+
+    best = size
+    k = bisect.bisect_left(known, start)
+    if k < len(known):
+        best = known[k]
+    for sig in _CHUNK_SIGNATURES:
+        i = view.find(sig, start + _CHUNK_FIXED, best + _CHUNK_FIXED)
+        while 0 <= i < best + _CHUNK_FIXED:
+            s = i - _CHUNK_FIXED
+            tail = i + len(sig)
+            if view[s] == 0x06 and tail + 8 <= size:
+                (length,) = struct.unpack_from("<Q", view, s + 1)
+                (data_len,) = struct.unpack_from("<Q", view, tail)
+                if length == tail + 8 + data_len - (s + 9) and s + 9 + length <= size:
+                    best = min(best, s)
+                    break
+            i = view.find(sig, i + 1, best + _CHUNK_FIXED)
+    return best
+
+
+def _plausible_record(view: Any, pos: int, size: int) -> bool:
+    import struct
+
+    if pos + 9 > size:
+        return pos == size
+    (length,) = struct.unpack_from("<Q", view, pos + 1)
+    return 0x01 <= view[pos] <= 0x0F and pos + 9 + length <= size
+
+
+def _after_chunk(
+    view: Any, start: int, chunk: Any, pos: int, size: int, known: list[int]
+) -> int | None:
+    """Where the record after an intact chunk starts, when the reader is not there: a
+    damaged length field (the record's, or the data's inside it) that the chunk's CRC does
+    not cover. None when the reader is where both lengths say."""
+    import struct
+
+    (length,) = struct.unpack_from("<Q", view, start + 1)
+    outer = start + 9 + length
+    inner = start + _CHUNK_FIXED + 4 + len(chunk.compression.encode()) + 8 + len(chunk.data)
+    if outer == inner == pos:
+        return None
+    nxt = _next_chunk(view, start + 1, size, known)
+    for cand in sorted({outer, inner}):
+        if cand <= nxt and _plausible_record(view, cand, size):
+            return cand
+    return nxt
+
+
+def _mcap_records(path: Path, known_chunks: list[int]) -> Iterator[tuple[str, Any]]:
+    """The records of an MCAP file in file order, chunks broken up, surviving damage:
+    ``("record", r)``; ``("lost", (start, end, why))`` for a byte range skipped (a chunk whose
+    CRC or compression fails is skipped by its length; a record header that makes no sense is
+    skipped to the next chunk found by `_next_chunk`); ``("cut", offset)`` when the file ends
+    inside a record or without a footer (a crash or ``kill -9`` while recording).
+
+    The library's `StreamReader` reads the records (``emit_chunks``: the chunks are opened here,
+    one at a time, so a bad one does not end the iteration); only the resynchronisation after
+    a damaged record header is ours.
+    """
+    import mmap
+    import struct
+
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Chunk, DataEnd, Footer
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    size = path.stat().st_size
+    if size < len(_MCAP_MAGIC):
+        if not _MCAP_MAGIC.startswith(path.read_bytes()):
+            msg = f"{path}: not an MCAP recording (no MCAP magic)"
+            raise RecordingError(msg)
+        yield "cut", 0
+        return
+    with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as view:
+        pos = len(_MCAP_MAGIC)
+        if view[:pos] != _MCAP_MAGIC:
+            if not _plausible_record(view, pos, size) or view[pos] != 0x01:
+                msg = f"{path}: not an MCAP recording (no MCAP magic)"
+                raise RecordingError(msg)
+            yield "lost", (0, pos, "the MCAP magic")
+        data_end = False  # the data section is over: damage after it costs no scans
+        while pos < size:
+            fh.seek(pos)
+            records = StreamReader(
+                fh, skip_magic=True, emit_chunks=True, record_size_limit=size
+            ).records
+            resume: int | None = None
+            while resume is None:
+                start = fh.tell()
+                try:
+                    record = next(records)
+                except StopIteration:  # the footer (and the magic after it)
+                    return
+                except EndOfFile:
+                    nxt = _next_chunk(view, start + 1, size, known_chunks)
+                    if nxt >= size:  # the file ends inside this record
+                        yield "cut", start
+                        return
+                    resume = nxt  # a record length pointing past the end, intact chunks after it
+                    yield "lost", (start, resume, "a record longer than the file")
+                    break
+                except Exception as err:
+                    if data_end:
+                        return
+                    resume = _next_chunk(view, start + 1, size, known_chunks)
+                    why = f"a record that does not parse: {type(err).__name__}"
+                    yield "lost", (start, resume, why)
+                    break
+                if isinstance(record, Chunk):
+                    try:
+                        inner = breakup_chunk(record, validate_crc=True)
+                    except Exception as err:  # CRC, zstd or a record inside the chunk
+                        (length,) = struct.unpack_from("<Q", view, start + 1)
+                        end = start + 9 + length
+                        nxt = _next_chunk(view, start + 1, size, known_chunks)
+                        ok = end <= nxt and _plausible_record(view, end, size)
+                        resume = end if ok else nxt
+                        yield "lost", (start, resume, f"a chunk that does not open: {err}")
+                        break
+                    for r in inner:
+                        yield "record", r
+                    resume = _after_chunk(view, start, record, fh.tell(), size, known_chunks)
+                    if resume is not None:
+                        break
+                    continue
+                if isinstance(record, DataEnd):
+                    data_end = True
+                yield "record", record
+                if isinstance(record, Footer):
+                    return
+            pos = resume
+        if not data_end:
+            yield "cut", size
 
 
 def _group_to_block(
