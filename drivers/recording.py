@@ -696,8 +696,7 @@ def _mcap_records(path: Path, known_chunks: list[int]) -> Iterator[tuple[str, An
     import mmap
     import struct
 
-    from mcap.exceptions import EndOfFile
-    from mcap.records import Chunk, DataEnd, Footer
+    from mcap.records import Chunk, DataEnd, Footer, Message
     from mcap.stream_reader import StreamReader, breakup_chunk
 
     size = path.stat().st_size
@@ -714,59 +713,93 @@ def _mcap_records(path: Path, known_chunks: list[int]) -> Iterator[tuple[str, An
                 msg = f"{path}: not an MCAP recording (no MCAP magic)"
                 raise RecordingError(msg)
             yield "lost", (0, pos, "the MCAP magic")
+        chunked = False  # chunks seen: a message outside them is a damaged chunk header
         data_end = False  # the data section is over: damage after it costs no scans
         while pos < size:
-            fh.seek(pos)
-            records = StreamReader(
-                fh, skip_magic=True, emit_chunks=True, record_size_limit=size
-            ).records
-            resume: int | None = None
-            while resume is None:
-                start = fh.tell()
-                try:
-                    record = next(records)
-                except StopIteration:  # the footer (and the magic after it)
-                    return
-                except EndOfFile:
-                    nxt = _next_chunk(view, start + 1, size, known_chunks)
-                    if nxt >= size:  # the file ends inside this record
-                        yield "cut", start
-                        return
-                    resume = nxt  # a record length pointing past the end, intact chunks after it
-                    yield "lost", (start, resume, "a record longer than the file")
-                    break
+            if pos + 9 > size:
+                yield "cut", pos
+                return
+            op = view[pos]
+            (length,) = struct.unpack_from("<Q", view, pos + 1)
+            end = pos + 9 + length
+            problem = None
+            if op >= 0x80 and not 0x01 <= op & 0x7F <= 0x0F and end <= size:
+                pos = end  # a user record: not ours to read (0x81-0x8F: a flipped top bit)
+                continue
+            if not 0x01 <= op <= 0x0F:
+                problem = f"an unknown record type 0x{op:02X}"
+            elif end > size:
+                problem = "a record longer than the rest of the file"
+            else:
+                fh.seek(pos)
+                try:  # the library reads the record (a chunk is not opened by it)
+                    reader = StreamReader(
+                        fh, skip_magic=True, emit_chunks=True, record_size_limit=size
+                    )
+                    record = next(reader.records)
                 except Exception as err:
-                    if data_end:
-                        return
-                    resume = _next_chunk(view, start + 1, size, known_chunks)
-                    why = f"a record that does not parse: {type(err).__name__}"
-                    yield "lost", (start, resume, why)
-                    break
-                if isinstance(record, Chunk):
-                    try:
-                        inner = breakup_chunk(record, validate_crc=True)
-                    except Exception as err:  # CRC, zstd or a record inside the chunk
-                        (length,) = struct.unpack_from("<Q", view, start + 1)
-                        end = start + 9 + length
-                        nxt = _next_chunk(view, start + 1, size, known_chunks)
-                        ok = end <= nxt and _plausible_record(view, end, size)
-                        resume = end if ok else nxt
-                        yield "lost", (start, resume, f"a chunk that does not open: {err}")
-                        break
+                    problem = f"a record that does not parse ({type(err).__name__})"
+            if problem is None and isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception as err:  # its CRC, zstd or a record inside it
+                    problem = f"a chunk that does not open ({str(err)[:80]})"
+                else:
+                    chunked = True
                     for r in inner:
                         yield "record", r
-                    resume = _after_chunk(view, start, record, fh.tell(), size, known_chunks)
-                    if resume is not None:
-                        break
+                    resume = _after_chunk(view, pos, record, fh.tell(), size, known_chunks)
+                    pos = end if resume is None else resume
                     continue
-                if isinstance(record, DataEnd):
-                    data_end = True
-                yield "record", record
-                if isinstance(record, Footer):
+            elif problem is None and (
+                _record_size(record) != end - pos or (chunked and isinstance(record, Message))
+            ):  # e.g. a chunk whose opcode was flipped into another record type
+                problem = f"a {type(record).__name__} record that does not parse"
+            if problem is not None:
+                if data_end:  # the summary: the data are all read
                     return
-            pos = resume
+                resume = _resume_after(view, pos, size, known_chunks)
+                if resume is None:  # the file ends inside this record
+                    yield "cut", pos
+                    return
+                yield "lost", (pos, resume, problem)
+                pos = resume
+                continue
+            if isinstance(record, DataEnd):
+                data_end = True
+            yield "record", record
+            if isinstance(record, Footer):
+                return
+            pos = end
         if not data_end:
             yield "cut", size
+
+
+def _record_size(record: Any) -> int:
+    """The bytes `record` takes when written (opcode and length field included)."""
+    from mcap.data_stream import RecordBuilder
+
+    builder = RecordBuilder()
+    record.write(builder)
+    return len(builder.end())
+
+
+def _resume_after(view: Any, start: int, size: int, known: list[int]) -> int | None:
+    """Where to go on after the damaged record at `start`: the end its length field gives
+    when a plausible record starts there and no chunk starts before it, else the next chunk.
+    None when the record runs past the end of the file and no chunk follows (a cut file)."""
+    import struct
+
+    nxt = _next_chunk(view, start + 1, size, known)
+    end = None
+    if start + 9 <= size:
+        (length,) = struct.unpack_from("<Q", view, start + 1)
+        end = start + 9 + length
+    if end is None or end > size:
+        return None if nxt >= size else nxt
+    if end <= nxt and _plausible_record(view, end, size):
+        return end
+    return nxt
 
 
 def _group_to_block(

@@ -1,0 +1,293 @@
+"""Recordings that survive: only complete message groups, resynchronisation after a damaged
+chunk (with the byte range lost), a damaged channel definition, and `kill -9` of `workbench
+record` at random moments (≤ 1 s lost)."""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import re
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.recording import Recorder, RecordingError, read_recording
+from tests.conftest import make_block
+from workbench.rangelog import save_range_log
+from workbench.scan import ScanBlock
+
+N_SCANS = 120
+
+
+def _scans_of(blocks: list[ScanBlock]) -> list[int]:
+    """The scan numbers (make_block: t = k / 37.5) of replayed one-scan blocks."""
+    return [round(float(b.t[0]) * 37.5) for b in blocks]
+
+
+def _check_subset(back: list[ScanBlock], block: ScanBlock) -> list[int]:
+    """Every replayed scan is one of the source's, whole (ranges, pan, tilt and pose), in order."""
+    ks = _scans_of(back)
+    assert ks == sorted(set(ks))
+    for k, b in zip(ks, back, strict=True):
+        np.testing.assert_array_equal(b.ranges[0], block.ranges[k].astype(np.float32))
+        assert b.pan[0] == block.pan[k] and b.tilt[0] == block.tilt[k]
+        assert b.pose is not None
+        np.testing.assert_allclose(b.pose[0], block.pose[k], atol=1e-12)
+    if back:
+        ScanBlock.concat(back)  # no field present in some blocks and missing in others
+    return ks
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, ScanBlock, list[int]]:
+    """A finished recording of N_SCANS scans with poses in small chunks, and its chunk offsets."""
+    from mcap.reader import SeekingReader
+
+    path = tmp_path_factory.mktemp("rec") / "src.mcap"
+    block = make_block(N_SCANS, 361, seed=2, full=True)
+    with Recorder(path, chunk_size=8 * 1024) as rec:
+        for k in range(N_SCANS):
+            rec.write(block.scans(slice(k, k + 1)))
+    with open(path, "rb") as fh:
+        summary = SeekingReader(fh).get_summary()
+    assert summary is not None
+    starts = sorted(c.chunk_start_offset for c in summary.chunk_indexes)
+    assert len(starts) > 10
+    return path, block, starts
+
+
+def _groups_per_chunk(path: Path) -> list[list[int]]:
+    """The message sequences in each chunk of a finished file (the chunks hold whole groups)."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    out = []
+    with open(path, "rb") as fh:
+        for r in StreamReader(fh, emit_chunks=True).records:
+            if isinstance(r, Chunk):
+                out.append([m.sequence for m in breakup_chunk(r) if hasattr(m, "sequence")])
+    return out
+
+
+def test_chunks_hold_whole_message_groups(recording: tuple[Path, ScanBlock, list[int]]) -> None:
+    path, _, _ = recording
+    chunks = _groups_per_chunk(path)
+    seen: set[int] = set()
+    for seqs in chunks:
+        assert not (set(seqs) & seen)  # no group continues in a later chunk
+        seen |= set(seqs)
+        for s in set(seqs):
+            assert seqs.count(s) == 3  # scan, joints, pose
+    assert seen == set(range(N_SCANS))
+
+
+def test_a_flipped_bit_costs_at_most_its_chunk(
+    recording: tuple[Path, ScanBlock, list[int]],
+    tmp_path: Path,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    path, block, starts = recording
+    data = path.read_bytes()
+    per_chunk = max(len(set(s)) for s in _groups_per_chunk(path))
+    gen = np.random.default_rng(7)
+    # anywhere in the data section, and every field of the chunk headers (lengths included)
+    flips = [(int(p), int(gen.integers(8))) for p in gen.integers(starts[0], len(data), 24)]
+    flips += [(starts[2], bit) for bit in range(8)]  # the opcode: into another record type
+    flips += [(starts[3] + off, int(gen.integers(8))) for off in (1, 3, 8, 20, 36, 38, 41, 47)]
+    flipped = tmp_path / "flipped.mcap"
+    for pos, bit in flips:
+        bad = bytearray(data)
+        bad[pos] ^= 1 << bit
+        flipped.write_bytes(bytes(bad))
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="drivers.recording"):
+            back = list(read_recording(flipped))
+        ks = _check_subset(back, block)
+        lost = N_SCANS - len(ks)
+        assert lost <= per_chunk, (pos, lost)
+        if lost:  # the warning says which bytes were lost, and they hold the flipped bit
+            ranges = [(int(a), int(b)) for a, b in re.findall(r"bytes (\d+)-(\d+)", caplog.text)]
+            assert any(a <= pos < b for a, b in ranges), (pos, caplog.text)
+
+
+def test_a_flip_near_the_start_keeps_the_later_chunks(
+    recording: tuple[Path, ScanBlock, list[int]], tmp_path: Path
+) -> None:
+    """The first chunk holds the channel definitions; the summary (finished file) and the
+    channel announcements outside the chunks (cut file) still name the channels."""
+    path, block, starts = recording
+    data = path.read_bytes()
+    bad = bytearray(data)
+    bad[starts[0] + 200] ^= 0x10
+    flipped = tmp_path / "flipped.mcap"
+    for cut in (len(data), starts[6]):  # finished, and cut by a kill as well
+        flipped.write_bytes(bytes(bad[:cut]))
+        ks = _check_subset(list(read_recording(flipped)), block)
+        first = len(set(_groups_per_chunk(path)[0]))
+        assert ks[0] == first  # the first chunk is lost, everything after it is there
+        if cut == len(data):
+            assert ks == list(range(first, N_SCANS))
+
+
+def test_a_group_split_across_chunks_is_dropped_when_the_file_is_cut(tmp_path: Path) -> None:
+    """A recording by another writer (or by ours before groups were kept whole): the last
+    group of a cut file may lack its pose; it is not yielded."""
+    from mcap.writer import Writer
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from drivers.recording import MSGDEFS, TOPIC_JOINTS, TOPIC_POSE, TOPIC_SCAN, _pose_to_msg
+
+    block = make_block(40, 361, seed=4, full=True)
+    path = tmp_path / "split.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=3000)  # closes a chunk in the middle of a group
+        w.start(profile="ros2")
+        ids = {}
+        enc = {}
+        for topic, datatype in (
+            (TOPIC_SCAN, "sensor_msgs/msg/LaserScan"),
+            (TOPIC_JOINTS, "sensor_msgs/msg/JointState"),
+            (TOPIC_POSE, "geometry_msgs/msg/PoseStamped"),
+        ):
+            sid = w.register_schema(datatype, "ros2msg", MSGDEFS[datatype].encode())
+            ids[topic] = w.register_channel(topic, "cdr", sid)
+            enc[topic] = serialize_dynamic(datatype, MSGDEFS[datatype])[datatype]
+        for k in range(40):
+            t = float(block.t[k])
+            head = {"stamp": {"sec": 0, "nanosec": round(t * 1e9)}, "frame_id": "laser"}
+            msgs = {
+                TOPIC_SCAN: {
+                    "header": head, "angle_min": float(block.angles[0]),
+                    "angle_max": float(block.angles[-1]),
+                    "angle_increment": float(block.angles[1] - block.angles[0]),
+                    "time_increment": 0.0, "scan_time": 0.0, "range_min": 0.0,
+                    "range_max": 81.0, "ranges": block.ranges[k].tolist(), "intensities": [],
+                },
+                TOPIC_JOINTS: {
+                    "header": head, "name": ["pan", "tilt"],
+                    "position": [float(block.pan[k]), float(block.tilt[k])],
+                    "velocity": [], "effort": [],
+                },
+                TOPIC_POSE: {"header": head, "pose": _pose_to_msg(block.pose[k])},
+            }  # fmt: skip
+            for topic, m in msgs.items():
+                ns = round(t * 1e9)
+                w.add_message(ids[topic], ns, enc[topic](m), ns, sequence=k)
+        w.finish()
+    data = path.read_bytes()
+    groups = _groups_per_chunk(path)
+    split = [i for i, seqs in enumerate(groups) if seqs.count(seqs[-1]) < 3]
+    assert split  # the writer did split groups
+    from mcap.reader import SeekingReader
+
+    with open(path, "rb") as fh:
+        summary = SeekingReader(fh).get_summary()
+    assert summary is not None
+    ends = sorted(c.chunk_start_offset + c.chunk_length for c in summary.chunk_indexes)
+    for i in split:
+        cut = tmp_path / "cut.mcap"
+        cut.write_bytes(data[: ends[i]])
+        back = list(read_recording(cut))
+        assert all(b.pose is not None for b in back)
+        ks = _scans_of(back)
+        assert ks == list(range(groups[i][-1]))  # the split group is dropped, the rest kept
+        if back:
+            ScanBlock.concat(back)
+    assert groups[split[-1]][-1] > 10
+
+
+def test_not_an_mcap_file_is_an_error_and_an_empty_one_is_empty(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"this is not a recording at all" * 10)
+    with pytest.raises(RecordingError, match=r"junk.mcap: not an MCAP recording"):
+        list(read_recording(junk))
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    assert list(read_recording(empty)) == []  # killed before its first byte
+    magic = tmp_path / "magic.mcap"
+    magic.write_bytes(b"\x89MCA")
+    assert list(read_recording(magic)) == []
+
+
+# -- kill -9 at random moments ---------------------------------------------------------------
+
+
+def _record(argv: list[str]) -> None:  # runs in a forked child: `workbench record ...`
+    from workbench.cli import main
+
+    raise SystemExit(main(argv))
+
+
+@pytest.mark.slow
+def test_kill_9_of_record_at_random_moments_loses_at_most_a_second(tmp_path: Path) -> None:
+    """`workbench record` from a source with poses, killed 20 times at random moments (from its
+    start to a few seconds in): the replay is exactly the source's first scans, whole groups
+    only, and no message older than 1 s before the kill is missing (DESIGN §3: flushed at
+    least every second). The recorder stamps each message with the host time it was written
+    (log time), so the last one in the file says how much was lost."""
+    n = 20_000
+    block = make_block(n, 91, seed=9, full=True)
+    block = block.replace(labels=None, keep=None, codes=None, beam_time=None)
+    log_path = tmp_path / "source.npz"
+    save_range_log(log_path, block)
+    ctx = multiprocessing.get_context("fork")
+    gen = np.random.default_rng(17)
+    losses = []
+    from mcap.stream_reader import StreamReader
+
+    for k in range(20):
+        out = tmp_path / f"killed{k}.mcap"
+        argv = ["--quiet", "record", "--port", f"npz://{log_path}", "--out", str(out)]
+        proc = ctx.Process(target=_record, args=(argv,))
+        proc.start()
+        # wait for the header (the process is running), then a random moment
+        deadline = time.monotonic() + 60
+        while not (out.exists() and out.stat().st_size > 0) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(float(gen.uniform(0.0, 2.5)))
+        killed_at = time.time()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.join(timeout=10)
+        back = list(read_recording(out))
+        ks = _scans_of(back)
+        assert ks == list(range(len(back)))  # the source's first scans, none skipped
+        for i in range(0, len(back), max(1, len(back) // 50)):
+            np.testing.assert_array_equal(back[i].ranges[0], block.ranges[i].astype(np.float32))
+            np.testing.assert_allclose(back[i].pose[0], block.pose[i], atol=1e-12)
+        if back:
+            ScanBlock.concat(back)
+        assert len(back) < n  # still recording when killed
+        # the last message in the file was written at most 1 s before the kill
+        last = 0
+        with open(out, "rb") as fh:
+            try:
+                for r in StreamReader(fh).records:
+                    last = max(last, getattr(r, "log_time", 0))
+            except Exception:  # the cut record at the end
+                pass
+        if back:
+            losses.append(killed_at - last * 1e-9)
+            assert losses[-1] <= 1.0, (k, losses[-1])
+    assert len(losses) >= 15  # most kills came after the first flush
+
+
+def test_recorder_flushes_between_groups_within_half_the_interval(tmp_path: Path) -> None:
+    """Without the flusher thread: a group written half a flush interval after the last flush
+    closes the chunk itself; a chunk never closes inside a group."""
+    path = tmp_path / "r.mcap"
+    rec = Recorder(path, flush_interval=3600.0, chunk_size=10**9)
+    try:
+        rec._stop.set()  # no background flushes
+        block = make_block(6, 361, seed=1, full=True)
+        rec.write(block.scans(slice(0, 3)))
+        assert list(read_recording(path)) == []  # nothing closed yet
+        rec.flush_interval = 0.0
+        rec.write(block.scans(slice(3, 6)))
+        back = list(read_recording(path))
+        assert _scans_of(back) == list(range(6))
+    finally:
+        rec.close()
