@@ -222,57 +222,116 @@ def _record(argv: list[str]) -> None:  # runs in a forked child: `workbench reco
     raise SystemExit(main(argv))
 
 
+def _last_log_time(path: Path) -> float | None:
+    """The latest log time (host time when written or received, s) of a message in `path`."""
+    from mcap.stream_reader import StreamReader
+
+    last = 0
+    with open(path, "rb") as fh:
+        try:
+            for r in StreamReader(fh).records:
+                last = max(last, getattr(r, "log_time", 0))
+        except Exception:  # the cut record at the end
+            pass
+    return last * 1e-9 if last else None
+
+
+def _kill_at_random(
+    argv: list[str], out: Path, gen: np.random.Generator, *, ready: float, late: float
+) -> tuple[list[ScanBlock], float | None, float]:
+    """Run `workbench record` (forked: no interpreter start-up), wait until its file exists
+    plus `ready` s, kill -9 it at a random moment within `late` s more. Returns the replay, how
+    much the recording lacks (the kill time minus the last message's time, or None for an
+    empty file) and the seconds from the file's creation to the kill."""
+    proc = multiprocessing.get_context("fork").Process(target=_record, args=(argv,))
+    proc.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not (out.exists() and out.stat().st_size > 0) and time.monotonic() < deadline:
+            time.sleep(0.005)
+        born = time.time()
+        time.sleep(ready + float(gen.uniform(0.0, late)))
+        killed_at = time.time()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.join(timeout=10)
+    finally:
+        if proc.is_alive():
+            proc.kill()
+    back = list(read_recording(out))
+    last = _last_log_time(out)
+    return back, (None if last is None else killed_at - last), killed_at - born
+
+
 @pytest.mark.slow
 def test_kill_9_of_record_at_random_moments_loses_at_most_a_second(tmp_path: Path) -> None:
     """`workbench record` from a source with poses, killed 20 times at random moments (from its
-    start to a few seconds in): the replay is exactly the source's first scans, whole groups
-    only, and no message older than 1 s before the kill is missing (DESIGN §3: flushed at
-    least every second). The recorder stamps each message with the host time it was written
-    (log time), so the last one in the file says how much was lost."""
+    start to 1.5 s in): the replay is exactly the source's first scans, whole groups only, and
+    no message written more than 1 s before the kill is missing (DESIGN §3: flushed at least
+    every second). The recorder stamps each message with the host time it was written (its
+    log time), so the last one in the file says how much was lost."""
     n = 20_000
     block = make_block(n, 91, seed=9, full=True)
     block = block.replace(labels=None, keep=None, codes=None, beam_time=None)
     log_path = tmp_path / "source.npz"
     save_range_log(log_path, block)
-    ctx = multiprocessing.get_context("fork")
     gen = np.random.default_rng(17)
     losses = []
-    from mcap.stream_reader import StreamReader
-
     for k in range(20):
         out = tmp_path / f"killed{k}.mcap"
         argv = ["--quiet", "record", "--port", f"npz://{log_path}", "--out", str(out)]
-        proc = ctx.Process(target=_record, args=(argv,))
-        proc.start()
-        # wait for the header (the process is running), then a random moment
-        deadline = time.monotonic() + 60
-        while not (out.exists() and out.stat().st_size > 0) and time.monotonic() < deadline:
-            time.sleep(0.01)
-        time.sleep(float(gen.uniform(0.0, 2.5)))
-        killed_at = time.time()
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.join(timeout=10)
-        back = list(read_recording(out))
-        ks = _scans_of(back)
-        assert ks == list(range(len(back)))  # the source's first scans, none skipped
+        back, lost, alive = _kill_at_random(argv, out, gen, ready=0.0, late=1.5)
+        assert _scans_of(back) == list(range(len(back)))  # the source's first scans, in order
         for i in range(0, len(back), max(1, len(back) // 50)):
             np.testing.assert_array_equal(back[i].ranges[0], block.ranges[i].astype(np.float32))
             np.testing.assert_allclose(back[i].pose[0], block.pose[i], atol=1e-12)
         if back:
-            ScanBlock.concat(back)
+            ScanBlock.concat(back)  # whole groups: every scan has its pose
         assert len(back) < n  # still recording when killed
-        # the last message in the file was written at most 1 s before the kill
-        last = 0
-        with open(out, "rb") as fh:
-            try:
-                for r in StreamReader(fh).records:
-                    last = max(last, getattr(r, "log_time", 0))
-            except Exception:  # the cut record at the end
-                pass
-        if back:
-            losses.append(killed_at - last * 1e-9)
-            assert losses[-1] <= 1.0, (k, losses[-1])
-    assert len(losses) >= 15  # most kills came after the first flush
+        if lost is None:  # nothing flushed yet: it had not been recording for a second
+            assert alive <= 1.0, (k, alive)
+        else:
+            losses.append(lost)
+            assert lost <= 1.0, (k, lost)
+    print("kill -9 of record from a range log: lost (s)", np.round(sorted(losses), 3).tolist())
+    assert len(losses) >= 10
+
+
+@pytest.mark.slow
+def test_kill_9_of_record_from_a_paced_lms_loses_at_most_a_second(tmp_path: Path) -> None:
+    """The same against the virtual LMS291 streaming in real time (37.5 scans/s at 500 kbaud,
+    where the 64 KiB chunks would take 0.8 s to fill): what the file holds is exactly what the
+    device sent, and it lacks at most the last second."""
+    from drivers.lms2xx.virtual import VirtualLMS291
+
+    gen = np.random.default_rng(5)
+    losses = []
+    with VirtualLMS291(paced=True) as dev:
+        port = dev.serve_pty()
+        for k in range(4):
+            out = tmp_path / f"lms{k}.mcap"
+            argv = ["--quiet", "record", "--port", port, "--baud", "500000", "--out", str(out)]
+            overruns = dev.counters.overruns
+            back, lost, _ = _kill_at_random(argv, out, gen, ready=0.7, late=2.0)
+            assert back and lost is not None
+            idx = [b.meta["scan_index"] for b in back]
+            assert idx[0] == 0 and np.all(np.diff(idx) >= 1)
+            # a gap only where the device found the port full (the recorder did not read in
+            # time, on a loaded machine): never a scan that was read and then not written
+            missing = idx[-1] + 1 - len(idx)
+            assert missing <= dev.counters.overruns - overruns
+            # the session's scan 0 is some device scan d0: every scan is the one it sent
+            d0 = next(
+                i
+                for i in range(100_000)
+                if (w := dev.sent_words(i)) is not None and np.array_equal(w, back[0].codes[0])
+            )
+            for b in back:
+                want = dev.sent_words(d0 + b.meta["scan_index"])
+                assert want is not None
+                np.testing.assert_array_equal(b.codes[0], want)
+            losses.append(lost)
+            assert lost <= 1.0, (k, lost)
+    print("kill -9 of record from the paced virtual LMS: lost (s)", np.round(losses, 3).tolist())
 
 
 def test_recorder_flushes_between_groups_within_half_the_interval(tmp_path: Path) -> None:
