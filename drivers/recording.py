@@ -9,6 +9,7 @@ last complete chunk. Registers the ``replay://`` source scheme.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -35,6 +36,7 @@ __all__ = [
     "RecordingError",
     "import_bag",
     "read_recording",
+    "stream_journal",
 ]
 
 log = logging.getLogger(__name__)
@@ -398,6 +400,33 @@ class Recorder:
             self._writer.finish()
             self._closed = True
             self._fh.close()
+
+
+@contextlib.contextmanager
+def stream_journal(
+    out: str | Path, *, metadata: dict[str, Any] | None = None, joint_states: bool = False
+) -> Iterator[Recorder]:
+    """A `Recorder` for scans that must outlive whatever stops their stream (Ctrl-C, a device
+    lost for good, ``kill -9``): for ``out`` = ``X.mcap`` the recording itself; for any other
+    output (a range log written at the end) the journal ``X.partial.mcap`` beside it, removed
+    once `out` has been written inside the ``with`` block, kept otherwise (with a warning
+    naming it: ``workbench replay`` gives its scans back)."""
+    out = Path(out)
+    path = out if out.suffix.lower() == ".mcap" else out.with_name(out.name + ".partial.mcap")
+    started = time.time_ns()
+    rec = Recorder(path, metadata=metadata, joint_states=joint_states)
+    try:
+        yield rec
+    finally:
+        rec.close()
+        if path != out:
+            written = out.exists() and out.stat().st_mtime_ns >= started - 10_000_000
+            if written or rec.scans == 0:
+                path.unlink(missing_ok=True)
+            else:
+                log.warning(
+                    "%s was not written; the %d scans that arrived are in %s", out, rec.scans, path
+                )
 
 
 # -- reading -------------------------------------------------------------------------------

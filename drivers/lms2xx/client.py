@@ -195,6 +195,11 @@ class LMS2xx:
         return c
 
     @property
+    def type_string(self) -> str:
+        """The type string (3A) read on connect, without asking again ('' before)."""
+        return self._type or ""
+
+    @property
     def measuring_mode(self) -> int:
         return self._config.measuring_mode if self._config is not None else 0
 

@@ -92,11 +92,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     stream = lms_sub.add_parser(
         "stream",
         help="record N scans to a range log",
-        description="Stream scans in continuous mode and save them as a range log (.npz).",
+        description="Stream scans in continuous mode and save them as a range log (.npz) or a "
+        "recording (.mcap). The scans are written as they arrive (for a range log to "
+        "OUT.partial.mcap, made into OUT at the end and then removed), so Ctrl-C or a device "
+        "lost for good keeps every scan that arrived; after a kill -9, `workbench replay "
+        "OUT.partial.mcap` gives them back.",
     )
     _port_options(stream, switch=True)
     stream.add_argument("--count", type=int, required=True, help="number of scans")
-    stream.add_argument("--out", "-o", type=Path, required=True, help="output range log (.npz)")
+    stream.add_argument(
+        "--out", "-o", type=Path, required=True, help="output range log (.npz) or recording (.mcap)"
+    )
     stream.add_argument(
         "--clock",
         choices=("device", "host"),
@@ -163,8 +169,11 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_stream(args: argparse.Namespace) -> int:
+    import signal
     import sys
 
+    from drivers.lms2xx.errors import DriverError
+    from drivers.recording import stream_journal
     from workbench import progress
     from workbench.cli import CommandError
     from workbench.io import save_range_log
@@ -173,38 +182,68 @@ def run_stream(args: argparse.Namespace) -> int:
     if args.count < 1:
         msg = f"--count {args.count}: at least 1 scan"
         raise CommandError(msg)
-    if args.out.suffix.lower() != ".npz":
-        msg = f"--out {args.out}: a range log must end in .npz"
+    if args.out.suffix.lower() not in (".npz", ".mcap"):
+        msg = f"--out {args.out}: a range log must end in .npz (or a recording in .mcap)"
         raise CommandError(msg)
     if (args.fov_deg is None) != (args.res_deg is None):
         msg = "--fov-deg and --res-deg go together"
         raise CommandError(msg)
+    from workbench.commands.record import _terminate
+
+    signal.signal(signal.SIGTERM, _terminate)  # like Ctrl-C: keep what arrived
     blocks = []
+    lost: DriverError | None = None
     with _open(
         args, wanted_baud(args), fov_deg=args.fov_deg, res_deg=args.res_deg, units=args.units
     ) as lms:
-        with progress.bar(total=args.count, unit="scan") as bar:
-            for block in lms.stream(args.count, clock=args.clock):
-                blocks.append(block)
-                bar.update(1)
-        c = lms.counters
-        info = lms.info()
-    block = ScanBlock.concat(blocks)
-    block = block.replace(
-        meta={**block.meta, "device": info.type.strip(), "baud": info.baud, "clock": args.clock}
-    )
-    for key in ("scan_index", "host_time", "status"):
-        block.meta.pop(key, None)
-    save_range_log(args.out, block)
+        meta = {"port": args.port, "clock": args.clock, "command": " ".join(sys.argv)}
+        # written as they arrive: Ctrl-C, a lost device or kill -9 keep the scans so far
+        with stream_journal(args.out, metadata=meta) as journal:
+            try:
+                with progress.bar(total=args.count, unit="scan") as bar:
+                    for block in lms.stream(args.count, clock=args.clock):
+                        journal.write(
+                            block, telegram=lms.last_telegram, measuring_mode=lms.measuring_mode
+                        )
+                        blocks.append(block)
+                        bar.update(1)
+            except KeyboardInterrupt:
+                print(f"lms stream: interrupted after {len(blocks)} scans", file=sys.stderr)
+            except DriverError as err:
+                lost = err
+            if not blocks:
+                if lost is not None:
+                    raise lost
+                print(f"{args.out}: no scans arrived; nothing written", file=sys.stderr)
+                return 130
+            c = lms.counters
+            device, baud = lms.type_string.strip(), int(lms.baud or 0)
+            block = ScanBlock.concat(blocks)
+            if args.out.suffix.lower() == ".npz":
+                block = block.replace(
+                    meta={**block.meta, "device": device, "baud": baud, "clock": args.clock}
+                )
+                for key in ("scan_index", "host_time", "status"):
+                    block.meta.pop(key, None)
+                save_range_log(args.out, block)
+    if lost is not None:
+        print(f"{args.out}: the {block.n_scans} scans that arrived are saved", file=sys.stderr)
+        raise lost
+    _summary(args, block, c, baud)
+    return 0
+
+
+def _summary(args: argparse.Namespace, block: Any, c: Any, baud: int) -> None:
+    import sys
+
     print(
         f"{args.out}: {block.n_scans} scans x {block.n_beams} beams, t {block.t[0]:.4f} ... {block.t[-1]:.4f} s; "
         f"telegrams: {c.good} good, {c.crc_failures} CRC failures, {c.lost} lost, {c.skipped_by_device} skipped by the LMS"
     )
-    if c.skipped_by_device and info.baud < max(BAUDS):
+    if c.skipped_by_device and baud < max(BAUDS):
         print(
-            f"note: at {info.baud} baud the link carries only part of the LMS's scans "
+            f"note: at {baud} baud the link carries only part of the LMS's scans "
             f"({c.skipped_by_device} skipped); 500000 baud (RS-422) carries all 37.5 scans/s: "
             "--baud 500000, or leave --baud out to use the robot config's speed",
             file=sys.stderr,
         )
-    return 0
