@@ -47,6 +47,7 @@ class ClientCounters:
     retries: int = 0
     reconnects: int = 0
     silences: int = 0  # streams that went quiet and were re-established
+    settings_restored: int = 0  # reconnects that found the LMS re-powered and set it up again
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)

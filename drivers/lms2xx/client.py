@@ -161,6 +161,8 @@ class LMS2xx:
         self._type: str | None = None
         self._config: P.ConfigBlock | None = None
         self._assembler: ScanAssembler | None = None
+        #: the settings the session runs with (after connect), restored after a reconnect
+        self._session: DeviceInfo | None = None
         #: (raw bytes, host receive time) of the telegram of the last scan `stream` yielded
         self.last_telegram: tuple[bytes, float] | None = None
         #: called with (chunk, host time) for every chunk read from the port
@@ -519,7 +521,8 @@ class LMS2xx:
             self.read_config()
             self.type()
             self._apply_settings()
-            return self.info()
+            self._session = self.info()
+            return self._session
         except BaseException:
             self._close_port()
             raise
@@ -824,6 +827,7 @@ class LMS2xx:
         if st.operating_mode != P.Mode.CONTINUOUS:
             self._streaming = False
             asm.rebase()
+            self._restore_settings(asm)  # it may have been re-powered at the same speed
             self.start_continuous()
 
     def _reconnect(self, asm: ScanAssembler) -> None:
@@ -851,10 +855,55 @@ class LMS2xx:
             time.sleep(delay)
             delay = min(2 * delay, 1.0)
         self._streaming = streaming
-        if self.wanted_baud is not None and baud != self.wanted_baud:
+        session_baud = self._session.baud if self._session is not None else None
+        want_baud = self.wanted_baud if self.wanted_baud is not None else session_baud
+        if want_baud is not None and baud != want_baud:
             if streaming:
                 self.stop_continuous()
-            self.set_baud(self.wanted_baud)
+            self.set_baud(want_baud)
         if not self._streaming:
             asm.rebase()
+            self._restore_settings(asm)
             self.start_continuous()
+
+    def _restore_settings(self, asm: ScanAssembler) -> None:
+        """The LMS found again after a reconnect or a stream that stopped: a re-powered unit
+        comes back at 9600 baud in request mode (handled by the caller), a unit reset or
+        swapped also with another configuration or variant. Put back what the session ran with
+        (real-time indices, units, measuring mode, variant), compared first so that a unit that
+        kept them is not written to."""
+        want = self._session
+        if want is None:
+            return
+        cfg = self.read_config()
+        target = cfg.with_(
+            realtime_indices=want.realtime_indices,
+            units=want.units,
+            measuring_mode=want.measuring_mode,
+        )
+        restored = False
+        if target.raw != cfg.raw:
+            log.warning(
+                "%s: the LMS came back with another configuration (%s); writing the session's "
+                "again (%s)",
+                self.url,
+                cfg.raw.hex(" "),
+                target.raw.hex(" "),
+            )
+            self.write_config(target)
+            restored = True
+        st = self.status()
+        if (st.fov_deg, st.resolution_deg) != (want.fov_deg, want.resolution_deg):
+            log.warning(
+                "%s: the LMS came back at %g deg / %g deg; setting %g deg / %g deg again",
+                self.url,
+                st.fov_deg,
+                st.resolution_deg,
+                want.fov_deg,
+                want.resolution_deg,
+            )
+            self.set_variant(want.fov_deg, want.resolution_deg)
+            restored = True
+        if restored:
+            self._counters.settings_restored += 1
+        asm.measuring_mode = self.measuring_mode

@@ -421,6 +421,20 @@ class LMS291Device:
             return [ok, lambda: setattr(self, "baud", baud)]  # the reply leaves at the old rate
         return [ack + P.reply(P.Reply.MODE, b"\x02")]
 
+    def power_cycle(
+        self, *, config: bytes | None = None, variant: tuple[float, float] | None = None
+    ) -> None:
+        """Switch the power off and on, mid-stream or not: back at the power-on baud, values on
+        request, the `90` telegram after booting. The configuration (EEPROM) and variant stay
+        unless given (a unit reset to factory settings, or swapped: `DEFAULT_CONFIG`)."""
+        with self._lock:
+            if config is not None:
+                self._config = P.ConfigBlock(config)
+            if variant is not None:
+                self._variant = (int(variant[0]), float(variant[1]))
+                self._layout = beam_layout(*self._variant)
+            self._reboot()
+
     def _reboot(self) -> None:
         # volatile state back to power-on; the configuration (EEPROM) and variant stay
         self.mode = int(P.Mode.REQUEST)
