@@ -46,7 +46,7 @@ def _frames_of(values: np.ndarray, *, units: str = "cm", status: int = 0x10) -> 
     ]  # fmt: skip
 
 
-def clean_frames(n: int = 400, *, seed: int = 0) -> tuple[list[bytes], np.ndarray]:
+def clean_frames(n: int = 400, *, seed: int = 0) -> tuple[list[bytes], np.ndarray | None]:
     """`n` telegrams of the virtual LMS291's room (default beam model, cm, indices on), and
     the labels of their readings (0 valid, 1 mixed pixel, 2 impulse, 3 dropout)."""
     from drivers.lms2xx.device import DEFAULT_CONFIG, LMS291Device
@@ -57,8 +57,10 @@ def clean_frames(n: int = 400, *, seed: int = 0) -> tuple[list[bytes], np.ndarra
     out = []
     for raw in dev.stream_bytes(n):
         out += [t.raw for t in parser.feed(raw) if isinstance(t, P.Telegram)]
-    labels = np.stack([dev.labels(i) for i in range(len(out))])
-    return out, labels
+    labels = [dev.labels(i) for i in range(len(out))]
+    if any(lab is None for lab in labels):
+        return out, None
+    return out, np.stack(labels)
 
 
 def sim_frames(

@@ -10,13 +10,14 @@ beam times of `timing.beam_layout`.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.errors import ProtocolError
+from drivers.lms2xx.screen import PlausibilityScreen
 from drivers.lms2xx.timing import BeamLayout, beam_layout
 from workbench.scan import ScanBlock
 
@@ -38,6 +39,8 @@ class ClientCounters:
     acks: int = 0
     naks: int = 0
     rejected: int = 0  # valid CRC, but not a usable scan (the decoder refused it)
+    implausible: int = 0  # valid CRC, refused by the plausibility screen (`screen.py`)
+    screened: int = 0  # readings dropped by the screen: a bit flip away from their surface
     lost: int = 0  # streamed telegrams that never arrived intact (telegram-index gaps)
     scans: int = 0  # scans delivered
     skipped_by_device: int = 0  # scan-index gaps the link did not lose: the LMS skipped them
@@ -82,6 +85,7 @@ class ScanAssembler:
         scan_index_origin: int | None = None,
         counters: ClientCounters | None = None,
         meta: dict[str, Any] | None = None,
+        screen: bool = True,
     ) -> None:
         if clock not in ("device", "host"):
             msg = f"clock must be 'device' or 'host', got {clock!r}"
@@ -103,6 +107,8 @@ class ScanAssembler:
         self._quiet = False
         self._warned = False
         self._span_host: tuple[float, int] | None = None  # (host time, index) where the span starts
+        #: the plausibility screen behind the CRC (None: off)
+        self.screen = PlausibilityScreen(measuring_mode=measuring_mode) if screen else None
 
     @property
     def last_index(self) -> int | None:
@@ -113,11 +119,15 @@ class ScanAssembler:
         """Continuous output was restarted: the scans sent while it was being stopped and
         started again were discarded on purpose, so the next gap is not counted as lost."""
         self._quiet = True
+        if self.screen is not None:
+            self.screen.reset_indices()
 
     def rebase(self) -> None:
         """The device may have restarted its counter (power cycle): the next scan continues
         after the last by the host time elapsed, instead of by its index."""
         self._rebase = True
+        if self.screen is not None:
+            self.screen.reset()
 
     def layout(self, n_values: int) -> BeamLayout:
         lay = self._layouts.get(n_values)
@@ -196,6 +206,17 @@ class ScanAssembler:
             c.rejected += 1
             log.debug("rejected a B0 telegram: %s", err)
             return None
+        if self.screen is not None:
+            self.screen.measuring_mode = self.measuring_mode
+            why = self.screen.check(tel, m, host_time)
+            if why is not None:
+                c.implausible += 1
+                log.debug("an implausible B0 telegram (its CRC matched): %s", why)
+                return None
+            drop = self.screen.suspect
+            if drop.any():
+                c.screened += int(drop.sum())
+                m = replace(m, ranges=np.where(drop, np.nan, m.ranges))
         if self._n is not None and self._n != m.n_values:
             self._rebase = True  # new variant: a new scan period
             self._span_host = None

@@ -41,6 +41,8 @@ from drivers.lms2xx import protocol as P
 
 __all__ = ["PlausibilityScreen", "documented_codes", "flip_masks"]
 
+#: complete scans: their period (s) by number of values (1, 2 or 4 mirror turns at 75 Hz)
+SCAN_PERIODS = {101: 1 / 75, 181: 1 / 75, 201: 2 / 75, 361: 2 / 75, 401: 4 / 75}
 _FIELD_MODES = {0x00, 0x02, 0x04, 0x06}  # the bits above the mask are field/dazzle flags
 _SCALE = {"cm": 100.0, "mm": 1000.0}
 
@@ -92,25 +94,33 @@ class PlausibilityScreen:
         self.reasons: dict[str, int] = {}
         self.reset()
 
+    def reset_indices(self) -> None:
+        """The stream was stopped and started again: the indices jump by the time it took."""
+        self._last_idx = None
+        self._last_host = None
+
     def reset(self) -> None:
-        """Forget the session (after the LMS restarted, or the stream was restarted)."""
+        """Forget the session (after the LMS restarted, or its settings changed)."""
         self._header: tuple[int, str, int] | None = None  # (n, units, status) in force
         self._pending: tuple[int, str, int] | None = None  # a change waiting for confirmation
         self._prev_values: np.ndarray | None = None
         self._prev_flags: np.ndarray | None = None
         self._last_idx: tuple[int, int] | None = None  # (scan, telegram) raw indices
+        self._last_host: float | None = None
         self._ratios: deque[float] = deque(maxlen=16)
         #: (n,) bool, after `check`: readings that are a bit flip away from their surface
         self.suspect = np.zeros(0, bool)
 
-    def check(self, tel: P.Telegram, m: P.MeasurementTelegram) -> str | None:
+    def check(
+        self, tel: P.Telegram, m: P.MeasurementTelegram, host_time: float | None = None
+    ) -> str | None:
         """None if the decoded scan `m` (of telegram `tel`) is plausible, else why not; a
         plausible scan becomes the reference for the next one. After a None, `suspect` marks
         the readings that look like flipped values (to drop, the rest of the scan is sound)."""
         why = (
             self._count_word(tel)
             or self._header_fields(m)
-            or self._indices(m)
+            or self._indices(m, host_time)
             or self._codes(m)
             or self._flags(m)
         )
@@ -122,7 +132,7 @@ class PlausibilityScreen:
         self.suspect = self._values(m)
         if self.suspect.any():
             self.reasons["values"] = self.reasons.get("values", 0) + int(self.suspect.sum())
-        self._accept(m)
+        self._accept(m, host_time)
         return None
 
     # -- the checks --------------------------------------------------------------------
@@ -151,11 +161,13 @@ class PlausibilityScreen:
             what.append(f"status 0x{m.status:02X} instead of 0x{s0:02X}")
         return "header: " + ", ".join(what) + " (held until the next telegram confirms it)"
 
-    def _indices(self, m: P.MeasurementTelegram) -> str | None:
+    def _indices(self, m: P.MeasurementTelegram, host_time: float | None) -> str | None:
         if m.scan_index is None or m.telegram_index is None or self._last_idx is None:
             return None
         ds = (m.scan_index - self._last_idx[0]) % 256
         dt = (m.telegram_index - self._last_idx[1]) % 256
+        if ds == 0:
+            return None  # the same scan again: the assembler drops it as a duplicate
         if dt == 0:
             return "indices: the telegram index did not advance"
         if ds < dt:
@@ -163,6 +175,13 @@ class PlausibilityScreen:
         if len(self._ratios) >= 4:
             typical = float(np.median(self._ratios))
             if ds > (typical + 1.0) * dt + 1:
+                # unless the host clock saw that many scan periods go by (a stream that
+                # paused: the device kept turning, and its 8-bit index with it)
+                if host_time is not None and self._last_host is not None:
+                    period = SCAN_PERIODS.get(m.n_values, 0.0)
+                    gone = (host_time - self._last_host) / period if period else 0.0
+                    if gone >= 256 or ds <= 1.5 * gone + 2:
+                        return None
                 return f"indices: scan index +{ds} for telegram index +{dt} (usually x{typical:g})"
         return None
 
@@ -214,9 +233,12 @@ class PlausibilityScreen:
         # a code is matched exactly; a range within max(abs_tol, rel_tol · range)
         tol = np.where(valued, np.maximum(self.abs_tol_m * scale, self.rel_tol * r), 0)
         fits = present & (np.abs(v[None, :] - r) <= self.lonely * tol)
+        out = np.zeros(v.size, bool)
+        # a scan of surfaces: most neighbours agree (random values have no surface to fit)
+        if np.mean(fits[3, :-1]) < 0.5:
+            return out
         lonely = present[[0, 3]].all(axis=0) & ~fits.any(axis=0)
         lonely &= (v < code) | valued.all(axis=0)  # a code amid codes is no range either way
-        out = np.zeros(v.size, bool)
         if not lonely.any():
             return out
         idx = np.flatnonzero(lonely)
@@ -234,7 +256,8 @@ class PlausibilityScreen:
         return out
 
     # -- state -------------------------------------------------------------------------
-    def _accept(self, m: P.MeasurementTelegram) -> None:
+    def _accept(self, m: P.MeasurementTelegram, host_time: float | None) -> None:
+        self._last_host = host_time
         self._header = (m.n_values, m.units, m.status)
         self._pending = None
         self._prev_values = m.values
