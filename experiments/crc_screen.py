@@ -15,9 +15,9 @@ applied to one telegram:
 
 A corrupted telegram "passes" when the parser delivers it (its CRC matches) and it decodes as
 a complete scan; it is "harmful" when its decoded scan differs from the sent one in the header,
-the indices, a code or a flag, or in a range by more than max(3 cm, 2 %) (the screen's own
-tolerance: changes below it are noise-sized); "caught" when the screen, primed with the eight
-telegrams before it, rejects it.
+the indices, a code or a flag, or in a range by more than max(3 cm, 2 %) (changes below that
+are noise-sized); "caught" when the screen, primed with the eight telegrams before it, rejects
+the scan or flags every reading it spoilt.
 
 Run alone: ``.venv/bin/python -m experiments.crc_screen [--quick]``.
 """
@@ -83,11 +83,12 @@ def false_rejections(
     frames: list[bytes], labels: np.ndarray | None = None, *, measuring_mode: int = 0
 ) -> dict[str, int]:
     """The screen over a stream without corruption: the scans it rejects, the readings it
-    drops, and (with the simulator's `labels`) how many of those were valid readings."""
+    flags (a bit flip away from their surface), and (with the simulator's `labels`) how many
+    of those were valid readings, mixed pixels or impulses."""
     screen = PlausibilityScreen(measuring_mode=measuring_mode)
-    out = {"scans": len(frames), "readings": 0, "scans rejected": 0, "readings dropped": 0}
+    out = {"scans": len(frames), "readings": 0, "scans rejected": 0, "readings flagged": 0}
     if labels is not None:
-        out |= {"dropped valid": 0, "dropped mixed": 0, "dropped impulses": 0}
+        out |= {"flagged valid": 0, "flagged mixed": 0, "flagged impulses": 0}
     for k, raw in enumerate(frames):
         tel = P.parse_frame(raw)
         m = P.decode_measurement(tel, measuring_mode=measuring_mode)
@@ -95,12 +96,12 @@ def false_rejections(
         if screen.check(tel, m):
             out["scans rejected"] += 1
             continue
-        out["readings dropped"] += int(screen.suspect.sum())
+        out["readings flagged"] += int(screen.suspect.sum())
         if labels is not None:
             lab = labels[k][screen.suspect]
-            out["dropped valid"] += int((lab == 0).sum())
-            out["dropped mixed"] += int((lab == 1).sum())
-            out["dropped impulses"] += int((lab == 2).sum())
+            out["flagged valid"] += int((lab == 0).sum())
+            out["flagged mixed"] += int((lab == 1).sum())
+            out["flagged impulses"] += int((lab == 2).sum())
     return out
 
 
@@ -205,7 +206,7 @@ def fuzz(frames: list[bytes], n: int, *, seed: int = 0) -> dict[str, dict[str, i
                 t0 = P.parse_frame(raw)
                 screen.check(t0, P.decode_measurement(t0))
             rejected = screen.check(tel, m) is not None
-            # caught: the scan rejected, or every reading it spoilt dropped
+            # caught: the scan rejected, or every reading it spoilt flagged
             caught = rejected or (
                 bad_beams is not None
                 and bool(bad_beams.any())

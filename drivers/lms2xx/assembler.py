@@ -40,7 +40,7 @@ class ClientCounters:
     naks: int = 0
     rejected: int = 0  # valid CRC, but not a usable scan (the decoder refused it)
     implausible: int = 0  # valid CRC, refused by the plausibility screen (`screen.py`)
-    screened: int = 0  # readings dropped by the screen: a bit flip away from their surface
+    screened: int = 0  # readings the screen finds a bit flip away from their surface
     lost: int = 0  # streamed telegrams that never arrived intact (telegram-index gaps)
     scans: int = 0  # scans delivered
     skipped_by_device: int = 0  # scan-index gaps the link did not lose: the LMS skipped them
@@ -86,6 +86,7 @@ class ScanAssembler:
         counters: ClientCounters | None = None,
         meta: dict[str, Any] | None = None,
         screen: bool = True,
+        drop_suspect: bool = False,
     ) -> None:
         if clock not in ("device", "host"):
             msg = f"clock must be 'device' or 'host', got {clock!r}"
@@ -109,6 +110,9 @@ class ScanAssembler:
         self._span_host: tuple[float, int] | None = None  # (host time, index) where the span starts
         #: the plausibility screen behind the CRC (None: off)
         self.screen = PlausibilityScreen(measuring_mode=measuring_mode) if screen else None
+        #: drop (NaN) the readings the screen finds a bit flip away from their surface; off,
+        #: they are only counted: a false echo can look the same, and filters judge those
+        self.drop_suspect = drop_suspect
 
     @property
     def last_index(self) -> int | None:
@@ -216,7 +220,8 @@ class ScanAssembler:
             drop = self.screen.suspect
             if drop.any():
                 c.screened += int(drop.sum())
-                m = replace(m, ranges=np.where(drop, np.nan, m.ranges))
+                if self.drop_suspect:
+                    m = replace(m, ranges=np.where(drop, np.nan, m.ranges))
         if self._n is not None and self._n != m.n_values:
             self._rebase = True  # new variant: a new scan period
             self._span_host = None

@@ -100,6 +100,10 @@ class LMS2xx:
         See `ScanAssembler`.
     settle_s : float
         Pause after switching the port's speed ([TK] 250 ms, [MR] 500 ms).
+    drop_suspect : bool
+        Drop (NaN) the readings the plausibility screen (`screen.py`) finds one bit flip away
+        from their surface; by default they are only counted (`counters.screened`). Scans the
+        screen finds implausible (count word, status, indices, codes, flags) are always refused.
     """
 
     def __init__(
@@ -121,6 +125,7 @@ class LMS2xx:
         scan_index_origin: int | None = None,
         settle_s: float = 0.1,
         password: str | None = None,
+        drop_suspect: bool = False,
     ) -> None:
         if url.startswith("lms://"):
             url = url[len("lms://") :]
@@ -150,6 +155,7 @@ class LMS2xx:
         self.scan_index_origin = scan_index_origin
         self.settle_s = settle_s
         self.password = password
+        self.drop_suspect = drop_suspect
         self._link = SerialTransport(url)
         self._parser = P.TelegramParser()
         self._counters = ClientCounters()
@@ -770,6 +776,7 @@ class LMS2xx:
                 scan_index_origin=self.scan_index_origin,
                 counters=self._counters,
                 meta={"sensor": (self._type or "LMS2xx").split(";")[0], "source": self.url},
+                drop_suspect=self.drop_suspect,
             )
         asm.measuring_mode = self.measuring_mode
         started = not self._streaming

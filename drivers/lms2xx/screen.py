@@ -129,7 +129,7 @@ class PlausibilityScreen:
             self.reasons[key] = self.reasons.get(key, 0) + 1
             self.suspect = np.zeros(m.n_values, bool)
             return why
-        self.suspect = self._values(m)
+        self.suspect = self._values(m.values, m.units)
         if self.suspect.any():
             self.reasons["values"] = self.reasons.get("values", 0) + int(self.suspect.sum())
         self._accept(m, host_time)
@@ -212,10 +212,10 @@ class PlausibilityScreen:
             return f"flags: a flag bit on beam {int(np.flatnonzero(alone)[0])} alone"
         return None
 
-    def _values(self, m: P.MeasurementTelegram) -> np.ndarray:
+    def _values(self, values: np.ndarray, units: str) -> np.ndarray:
         mask = P.distance_mask(self.measuring_mode)
-        v = m.values.astype(np.int64)
-        scale = _SCALE[m.units]
+        v = values.astype(np.int64)
+        scale = _SCALE[units]
         none = np.full(2, -1)
         pad = np.concatenate((none, v, none))  # -1: no beam there
         left = [pad[1:-3], pad[:-4]]  # beams i-1, i-2
@@ -228,10 +228,16 @@ class PlausibilityScreen:
             refs.append(prev.astype(np.int64))
         r = np.stack(refs)  # (k, n)
         code = mask - 8
+        # a code is matched exactly; a range within max(abs_tol, rel_tol · range)
+        tol = np.where(
+            (r >= 0) & (r < code), np.maximum(self.abs_tol_m * scale, self.rel_tol * r), 0
+        )
+        for line, a, b in ((2, 0, 1), (5, 3, 4)):  # a line only through a smooth side
+            rough = np.abs(r[a] - r[b]) > np.maximum(tol[a], tol[b])
+            r[line, rough] = -1
+            tol[line, rough] = 0
         present = r >= 0
         valued = present & (r < code)
-        # a code is matched exactly; a range within max(abs_tol, rel_tol · range)
-        tol = np.where(valued, np.maximum(self.abs_tol_m * scale, self.rel_tol * r), 0)
         fits = present & (np.abs(v[None, :] - r) <= self.lonely * tol)
         out = np.zeros(v.size, bool)
         # a scan of surfaces: most neighbours agree (random values have no surface to fit)

@@ -148,7 +148,7 @@ def test_reserved_codes_and_lonely_flags_are_implausible() -> None:
 def test_the_assembler_refuses_and_drops_what_the_screen_finds() -> None:
     words = _surface()
     c = ClientCounters()
-    asm = ScanAssembler(counters=c, scan_index_origin=0)
+    asm = ScanAssembler(counters=c, scan_index_origin=0, drop_suspect=True)
     for i in range(5):
         assert asm.push(P.parse_frame(_frame(words, i)), 0.0) is not None
     tel = _frame(words, 5)
@@ -159,24 +159,31 @@ def test_the_assembler_refuses_and_drops_what_the_screen_finds() -> None:
     assert asm.push(_collide(tel, len(tel) - 5, 5, 1), 0.0) is None  # the scan index +32
     assert c.implausible == 1
     assert ScanAssembler(screen=False).screen is None
+    # by default a suspect reading is counted, not dropped (a false echo can look the same)
+    keep = ScanAssembler(scan_index_origin=0)
+    for i in range(5):
+        keep.push(P.parse_frame(_frame(words, i)), 0.0)
+    block = keep.push(_collide(_frame(words, 5), 7 + 2 * 100 + 1, 1, 1), 0.0)
+    assert block is not None and block.ranges[0, 100] == (words[100] ^ 0x200) / 100
+    assert keep.counters.screened == 1
 
 
 @pytest.mark.slow
 def test_no_false_rejection_on_clean_simulator_data_and_what_the_fuzz_finds() -> None:
     """The room of the virtual LMS291 and a drive through the yard (no impulse noise): no scan
-    refused, no valid reading dropped. The default beam model's impulses (0.05 % of the
-    readings) are dropped now and then when one happens to sit a bit flip away from its
-    surface; a valid reading never is. Over mutated telegrams the screen catches most of the
-    harmful corruptions the CRC lets through (the README has the full run)."""
+    refused, no reading flagged. With 1 % impulses the screen flags some of them (a false echo
+    that happens to sit a bit flip away from its surface), a valid reading never. Over mutated
+    telegrams it catches most of the harmful corruptions the CRC lets through (the README has
+    the full run)."""
     room, room_labels = clean_frames(120)
     r = false_rejections(room, room_labels)
-    assert r["scans rejected"] == 0 and r["readings dropped"] == 0
+    assert r["scans rejected"] == 0 and r["readings flagged"] == 0
     drive, labels = sim_frames(3.0, impulse_rate=0.0)
     r = false_rejections(drive, labels)
-    assert r["scans rejected"] == 0 and r["readings dropped"] == 0
+    assert r["scans rejected"] == 0 and r["readings flagged"] == 0
     noisy, labels = sim_frames(3.0, impulse_rate=0.01, dropout_rate=0.01)
     r = false_rejections(noisy, labels)
-    assert r["scans rejected"] == 0 and r["dropped valid"] == 0 and r["dropped mixed"] == 0
+    assert r["scans rejected"] == 0 and r["flagged valid"] == 0 and r["flagged mixed"] == 0
     f = fuzz(room, 400, seed=3)
     assert f["uart"]["passed"] == 0  # single flips, drops, stray bytes: the CRC sees them
     diag = f["diagonal"]
