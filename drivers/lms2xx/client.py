@@ -100,6 +100,10 @@ class LMS2xx:
         See `ScanAssembler`.
     settle_s : float
         Pause after switching the port's speed ([TK] 250 ms, [MR] 500 ms).
+    drop_suspect : bool
+        Drop (NaN) the readings the plausibility screen (`screen.py`) finds one bit flip away
+        from their surface; by default they are only counted (`counters.screened`). Scans the
+        screen finds implausible (count word, status, indices, codes, flags) are always refused.
     """
 
     def __init__(
@@ -121,6 +125,7 @@ class LMS2xx:
         scan_index_origin: int | None = None,
         settle_s: float = 0.1,
         password: str | None = None,
+        drop_suspect: bool = False,
     ) -> None:
         if url.startswith("lms://"):
             url = url[len("lms://") :]
@@ -150,6 +155,7 @@ class LMS2xx:
         self.scan_index_origin = scan_index_origin
         self.settle_s = settle_s
         self.password = password
+        self.drop_suspect = drop_suspect
         self._link = SerialTransport(url)
         self._parser = P.TelegramParser()
         self._counters = ClientCounters()
@@ -161,6 +167,8 @@ class LMS2xx:
         self._type: str | None = None
         self._config: P.ConfigBlock | None = None
         self._assembler: ScanAssembler | None = None
+        #: the settings the session runs with (after connect), restored after a reconnect
+        self._session: DeviceInfo | None = None
         #: (raw bytes, host receive time) of the telegram of the last scan `stream` yielded
         self.last_telegram: tuple[bytes, float] | None = None
         #: called with (chunk, host time) for every chunk read from the port
@@ -193,6 +201,11 @@ class LMS2xx:
         for k, v in self._parser.counters.as_dict().items():
             setattr(c, k, v)
         return c
+
+    @property
+    def type_string(self) -> str:
+        """The type string (3A) read on connect, without asking again ('' before)."""
+        return self._type or ""
 
     @property
     def measuring_mode(self) -> int:
@@ -514,7 +527,8 @@ class LMS2xx:
             self.read_config()
             self.type()
             self._apply_settings()
-            return self.info()
+            self._session = self.info()
+            return self._session
         except BaseException:
             self._close_port()
             raise
@@ -762,6 +776,7 @@ class LMS2xx:
                 scan_index_origin=self.scan_index_origin,
                 counters=self._counters,
                 meta={"sensor": (self._type or "LMS2xx").split(";")[0], "source": self.url},
+                drop_suspect=self.drop_suspect,
             )
         asm.measuring_mode = self.measuring_mode
         started = not self._streaming
@@ -819,6 +834,7 @@ class LMS2xx:
         if st.operating_mode != P.Mode.CONTINUOUS:
             self._streaming = False
             asm.rebase()
+            self._restore_settings(asm)  # it may have been re-powered at the same speed
             self.start_continuous()
 
     def _reconnect(self, asm: ScanAssembler) -> None:
@@ -846,10 +862,55 @@ class LMS2xx:
             time.sleep(delay)
             delay = min(2 * delay, 1.0)
         self._streaming = streaming
-        if self.wanted_baud is not None and baud != self.wanted_baud:
+        session_baud = self._session.baud if self._session is not None else None
+        want_baud = self.wanted_baud if self.wanted_baud is not None else session_baud
+        if want_baud is not None and baud != want_baud:
             if streaming:
                 self.stop_continuous()
-            self.set_baud(self.wanted_baud)
+            self.set_baud(want_baud)
         if not self._streaming:
             asm.rebase()
+            self._restore_settings(asm)
             self.start_continuous()
+
+    def _restore_settings(self, asm: ScanAssembler) -> None:
+        """The LMS found again after a reconnect or a stream that stopped: a re-powered unit
+        comes back at 9600 baud in request mode (handled by the caller), a unit reset or
+        swapped also with another configuration or variant. Put back what the session ran with
+        (real-time indices, units, measuring mode, variant), compared first so that a unit that
+        kept them is not written to."""
+        want = self._session
+        if want is None:
+            return
+        cfg = self.read_config()
+        target = cfg.with_(
+            realtime_indices=want.realtime_indices,
+            units=want.units,
+            measuring_mode=want.measuring_mode,
+        )
+        restored = False
+        if target.raw != cfg.raw:
+            log.warning(
+                "%s: the LMS came back with another configuration (%s); writing the session's "
+                "again (%s)",
+                self.url,
+                cfg.raw.hex(" "),
+                target.raw.hex(" "),
+            )
+            self.write_config(target)
+            restored = True
+        st = self.status()
+        if (st.fov_deg, st.resolution_deg) != (want.fov_deg, want.resolution_deg):
+            log.warning(
+                "%s: the LMS came back at %g deg / %g deg; setting %g deg / %g deg again",
+                self.url,
+                st.fov_deg,
+                st.resolution_deg,
+                want.fov_deg,
+                want.resolution_deg,
+            )
+            self.set_variant(want.fov_deg, want.resolution_deg)
+            restored = True
+        if restored:
+            self._counters.settings_restored += 1
+        asm.measuring_mode = self.measuring_mode
