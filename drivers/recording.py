@@ -653,7 +653,7 @@ def _read_mcap(path: Path) -> Iterator[ScanBlock]:
     meta: dict[str, Any] = {"source": str(path)}
     state: dict[str, Any] = {"last_t": -math.inf, "n": 0, "format": FORMAT_V1, "origin_ns": 0}
     reader = _GroupReader(path, factory)
-    for group in reader.groups(meta, topics=_SCAN_TOPICS):
+    for group in reader.groups(meta, only=_SCAN_TOPICS):
         state["format"], state["origin_ns"] = reader.format, reader.origin_ns
         block = _group_to_block(group, parser, meta, state)
         if block is not None:
@@ -710,9 +710,10 @@ class _GroupReader:
             dec = self.decoders[ch.id] = self.factory.decoder_for(ch.message_encoding, schema)
         return dec
 
-    def groups(self, meta: dict[str, Any], topics: Any = None) -> Iterator[dict[str, Any]]:
-        """The message groups (one scan's messages share a sequence), only of `topics` when
-        given (the other channels: /tf, the URDF, Foxglove map products, are passed over)."""
+    def groups(self, meta: dict[str, Any], only: Any = None) -> Iterator[dict[str, Any]]:
+        """The message groups (one scan's messages share a sequence), only of the topics in
+        `only` when given (the other channels: /tf, the URDF, Foxglove products, are passed
+        over)."""
         from mcap.records import Channel, Message, Metadata, Schema
 
         self._load_summary()
@@ -731,7 +732,7 @@ class _GroupReader:
                     want = frozenset(
                         ch.topic
                         for ch in self.channels.values()
-                        if topics is None or ch.topic in topics
+                        if only is None or ch.topic in only
                     )
                 if not topics >= want:
                     self.dropped += 1
@@ -784,7 +785,7 @@ class _GroupReader:
                     self._announced(record.metadata)
             elif isinstance(record, Message):
                 known = self._channel(record.channel_id)
-                if topics is not None and known is not None and known.topic not in topics:
+                if only is not None and known is not None and known.topic not in only:
                     continue
                 if record.sequence != group_seq and group:
                     yield from close()

@@ -61,15 +61,25 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, ScanBlock
 
 
 def _groups_per_chunk(path: Path) -> list[list[int]]:
-    """The message sequences in each chunk of a finished file (the chunks hold whole groups)."""
-    from mcap.records import Chunk
+    """The message sequences of the per-scan topics in each chunk of a finished file (the
+    static messages, /tf_static and the URDF, are written once before the scans)."""
+    from mcap.records import Channel, Chunk, Message
     from mcap.stream_reader import StreamReader, breakup_chunk
 
+    static = {"/tf_static", "/robot_description"}
+    topics: dict[int, str] = {}
     out = []
     with open(path, "rb") as fh:
         for r in StreamReader(fh, emit_chunks=True).records:
             if isinstance(r, Chunk):
-                out.append([m.sequence for m in breakup_chunk(r) if hasattr(m, "sequence")])
+                seqs = []
+                for m in breakup_chunk(r):
+                    if isinstance(m, Channel):
+                        topics[m.id] = m.topic
+                    elif isinstance(m, Message) and topics.get(m.channel_id) not in static:
+                        seqs.append(m.sequence)
+                if seqs:
+                    out.append(seqs)
     return out
 
 
@@ -81,7 +91,7 @@ def test_chunks_hold_whole_message_groups(recording: tuple[Path, ScanBlock, list
         assert not (set(seqs) & seen)  # no group continues in a later chunk
         seen |= set(seqs)
         for s in set(seqs):
-            assert seqs.count(s) == 3  # scan, joints, pose
+            assert seqs.count(s) == 4  # scan, joints, pose, /tf
     assert seen == set(range(N_SCANS))
 
 
@@ -122,7 +132,7 @@ def test_a_flip_near_the_start_keeps_the_later_chunks(
     path, block, starts = recording
     data = path.read_bytes()
     bad = bytearray(data)
-    bad[starts[0] + 200] ^= 0x10
+    bad[starts[1] + 200] ^= 0x10  # chunk 0 holds /tf_static and the URDF; chunk 1 the first scans
     flipped = tmp_path / "flipped.mcap"
     for cut in (len(data), starts[6]):  # finished, and cut by a kill as well
         flipped.write_bytes(bytes(bad[:cut]))
