@@ -36,7 +36,6 @@ ALLOWED: set[tuple[str, str, str]] = {
 #: test fails on a violation not listed here AND on an entry that is no longer a violation
 KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
     # B: the map pipeline takes a source and a config, the root opens and loads them
-    ("core", "workbench/maps/config.py", "workbench.config"),
     ("core", "workbench/maps/pipeline.py", "drivers.sources"),
     ("core", "workbench/maps/pipeline.py", "workbench.config"),
 }

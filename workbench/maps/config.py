@@ -9,7 +9,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from workbench.config import CONFIG_DIR, ConfigValueError, load_config, spec
+from workbench.resources import CONFIG_DIR
+from workbench.schema import ConfigValueError, load_config, spec
 
 __all__ = [
     "GridConfig",
