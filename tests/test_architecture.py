@@ -18,10 +18,10 @@ PACKAGES = ("workbench", "drivers")
 CORE = ("workbench.scan", "workbench.geometry", "workbench.rangelog", "workbench.schema")
 CORE += ("workbench.atomic", "workbench.resources")  # stdlib-only leaves
 CORE += ("workbench.filters", "workbench.maps", "workbench.metrics")
-CORE += ("workbench.heightmap", "workbench.terrain", "workbench.pipeline")  # old maps modules
+CORE += ("workbench.heightmap", "workbench.terrain")  # old maps modules
 CORE += ("workbench.maplayers", "workbench.cloud")
 OUTSIDE_CORE = ("drivers", "workbench.io", "workbench.viz", "workbench.report", "workbench.cli")
-OUTSIDE_CORE += ("workbench.commands", "workbench.config")
+OUTSIDE_CORE += ("workbench.commands", "workbench.config", "workbench.pipeline")
 STUDY = ("workbench.study", "workbench.compare", "workbench.grid")
 HEAVY = ("open3d", "trimesh", "matplotlib", "serial")
 
@@ -34,11 +34,7 @@ ALLOWED: set[tuple[str, str, str]] = {
 
 #: today's wrong arrows as (rule, file, imported module); delete an entry when its fix lands: the
 #: test fails on a violation not listed here AND on an entry that is no longer a violation
-KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
-    # B: the map pipeline takes a source and a config, the root opens and loads them
-    ("core", "workbench/maps/pipeline.py", "drivers.sources"),
-    ("core", "workbench/maps/pipeline.py", "workbench.config"),
-}
+KNOWN_VIOLATIONS: set[tuple[str, str, str]] = set()
 
 
 def _under(name: str, prefixes: tuple[str, ...]) -> bool:

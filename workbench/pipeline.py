@@ -1,6 +1,21 @@
-"""Moved to `workbench.maps.pipeline` (the wiring; configs in `workbench.maps.config`, the deskew in
-`workbench.maps.deskew`); this path re-exports the names it had."""
+"""The maps' composition root: `build_map` of a URL (it opens the source), and every name of the
+map pipeline under its old path.
 
+`workbench.maps.pipeline` is the wiring (ScanBlocks in, layers out; it opens nothing); this module
+adds what only the root may do: open a source by URL through `drivers.sources.open_source`
+(``npz://``, ``sim://``, ``replay://``, ``lms://`` …, or a bare ``.npz``/``.mcap`` path).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+from drivers.robot_config import RobotConfig
+from drivers.sources import open_source
+from workbench.geometry import Mount
+from workbench.maps import pipeline as _maps
 from workbench.maps.config import (
     MAP_CONFIG_DIR,
     GridConfig,
@@ -11,7 +26,9 @@ from workbench.maps.config import (
     load_map_config,
 )
 from workbench.maps.deskew import _pose_apply, deskewed_points
-from workbench.maps.pipeline import MapPipeline, UpdateInfo, build_map, map_from_cloud
+from workbench.maps.layers import MapLayers
+from workbench.maps.pipeline import MapPipeline, UpdateInfo, as_mount, map_from_cloud
+from workbench.scan import ScanBlock
 
 __all__ = [
     "MAP_CONFIG_DIR",
@@ -23,8 +40,36 @@ __all__ = [
     "TerrainConfig",
     "UpdateInfo",
     "_pose_apply",
+    "as_mount",
     "build_map",
     "deskewed_points",
     "load_map_config",
     "map_from_cloud",
 ]
+
+
+def build_map(
+    source: str | Path | ScanBlock | Iterable[ScanBlock],
+    *,
+    mount: Mount | RobotConfig | None = None,
+    filters: Any = None,
+    config: MapConfig | None = None,
+    progress: Callable[[ScanBlock, UpdateInfo], None] | None = None,
+) -> MapLayers:
+    """The map of a whole source: a URL for `drivers.sources.open_source`, a ScanBlock, or an
+    iterable of ScanBlocks. The same result as pushing the scans one by one.
+
+    `filters` defaults to the chain `workbench map` uses (see `MapPipeline`), so the same log
+    gives the same map here and on the command line. `progress(block, info)` is called after
+    every pushed block.
+    """
+    kwargs: dict[str, Any] = {
+        "mount": mount,
+        "filters": filters,
+        "config": config,
+        "progress": progress,
+    }
+    if isinstance(source, str | Path):
+        with open_source(str(source)) as blocks:
+            return _maps.build_map(blocks, **kwargs)
+    return _maps.build_map(source, **kwargs)

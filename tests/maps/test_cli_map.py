@@ -12,7 +12,7 @@ from tests.maps.test_pipeline import BOXES
 from workbench.cli import main
 from workbench.io.mapfile import load_map
 from workbench.io.rangelog import save_range_log
-from workbench.maps.pipeline import build_map
+from workbench.pipeline import build_map
 
 
 @pytest.fixture(scope="module")

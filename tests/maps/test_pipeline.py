@@ -16,11 +16,11 @@ from workbench.maps.pipeline import (
     MapConfig,
     MapPipeline,
     TerrainConfig,
-    build_map,
     deskewed_points,
     load_map_config,
     map_from_cloud,
 )
+from workbench.pipeline import build_map
 
 BOXES = [(1.5, -0.3, 1.8, 0.0, 0.05), (1.5, 0.3, 1.8, 0.6, 0.03), (2.0, -1.0, 2.3, -0.7, 0.2)]
 
@@ -240,6 +240,19 @@ def test_mount_from_robot_config():
 
     pipe = MapPipeline(load_robot())
     assert pipe.mount == Mount(0.80, 0.025, 0.075)
+    with pytest.raises(TypeError, match="mount must be a Mount, a RobotConfig or None, not str"):
+        MapPipeline("morcs1")
+
+
+def test_the_maps_wiring_opens_no_urls_the_root_does(log, tmp_path):
+    """`workbench.maps.pipeline.build_map` maps ScanBlocks and names the root for a URL;
+    `workbench.pipeline.build_map` opens the URL and gives the map of the same scans."""
+    from workbench.maps import pipeline as wiring
+
+    path = save_range_log(tmp_path / "drive.npz", log)
+    with pytest.raises(TypeError, match=r"use workbench\.pipeline\.build_map"):
+        wiring.build_map(f"npz://{path}")
+    _same(wiring.build_map(log, filters="none"), build_map(str(path), filters="none"))
 
 
 def test_memory_forgets_on_the_data_clock_through_the_pipeline():

@@ -39,7 +39,6 @@ OLD = {
         "SmoothingConfig",
         "TerrainConfig",
         "UpdateInfo",
-        "build_map",
         "deskewed_points",
         "load_map_config",
         "map_from_cloud",

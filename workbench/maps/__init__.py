@@ -44,8 +44,9 @@ far apart, a long diagonal drive) is analysed and returned as regions, each a de
 4 × fuller than its tiles (`partition_tiles`); readings beyond `grid.range_max` (80 m), outside
 `grid.window` or beyond the grid's reach are dropped and counted (`UpdateInfo.dropped_*`).
 
-Everything here except `pipeline` and `config` is core: numpy/scipy only, no files, no drivers.
-The package imports nothing on its own (``import workbench.maps.layers`` stays light); the old
-paths `workbench.heightmap`, `workbench.terrain`, `workbench.pipeline`, `workbench.maplayers`
-re-export the public names.
+Everything here is core: numpy/scipy only, no drivers, no outputs (`config` reads the shipped
+TOML through `workbench.schema`). `pipeline` maps ScanBlocks and opens nothing; opening a source
+by URL is the composition root's (`workbench.pipeline.build_map`). The package imports nothing on
+its own (``import workbench.maps.layers`` stays light); the old paths `workbench.heightmap`,
+`workbench.terrain`, `workbench.pipeline`, `workbench.maplayers` re-export the public names.
 """

@@ -1,8 +1,9 @@
 """The map pipeline: source → filter chain → geometry (per-beam deskew, eq. 1–6) → height map
 (eq. 7) → terrain (eq. 12) → obstacle memory (eq. 13), live or offline, with one result.
 
-The composition root of the maps (DESIGN §1): it may open sources by URL and build filter chains;
-the maths lives in the other modules of `workbench.maps` (one per equation).
+The wiring of the maps: scans in, layers out; the maths lives in the other modules of
+`workbench.maps` (one per equation). It opens no sources and reads no robot files: the composition
+root `workbench.pipeline` adds those (`build_map("npz://…")`, a `RobotConfig` as the mount).
 
 Update rule. Scans are grouped into *ticks* of `terrain.update_period` seconds of data time
 (0.04 s: the paper's 40 ms cycle; 0 = every scan), counted from the first scan. A tick is mapped
@@ -16,18 +17,16 @@ and an offline run (the whole log at once) build identical maps.
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import logging
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from workbench.config import RobotConfig
 from workbench.geometry import Mount
 from workbench.maps.analysis import analyse
 from workbench.maps.config import (
@@ -46,6 +45,15 @@ from workbench.maps.memory import ObstacleMemory
 from workbench.maps.smoothing import patch_size
 from workbench.scan import ScanBlock
 
+if TYPE_CHECKING:
+    from typing import Protocol
+
+    class _HasMount(Protocol):
+        """A robot description whose `mount.to_mount()` gives the Mount (`RobotConfig`)."""
+
+        @property
+        def mount(self) -> Any: ...
+
 __all__ = [
     "GridConfig",
     "MapConfig",
@@ -54,6 +62,7 @@ __all__ = [
     "SmoothingConfig",
     "TerrainConfig",
     "UpdateInfo",
+    "as_mount",
     "build_map",
     "deskewed_points",
     "load_map_config",
@@ -64,6 +73,20 @@ log = logging.getLogger(__name__)
 
 #: scans per geometry batch (bounds the (n, beams, 4, 4) pose matrices)
 _GEOMETRY_CHUNK = 256
+
+
+def as_mount(mount: Mount | _HasMount | None) -> Mount:
+    """A Mount from a Mount, a robot description (``mount.to_mount()``) or None (MORCS-1)."""
+    if mount is None:
+        return Mount()
+    if isinstance(mount, Mount):
+        return mount
+    to_mount = getattr(getattr(mount, "mount", None), "to_mount", None)
+    if not callable(to_mount):
+        raise TypeError(
+            f"mount must be a Mount, a RobotConfig or None, not {type(mount).__name__}"
+        )
+    return to_mount()
 
 
 def _height_map(cfg: MapConfig, *, store_surface: bool = True) -> HeightMap:
@@ -183,7 +206,8 @@ class MapPipeline:
 
     Parameters
     ----------
-    mount : Mount, a RobotConfig (its mount is used) or None (the paper's MORCS-1 defaults).
+    mount : Mount, a robot description whose ``mount.to_mount()`` gives one (a
+        `drivers.robot_config.RobotConfig`), or None (the paper's MORCS-1 defaults).
     config : MapConfig (default: the defaults of `configs/maps/default.toml`).
     filters : a filter name (``"daf"``), a chain ``[{"method": "daf", ...}, ...]`` as for
         `workbench.filters.build_chain`, a chain object with push/flush, or None: the default
@@ -200,15 +224,13 @@ class MapPipeline:
 
     def __init__(
         self,
-        mount: Mount | RobotConfig | None = None,
+        mount: Mount | _HasMount | None = None,
         config: MapConfig | None = None,
         filters: Any = None,
         *,
         kernels: bool | None = None,
     ) -> None:
-        if isinstance(mount, RobotConfig):
-            mount = mount.mount.to_mount()
-        self.mount = mount or Mount()
+        self.mount = as_mount(mount)
         self.config = config or MapConfig()
         self.chain = _chain(filters, self.mount)
         if kernels is None:  # a --window is applied by the reference path only
@@ -594,35 +616,32 @@ class MapPipeline:
 
 
 def build_map(
-    source: str | ScanBlock | Iterable[ScanBlock],
+    source: ScanBlock | Iterable[ScanBlock],
     *,
-    mount: Mount | RobotConfig | None = None,
+    mount: Mount | _HasMount | None = None,
     filters: Any = None,
     config: MapConfig | None = None,
     progress: Callable[[ScanBlock, UpdateInfo], None] | None = None,
 ) -> MapLayers:
-    """The map of a whole source: a URL for `drivers.sources.open_source` (``npz://``,
-    ``sim://``, ``replay://``, ``lms://`` …, or a bare ``.npz``/``.mcap`` path), a ScanBlock, or
-    an iterable of ScanBlocks. The same result as pushing the scans one by one.
+    """The map of a ScanBlock or an iterable of ScanBlocks: the same result as pushing the scans
+    one by one. A URL (``npz://``, ``sim://``, ``replay://``, ``lms://`` …) is opened by the
+    composition root's `workbench.pipeline.build_map`, which then calls this.
 
     `filters` defaults to the chain `workbench map` uses (see `MapPipeline`), so the same log
     gives the same map here and on the command line. `progress(block, info)` is called after
     every pushed block.
     """
+    if isinstance(source, str | Path):
+        raise TypeError(
+            f"workbench.maps.pipeline.build_map maps ScanBlocks, not the URL {str(source)!r}: "
+            "use workbench.pipeline.build_map, which opens sources"
+        )
     pipe = MapPipeline(mount, config, filters)
-    with contextlib.ExitStack() as stack:
-        if isinstance(source, str | Path):
-            from drivers.sources import open_source
-
-            blocks: Iterable[ScanBlock] = stack.enter_context(open_source(str(source)))
-        elif isinstance(source, ScanBlock):
-            blocks = [source]
-        else:
-            blocks = source
-        for block in blocks:
-            info = pipe.push(block)
-            if progress is not None:
-                progress(block, info)
+    blocks = [source] if isinstance(source, ScanBlock) else source
+    for block in blocks:
+        info = pipe.push(block)
+        if progress is not None:
+            progress(block, info)
     return pipe.finish()
 
 
