@@ -54,6 +54,7 @@ if TYPE_CHECKING:
         @property
         def mount(self) -> Any: ...
 
+
 __all__ = [
     "GridConfig",
     "MapConfig",
@@ -83,9 +84,7 @@ def as_mount(mount: Mount | _HasMount | None) -> Mount:
         return mount
     to_mount = getattr(getattr(mount, "mount", None), "to_mount", None)
     if not callable(to_mount):
-        raise TypeError(
-            f"mount must be a Mount, a RobotConfig or None, not {type(mount).__name__}"
-        )
+        raise TypeError(f"mount must be a Mount, a RobotConfig or None, not {type(mount).__name__}")
     return to_mount()
 
 
