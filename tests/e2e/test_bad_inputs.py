@@ -1,6 +1,6 @@
 """Every bad input is one clear error naming the file and the field or byte offset (issue 17,
 item 5): each case of the issue's table, through the command a user would run. (Scene formulas
-and scene meshes: tests/sim/test_formula.py.)"""
+and scene meshes: tests/drivers/sim/test_formula.py.)"""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import make_block
-from tests.outputs.conftest import synthetic_map
+from tests.workbench.conftest import synthetic_map
 from workbench.cli import main
 from workbench.io import save_range_log
 from workbench.io.mapfile import MapFileError, load_map, save_map

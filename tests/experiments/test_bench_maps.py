@@ -14,7 +14,7 @@ from experiments.bench_maps import (
     user_numpy_map,
     user_open3d_map,
 )
-from tests.maps.synth import drive_log
+from tests.workbench.maps.synth import drive_log
 from workbench.geometry import Mount, scan_to_world, tilt_to_robot_matrix
 
 

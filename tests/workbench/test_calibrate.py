@@ -7,7 +7,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from tests.filters.helpers import STATIC_EDGES, STATIC_SIGMA, static_block
+from tests.workbench.filters.helpers import STATIC_EDGES, STATIC_SIGMA, static_block
 from workbench.calibrate import (
     beam_spread,
     calibration_warnings,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.conftest import make_block
 from workbench.geometry import (
     Mount,
     ground_ranges,
@@ -16,8 +17,6 @@ from workbench.geometry import (
     tilt_to_robot_matrix,
 )
 from workbench.scan import ScanBlock
-
-from .conftest import make_block
 
 
 def test_centre_beam_at_minus_45_meets_flat_ground_where_the_mount_predicts(mount: Mount) -> None:

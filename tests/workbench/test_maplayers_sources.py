@@ -6,12 +6,11 @@ import numpy as np
 import pytest
 
 from drivers.sources import SourceError, open_source
+from tests.conftest import make_block
 from workbench.io import save_range_log
 from workbench.io.mapfile import MapFileError, load_map, save_map
 from workbench.maplayers import MapLayers, MapLayersError
 from workbench.scan import ScanBlock
-
-from .conftest import make_block
 
 
 def test_map_file_round_trip(tmp_path: Path) -> None:

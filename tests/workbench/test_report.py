@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import make_block
-from tests.outputs.conftest import CELL, N_X, N_Y, ORIGIN, synthetic_map
+from tests.workbench.conftest import CELL, N_X, N_Y, ORIGIN, synthetic_map
 from workbench.cli import main
 from workbench.io import load_range_log, save_range_log
 from workbench.io.mapfile import save_map

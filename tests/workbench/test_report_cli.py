@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import make_block
-from tests.outputs.conftest import synthetic_map
+from tests.workbench.conftest import synthetic_map
 from workbench.cli import main
 from workbench.io import save_range_log
 from workbench.io.mapfile import save_map
@@ -161,7 +161,7 @@ def test_view_without_a_display_points_to_render(run_dir, monkeypatch, capsys) -
 
 
 def test_viewer_state_toggles(layers) -> None:
-    from tests.outputs.conftest import scene_cloud
+    from tests.workbench.conftest import scene_cloud
     from workbench.viz.viewer import ViewerState
 
     cloud = scene_cloud(n_ground=300)

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from tests.conftest import REPO, make_block
-from tests.maps.synth import drive_log
-from tests.maps.test_pipeline import BOXES
+from tests.workbench.maps.synth import drive_log
+from tests.workbench.maps.test_pipeline import BOXES
 from workbench.cli import main
 from workbench.io import save_range_log, write_ply
 from workbench.manifest import file_sha256

@@ -7,10 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import make_block
 from workbench.io import RangeLogError, load_range_log, save_range_log
 from workbench.scan import ScanBlock, ScanBlockError
-
-from .conftest import make_block
 
 OPTIONAL = ("beam_time", "pose", "codes", "labels", "keep")
 

@@ -25,12 +25,11 @@ from drivers.importers import (
     threedtk_to_robot,
 )
 from drivers.sources import open_source
+from tests.conftest import SHARED_DATA
 from workbench.cli import main
 from workbench.geometry import pose_matrix, robot_to_world, scan_to_robot
 from workbench.io import load_range_log
 from workbench.scan import ScanBlock
-
-from ..conftest import SHARED_DATA
 
 UOS_DIR = SHARED_DATA / "real" / "3dtk-nodding-sick"
 CARMEN_DIR = SHARED_DATA / "real" / "carmen-sick-2d"

@@ -9,7 +9,12 @@ from hypothesis import strategies as st
 
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.errors import ChecksumError, ProtocolError
-from tests.drivers.golden import CAPTURED_B0_361_MM, GOLDEN_REPLIES, GOLDEN_REQUESTS, KNOWN_BAD_500K
+from tests.drivers.lms2xx.golden import (
+    CAPTURED_B0_361_MM,
+    GOLDEN_REPLIES,
+    GOLDEN_REQUESTS,
+    KNOWN_BAD_500K,
+)
 
 
 def h(s: str) -> bytes:

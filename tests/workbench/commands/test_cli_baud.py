@@ -39,7 +39,7 @@ def test_stream_keeps_the_power_on_speed_with_baud_keep(device, tmp_path: Path, 
 
 def test_record_switches_too_and_a_robot_file_sets_the_speed(device, tmp_path: Path, capsys):
     robot = tmp_path / "robot.toml"
-    text = (Path(__file__).parents[2] / "configs" / "robot" / "morcs1.toml").read_text()
+    text = (Path(__file__).parents[3] / "configs" / "robot" / "morcs1.toml").read_text()
     robot.write_text(text.replace("baud = 500000", "baud = 38400"))
     argv = ["record", "--port", device.port, "--count", "2"]
     assert main([*argv, "--out", str(tmp_path / "a.mcap"), "--robot", str(robot)]) == 0

@@ -8,10 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from tests.conftest import make_block
 from workbench.cli import main
 from workbench.io import load_range_log, read_ply, save_range_log
-
-from .conftest import make_block
 
 
 def test_convert_log_to_ply_open3d_reads_the_finite_points(tmp_path: Path) -> None:

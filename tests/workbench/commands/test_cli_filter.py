@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.filters.helpers import ground_block
+from tests.workbench.filters.helpers import ground_block
 from workbench.cli import main
 from workbench.commands.filter import parse_param
 from workbench.filters import get

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from tests.maps.synth import drive_log
-from tests.maps.test_pipeline import BOXES
+from tests.workbench.maps.synth import drive_log
+from tests.workbench.maps.test_pipeline import BOXES
 from workbench.cli import main
 from workbench.io.mapfile import load_map
 from workbench.io.rangelog import save_range_log

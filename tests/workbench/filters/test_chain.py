@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import workbench.filters
-from tests.filters.helpers import ground_block
+from tests.workbench.filters.helpers import ground_block
 from workbench.commands import _filterfiles
 from workbench.commands._filterfiles import default_motion_chain, load_chain, load_sigma_table
 from workbench.config import CONFIG_DIR, ConfigError

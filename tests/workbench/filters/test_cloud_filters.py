@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from tests.filters.helpers import ground_block
+from tests.workbench.filters.helpers import ground_block
 from workbench.filters.cas import CasParams, cas_fill, cas_filter, cas_points
 from workbench.filters.ror import open3d_ror, ror_filter
 from workbench.filters.sor import open3d_sor, sor_filter

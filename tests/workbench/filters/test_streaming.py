@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from tests.filters.helpers import ground_block
+from tests.workbench.filters.helpers import ground_block
 from workbench.filters import get, names
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock, ScanBlockError

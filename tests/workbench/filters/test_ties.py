@@ -9,7 +9,7 @@ import itertools
 import numpy as np
 import pytest
 
-from tests.filters.helpers import ground_block
+from tests.workbench.filters.helpers import ground_block
 from workbench.filters import get
 from workbench.filters.cas import CasParams, cas_points
 from workbench.filters.daf import daf

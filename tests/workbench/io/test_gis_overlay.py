@@ -16,7 +16,7 @@ import pyproj as pyproj
 import pytest
 import rasterio as rasterio
 
-from tests.outputs.conftest import synthetic_map
+from tests.workbench.conftest import synthetic_map
 from workbench.cli import main
 from workbench.io.georef import gps_time, parse_origin
 from workbench.io.mapfile import save_map

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from tests.outputs.conftest import CELL, N_X, N_Y, ORIGIN
+from tests.workbench.conftest import CELL, N_X, N_Y, ORIGIN
 from workbench.io import export
 from workbench.io.nav2 import Nav2Error, read_nav2, write_nav2
 from workbench.io.obstacles import cell_footprint, obstacle_records

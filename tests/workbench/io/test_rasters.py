@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import rasterio
 
-from tests.outputs.conftest import CELL, N_X, N_Y, ORIGIN
+from tests.workbench.conftest import CELL, N_X, N_Y, ORIGIN
 from workbench.io import export, load
 from workbench.io.rasters import (
     NODATA,

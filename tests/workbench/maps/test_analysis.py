@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.maps.synth import step_map
+from tests.workbench.maps.synth import step_map
 from workbench.maps.analysis import analyse
 from workbench.maps.heightmap import HeightMap
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.maps.synth import drive_log
+from tests.workbench.maps.synth import drive_log
 from workbench.io.mapfile import MapFileError, load_map, save_map
 from workbench.io.obstacles import write_obstacles_json
 from workbench.io.rangelog import save_range_log
@@ -23,7 +23,7 @@ from workbench.maps.pipeline import MapPipeline, build_map
 from workbench.maps.tiles import partition_tiles
 from workbench.scan import ScanBlock
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 BOX = (1.5, -0.3, 1.8, 0.3, 0.2)  # a 20 cm box ahead of every drive
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tests.maps.synth import drive_log
-from tests.maps.test_pipeline import BOXES
+from tests.workbench.maps.synth import drive_log
+from tests.workbench.maps.test_pipeline import BOXES
 from workbench.cli import main
 from workbench.filters import default_motion_chain
 from workbench.io.mapfile import load_map

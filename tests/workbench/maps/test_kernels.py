@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.maps.synth import drive_log
+from tests.workbench.maps.synth import drive_log
 from workbench.geometry import Mount
 from workbench.maps import _kernels as kern
 from workbench.maps.analysis import analyse

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.maps.synth import step_map
+from tests.workbench.maps.synth import step_map
 from workbench.maps.analysis import analyse
 from workbench.maps.memory import UNKNOWN, ObstacleMemory, reference_cell, step
 

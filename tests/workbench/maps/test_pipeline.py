@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tests.maps.synth import drive_log
+from tests.workbench.maps.synth import drive_log
 from workbench.config import ConfigError
 from workbench.geometry import Mount, scan_to_world
 from workbench.io.mapfile import load_map, save_map

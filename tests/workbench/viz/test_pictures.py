@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.outputs.conftest import scene_cloud
+from tests.workbench.conftest import scene_cloud
 from workbench.maplayers import MapLayers
 from workbench.viz import colours
 from workbench.viz.camera import camera_for, project

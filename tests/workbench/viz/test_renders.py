@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import make_block
-from tests.outputs.conftest import scene_cloud
+from tests.workbench.conftest import scene_cloud
 from workbench.viz import backend as render_backend
 from workbench.viz import renders
 
