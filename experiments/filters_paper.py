@@ -17,7 +17,7 @@ depth edge gives a mixed pixel, "a random value between" the near and the far su
 Every filter of the registry is scored on the same data (`workbench.metrics`). If the project's
 simulator (`drivers/sim`) provides a source, `simulated_variant()` scores the DAF on it too.
 
-    python experiments/filters_paper.py [--quick] [--seed N | --seeds 0-9] [--json out.json]
+    python -m experiments.filters_paper [--quick] [--seed N | --seeds 0-9] [--json out.json]
 
 Fig. 4 also runs with the background 0.5, 1 and 3 m behind the edge (`GAPS`; `--seeds` runs
 every gap): the mixed pixels of a shallow edge lie close to both surfaces, so more of them have a

@@ -10,7 +10,8 @@ Outputs: results.csv/.md/.json, pictures of the clouds and maps, manifest.json.
     python -m experiments.realdata --acceptance --out runs/paper/realdata   (make paper)
 
 `--acceptance` runs the recordings through the command line as a user would (the mount each
-range log carries, `map --input` for the airborne PCDs, `register` for the 3DTK stations).
+range log carries, `map --input` for the airborne PCDs, `register` for the 3DTK stations):
+`experiments.realdata_acceptance`. The pictures: `experiments.realdata_pictures`.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from drivers.importers import (
     load_carmen_log,
 )
 from workbench.atomic import atomic_path, write_text_atomic
-from workbench.geometry import Mount, scan_to_world
+from workbench.geometry import Mount
 from workbench.manifest import jsonable
 from workbench.scan import ScanBlock
 
@@ -213,226 +214,6 @@ def unpack_keep(result: dict[str, Any]) -> np.ndarray:
     return np.unpackbits(result["keep_packed"], count=n).astype(bool).reshape(result["shape"])
 
 
-# -- pictures --------------------------------------------------------------------------------------
-def _figure(width: float, height: float) -> Any:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), dpi=100, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Any, path: Path) -> Path:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", metadata={"Software": None})
-    return path
-
-
-def _view(points: np.ndarray, fmt: str) -> tuple[np.ndarray, tuple[float, float, float, float]]:
-    """Top view (x, y) and the axis limits: the central 98 % of the points, with a margin."""
-    xy = points[:, :2]
-    lo, hi = np.percentile(xy, 1, axis=0), np.percentile(xy, 99, axis=0)
-    pad = 0.08 * (hi - lo) + (0.5 if fmt == "3dtk" else 1.0)
-    return xy, (lo[0] - pad[0], hi[0] + pad[0], lo[1] - pad[1], hi[1] + pad[1])
-
-
-def plot_removed(
-    block: ScanBlock, mount: Mount, results: list[dict[str, Any]], path: Path, *, fmt: str
-) -> Path:
-    """Small multiples, one per filter: the top view of the cloud, kept readings grey, rejected
-    readings red, depth edges (for reference, first panel) blue."""
-    xyz = scan_to_world(block, mount)
-    valid = np.isfinite(block.ranges)
-    pts = xyz[valid]
-    xy, (x0, x1, y0, y1) = _view(pts, fmt)
-    edges = depth_edges(block.ranges)[valid]
-    n = len(results) + 1
-    cols = min(4, n)
-    rows = math.ceil(n / cols)
-    aspect = (y1 - y0) / max(x1 - x0, 1e-9)
-    fig = _figure(4.0 * cols, max(2.2, 4.0 * aspect) * rows + 0.6)
-    dataset = results[0]["dataset"] if results else "?"
-    fig.suptitle(
-        f"{dataset}: {block.n_scans} scans × {block.n_beams} beams, top view (m); "
-        "red = rejected by the filter",
-        fontsize=11,
-    )
-    for k in range(n):
-        ax = fig.add_subplot(rows, cols, k + 1)
-        ax.set_aspect("equal")
-        ax.set_xlim(x0, x1)
-        ax.set_ylim(y0, y1)
-        ax.tick_params(labelsize=7)
-        ax.scatter(xy[:, 0], xy[:, 1], s=0.2, c="#8c8c8c", linewidths=0, rasterized=True)
-        if k == 0:
-            ax.scatter(xy[edges, 0], xy[edges, 1], s=0.6, c="#1f77b4", linewidths=0)
-            ax.set_title(
-                f"depth edges (|Δρ| > {EDGE_JUMP_M:g} m): {edges.mean():.1%} of valid", fontsize=9
-            )
-            continue
-        res = results[k - 1]
-        rejected = ~unpack_keep(res)[valid]
-        ax.scatter(xy[rejected, 0], xy[rejected, 1], s=0.5, c="#d62728", linewidths=0)
-        share = res["at_edges_share"]
-        share_text = "—" if not math.isfinite(share) else f"{share:.0%}"
-        ax.set_title(
-            f"{res['variant']}: {res['rejected_frac']:.1%} rejected, {share_text} at edges",
-            fontsize=9,
-        )
-    return _save(fig, path)
-
-
-def plot_fractions(results: list[dict[str, Any]], path: Path) -> Path:
-    """Per dataset and filter: top, the fraction of valid readings rejected (log scale); bottom,
-    the share of those rejections at depth edges, against the share of edges in the data (black
-    tick: a filter blind to edges would sit on it)."""
-    from matplotlib import colormaps
-
-    ds_names = list(dict.fromkeys(r["dataset"] for r in results))
-    var_names = list(dict.fromkeys(r["variant"] for r in results))
-    table = {(r["dataset"], r["variant"]): r for r in results}
-    fig = _figure(max(9.0, 0.35 * len(ds_names) * len(var_names) + 2.0), 7.5)
-    top, bottom = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2, sharex=None)
-    width = 0.8 / max(len(var_names), 1)
-    cmap = colormaps["tab10"]
-    for v, var in enumerate(var_names):
-        xs, rejected, share = [], [], []
-        for d, ds in enumerate(ds_names):
-            r = table.get((ds, var))
-            if r is None or not math.isfinite(r["rejected_frac"]):
-                continue
-            xs.append(d + (v - (len(var_names) - 1) / 2) * width)
-            rejected.append(max(r["rejected_frac"], 1e-5))
-            share.append(r["at_edges_share"] if math.isfinite(r["at_edges_share"]) else 0.0)
-        top.bar(xs, rejected, width, color=cmap(v % 10), label=var)
-        bottom.bar(xs, share, width, color=cmap(v % 10))
-    for d, ds in enumerate(ds_names):
-        base = next(table[(ds, v)]["edge_frac_of_valid"] for v in var_names if (ds, v) in table)
-        bottom.hlines(base, d - 0.45, d + 0.45, colors="black", linestyles="--", linewidth=1.2)
-    top.set_yscale("log")
-    top.set_ylim(1e-4, 1.5)
-    top.set_ylabel("rejected / valid")
-    top.set_title("How much each filter rejects on real recordings (filter defaults unless named)")
-    top.legend(fontsize=7, ncols=5, loc="lower center", bbox_to_anchor=(0.5, 1.08))
-    bottom.set_ylim(0, 1)
-    bottom.set_ylabel("share of rejections at depth edges")
-    bottom.set_title(
-        f"…and where: at depth edges (|Δρ| > {EDGE_JUMP_M:g} m); dashed = edges' share of the data"
-    )
-    for ax in (top, bottom):
-        ax.set_xticks(range(len(ds_names)), ds_names, fontsize=8)
-        ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
-
-
-def plot_height_maps(
-    blocks: list[ScanBlock], keeps: dict[str, list[np.ndarray]], path: Path, *, cell: float = 0.10
-) -> Path:
-    """Height maps (eq. 7, max per cell) of the merged 3DTK scans, one panel per filter."""
-    from workbench.heightmap import HeightMap
-
-    panels = {"no filter": [np.ones(b.ranges.shape, bool) for b in blocks], **keeps}
-    clouds = [scan_to_world(b, THREEDTK_MOUNT) for b in blocks]
-    maps = {}
-    for name, masks in panels.items():
-        hm = HeightMap(cell=cell, quantum=0.02, aggregate="max", revisit_gap=math.inf)
-        for xyz, blk, keep in zip(clouds, blocks, masks, strict=True):
-            sel = keep & np.isfinite(blk.ranges)
-            # the ground and what stands on it, not the ceiling: up to CEILING_CUT_M above the
-            # scanner (Kurt3D's scanner is ~0.5 m above the floor)
-            pts = xyz[sel]
-            pts = pts[pts[:, 2] < CEILING_CUT_M]
-            hm.add_points(pts, 0.0)
-        maps[name] = hm
-    # the central 98 % of the unfiltered cloud (a few far returns would stretch the map)
-    allpts = np.concatenate(
-        [xyz[np.isfinite(b.ranges)] for xyz, b in zip(clouds, blocks, strict=True)]
-    )
-    lo, hi = (
-        np.percentile(allpts[:, :2], 1, axis=0) - 1.0,
-        np.percentile(allpts[:, :2], 99, axis=0) + 1.0,
-    )
-    m0, n0 = maps["no filter"].cell_of(lo[0], lo[1])
-    m1, n1 = maps["no filter"].cell_of(hi[0], hi[1])
-    bounds = (int(m0), int(m1) + 1, int(n0), int(n1) + 1)
-    layers = {name: hm.to_layers(bounds) for name, hm in maps.items()}
-    cols = min(3, len(layers))
-    rows = math.ceil(len(layers) / cols)
-    first = layers["no filter"]
-    x0, x1, y0, y1 = first.extent()
-    aspect = (y1 - y0) / max(x1 - x0, 1e-9)
-    fig = _figure(5.0 * cols, (5.0 * aspect + 0.5) * rows + 0.5)
-    fig.suptitle(
-        f"3DTK scans merged with their poses: height map, {cell * 100:g} cm cells, max per cell, "
-        f"points up to {CEILING_CUT_M:g} m above the scanner",
-        fontsize=11,
-    )
-    finite = first.layers["height"][np.isfinite(first.layers["height"])]
-    vmin, vmax = np.percentile(finite, [2, 98]) if finite.size else (0.0, 1.0)
-    from matplotlib import colormaps
-
-    cmap = colormaps["viridis"].with_extremes(bad="#d0d0d0")
-    for k, (name, lay) in enumerate(layers.items()):
-        ax = fig.add_subplot(rows, cols, k + 1)
-        h = lay.layers["height"]
-        img = np.ma.masked_invalid(h.T[::-1])
-        im = ax.imshow(
-            img, extent=lay.extent(), cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest"
-        )
-        known = int(np.isfinite(h).sum())
-        ax.set_title(f"{name}: {known} known cells", fontsize=9)
-        ax.set_aspect("equal")
-        ax.tick_params(labelsize=7)
-    fig.colorbar(im, ax=fig.axes, label="height above the scanner (m)", shrink=0.8)
-    return _save(fig, path)
-
-
-def render_3d_views(
-    desc: dict[str, Any], results: list[dict[str, Any]], folder: Path
-) -> list[Path]:
-    """Open3D renders (`workbench.viz.renders`) of one 3DTK scan: coloured by height, and by the
-    decision of the DAF at δ = 3 cm and of Open3D SOR. Skipped if the renderer module is absent."""
-    try:
-        from workbench.viz.renders import render_cloud
-    except ImportError:
-        log.info("workbench.viz.renders not available: no 3D renders")
-        return []
-    from workbench.cloud import block_to_cloud
-
-    block, mount = load_dataset(desc)
-    name = desc["dataset"].replace("/", "_")
-    done = [
-        render_cloud(
-            block_to_cloud(block, mount),
-            folder / f"{name}_height.png",
-            color="height",
-            view="iso",
-            title=f"{desc['dataset']}: the nodding scan, coloured by height",
-        )
-    ]
-    for variant in ("daf δ=3cm", "sor"):
-        res = next(
-            (r for r in results if r["dataset"] == desc["dataset"] and r["variant"] == variant),
-            None,
-        )
-        if res is None:
-            continue
-        cloud = block_to_cloud(block.replace(keep=unpack_keep(res)), mount)
-        slug = variant.replace(" ", "_").replace("δ=", "")
-        done.append(
-            render_cloud(
-                cloud,
-                folder / f"{name}_{slug}.png",
-                color="keep",
-                view="iso",
-                title=f"{desc['dataset']}, {variant}: {res['rejected_frac']:.1%} rejected, "
-                f"{res['at_edges_share']:.0%} of them at depth edges",
-            )
-        )
-    return done
-
-
 # -- tables ----------------------------------------------------------------------------------------
 COLUMNS = (
     "dataset",
@@ -514,6 +295,12 @@ def run(
 
     `render` draws the matplotlib figures; `render_3d` adds the Open3D renders of one 3DTK scan
     (a few seconds each with software Vulkan)."""
+    from experiments.realdata_pictures import (
+        plot_fractions,
+        plot_height_maps,
+        plot_removed,
+        render_3d_views,
+    )
     from workbench.manifest import Manifest
     from workbench.study.grid import CellFailure, run_grid
 
@@ -605,244 +392,6 @@ def run(
     return {"results": results, "table": table, "figures": figures, "out": out}
 
 
-# -- acceptance: the real recordings through the command line ------------------------------------
-#: one setting for every airborne sample (not tuned per sample): cells of 2 m (the ISPRS point
-#: spacing is 1-1.5 m and the float32 UTM northings step by 0.5 m), a 1 m step between
-#: neighbouring cells is a non-ground edge (a 27° slope over 2 m stays ground)
-AIRBORNE_CELL_M = 2.0
-AIRBORNE_THRESHOLD_M = 1.0
-ISPRS_SAMPLES = ("samp11", "samp21", "samp41")
-CARMEN_CAVEAT = (
-    "CARMEN logs are 2D scans (tilt 0) of moving robots, one scan per pose node of a SLAM "
-    "graph: no range image of a surface, so they test the importers, the per-beam filters and "
-    "the time handling, not the height map or the obstacle memory of the paper."
-)
-
-
-def _cli(args: list[str]) -> None:
-    from workbench.cli import main as workbench
-
-    code = workbench([str(a) for a in args])
-    if code != 0:
-        msg = f"workbench {' '.join(map(str, args))} exited with {code}"
-        raise RuntimeError(msg)
-
-
-def _rows(fields: dict[str, np.ndarray]) -> np.ndarray:
-    xyz = np.column_stack([np.asarray(fields[a], np.float32) for a in "xyz"])
-    return (
-        np.ascontiguousarray(xyz)
-        .view([("x", np.float32), ("y", np.float32), ("z", np.float32)])
-        .ravel()
-    )
-
-
-def score_airborne(
-    full: dict[str, np.ndarray], ground: dict[str, np.ndarray], layers: Any
-) -> dict[str, Any]:
-    """Precision/recall of the map's non-ground (memory ≥ 1) against the labelled bare earth.
-
-    Points: a point is non-ground when it is not in the ground subset; it is predicted
-    non-ground when its cell's memory is ≥ 1. Cells: a cell is non-ground when most of its
-    points are; predicted as the memory says (cells without a memory value are left out)."""
-    is_ground = np.isin(_rows(full), _rows(ground))
-    x = np.asarray(full["x"], np.float64)
-    y = np.asarray(full["y"], np.float64)
-    m = np.floor((x - layers.origin[0]) / layers.cell).astype(np.int64)
-    n = np.floor((y - layers.origin[1]) / layers.cell).astype(np.int64)
-    mem = layers.layers["memory"]
-    inside = (m >= 0) & (m < mem.shape[0]) & (n >= 0) & (n < mem.shape[1])
-    cell_mem = np.full(x.size, -1)
-    cell_mem[inside] = mem[m[inside], n[inside]]
-    known = cell_mem >= 0
-    truth = ~is_ground
-    pred = cell_mem >= 1
-
-    def pr(t: np.ndarray, p: np.ndarray) -> dict[str, Any]:
-        tp = int((t & p).sum())
-        fp = int((~t & p).sum())
-        fn = int((t & ~p).sum())
-        return {
-            "precision": tp / (tp + fp) if tp + fp else math.nan,
-            "recall": tp / (tp + fn) if tp + fn else math.nan,
-            "tp": tp,
-            "fp": fp,
-            "fn": fn,
-        }
-
-    points = pr(truth[known], pred[known])
-    flat = m * (mem.shape[1] + 1) + n
-    keys, inv = np.unique(flat[known], return_inverse=True)
-    share = np.bincount(inv, weights=truth[known].astype(float)) / np.bincount(inv)
-    cell_pred = np.zeros(keys.size, bool)
-    cell_pred[inv] = pred[known]
-    cells = pr(share > 0.5, cell_pred)
-    return {
-        "points": int(x.size),
-        "ground_points": int(is_ground.sum()),
-        "points_in_known_cells": int(known.sum()),
-        "point_scores": points,
-        "cell_scores": cells,
-        "cells_scored": int(keys.size),
-    }
-
-
-def acceptance(out: Path, *, data_dir: Path = DEFAULT_DATA) -> dict[str, Any]:
-    """The real recordings through the command line, as a user would: the 3DTK scans through
-    import → filter → map → export with the mount their range logs carry (and converted back to
-    their own x y z), then registered from their .pose guesses; the ISPRS airborne samples
-    through `workbench map --input sampNN-utm.pcd` scored against their ground subsets. Writes
-    OUT/acceptance.md and OUT/acceptance.json."""
-    from drivers.importers import THREEDTK_NO_RETURN_M, threedtk_to_robot
-    from workbench.io.cloud_readers import read_cloud
-    from workbench.io.mapfile import load_map
-    from workbench.io.ply import read_ply
-    from workbench.manifest import Manifest
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    data_dir = Path(data_dir)
-    report: dict[str, Any] = {"threedtk": [], "isprs": [], "carmen_caveat": CARMEN_CAVEAT}
-    uos = sorted((data_dir / "3dtk-nodding-sick").glob("scan*.3d"))
-    logs = []
-    for path in uos:
-        d = out / "3dtk" / path.stem
-        d.mkdir(parents=True, exist_ok=True)
-        bare = d / f"{path.stem}.3d"  # the points in the scan's own frame (no .pose beside)
-        bare.write_bytes(path.read_bytes())
-        _cli(["import", "-f", "3dtk", bare, "-o", d / "own.npz"])
-        _cli(["convert", d / "own.npz", "-o", d / "own.ply"])
-        truth = threedtk_to_robot(np.loadtxt(path))
-        truth = truth[np.linalg.norm(truth, axis=1) < THREEDTK_NO_RETURN_M - 5e-4]
-        got = read_ply(d / "own.ply")
-        err = float(np.abs(np.column_stack([got[a] for a in "xyz"]) - truth).max())
-        _cli(["import", "-f", "3dtk", path, "-o", d / "scans.npz"])  # with its .pose
-        _cli(["filter", "-i", d / "scans.npz", "-o", d / "filtered.npz", "--method", "daf"])
-        _cli(["map", "--input", d / "filtered.npz", "--out", d / "map", "-f", "none"])
-        _cli(["export", d / "map", "--out", d / "map" / "height.tif"])
-        _cli(["export", d / "filtered.npz", "--out", d / "cloud.pcd", "--pcd-compression", "lzf"])
-        manifest = json.loads((d / "map" / "manifest.json").read_text())
-        layers = load_map(d / "map" / "map.npz")
-        report["threedtk"].append(
-            {
-                "scan": path.stem,
-                "round_trip_max_error_m": err,
-                "mount": layers.meta.get("rig", {}).get("mount"),
-                "mount_origin": layers.meta.get("rig", {}).get("origin"),
-                "points_mapped": manifest["results"]["map"]["points"],
-                "cells_known": manifest["results"]["map"]["cells_known"],
-                "obstacles": manifest["results"]["map"]["obstacles"],
-            }
-        )
-        logs.append(d / "scans.npz")
-    if len(logs) >= 2:
-        reg = out / "3dtk" / "registered"
-        _cli(["register", *logs, "--out", reg, "--voxel", "0.05", "--min-range", str(NEAR_M)])
-        report["threedtk_registration"] = json.loads((reg / "stations.json").read_text())
-    for name in ISPRS_SAMPLES:
-        src = data_dir / "isprs-terrain" / f"{name}-utm.pcd"
-        ground = data_dir / "isprs-terrain" / f"{name}-utm-ground.pcd"
-        if not (src.exists() and ground.exists()):
-            continue
-        d = out / "isprs" / name
-        _cli(
-            [
-                "map",
-                "--input",
-                src,
-                "--out",
-                d,
-                "--cell",
-                AIRBORNE_CELL_M,
-                "--threshold",
-                AIRBORNE_THRESHOLD_M,
-            ]
-        )
-        _cli(["export", d, "--out", d / "dem.tif"])
-        scores = score_airborne(read_cloud(src), read_cloud(ground), load_map(d / "map.npz"))
-        report["isprs"].append({"sample": name, **scores})
-    report["airborne_setting"] = {
-        "cell_m": AIRBORNE_CELL_M,
-        "threshold_m": AIRBORNE_THRESHOLD_M,
-        "note": "one setting for all samples, not tuned per sample; airborne terrain is outside "
-        "the paper's setting (a ground robot's 3 cm cells and 4 cm steps): eq. (12) marks the "
-        "edges of buildings and trees, not the inside of a flat roof",
-    }
-    text = acceptance_markdown(report)
-    write_text_atomic(out / "acceptance.md", text)
-    write_text_atomic(out / "acceptance.json", json.dumps(jsonable(report), indent=1) + "\n")
-    manifest = Manifest(out, "experiments/realdata.py --acceptance", inputs={"data": str(data_dir)})
-    manifest.add_output(out / "acceptance.md", "table")
-    manifest.add_output(out / "acceptance.json", "table")
-    manifest.results["acceptance"] = {
-        "threedtk_scans": len(report["threedtk"]),
-        "isprs_samples": len(report["isprs"]),
-    }
-    manifest.write()
-    return report
-
-
-def _pct(v: float) -> str:
-    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
-
-
-def acceptance_markdown(report: dict[str, Any]) -> str:
-    lines = ["# Real data through the command line", ""]
-    if report["threedtk"]:
-        lines += [
-            "## 3DTK nodding SICK scans: import → filter (daf) → map → export",
-            "",
-            "| scan | mount (from the range log) | convert vs original x y z | points mapped | known cells | obstacles |",
-            "|---|---|---|---|---|---|",
-        ]
-        for r in report["threedtk"]:
-            mnt = r["mount"] or {}
-            lines.append(
-                f"| {r['scan']} | d0 {mnt.get('d0')} d1 {mnt.get('d1')} d2 {mnt.get('d2')} m "
-                f"({r['mount_origin']}) | {1000 * r['round_trip_max_error_m']:.3f} mm max | "
-                f"{r['points_mapped']} | {r['cells_known']} | {r['obstacles']} |"
-            )
-        reg = report.get("threedtk_registration")
-        if reg:
-            lines += [
-                "",
-                f"Registration of the scans from their `.pose` guesses ({reg['method']} ICP, "
-                f"voxel {reg['voxel_m']} m): overlap RMSE of each scan against the others, "
-                "nearest neighbour and point-to-plane, before → after.",
-                "",
-                "| scan | correction | fitness | NN RMSE | point-to-plane RMSE |",
-                "|---|---|---|---|---|",
-            ]
-            for s in reg["stations"]:
-                c = s["correction"]
-                lines.append(
-                    f"| {s['name']} | {100 * c['translation_m']:.1f} cm, {c['rotation_deg']:.2f}° | "
-                    f"{s['fitness']:.3f} | {1000 * s['rmse_before_m']:.1f} → "
-                    f"{1000 * s['rmse_after_m']:.1f} mm | {1000 * s['plane_rmse_before_m']:.1f} → "
-                    f"{1000 * s['plane_rmse_after_m']:.1f} mm |"
-                )
-    if report["isprs"]:
-        st = report["airborne_setting"]
-        lines += [
-            "",
-            "## ISPRS airborne samples: `workbench map --input sampNN-utm.pcd`",
-            "",
-            f"Cells {st['cell_m']} m, threshold {st['threshold_m']} m: {st['note']}. "
-            "Non-ground = the full sample minus its labelled ground subset.",
-            "",
-            "| sample | points | ground | non-ground precision (points) | recall (points) | precision (cells) | recall (cells) |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for r in report["isprs"]:
-            p, c = r["point_scores"], r["cell_scores"]
-            lines.append(
-                f"| {r['sample']} | {r['points']} | {r['ground_points']} | {_pct(p['precision'])} | "
-                f"{_pct(p['recall'])} | {_pct(c['precision'])} | {_pct(c['recall'])} |"
-            )
-    lines += ["", "## CARMEN logs", "", report["carmen_caveat"], ""]
-    return "\n".join(lines)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("runs/realdata"))
@@ -872,7 +421,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     if args.acceptance:
-        from experiments import realdata as rd
+        from experiments import realdata_acceptance as rd
 
         report = rd.acceptance(args.out, data_dir=args.data)
         print(rd.acceptance_markdown(report))

@@ -282,7 +282,7 @@ def test_isprs_sample_maps_from_the_command_line(tmp_path) -> None:
 def test_score_airborne_known_answer() -> None:
     """Four cells of 1 m: two hold non-ground points; the map calls one of them and one ground
     cell an obstacle → point and cell precision/recall of 1/2."""
-    from experiments.realdata import score_airborne
+    from experiments.realdata_acceptance import score_airborne
     from workbench.maps.layers import MapLayers
 
     x = np.array([0.5, 0.5, 1.5, 1.5, 0.5, 1.5])
@@ -311,7 +311,7 @@ def test_score_airborne_known_answer() -> None:
 @pytest.mark.slow
 @pytest.mark.skipif(not (SHARED_DATA / "real").is_dir(), reason="shared data absent")
 def test_realdata_acceptance_end_to_end(tmp_path) -> None:
-    from experiments.realdata import acceptance
+    from experiments.realdata_acceptance import acceptance
 
     report = acceptance(tmp_path, data_dir=SHARED_DATA / "real")
     assert len(report["threedtk"]) == 3

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from drivers.importers import load_3dtk_scan, save_3dtk_scan
-from experiments import realdata
+from experiments import realdata, realdata_pictures
 from workbench.scan import ScanBlock
 
 from ..conftest import SHARED_DATA
@@ -173,7 +173,7 @@ def test_3d_views_render_the_scan_by_height_and_by_decision(tmp_path: Path, monk
             ("sor", [{"method": "sor"}]),
         )
     ]
-    paths = realdata.render_3d_views(desc, results, tmp_path)
+    paths = realdata_pictures.render_3d_views(desc, results, tmp_path)
     assert [p.name for p in paths] == [
         "3dtk_scan000_height.png",
         "3dtk_scan000_daf_3cm.png",
