@@ -1,6 +1,8 @@
 """The SICK LMS2xx (LMS291): binary protocol, pyserial client, virtual device, mirror timing.
 
-One job per module: `protocol` pure framing/CRC/decoding; `assembler` B0 telegrams → one-scan
+One job per module: `protocol` the telegrams, pure (the facade of `telegram` codes, CRC and
+framing, `commands` the requests, `replies` the replies, `measurement` the B0 values, `parser` the
+incremental parser, `_switch` compiled kernels or numpy); `assembler` B0 telegrams → one-scan
 `ScanBlock`s (shared by the client and the replay of a recording); `transport` the pyserial
 port and its timeouts; `client.LMS2xx` transactions, probing, streaming and reconnect over any
 pyserial URL; `device` the virtual LMS291's state machine (bytes in, bytes out, no threads);
@@ -30,16 +32,16 @@ _WHERE = {
     "DriverTimeout": "errors",
     "ProtocolError": "errors",
     "RefusedError": "errors",
-    "ConfigBlock": "protocol",
-    "Control": "protocol",
-    "DeviceStatus": "protocol",
-    "MeasurementTelegram": "protocol",
-    "Telegram": "protocol",
-    "TelegramParser": "protocol",
-    "crc16": "protocol",
-    "decode_measurement": "protocol",
-    "frame": "protocol",
-    "parse_frame": "protocol",
+    "ConfigBlock": "replies",
+    "Control": "telegram",
+    "DeviceStatus": "replies",
+    "MeasurementTelegram": "measurement",
+    "Telegram": "telegram",
+    "TelegramParser": "parser",
+    "crc16": "telegram",
+    "decode_measurement": "measurement",
+    "frame": "telegram",
+    "parse_frame": "telegram",
     "ROTATION_HZ": "timing",
     "BeamLayout": "timing",
     "beam_layout": "timing",

@@ -15,7 +15,7 @@ The loop is the reference loop itself, branch-free; the frame walk is only a gue
 the frames are (`TelegramParser._scan` decides, and computes any other CRC itself). Compiled
 on first use and cached on disk (``cache=True``). ``WORKBENCH_LMS2XX_KERNELS=0`` makes the
 parser use the numpy `crc16_frames`, and — when set before the first reply parser of the
-process loads the kernels (`protocol._warm_kernels`) — the decoder its tables.
+process loads the kernels (`_switch._warm_kernels`) — the decoder its tables.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.lms2xx import _kernels
+from drivers.lms2xx import _kernels, _switch
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.device import DEFAULT_CONFIG, LMS291Device
 from drivers.lms2xx.rangesources import RoomSource
@@ -93,7 +93,7 @@ def test_decoding_is_the_arithmetic(
     P.TelegramParser()  # loads the kernels
     assert P._WARM
     if not compiled:
-        monkeypatch.setattr(P, "_WARM", [])
+        monkeypatch.setattr(_switch, "_WARM", [])  # the flag `decode_measurement` reads
     mask = P.distance_mask(mode)
     scale = {"cm": 100.0, "mm": 1000.0}[units]
     for words in np.array_split(np.arange(0x10000, dtype=np.uint16), 164):
