@@ -1,14 +1,19 @@
 """The SICK LMS2xx (LMS291): binary protocol, pyserial client, virtual device, mirror timing.
 
-One job per module: `protocol` the telegrams, pure (the facade of `telegram` codes, CRC and
-framing, `commands` the requests, `replies` the replies, `measurement` the B0 values, `parser` the
-incremental parser, `_switch` compiled kernels or numpy); `assembler` B0 telegrams → one-scan
-`ScanBlock`s (shared by the client and the replay of a recording); `transport` the pyserial
-port and its timeouts; `client.LMS2xx` transactions, probing, streaming and reconnect over any
-pyserial URL; `device` the virtual LMS291's state machine (bytes in, bytes out, no threads);
-`faults` its fault injection; `serve.VirtualLMS291` the device served on a pseudo-terminal or
-TCP; `rangesources` what feeds it (the built-in room, a range log); `timing.beam_layout` when
-each beam is measured (75 Hz mirror, 0.5° interlace); `config.LMSConfig` the settings.
+One job per module:
+
+- the telegrams, pure (`protocol` re-exports them all): `telegram` the codes, CRC and framing;
+  `commands` the requests; `replies` the replies; `measurement` the B0 values; `parser` the
+  incremental parser; `_switch` the compiled kernels (`_kernels`) or numpy;
+- `assembler` B0 telegrams → one-scan `ScanBlock`s (shared by the client and the replay of a
+  recording); `timing.beam_layout` when each beam is measured (75 Hz mirror, 0.5° interlace);
+- the client: `transport` the pyserial port and its timeouts; `client.LMS2xx` over any pyserial
+  URL, its parts `transactions` (ACK/NAK, replies, retries), `settings` (queries, modes,
+  variant, configuration), `probe` (speed probing, connect, reset) and `stream` (continuous
+  output, silence recovery, reconnect); `config.LMSConfig` the settings;
+- the virtual LMS291: `device` its state machine (bytes in, bytes out, no threads); `faults`
+  its fault injection; `serve.VirtualLMS291` the device served on a pseudo-terminal or TCP;
+  `rangesources` what feeds it (the built-in room, a range log).
 
 Names are imported on first use (PEP 562), so `import drivers.lms2xx.protocol` (a replay) never
 imports pyserial.
