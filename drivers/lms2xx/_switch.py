@@ -12,7 +12,7 @@ import numpy as np
 
 from drivers.lms2xx.telegram import MAX_LEN, STX, Reply, reply
 
-__all__: list[str] = []
+__all__: list[str] = []  # helpers of `measurement` and `parser`
 
 
 def _kernels_on() -> bool:

@@ -1,0 +1,112 @@
+"""What a recording holds: its topics, the ROS 2 message definitions (ros2msg) of each, the
+format and metadata names, `Encoded` (one message with its channel) and `RecordingError`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from drivers import ros_frames as RF
+
+__all__ = [
+    "CLOCK_METADATA",
+    "FORMAT",
+    "FORMAT_V1",
+    "MSGDEFS",
+    "TOPIC_JOINTS",
+    "TOPIC_POSE",
+    "TOPIC_ROBOT_DESCRIPTION",
+    "TOPIC_SCAN",
+    "TOPIC_TELEGRAM",
+    "TOPIC_TF",
+    "TOPIC_TF_STATIC",
+    "Encoded",
+    "RecordingError",
+]
+
+TOPIC_SCAN = "/lms/scan"
+TOPIC_TELEGRAM = "/lms/telegram"
+TOPIC_JOINTS = "/turret/joint_states"
+TOPIC_POSE = "/robot/pose"
+TOPIC_TF = "/tf"
+TOPIC_TF_STATIC = "/tf_static"
+TOPIC_ROBOT_DESCRIPTION = "/robot_description"
+#: /2: epoch stamps, JointState tilt in the REP 103 sign, /tf; /1 (earlier versions): stamps = device
+#: time, tilt in the workbench's sign, LaserScan time_increment 57x too small
+FORMAT = "workbench-recording/2"
+FORMAT_V1 = "workbench-recording/1"
+#: the metadata record of the clock: origin_ns = epoch ns of device time 0
+CLOCK_METADATA = "workbench.clock"
+#: metadata record announcing a channel outside the chunks (a damaged chunk loses its channels)
+_CHANNEL_METADATA = "workbench.channel"
+
+_SEP = "=" * 80 + "\n"
+_TIME = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+_HEADER = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+MSGDEFS = {
+    "sensor_msgs/msg/LaserScan": (
+        "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\nfloat32 angle_increment\n"
+        "float32 time_increment\nfloat32 scan_time\nfloat32 range_min\nfloat32 range_max\n"
+        "float32[] ranges\nfloat32[] intensities\n" + _SEP + _HEADER + _SEP + _TIME
+    ),
+    "sensor_msgs/msg/JointState": (
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
+        + _SEP
+        + _HEADER
+        + _SEP
+        + _TIME
+    ),
+    "geometry_msgs/msg/PoseStamped": (
+        "std_msgs/Header header\ngeometry_msgs/Pose pose\n"
+        + _SEP
+        + _HEADER
+        + _SEP
+        + _TIME
+        + _SEP
+        + "MSG: geometry_msgs/Pose\ngeometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"
+        + _SEP
+        + "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n"
+        + _SEP
+        + "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n"
+    ),
+    # our own: the exact bytes of one LMS telegram and what decoding it needs
+    "lms2xx_msgs/msg/Telegram": (
+        "# one LMS2xx telegram exactly as received, STX through CRC\n"
+        "builtin_interfaces/Time stamp  # host receive time\n"
+        "uint8[] data\n"
+        "uint8 measuring_mode  # config byte D: the distance mask\n"
+        "int64 scan_index  # the client's unwrapped real-time scan index (-1 unknown)\n"
+        "float64 t  # the scan time the client gave the scan, s\n" + _SEP + _TIME
+    ),
+    **RF.MSGDEFS,
+}
+_TOPIC_TYPES = {
+    TOPIC_SCAN: "sensor_msgs/msg/LaserScan",
+    TOPIC_TELEGRAM: "lms2xx_msgs/msg/Telegram",
+    TOPIC_JOINTS: "sensor_msgs/msg/JointState",
+    TOPIC_POSE: "geometry_msgs/msg/PoseStamped",
+    TOPIC_TF: "tf2_msgs/msg/TFMessage",
+    TOPIC_TF_STATIC: "tf2_msgs/msg/TFMessage",
+    TOPIC_ROBOT_DESCRIPTION: "std_msgs/msg/String",
+}
+
+
+class RecordingError(ValueError):
+    """A recording or bag that cannot be read or written; the message names the file."""
+
+
+class Encoded(NamedTuple):
+    """One message of a recording or a live view, encoded, with its channel.
+
+    schema_encoding : 'ros2msg' (ROS 2 message definitions) or 'protobuf' (Foxglove schemas);
+    message_encoding : 'cdr' or 'protobuf'; log_ns : log time, epoch nanoseconds.
+    """
+
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    schema: bytes
+    message_encoding: str
+    data: bytes
+    log_ns: int
+    sequence: int = 0
