@@ -5,7 +5,7 @@ Run once with the code of main at 85b98dc (the last commit that wrote this forma
 It writes recording_v1.mcap (4 scans of a virtual LMS291 with telegrams, then 6 scans of the
 yard simulator with pose and turret, LaserScan only) and recording_v1.npz, what that code
 read back from it (t, ranges, pan, tilt, pose of every scan), for
-tests/drivers/test_recording_compat.py.
+tests/drivers/recording/test_recording_ros.py.
 """
 
 from __future__ import annotations

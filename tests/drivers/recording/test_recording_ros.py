@@ -19,7 +19,7 @@ from workbench.geometry import Mount, robot_to_world, scan_to_robot
 from workbench.scan import ScanBlock
 
 LAYOUT = beam_layout(180, 0.5)
-DATA = Path(__file__).resolve().parents[1] / "data"
+DATA = Path(__file__).resolve().parents[2] / "data"
 MOUNT = Mount(d0=0.7, d1=0.03, d2=0.08)
 
 
