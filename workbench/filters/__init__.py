@@ -105,6 +105,10 @@ class FilterChain:
         self._streams = [spec.stream(p, mount=self.mount) for spec, p in self.members]
         self._inputs: list[ScanBlock] = []
         self._decided: list[list[np.ndarray]] = [[] for _ in self._streams]
+        # one member that emits the pushed scans themselves with the block's keep ANDed in
+        # (`emits_input_scans`): its output is the chain's, without the chain's bookkeeping
+        only = self._streams[0] if len(self._streams) == 1 else None
+        self._direct = only if getattr(only, "emits_input_scans", False) else None
 
     @property
     def names(self) -> list[str]:
@@ -129,6 +133,9 @@ class FilterChain:
 
     def push(self, block: ScanBlock) -> ScanBlock | None:
         """Feed a block; returns the scans every member has decided, or None."""
+        if self._direct is not None:
+            out = self._direct.push(block)
+            return out if out is not None and out.n_scans else None
         self._inputs.append(block)
         for k, stream in enumerate(self._streams):
             out = stream.push(block)
@@ -138,6 +145,9 @@ class FilterChain:
 
     def flush(self) -> ScanBlock | None:
         """The end of the stream: every held scan, decided."""
+        if self._direct is not None:
+            out = self._direct.flush()
+            return out if out is not None and out.n_scans else None
         for k, stream in enumerate(self._streams):
             out = stream.flush()
             if out is not None and out.n_scans:

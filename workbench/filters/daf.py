@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from workbench.filters._registry import FilterSpec
-from workbench.filters._stream import ScanWindowStream
+from workbench.filters._stream import _Checker, _concat, _slice, with_keep
 from workbench.filters.exact import RangeScale, decision_ranges
 from workbench.filters.sigma import SigmaTable, resolve_sigma
 from workbench.scan import ScanBlock
@@ -323,7 +323,10 @@ class DynamicAdaptiveFilter:
     A scan is judged once the next scan has arrived (eq. 9 needs scan i + 1), so the output is
     one scan behind the input — the paper's one 40 ms cycle; `flush()` returns the last scan,
     judged without a scan after it as the batch function does at the end of a log. The result
-    equals `daf` on the concatenated blocks, however the stream is split.
+    equals `daf` on the concatenated blocks, however the stream is split: each scan is decided
+    on the window of its direct neighbours (`workbench.filters._daf_stream`), by one compiled
+    kernel call per push on ring buffers of the last scans (``WORKBENCH_FILTERS_KERNELS=0``:
+    the numpy reference, read when the filter is made).
 
     Parameters
     ----------
@@ -331,38 +334,47 @@ class DynamicAdaptiveFilter:
     """
 
     name = "daf"
+    #: `push` returns the pushed scans themselves (slices, no copy) with `keep` ANDed in: a
+    #: one-filter `FilterChain` passes them on as they are
+    emits_input_scans = True
 
     def __init__(self, params: DafParams | None = None, **overrides: Any) -> None:
+        from workbench.filters._daf_stream import KernelWindow, ReferenceWindow
+
         params = params or DafParams()
         self.params = dataclasses.replace(params, **overrides) if overrides else params
-        needs = ("ranges", "codes")
-        if self.params.v_robot == "pose":
-            needs = (*needs, "t", "pose")
-        self._stream = ScanWindowStream(self._decide, lookback=1, lookahead=1, needs=needs)
+        self._window = KernelWindow(self.params) if _kernels_on() else ReferenceWindow(self.params)
+        self._check = _Checker()
+        self._held: ScanBlock | None = None  # the scan waiting for its next scan
 
     @property
     def latency_scans(self) -> int:
         return 1
 
-    def _decide(self, block: ScanBlock) -> np.ndarray:
-        p = self.params
-        if p.v_robot != "pose" and not isinstance(p.sigma, SigmaTable):
-            # the live fast path: the same arithmetic as `daf`, without its argument handling
-            motion = (abs(p.v_target) + abs(p.v_robot)) * p.period
-            image, scale = decision_ranges(block)
-            if _kernels_on():
-                return _keep(
-                    image, scale.length(motion), scale, scale.length(p.sigma), p.neighbourhood
-                )
-            dmin = neighbour_dmin(image, neighbourhood=p.neighbourhood)
-            return scale.le(dmin - scale.length(motion), scale.length(p.sigma))
-        return daf_block(block, p)
-
     def push(self, block: ScanBlock) -> ScanBlock | None:
-        return self._stream.push(block)
+        """Feed the next block; returns the scans now decided (with `keep`), or None."""
+        self._check.check(block)
+        k = block.n_scans
+        if k == 0:
+            return None
+        keep = self._window.push(block)
+        held = self._held
+        if k == 1:
+            out, self._held = held, block
+        else:
+            head = _slice(block, 0, k - 1)
+            out = head if held is None else _concat([held, head])
+            self._held = _slice(block, k - 1, None)
+        return None if out is None else with_keep(out, keep)
 
     def flush(self) -> ScanBlock | None:
-        return self._stream.flush()
+        """The end of the stream: the last scan, decided; the stream starts afresh."""
+        held, self._held = self._held, None
+        out = None
+        if held is not None:
+            out = with_keep(held, self._window.flush(held.n_beams))
+        self._check.reset()
+        return out
 
 
 def daf_block(block: ScanBlock, params: DafParams) -> np.ndarray:
