@@ -18,12 +18,16 @@ import numpy as np
 
 from workbench.geometry import Mount, corrected_roll
 from workbench.maps import _kernels as kern
+from workbench.maps import _live_kernels as _live
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.memory import ObstacleMemory
 from workbench.maps.smoothing import gaussian_kernel
 from workbench.scan import ScanBlock
 
 __all__ = ["TickMapper"]
+
+#: pushes of up to this many scans take the live kernels (`_live_kernels`), larger ones numpy
+LIVE_SCANS = 4
 
 #: scans per kernel call when many ticks are ready at once: bounds the scratch buffers (fresh
 #: pages cost more than the calls they save)
@@ -144,21 +148,23 @@ class TickMapper:
             self.start(block)
         if self.n_in + n - self.k0 > self.kin.shape[0]:
             self._room(n)
+        if n > LIVE_SCANS:
+            self._record_reference(block)
+            return
+        pose = block.pose
+        tilted = _live.record_scans(
+            self.kin, self.n_in - self.k0, block.t, block.pan, block.tilt,
+            _NO_POSE if pose is None else pose, self.t_first, self.period, self.n_in,
+        )  # fmt: skip
+        if tilted:  # eq. (6) refuses a non-physical inclinometer pair
+            corrected_roll(pose[:, 4], pose[:, 5])
+        self.n_in += n
+
+    def _record_reference(self, block: ScanBlock) -> None:
+        """`record` in numpy (the definition `_live_kernels.record_scans` is held to)."""
+        n = block.n_scans
         i = self.n_in - self.k0
         pose = block.pose
-        if n == 1:  # one scan per push: scalars, no temporaries
-            row = self.kin[i]
-            t = float(block.t[0])
-            row[0], row[1], row[2] = t, block.pan[0], block.tilt[0]
-            if pose is None:
-                row[3:9] = 0.0
-            else:
-                row[3:9] = pose[0]
-                if pose[0, 4] != 0.0 or pose[0, 5] != 0.0:
-                    corrected_roll(pose[:, 4], pose[:, 5])  # refuses a non-physical pair
-            row[9] = math.floor((t - self.t_first) / self.period) if self.period > 0 else self.n_in
-            self.n_in += 1
-            return
         rows = self.kin[i : i + n]
         rows[:, 0] = block.t
         rows[:, 1] = block.pan
@@ -178,6 +184,19 @@ class TickMapper:
     def store(self, out: ScanBlock) -> None:
         """Filtered scans (the chain's output, in stream order): the ranges to map, NaN where a
         reading is not mapped (no echo, dropped by the chain, beyond range_max)."""
+        n = out.n_scans
+        if n > LIVE_SCANS:
+            self._store_reference(out)
+            return
+        keep = out.keep
+        self.dropped_range += _live.store_scans(
+            self.ranges, self.n_filtered - self.k0, out.ranges, _NO_KEEP if keep is None else keep,
+            self.range_max,
+        )  # fmt: skip
+        self.n_filtered += n
+
+    def _store_reference(self, out: ScanBlock) -> None:
+        """`store` in numpy (the definition `_live_kernels.store_scans` is held to)."""
         a = self.n_filtered - self.k0
         n = out.n_scans
         dst = self.ranges[a : a + n]
@@ -327,4 +346,6 @@ def _grown(rows: np.ndarray, capacity: int) -> np.ndarray:
 _ROWS = 64
 
 _NO_I64 = np.zeros(0, np.int64)
+_NO_POSE = np.zeros((0, 6))
+_NO_KEEP = np.zeros((0, 0), np.bool_)
 _NO_I32 = np.zeros(0, np.int32)
