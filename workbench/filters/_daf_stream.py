@@ -142,7 +142,8 @@ class KernelWindow:
         )
         inner = p.sigma.edges[1:-1] if isinstance(p.sigma, SigmaTable) else ()
         self.inner = np.array(inner, dtype=np.float64)
-        self.st = np.zeros(2, np.int64)
+        self.st = np.zeros(2, np.int64)  # the kernel's: scans seen, scans decided
+        self._seen = 0
         self._beams = -1
 
     def _rings(self, n_beams: int) -> None:
@@ -159,24 +160,20 @@ class KernelWindow:
         k, beams = ranges.shape
         if beams != self._beams:
             self._rings(beams)
-        if not ranges.flags.c_contiguous:
-            ranges = np.ascontiguousarray(ranges)
-        st = self.st
-        keep = np.empty((k if st[0] else k - 1, beams), np.bool_)
+        keep = np.empty((k if self._seen else k - 1, beams), np.bool_)
+        self._seen += k
         unit = 0
         codes = _NO_CODES
         if block.codes is not None and block.meta:
             unit = _UNIT_INDEX.get(block.meta.get("units"), 0)
             if unit:
-                codes = np.ascontiguousarray(block.codes)
-        pose = _NO_POSE
-        if self.use_pose and block.pose is not None:
-            pose = np.ascontiguousarray(block.pose)
-        t = block.t if block.t.flags.c_contiguous else np.ascontiguousarray(block.t)
+                codes = block.codes
+        pose = block.pose if self.use_pose and block.pose is not None else _NO_POSE
+        # any memory layout: numba compiles one per layout (the blocks' arrays are C-contiguous)
         self._kernel(
-            self.ring_r, self.ring_c, self.ring_u, self.ring_tp, st, ranges, codes, unit, t,
-            pose, False, self.eight, self.use_pose, self.fp, _PERS, self.motions, self.bounds,
-            self.inner, keep,
+            self.ring_r, self.ring_c, self.ring_u, self.ring_tp, self.st, ranges, codes, unit,
+            block.t, pose, False, self.eight, self.use_pose, self.fp, _PERS, self.motions,
+            self.bounds, self.inner, keep,
         )  # fmt: skip
         return keep
 
@@ -191,4 +188,5 @@ class KernelWindow:
                 self.use_pose, self.fp, _PERS, self.motions, self.bounds, self.inner, keep,
             )  # fmt: skip
         st[:] = 0
+        self._seen = 0
         return keep
