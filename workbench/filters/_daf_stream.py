@@ -117,41 +117,39 @@ class KernelWindow:
     """The compiled form: ring buffers of the last `RING` scans and one `daf_push` per push."""
 
     def __init__(self, params: Any) -> None:
-        from workbench.filters import _stream_kernels
+        from workbench.filters import _stream_kernels as sk
 
-        self._kernel = _stream_kernels.daf_push
-        self._ring_size = _stream_kernels.RING
+        self._kernel = sk.daf_push
+        self._ring_size = sk.RING
         p = params
-        self.eight = p.neighbourhood == 8
+        self.flags = (sk.EIGHT if p.neighbourhood == 8 else 0) | (
+            sk.POSE if p.v_robot == "pose" else 0
+        )
+        self._final = sk.FINAL
         self.use_pose = p.v_robot == "pose"
         v_target = abs(float(p.v_target))
         period = float(p.period)
-        self.fp = np.array([v_target, period])
         # eq. (10)'s motion term and σ in each units' image (`exact.RangeScale.length`, `le`)
-        if self.use_pose:
-            motion = 0.0
-        else:
-            motion = (v_target + abs(float(p.v_robot))) * period
-        self.motions = np.array([motion, *(motion * per for per in _PERS[1:])])
-        sigmas = p.sigma.sigma if isinstance(p.sigma, SigmaTable) else (float(p.sigma),)
-        self.bounds = np.array(
+        motion = 0.0 if self.use_pose else (v_target + abs(float(p.v_robot))) * period
+        motions = [motion, *(motion * per for per in _PERS[1:])]
+        self.par = np.array([v_target, period, *_PERS, *motions])
+        table = p.sigma if isinstance(p.sigma, SigmaTable) else None
+        sigmas = table.sigma if table is not None else (float(p.sigma),)
+        inner = [*table.edges[1:-1], np.inf] if table is not None else [np.inf]
+        self.table = np.array(
             [
                 [s + RANGE_TOLERANCE for s in sigmas],
                 *([s * per + CODE_TOLERANCE for s in sigmas] for per in _PERS[1:]),
+                inner,
             ]
         )
-        inner = p.sigma.edges[1:-1] if isinstance(p.sigma, SigmaTable) else ()
-        self.inner = np.array(inner, dtype=np.float64)
         self.st = np.zeros(2, np.int64)  # the kernel's: scans seen, scans decided
         self._seen = 0
         self._beams = -1
 
     def _rings(self, n_beams: int) -> None:
-        r = self._ring_size
-        self.ring_r = np.zeros((r, n_beams))
-        self.ring_c = np.zeros((r, n_beams))
-        self.ring_u = np.zeros(r, np.int64)
-        self.ring_tp = np.zeros((r, 4))
+        self.ring = np.zeros((2, self._ring_size, n_beams))
+        self.scan = np.zeros((self._ring_size, 5))
         self._beams = n_beams
 
     def push(self, block: ScanBlock) -> np.ndarray:
@@ -171,9 +169,8 @@ class KernelWindow:
         pose = block.pose if self.use_pose and block.pose is not None else _NO_POSE
         # any memory layout: numba compiles one per layout (the blocks' arrays are C-contiguous)
         self._kernel(
-            self.ring_r, self.ring_c, self.ring_u, self.ring_tp, self.st, ranges, codes, unit,
-            block.t, pose, False, self.eight, self.use_pose, self.fp, _PERS, self.motions,
-            self.bounds, self.inner, keep,
+            self.ring, self.scan, self.st, ranges, codes, unit, block.t, pose, self.flags,
+            self.par, self.table, keep,
         )  # fmt: skip
         return keep
 
@@ -183,9 +180,8 @@ class KernelWindow:
         keep = np.empty((1 if st[0] > st[1] else 0, n_beams), np.bool_)
         if keep.shape[0]:
             self._kernel(
-                self.ring_r, self.ring_c, self.ring_u, self.ring_tp, st,
-                np.empty((0, n_beams)), _NO_CODES, 0, np.empty(0), _NO_POSE, True, self.eight,
-                self.use_pose, self.fp, _PERS, self.motions, self.bounds, self.inner, keep,
+                self.ring, self.scan, st, np.empty((0, n_beams)), _NO_CODES, 0, np.empty(0),
+                _NO_POSE, self.flags | self._final, self.par, self.table, keep,
             )  # fmt: skip
         st[:] = 0
         self._seen = 0

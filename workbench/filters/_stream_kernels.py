@@ -9,13 +9,13 @@ kernel         what it replaces (the reference, `workbench.filters._daf_stream`)
                (scans i − 1 … i + 1), once scan i + 1 has arrived
 =============  ================================================================  ==============
 
-State: a ring of `RING` scans (slot ``s % RING`` holds scan s of the stream): the ranges in
-metres, the image of integer codes where the scan carries codes that are its readings, the scan's
-units (an index into the caller's ``pers``: 0 = metres) and its time and position (t, x, y, z, for
-``v_robot = "pose"``); ``st = [scans seen, scans decided]``. Every difference, minimum,
-subtraction and comparison is the reference's own float64 operation, in the reference's order
-(`workbench.filters._kernels`), so the decisions are identical, ties included
-(`workbench.filters.exact`). Compiled on first use and cached on disk (``cache=True``).
+State: a ring of `RING` scans (slot ``s % RING`` holds scan s of the stream) — ``ring[0]`` the
+ranges in metres, ``ring[1]`` the image of integer codes where the scan carries codes that are
+its readings, ``scan`` each slot's units (an index into the units of ``par``: 0 = metres), time
+and position (t, x, y, z: for ``v_robot = "pose"``) — and ``st = [scans seen, scans decided]``.
+Every difference, minimum, subtraction and comparison is the reference's own float64 operation,
+in the reference's order (`workbench.filters._kernels`), so the decisions are identical, ties
+included (`workbench.filters.exact`). Compiled on first use and cached on disk (``cache=True``).
 """
 
 from __future__ import annotations
@@ -26,40 +26,45 @@ import time
 import numpy as np
 from numba import njit
 
-__all__ = ["RING", "compile_all", "daf_push"]
+__all__ = ["EIGHT", "FINAL", "POSE", "RING", "S_T", "S_UNITS", "compile_all", "daf_push"]
 
 #: scans the ring holds (a scan is decided with the scans before and after it)
 RING = 4
+#: columns of ``scan``: the units index (as a float), then t, x, y, z
+S_UNITS, S_T = 0, 1
+#: bits of ``flags``: the end of the stream, the 3×3 window, v_robot from the poses
+FINAL, EIGHT, POSE = 1, 2, 4
 #: codes — as `workbench.filters.exact.CODE_TOLERANCE` (the codes-are-the-readings check)
 _CODE_TOLERANCE = 1e-6
 
 
 @njit(cache=True, nogil=True)
-def _speed(tp: np.ndarray, up: int, cur: int, down: int) -> float:
-    """The robot's speed at scan `cur` as `daf.robot_speed` computes it on the scans
+def _speed(scan: np.ndarray, up: int, cur: int, down: int) -> float:
+    """The robot's speed at slot `cur` as `daf.robot_speed` computes it on the scans
     (up, cur, down) (−1: absent): numpy.gradient's formulas, term by term."""
+    t = S_T
     if up >= 0 and down >= 0:
-        dx1 = tp[cur, 0] - tp[up, 0]
-        dx2 = tp[down, 0] - tp[cur, 0]
+        dx1 = scan[cur, t] - scan[up, t]
+        dx2 = scan[down, t] - scan[cur, t]
         v0 = v1 = v2 = 0.0
         if dx1 == dx2:  # numpy.gradient's uniform spacing
             den = 2.0 * dx1
-            v0 = (tp[down, 1] - tp[up, 1]) / den
-            v1 = (tp[down, 2] - tp[up, 2]) / den
-            v2 = (tp[down, 3] - tp[up, 3]) / den
+            v0 = (scan[down, t + 1] - scan[up, t + 1]) / den
+            v1 = (scan[down, t + 2] - scan[up, t + 2]) / den
+            v2 = (scan[down, t + 3] - scan[up, t + 3]) / den
         else:
             a = -(dx2) / (dx1 * (dx1 + dx2))
             b = (dx2 - dx1) / (dx1 * dx2)
             c = dx1 / (dx2 * (dx1 + dx2))
-            v0 = a * tp[up, 1] + b * tp[cur, 1] + c * tp[down, 1]
-            v1 = a * tp[up, 2] + b * tp[cur, 2] + c * tp[down, 2]
-            v2 = a * tp[up, 3] + b * tp[cur, 3] + c * tp[down, 3]
+            v0 = a * scan[up, t + 1] + b * scan[cur, t + 1] + c * scan[down, t + 1]
+            v1 = a * scan[up, t + 2] + b * scan[cur, t + 2] + c * scan[down, t + 2]
+            v2 = a * scan[up, t + 3] + b * scan[cur, t + 3] + c * scan[down, t + 3]
     elif down >= 0 or up >= 0:
         lo, hi = (cur, down) if down >= 0 else (up, cur)
-        dx = tp[hi, 0] - tp[lo, 0]
-        v0 = (tp[hi, 1] - tp[lo, 1]) / dx
-        v1 = (tp[hi, 2] - tp[lo, 2]) / dx
-        v2 = (tp[hi, 3] - tp[lo, 3]) / dx
+        dx = scan[hi, t] - scan[lo, t]
+        v0 = (scan[hi, t + 1] - scan[lo, t + 1]) / dx
+        v1 = (scan[hi, t + 2] - scan[lo, t + 2]) / dx
+        v2 = (scan[hi, t + 3] - scan[lo, t + 3]) / dx
     else:
         return 0.0  # one scan: robot_speed's zeros
     return math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
@@ -92,8 +97,9 @@ def _dmin(up, cur, down, has_up: bool, has_down: bool, j: int, eight: bool) -> f
 @njit(cache=True, nogil=True)
 def _judge(e: float, bounds, inner, r: float) -> bool:
     """``e ≤ bound(σ(ρ))`` for an excess e (NaN: False); bounds : one per σ band (σ in the
-    image's units plus the tie tolerance), inner : the inner band edges in metres, r : ρ in
-    metres (`SigmaTable.__call__`: band = the number of inner edges ≤ ρ)."""
+    image's units plus the tie tolerance), inner : the inner band edges in metres (its first
+    n_bands − 1 entries), r : ρ in metres (`SigmaTable.__call__`: band = the number of inner
+    edges ≤ ρ)."""
     nb = bounds.size
     if nb == 1:
         return e <= bounds[0]
@@ -107,35 +113,35 @@ def _judge(e: float, bounds, inner, r: float) -> bool:
     if not e <= hi:
         return False
     band = 0
-    while band < inner.size and inner[band] <= r:
+    while band < nb - 1 and inner[band] <= r:
         band += 1
     return e <= bounds[band]
 
 
 @njit(cache=True, nogil=True)
-def _decide(
-    ring_r, ring_c, ring_u, ring_tp, s, has_up, has_down, eight, use_pose,
-    fp, pers, motions, bounds, inner, out,
-):  # fmt: skip
+def _decide(ring, scan, s, has_up, has_down, flags, par, table, out):
     """The decisions of scan s of the stream (its neighbours s − 1, s + 1 where present)."""
     cur_slot = s % RING
     up_slot = (s - 1) % RING if has_up else cur_slot
     down_slot = (s + 1) % RING if has_down else cur_slot
-    u = ring_u[cur_slot]
+    u = int(scan[cur_slot, S_UNITS])
     # on the codes when every scan of the window carries codes in the same units
-    if u > 0 and has_up and ring_u[up_slot] != u:
+    if u > 0 and has_up and int(scan[up_slot, S_UNITS]) != u:
         u = 0
-    if u > 0 and has_down and ring_u[down_slot] != u:
+    if u > 0 and has_down and int(scan[down_slot, S_UNITS]) != u:
         u = 0
-    img = ring_c if u > 0 else ring_r
+    img = ring[1] if u > 0 else ring[0]
     up, cur, down = img[up_slot], img[cur_slot], img[down_slot]
-    metres = ring_r[cur_slot]
-    if use_pose:
-        v = _speed(ring_tp, up_slot if has_up else -1, cur_slot, down_slot if has_down else -1)
-        motion = ((fp[0] + abs(v)) * fp[1]) * pers[u]
+    metres = ring[0, cur_slot]
+    n_units = (par.size - 2) // 2
+    eight = (flags & EIGHT) != 0
+    if flags & POSE:
+        v = _speed(scan, up_slot if has_up else -1, cur_slot, down_slot if has_down else -1)
+        motion = ((par[0] + abs(v)) * par[1]) * par[2 + u]
     else:
-        motion = motions[u]
-    bnd = bounds[u]
+        motion = par[2 + n_units + u]
+    bnd = table[u]
+    inner = table[n_units]
     m = cur.size
     if has_up and has_down and not eight and m > 2 and bnd.size == 1:
         # the common case: an inner scan, 4 neighbours, one σ
@@ -160,40 +166,37 @@ def _decide(
 
 
 @njit(cache=True, nogil=True)
-def daf_push(
-    ring_r, ring_c, ring_u, ring_tp, st, ranges, codes, unit, t, pose, final, eight, use_pose,
-    fp, pers, motions, bounds, inner, keep,
-):  # fmt: skip
+def daf_push(ring, scan, st, ranges, codes, unit, t, pose, flags, par, table, keep):
     """Push scans into the ring and decide every scan that now has its next scan (and, with
-    `final`, the last one, without a next scan); returns the number of scans decided.
+    the FINAL flag, the last one, without a next scan); returns the number of scans decided.
 
-    ring_r, ring_c : (RING, n_beams) float64 — ranges in metres; their integer codes. ring_u :
-        (RING,) int64 — units index (0: none). ring_tp : (RING, 4) float64 — t, x, y, z.
-        st : (2,) int64 — scans seen, scans decided (in/out).
+    ring : (2, RING, n_beams) float64 — ranges in metres; their integer codes. scan : (RING, 5)
+        float64 — units index, t, x, y, z. st : (2,) int64 — scans seen, scans decided (in/out).
     ranges : (k, n_beams) float64 — the new scans (metres, NaN: no echo). codes : (k, n_beams)
-        uint16 (read when unit > 0) — their raw values. unit : int — index into `pers` of the
-        block's units (0: none). t : (k,) float64. pose : (k, 6) float64, or (0, 6): zeros.
-    final : the end of the stream. eight : the 3×3 window. use_pose : v_robot from the poses.
-    fp : (2,) float64 — |v_target| (m/s), period (s). pers : codes per metre by units index (1.0
-        first). motions : motion for a constant v_robot by units index (the image's units).
-    bounds : (n_units, n_bands) float64 — σ of each band in each units' image plus the tie
-        tolerance. inner : (n_bands − 1,) float64 — the inner band edges (metres).
+        uint16 (read when unit > 0) — their raw values. unit : int — the block's units index
+        (0: none). t : (k,) float64. pose : (k, 6) float64, or (0, 6): zeros.
+    flags : FINAL | EIGHT | POSE. par : (2 + 2·n_units,) float64 — |v_target| (m/s), period (s),
+        codes per metre by units index (1.0 first), then the motion term of a constant v_robot
+        by units index (in the image's units). table : (n_units + 1, n_bands) float64 — σ of each
+        band in each units' image plus the tie tolerance; last row, the inner band edges
+        (metres).
     keep : (≥ decided, n_beams) bool — out, the decisions in stream order.
     """
     k, m = ranges.shape
     seen = st[0]
     decided = st[1]
+    use_pose = (flags & POSE) != 0
     o = 0
     for q in range(k):
         s = seen + q
         slot = s % RING
-        rr, rc = ring_r[slot], ring_c[slot]
+        rr, rc = ring[0, slot], ring[1, slot]
         row = ranges[q]
         for j in range(m):
             rr[j] = row[j]
         u = unit
         if u > 0:  # workbench.filters.exact: codes that are the readings
-            per = pers[u]
+            per = par[2 + u]
             crow = codes[q]
             for j in range(m):
                 if abs(row[j] * per - np.float64(crow[j])) > _CODE_TOLERANCE:
@@ -202,28 +205,23 @@ def daf_push(
             if u > 0:
                 for j in range(m):
                     rc[j] = np.rint(row[j] * per)
-        ring_u[slot] = u
-        ring_tp[slot, 0] = t[q]
+        info = scan[slot]
+        info[S_UNITS] = u
+        info[S_T] = t[q]
         if use_pose and pose.shape[0] > 0:
-            ring_tp[slot, 1] = pose[q, 0]
-            ring_tp[slot, 2] = pose[q, 1]
-            ring_tp[slot, 3] = pose[q, 2]
+            info[S_T + 1] = pose[q, 0]
+            info[S_T + 2] = pose[q, 1]
+            info[S_T + 3] = pose[q, 2]
         else:
-            ring_tp[slot, 1] = ring_tp[slot, 2] = ring_tp[slot, 3] = 0.0
+            info[S_T + 1] = info[S_T + 2] = info[S_T + 3] = 0.0
         if s >= 1:  # scan s − 1 has its next scan
-            _decide(
-                ring_r, ring_c, ring_u, ring_tp, s - 1, s >= 2, True, eight, use_pose,
-                fp, pers, motions, bounds, inner, keep[o],
-            )  # fmt: skip
+            _decide(ring, scan, s - 1, s >= 2, True, flags, par, table, keep[o])
             o += 1
             decided = s
     seen += k
-    if final and decided < seen:
+    if (flags & FINAL) and decided < seen:
         s = seen - 1
-        _decide(
-            ring_r, ring_c, ring_u, ring_tp, s, s >= 1, False, eight, use_pose,
-            fp, pers, motions, bounds, inner, keep[o],
-        )  # fmt: skip
+        _decide(ring, scan, s, s >= 1, False, flags, par, table, keep[o])
         o += 1
         decided = seen
     st[0] = seen
@@ -235,16 +233,13 @@ def compile_all() -> float:
     """Compile (or load from the cache) the kernel; returns the seconds it took."""
     start = time.perf_counter()
     m = 3
-    ring_r, ring_c = np.zeros((RING, m)), np.zeros((RING, m))
-    ring_u, ring_tp = np.zeros(RING, np.int64), np.zeros((RING, 4))
+    ring, scan = np.zeros((2, RING, m)), np.zeros((RING, 5))
     st = np.zeros(2, np.int64)
     ranges = np.array([[1.0, np.nan, 2.0], [1.5, 1.0, 3.0]])
     codes = np.array([[100, 0, 200], [150, 100, 300]], np.uint16)
     keep = np.zeros((3, m), np.bool_)
-    pers = np.array([1.0, 100.0, 1000.0])
-    daf_push(
-        ring_r, ring_c, ring_u, ring_tp, st, ranges, codes, 1, np.array([0.0, 0.1]),
-        np.zeros((2, 6)), True, False, True, np.array([0.0, 0.04]), pers, np.zeros(3),
-        np.ones((3, 1)), np.zeros(0), keep,
-    )  # fmt: skip
+    par = np.array([0.0, 0.04, 1.0, 100.0, 1000.0, 0.0, 0.0, 0.0])
+    table = np.array([[0.01, 0.02], [1.0, 2.0], [10.0, 20.0], [4.0, np.inf]])
+    t, pose = np.array([0.0, 0.1]), np.zeros((2, 6))
+    daf_push(ring, scan, st, ranges, codes, 1, t, pose, FINAL | POSE, par, table, keep)
     return time.perf_counter() - start

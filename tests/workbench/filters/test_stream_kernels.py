@@ -167,12 +167,13 @@ def test_the_ring_is_reused_and_restarts(monkeypatch) -> None:
     monkeypatch.setenv(_kernels.ENV, "1")
     f = DynamicAdaptiveFilter(sigma=0.01, v_robot="pose")
     first = [f.push(s) for s in block]
-    assert f._window.ring_u.tolist() == [1] * _stream_kernels.RING  # on the cm codes
+    units = f._window.scan[:, _stream_kernels.S_UNITS]
+    assert units.tolist() == [1] * _stream_kernels.RING  # on the cm codes
     first.append(f.flush())
-    ring = f._window.ring_r
+    ring = f._window.ring
     again = [f.push(s) for s in block] + [f.flush()]
-    assert f._window.ring_r is ring  # preallocated once
-    assert ring.shape == (_stream_kernels.RING, 11)
+    assert f._window.ring is ring  # preallocated once
+    assert ring.shape == (2, _stream_kernels.RING, 11)
     for a, b in itertools.zip_longest(first, again):
         assert (a is None) == (b is None)
         if a is not None:
@@ -192,7 +193,7 @@ def test_the_speed_is_robot_speed_bit_for_bit() -> None:
         pose = np.zeros((n, 6))
         pose[:, :3] = gen.normal(0.0, 1.0, (n, 3))
         want = robot_speed(t, pose)
-        tp = np.column_stack([t, pose[:, :3]])
+        tp = np.column_stack([np.zeros(n), t, pose[:, :3]])  # units, t, x, y, z
         for i in range(n):
             got = _stream_kernels._speed(tp, i - 1, i, i + 1 if i + 1 < n else -1)
             assert np.float64(got).view(np.uint64) == want[i].view(np.uint64), (t, i)
