@@ -26,6 +26,8 @@ import time
 import numpy as np
 from numba import njit
 
+from workbench.filters._kernels import _inner_row
+
 __all__ = ["EIGHT", "FINAL", "POSE", "RING", "S_T", "S_UNITS", "compile_all", "daf_push"]
 
 #: scans the ring holds (a scan is decided with the scans before and after it)
@@ -71,26 +73,28 @@ def _speed(scan: np.ndarray, up: int, cur: int, down: int) -> float:
 
 
 @njit(cache=True, nogil=True)
-def _dmin(up, cur, down, has_up: bool, has_down: bool, j: int, eight: bool) -> float:
-    """Δρ_min at beam j of `cur` (NaN: no valid neighbour), with bounds tests."""
+def _dmin_at(up, cur, down, has_up: bool, has_down: bool, j: int, eight: bool) -> float:
+    """Δρ_min at beam j of `cur` with bounds tests (NaN: no valid neighbour), as
+    `_kernels._border` on the window's rows; a minimum is exact."""
     m = cur.size
     c = cur[j]
     best = np.inf
     found = False
-    for di in (-1, 0, 1):
-        if (di == -1 and not has_up) or (di == 1 and not has_down):
+    for dj in (-1, 1):
+        if 0 <= j + dj < m:
+            d = abs(cur[j + dj] - c)
+            if d == d:
+                found = True
+                best = d if d < best else best
+    for row, present in ((up, has_up), (down, has_down)):
+        if not present:
             continue
-        row = up if di == -1 else (down if di == 1 else cur)
         for dj in (-1, 0, 1):
-            if (di == 0 and dj == 0) or (not eight and di != 0 and dj != 0):
-                continue
-            b = j + dj
-            if 0 <= b < m:
-                d = abs(row[b] - c)
+            if (dj == 0 or eight) and 0 <= j + dj < m:
+                d = abs(row[j + dj] - c)
                 if d == d:
                     found = True
-                    if d < best:
-                        best = d
+                    best = d if d < best else best
     return best if found else np.nan
 
 
@@ -119,7 +123,7 @@ def _judge(e: float, bounds, inner, r: float) -> bool:
 
 
 @njit(cache=True, nogil=True)
-def _decide(ring, scan, s, has_up, has_down, flags, par, table, out):
+def _decide(ring, scan, s, has_up, has_down, flags, par, table, dmin, out):
     """The decisions of scan s of the stream (its neighbours s − 1, s + 1 where present)."""
     cur_slot = s % RING
     up_slot = (s - 1) % RING if has_up else cur_slot
@@ -143,26 +147,20 @@ def _decide(ring, scan, s, has_up, has_down, flags, par, table, out):
     bnd = table[u]
     inner = table[n_units]
     m = cur.size
-    if has_up and has_down and not eight and m > 2 and bnd.size == 1:
-        # the common case: an inner scan, 4 neighbours, one σ
+    if has_up and has_down and m > 2:  # an inner scan: the batch kernel's row loop
+        _inner_row(up, cur, down, dmin, eight)
+        dmin[0] = _dmin_at(up, cur, down, True, True, 0, eight)
+        dmin[m - 1] = _dmin_at(up, cur, down, True, True, m - 1, eight)
+    else:
+        for j in range(m):
+            dmin[j] = _dmin_at(up, cur, down, has_up, has_down, j, eight)
+    if bnd.size == 1:
         limit = bnd[0]
-        for j in (0, m - 1):
-            out[j] = (_dmin(up, cur, down, True, True, j, False) - motion) <= limit
-        for j in range(1, m - 1):
-            c = cur[j]
-            d1, d2 = abs(up[j] - c), abs(down[j] - c)
-            d3, d4 = abs(cur[j - 1] - c), abs(cur[j + 1] - c)
-            best = np.inf
-            best = d1 if d1 < best else best
-            best = d2 if d2 < best else best
-            best = d3 if d3 < best else best
-            best = d4 if d4 < best else best
-            found = (d1 == d1) | (d2 == d2) | (d3 == d3) | (d4 == d4)
-            out[j] = found and (best - motion) <= limit
-        return
-    for j in range(m):
-        d = _dmin(up, cur, down, has_up, has_down, j, eight)
-        out[j] = _judge(d - motion, bnd, inner, metres[j])
+        for j in range(m):
+            out[j] = (dmin[j] - motion) <= limit  # NaN (no valid neighbour): False
+    else:
+        for j in range(m):
+            out[j] = _judge(dmin[j] - motion, bnd, inner, metres[j])
 
 
 @njit(cache=True, nogil=True)
@@ -186,6 +184,7 @@ def daf_push(ring, scan, st, ranges, codes, unit, t, pose, flags, par, table, ke
     seen = st[0]
     decided = st[1]
     use_pose = (flags & POSE) != 0
+    dmin = np.empty(m)  # one scan's Δρ_min
     o = 0
     for q in range(k):
         s = seen + q
@@ -215,13 +214,13 @@ def daf_push(ring, scan, st, ranges, codes, unit, t, pose, flags, par, table, ke
         else:
             info[S_T + 1] = info[S_T + 2] = info[S_T + 3] = 0.0
         if s >= 1:  # scan s − 1 has its next scan
-            _decide(ring, scan, s - 1, s >= 2, True, flags, par, table, keep[o])
+            _decide(ring, scan, s - 1, s >= 2, True, flags, par, table, dmin, keep[o])
             o += 1
             decided = s
     seen += k
     if (flags & FINAL) and decided < seen:
         s = seen - 1
-        _decide(ring, scan, s, s >= 1, False, flags, par, table, keep[o])
+        _decide(ring, scan, s, s >= 1, False, flags, par, table, dmin, keep[o])
         o += 1
         decided = seen
     st[0] = seen
