@@ -99,30 +99,6 @@ def _dmin_at(up, cur, down, has_up: bool, has_down: bool, j: int, eight: bool) -
 
 
 @njit(cache=True, nogil=True)
-def _judge(e: float, bounds, inner, r: float) -> bool:
-    """``e ≤ bound(σ(ρ))`` for an excess e (NaN: False); bounds : one per σ band (σ in the
-    image's units plus the tie tolerance), inner : the inner band edges in metres (its first
-    n_bands − 1 entries), r : ρ in metres (`SigmaTable.__call__`: band = the number of inner
-    edges ≤ ρ)."""
-    nb = bounds.size
-    if nb == 1:
-        return e <= bounds[0]
-    lo = bounds[0]
-    hi = bounds[0]
-    for k in range(1, nb):
-        lo = min(lo, bounds[k])
-        hi = max(hi, bounds[k])
-    if e <= lo:
-        return True
-    if not e <= hi:
-        return False
-    band = 0
-    while band < nb - 1 and inner[band] <= r:
-        band += 1
-    return e <= bounds[band]
-
-
-@njit(cache=True, nogil=True)
 def _decide(ring, scan, s, has_up, has_down, flags, par, table, dmin, out):
     """The decisions of scan s of the stream (its neighbours s − 1, s + 1 where present)."""
     cur_slot = s % RING
@@ -159,8 +135,26 @@ def _decide(ring, scan, s, has_up, has_down, flags, par, table, dmin, out):
         for j in range(m):
             out[j] = (dmin[j] - motion) <= limit  # NaN (no valid neighbour): False
     else:
+        # a σ band table: e ≤ bound(σ(ρ)), the band looked up only between the smallest and
+        # the largest bound (`daf._decide`); band = the number of inner edges ≤ ρ (metres),
+        # as `SigmaTable.__call__` finds it
+        nb = bnd.size
+        lo = hi = bnd[0]
+        for b in range(1, nb):
+            lo = min(lo, bnd[b])
+            hi = max(hi, bnd[b])
         for j in range(m):
-            out[j] = _judge(dmin[j] - motion, bnd, inner, metres[j])
+            e = dmin[j] - motion
+            if e <= lo:
+                out[j] = True
+            elif not e <= hi:  # NaN too
+                out[j] = False
+            else:
+                r = metres[j]
+                band = 0
+                while band < nb - 1 and inner[band] <= r:
+                    band += 1
+                out[j] = e <= bnd[band]
 
 
 @njit(cache=True, nogil=True)
