@@ -88,7 +88,9 @@ class FilterChain:
     Every member sees the same readings (a member's rejections do not hide readings from the
     next one), so the order does not change the result; the chain emits a scan once every
     member has decided it, so its delay is the largest member's. An incoming block's own
-    `keep` is ANDed in as well.
+    `keep` is ANDed in as well. A chain of one filter whose stream sets ``emits_input_scans``
+    (its `push` returns the pushed scans themselves, the block's keep ANDed in: `daf`, `none`)
+    returns that filter's output as it is, without the chain's per-push bookkeeping.
 
     Parameters
     ----------

@@ -29,6 +29,8 @@ class NoFilter:
 
     name = "none"
     latency_scans = 0
+    #: `push` returns the pushed blocks themselves with `keep` (see `FilterChain`)
+    emits_input_scans = True
 
     def __init__(self, params: NoneParams | None = None) -> None:
         self.params = params or NoneParams()

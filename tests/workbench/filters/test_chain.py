@@ -88,6 +88,28 @@ def test_chain_streams_with_the_largest_delay_and_equals_batch(mount) -> None:
     assert stream.flush() is None
 
 
+@pytest.mark.parametrize("method", ["daf", "none"])
+def test_a_one_filter_chain_passes_its_filter_output_on(method: str, mount) -> None:
+    """The direct path of a one-filter chain (`emits_input_scans`) gives what the chain's own
+    bookkeeping gives (a chain of the filter and `none`), the pushed block's keep ANDed in."""
+    block = ground_block(15, 21, seed=6, spikes=0.1)
+    prior = np.random.default_rng(0).random(block.ranges.shape) < 0.9
+    block = block.replace(keep=prior)
+    one = build_chain([{"method": method}], mount=mount)
+    two = build_chain([{"method": method}, {"method": "none"}], mount=mount)
+    assert one._direct is not None and two._direct is None
+    for pieces in (list(block), [block.scans(slice(0, 4)), block.scans(slice(4, None))]):
+        got = [one.push(p) for p in pieces] + [one.flush()]
+        want = [two.push(p) for p in pieces] + [two.flush()]
+        assert [g is None for g in got] == [w is None for w in want]
+        got = ScanBlock.concat([g for g in got if g is not None])
+        want = ScanBlock.concat([w for w in want if w is not None])
+        np.testing.assert_array_equal(got.keep, want.keep)
+        np.testing.assert_array_equal(got.t, block.t)
+        np.testing.assert_array_equal(got.ranges, block.ranges)
+        np.testing.assert_array_equal(got.keep, apply_chain(block, [{"method": method}]) & prior)
+
+
 def test_chain_errors_name_the_entry_and_key() -> None:
     with pytest.raises(
         ConfigError, match=r"filter chain: filters\[1\].method: unknown filter 'mean'"
