@@ -270,13 +270,19 @@ def measure_interleaved(
 
 
 def compile_seconds() -> tuple[float, float]:
-    """(cold, cached) seconds of `workbench.maps._kernels.compile_all` in fresh processes: first
-    with an empty numba cache directory (compiling), then with the cache it wrote (loading)."""
+    """(cold, cached) seconds of the `compile_all` of the maps' kernels, offline and live, and of
+    the streaming DAF's (`maps._kernels`, `maps._live_kernels`, `filters._stream_kernels`) in
+    fresh processes: first with an empty numba cache directory (compiling), then with the cache
+    it wrote (loading)."""
     import os
     import subprocess
     import tempfile
 
-    code = "from workbench.maps import _kernels as k; print(k.compile_all())"
+    code = (
+        "from workbench.maps import _kernels as k, _live_kernels as lk; "
+        "from workbench.filters import _stream_kernels as sk; "
+        "print(k.compile_all() + lk.compile_all() + sk.compile_all())"
+    )
     out = []
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(REPO)}
@@ -305,7 +311,8 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
             "s",
             None,
             1,
-            f"numba, cache=True: {cold:.1f} s compiling in a fresh process with an empty cache, "
+            f"numba, cache=True (the maps' kernels and the streaming DAF's): {cold:.1f} s "
+            "compiling in a fresh process with an empty cache, "
             f"{cached:.2f} s loading the cache in the next; excluded from every rate below",
         )
     )
