@@ -45,6 +45,18 @@ def with_keep(block: ScanBlock, keep: np.ndarray) -> ScanBlock:
     return out
 
 
+def _decided(block: ScanBlock, keep: np.ndarray) -> ScanBlock:
+    """`with_keep` for a (n_scans, n_beams) bool `keep` made for `block` (no checks): the
+    streaming fast path returns one per push."""
+    out = object.__new__(ScanBlock)
+    fields = out.__dict__
+    fields.update(block.__dict__)
+    prior = fields["keep"]
+    fields["keep"] = keep if prior is None else keep & prior
+    fields["meta"] = dict(block.meta)
+    return out
+
+
 def _concat(blocks: Sequence[ScanBlock], fields: Sequence[str] = _PER_SCAN) -> ScanBlock:
     if len(blocks) == 1:
         return blocks[0]

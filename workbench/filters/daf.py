@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from workbench.filters._registry import FilterSpec
-from workbench.filters._stream import _Checker, _concat, _slice, with_keep
+from workbench.filters._stream import _Checker, _concat, _decided, _slice
 from workbench.filters.exact import RangeScale, decision_ranges
 from workbench.filters.sigma import SigmaTable, resolve_sigma
 from workbench.scan import ScanBlock
@@ -365,14 +365,14 @@ class DynamicAdaptiveFilter:
             head = _slice(block, 0, k - 1)
             out = head if held is None else _concat([held, head])
             self._held = _slice(block, k - 1, None)
-        return None if out is None else with_keep(out, keep)
+        return None if out is None else _decided(out, keep)
 
     def flush(self) -> ScanBlock | None:
         """The end of the stream: the last scan, decided; the stream starts afresh."""
         held, self._held = self._held, None
         out = None
         if held is not None:
-            out = with_keep(held, self._window.flush(held.n_beams))
+            out = _decided(held, self._window.flush(held.n_beams))
         self._check.reset()
         return out
 
