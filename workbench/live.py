@@ -14,11 +14,13 @@ import logging
 import threading
 from typing import Any
 
-__all__ = ["DEFAULT_PORT", "LATCHED", "LiveServer", "LiveServerError", "parse_live"]
+__all__ = ["DEFAULT_PORT", "LATCHED", "LINGER_S", "LiveServer", "LiveServerError", "parse_live"]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_PORT = 8765
+#: how long `LiveServer.close` waits at most for queued messages to reach a subscribed client
+LINGER_S = 3.0
 #: topics whose last message a late subscriber gets again
 LATCHED = frozenset(
     (
@@ -67,10 +69,17 @@ class _Listener:
         threading.Timer(0.05, self.server._relatch, args=(str(channel.topic),)).start()
         with self.server._lock:
             self.server._subscribed_topics.add(str(channel.topic))
+            self.server._subscriptions.add((_client_id(client), str(channel.topic)))
         self.server._subscribed.set()
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
-        return None
+        # the sdk calls this for every subscription of a client that disconnects, too
+        with self.server._lock:
+            self.server._subscriptions.discard((_client_id(client), str(channel.topic)))
+
+
+def _client_id(client: Any) -> Any:
+    return getattr(client, "id", id(client))
 
 
 class LiveServer:
@@ -98,6 +107,8 @@ class LiveServer:
         self._lock = threading.Lock()
         self._subscribed = threading.Event()
         self._subscribed_topics: set[str] = set()
+        #: (client, topic) of every subscription in place now
+        self._subscriptions: set[tuple[Any, str]] = set()
         try:
             self.server = foxglove.start_server(
                 name=name,
@@ -186,11 +197,22 @@ class LiveServer:
         if latched is not None and channel is not None:
             channel.log(latched[0], log_time=latched[1])
 
-    def close(self, *, linger: float = 3.0) -> None:
-        """Stop the server (clients are disconnected); when a client is subscribed, first give
-        the messages still queued `linger` seconds to reach it (the sdk drops them on stop)."""
+    @property
+    def clients_subscribed(self) -> int:
+        """How many clients hold a subscription now."""
+        with self._lock:
+            return len({c for c, _ in self._subscriptions})
+
+    def close(self, *, linger: float = LINGER_S) -> None:
+        """Stop the server (clients are disconnected). While a client is still subscribed, first
+        give the messages still queued up to `linger` seconds to reach it (the sdk drops them on
+        stop): the wait ends early when every client has disconnected."""
         server, self.server = getattr(self, "server", None), None
         if server is not None:
             if self._subscribed.is_set() and linger > 0:
-                threading.Event().wait(linger)
+                import time
+
+                end = time.monotonic() + linger
+                while self.clients_subscribed and time.monotonic() < end:
+                    threading.Event().wait(0.05)
             server.stop()

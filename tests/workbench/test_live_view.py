@@ -37,11 +37,20 @@ def _decoder(channel: dict[str, Any]) -> Any:
 
 
 async def _collect(url: str, until: Any, *, seconds: float = 120.0) -> dict[str, list[Any]]:
-    """Subscribe to every advertised channel; decode messages until `until(got)` or the server
-    closes; {topic: [decoded]}."""
+    """Subscribe to every advertised channel; take messages until `until(got)` or the server
+    closes; {topic: [decoded]}. Messages are decoded after the connection ends (unless `until`
+    needs them), so a slow test machine reads as fast as a viewer would and the server's
+    per-client backlog does not overflow."""
+    raw_got: list[tuple[int, bytes]] = []
     got: dict[str, list[Any]] = defaultdict(list)
     channels: dict[int, dict[str, Any]] = {}
     subscriptions: dict[int, int] = {}
+    decode_now = until is not None
+
+    def decode(sub: int, data: bytes) -> None:
+        ch = channels[subscriptions[sub]]
+        got[ch["topic"]].append(ch["decode"](data))
+
     async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
         assert ws.subprotocol == "foxglove.sdk.v1"
         try:
@@ -61,12 +70,16 @@ async def _collect(url: str, until: Any, *, seconds: float = 120.0) -> dict[str,
                     opcode, sub = struct.unpack_from("<BI", raw)
                     if opcode != 1:  # message data
                         continue
-                    ch = channels[subscriptions[sub]]
-                    got[ch["topic"]].append(ch["decode"](raw[13:]))
+                    if not decode_now:
+                        raw_got.append((sub, raw[13:]))
+                        continue
+                    decode(sub, raw[13:])
                     if until(got):
                         break
         except websockets.ConnectionClosed:
             pass
+    for sub, data in raw_got:
+        decode(sub, data)
     return dict(got)
 
 
@@ -114,7 +127,7 @@ def test_live_view_sends_scans_and_map_updates(tmp_path: Path, command: list[str
     out = tmp_path / "run"
     proc, url = _start([*command, "--out", str(out), "--live", "127.0.0.1:0", "--live-wait"])
     try:
-        got = asyncio.run(_collect(url, lambda got: False))
+        got = asyncio.run(_collect(url, None))
     finally:
         stdout, _ = proc.communicate(timeout=120)
     assert proc.returncode == 0, stdout
@@ -169,3 +182,39 @@ def test_virtual_lms_live_view_shows_what_the_device_sends() -> None:
     assert finite.mean() > 0.5
     nearest = min(sent, key=lambda b: np.nanmean(np.abs(b.ranges[0][finite] - ranges[finite])))
     np.testing.assert_allclose(nearest.ranges[0][finite], ranges[finite], atol=0.011)
+
+
+def test_close_waits_for_a_subscribed_client_and_ends_when_it_leaves() -> None:
+    """The last messages get time to reach a subscribed viewer; a viewer that leaves ends the
+    wait (60 s of linger, the client leaves after 0.3 s)."""
+    import time
+
+    from drivers.recording import Encoded
+    from workbench.live import LiveServer
+
+    server = LiveServer(port=0)
+    server.advertise([Encoded("/a", "std_msgs/String", "ros2msg", b"string data", "cdr", b"", 0)])
+    left = threading.Event()
+
+    async def viewer() -> None:
+        async with websockets.connect(server.url, subprotocols=["foxglove.sdk.v1"]) as ws:
+            async for raw in ws:
+                msg = json.loads(raw)
+                if msg["op"] == "advertise":
+                    sub = {"id": 1, "channelId": msg["channels"][0]["id"]}
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
+                    break
+            assert server.wait_for_client(30)
+            assert server.clients_subscribed == 1
+            await asyncio.sleep(0.3)
+        left.set()
+
+    thread = threading.Thread(target=asyncio.run, args=(viewer(),))
+    thread.start()
+    assert server._subscribed.wait(30)
+    started = time.monotonic()
+    server.close(linger=60.0)
+    waited = time.monotonic() - started
+    thread.join()
+    assert left.is_set() and server.clients_subscribed == 0
+    assert waited < 30.0  # ended by the client leaving, not by the 60 s linger

@@ -162,11 +162,8 @@ sys.exit(rc)
 """
 
 
-def test_poses_5_km_apart_map_in_under_200_mb(tmp_path):
-    log = save_range_log(
-        tmp_path / "far.npz", _two_places(5000 / math.sqrt(2), 5000 / math.sqrt(2))
-    )
-    out = tmp_path / "run"
+def _peak_rss_mb(log: Path, out: Path) -> tuple[float, str]:
+    """The peak RSS (MB) of `workbench map` on `log` in a fresh interpreter, and its output."""
     run = subprocess.run(
         [sys.executable, "-c", _RSS_CHILD, str(log), str(out)],
         capture_output=True,
@@ -176,14 +173,28 @@ def test_poses_5_km_apart_map_in_under_200_mb(tmp_path):
         check=False,
     )
     assert run.returncode == 0, run.stderr
-    rss_mb = int(run.stdout.split("maxrss_kb")[-1]) / 1024
-    assert rss_mb < 200  # a memory bound; the box over both places is 1.4e10 cells
+    return int(run.stdout.split("maxrss_kb")[-1]) / 1024, run.stdout
+
+
+def test_poses_5_km_apart_map_in_the_memory_of_one_place(tmp_path):
+    """Memory follows the area seen, not the box over it: two drives 5 km apart (a box of
+    1.4e10 cells, 14 GB at a byte a cell) peak within 50 MB of the same two drives over one
+    place (measured: 187 vs 177 MB; the interpreter, numpy, numba and its kernels are most of
+    either)."""
+    far = save_range_log(
+        tmp_path / "far.npz", _two_places(5000 / math.sqrt(2), 5000 / math.sqrt(2))
+    )
+    near = save_range_log(tmp_path / "one-place.npz", _two_places(0.0, 0.0))
+    out = tmp_path / "run"
+    near_mb, _ = _peak_rss_mb(near, tmp_path / "near-run")
+    rss_mb, stdout = _peak_rss_mb(far, out)
+    assert rss_mb < near_mb + 50, (rss_mb, near_mb)
     layers = load_map(out / "map.npz")
     assert len(layers.all_regions()) == 2
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["results"]["map"]["regions"] == 2
     assert manifest["results"]["map"]["obstacles"] >= 2
-    assert "a sparse map: 2 regions" in run.stdout
+    assert "a sparse map: 2 regions" in stdout
 
 
 # -- drops ------------------------------------------------------------------------------------
