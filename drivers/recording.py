@@ -21,7 +21,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, BinaryIO, NamedTuple
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -30,6 +30,7 @@ from drivers.lms2xx import protocol as P
 from drivers.lms2xx.assembler import scan_block
 from drivers.lms2xx.timing import ROTATION_HZ, beam_layout
 from workbench.geometry import Mount
+from workbench.messages import Encoded
 from workbench.rangelog import load_range_log
 from workbench.scan import ScanBlock
 
@@ -157,23 +158,6 @@ def _msg_to_pose(msg: Any) -> np.ndarray:
     roll = math.asin(max(-1.0, min(1.0, math.sin(roll_c) * math.cos(pitch))))
     p = msg.pose.position
     return np.array([p.x, p.y, p.z, heading, pitch, roll])
-
-
-class Encoded(NamedTuple):
-    """One message of a recording or a live view, encoded, with its channel.
-
-    schema_encoding : 'ros2msg' (ROS 2 message definitions) or 'protobuf' (Foxglove schemas);
-    message_encoding : 'cdr' or 'protobuf'; log_ns : log time, epoch nanoseconds.
-    """
-
-    topic: str
-    schema_name: str
-    schema_encoding: str
-    schema: bytes
-    message_encoding: str
-    data: bytes
-    log_ns: int
-    sequence: int = 0
 
 
 def _rotation_hz(block: ScanBlock) -> float:

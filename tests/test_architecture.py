@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("workbench", "drivers")
 CORE = ("workbench.scan", "workbench.geometry", "workbench.rangelog", "workbench.schema")
-CORE += ("workbench.atomic", "workbench.resources")  # stdlib-only leaves
+CORE += ("workbench.atomic", "workbench.resources", "workbench.messages")  # stdlib-only leaves
 CORE += ("workbench.filters", "workbench.maps", "workbench.metrics")
 CORE += ("workbench.heightmap", "workbench.terrain", "workbench.pipeline")  # old maps modules
 CORE += ("workbench.maplayers", "workbench.cloud")
@@ -186,6 +186,7 @@ def test_each_rule_can_fail(name: str, source: str, rule: str) -> None:
         ("workbench.filters.sor", "def f():\n    import open3d"),  # lazily: allowed
         ("workbench.metrics", "from workbench.scan import Label"),
         ("drivers.recording", "from workbench.rangelog import load_range_log"),
+        ("drivers.recording", "from workbench.messages import Encoded"),
         ("workbench.commands.demo", "from workbench.study import compare; import drivers"),
         ("drivers.lms2xx.client", "import serial"),
         ("workbench.scan", "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n  import open3d"),

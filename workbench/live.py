@@ -74,8 +74,8 @@ class _Listener:
 
 
 class LiveServer:
-    """Publish encoded messages (`drivers.recording.Encoded`, `workbench.io.foxglove`
-    `FoxgloveMessage`: anything with topic, schema_name, schema_encoding, schema,
+    """Publish encoded messages (`workbench.messages.Encoded`, as `drivers.recording` and
+    `workbench.io.foxglove` make them: anything with topic, schema_name, schema_encoding, schema,
     message_encoding, data, log_ns) to Foxglove clients over WebSocket.
 
     Parameters

@@ -138,6 +138,18 @@ def test_old_import_paths_keep_working() -> None:
         _ = renders.nope
 
 
+def test_one_encoded_message_type() -> None:
+    """drivers.recording and workbench.io.foxglove make the one core type (old names kept)."""
+    from drivers import recording
+    from workbench.io import foxglove
+    from workbench.messages import Encoded
+
+    assert recording.Encoded is Encoded and foxglove.FoxgloveMessage is Encoded
+    rec = recording.RosEncoder().channels()[0]
+    assert type(rec) is Encoded and rec._fields == Encoded._fields
+    assert rec.sequence == 0  # the default of the last field
+
+
 def test_importing_io_and_viz_loads_no_open3d() -> None:
     code = (
         "import sys, workbench.io, workbench.io.formats, workbench.io.o3d, workbench.viz.renders;"

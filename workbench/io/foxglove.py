@@ -2,15 +2,18 @@
 cloud (`foxglove.PointCloud`), the height map and the obstacle memory (eq. 7, 13; `foxglove.Grid`)
 and the segmented obstacles (`foxglove.SceneUpdate`), all in the ``map`` frame.
 
-Each function returns `FoxgloveMessage`s (the fields of `drivers.recording.Encoded`), which a
-recording (`Recorder.put`), an MCAP export or the live view (`workbench.live`) write unchanged.
+Each function returns `workbench.messages.Encoded` messages (`FoxgloveMessage` is its old name
+here), which a recording (`Recorder.put`), an MCAP export or the live view (`workbench.live`)
+write unchanged.
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
+
+from workbench.messages import Encoded
 
 __all__ = [
     "FRAME",
@@ -33,22 +36,13 @@ TOPIC_MEMORY = "/map/obstacle_memory"
 TOPIC_OBSTACLES = "/map/obstacles"
 
 
-class FoxgloveMessage(NamedTuple):
-    """One encoded message and its channel (the fields of `drivers.recording.Encoded`)."""
-
-    topic: str
-    schema_name: str
-    schema_encoding: str
-    schema: bytes
-    message_encoding: str
-    data: bytes
-    log_ns: int
-    sequence: int = 0
+#: the one encoded-message type (`workbench.messages.Encoded`) under its old name here
+FoxgloveMessage = Encoded
 
 
-def _message(topic: str, msg: Any, log_ns: int) -> FoxgloveMessage:
+def _message(topic: str, msg: Any, log_ns: int) -> Encoded:
     schema = type(msg).get_schema()
-    return FoxgloveMessage(
+    return Encoded(
         topic, schema.name, schema.encoding, bytes(schema.data), "protobuf", msg.encode(), log_ns
     )
 
@@ -81,7 +75,7 @@ _CLOUD_FIELDS = (
 
 def cloud_message(
     cloud: dict[str, np.ndarray], log_ns: int, *, topic: str = TOPIC_CLOUD, frame: str = FRAME
-) -> FoxgloveMessage:
+) -> Encoded:
     """A `foxglove.PointCloud` of `cloud` ({x, y, z (m), optional range, beam, scan, label, keep,
     class}: the fields of `workbench.cloud.block_to_cloud`); NaN points are left out.
 
@@ -129,7 +123,7 @@ def grid_message(
     *,
     topic: str | None = None,
     frame: str = FRAME,
-) -> FoxgloveMessage:
+) -> Encoded:
     """A `foxglove.Grid` of one map layer: one float32 field named after it, NaN unknown (the
     memory's −1 too); the grid's pose is the corner of cell [0, 0], columns along +x, rows
     along +y, as `MapLayers` (axis 0 = x) is laid out."""
@@ -159,7 +153,7 @@ def grid_message(
 
 def obstacles_message(
     layers: Any, log_ns: int, *, topic: str = TOPIC_OBSTACLES, frame: str = FRAME
-) -> FoxgloveMessage:
+) -> Encoded:
     """A `foxglove.SceneUpdate`: every obstacle (eq. 13 memory ≥ 1, segmented) as a red box over
     its bounding box, from the lowest known height in the box to its max height, with its id as
     the entity id and its record as metadata; the previous obstacles are deleted first."""
@@ -212,7 +206,7 @@ def obstacles_message(
     return _message(topic, msg, log_ns)
 
 
-def map_messages(layers: Any, log_ns: int, *, frame: str = FRAME) -> list[FoxgloveMessage]:
+def map_messages(layers: Any, log_ns: int, *, frame: str = FRAME) -> list[Encoded]:
     """The map channels at one time: /map/height, /map/obstacle_memory (when the map has a
     memory layer) and /map/obstacles."""
     out = [grid_message(layers, "height", log_ns, frame=frame)]
@@ -222,7 +216,7 @@ def map_messages(layers: Any, log_ns: int, *, frame: str = FRAME) -> list[Foxglo
     return out
 
 
-def channels() -> list[FoxgloveMessage]:
+def channels() -> list[Encoded]:
     """The four map channels as messages without data (to advertise them before a run)."""
     from foxglove.messages import Grid, PointCloud, SceneUpdate
 
@@ -235,8 +229,6 @@ def channels() -> list[FoxgloveMessage]:
     ):
         schema = cls.get_schema()
         out.append(
-            FoxgloveMessage(
-                topic, schema.name, schema.encoding, bytes(schema.data), "protobuf", b"", 0
-            )
+            Encoded(topic, schema.name, schema.encoding, bytes(schema.data), "protobuf", b"", 0)
         )
     return out
