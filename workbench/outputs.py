@@ -28,10 +28,12 @@ import contextlib
 import errno
 import fcntl
 import json
+import logging
 import os
 import re
 import shutil
 import socket
+import sys
 import time
 import uuid
 from collections.abc import Iterator
@@ -51,6 +53,7 @@ __all__ = [
     "run_directory",
     "scope",
     "unstage",
+    "unstaged_output",
 ]
 
 #: the hidden file in every run directory naming the command that wrote it
@@ -310,6 +313,43 @@ def unstage(value: Any) -> Any:
     if isinstance(value, list):
         return [unstage(v) for v in value]
     return value
+
+
+class _UnstagedStream:
+    """A text stream that names the staging directories in what it writes by their final names."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> int:
+        self.stream.write(unstage(text))
+        return len(text)
+
+    def __getattr__(self, name: str) -> Any:  # flush, isatty, fileno, encoding, …
+        return getattr(self.stream, name)
+
+
+@contextlib.contextmanager
+def unstaged_output() -> Iterator[None]:
+    """While it lasts, what this process prints on stdout and stderr (progress notes, warnings and
+    the log handlers writing there included) names every staging directory by the directory it
+    becomes, so a user reads final paths only (the demo's steps are given its staging directory).
+    A path split across two writes is not caught; `print` and the log write a line at once."""
+    out, err = sys.stdout, sys.stderr
+    handlers = [
+        h
+        for h in logging.getLogger().handlers
+        if isinstance(h, logging.StreamHandler) and (h.stream is out or h.stream is err)
+    ]
+    sys.stdout, sys.stderr = _UnstagedStream(out), _UnstagedStream(err)
+    for h in handlers:
+        h.setStream(_UnstagedStream(h.stream))
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr = out, err
+        for h in handlers:
+            h.setStream(h.stream.stream)
 
 
 class StagedDir:

@@ -5,6 +5,7 @@ two runs into one --out never mix, and a killed run leaves nothing under the fin
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -22,7 +23,14 @@ from tests.maps.test_pipeline import BOXES
 from workbench.cli import main
 from workbench.io import save_range_log, write_ply
 from workbench.manifest import file_sha256
-from workbench.outputs import MARKER, OutputExistsError, StagedDir, check_file, run_directory
+from workbench.outputs import (
+    MARKER,
+    OutputExistsError,
+    StagedDir,
+    check_file,
+    run_directory,
+    unstaged_output,
+)
 
 
 @pytest.fixture(scope="module")
@@ -130,6 +138,41 @@ def test_force_never_replaces_another_commands_run_or_a_foreign_folder(
     (home / "thesis.tex").write_text("years of work\n")
     _refused(["map", "-i", str(log), "-o", str(home), "--force"], home, capsys)
     assert (home / "thesis.tex").read_text() == "years of work\n"
+
+
+def test_the_demo_prints_final_paths_only(tmp_path, capsys, monkeypatch) -> None:
+    """The steps write into the staging directory beside DIR; what the user reads names DIR."""
+    monkeypatch.setenv("WORKBENCH_RENDERER", "matplotlib")  # fast and the same everywhere
+    out = tmp_path / "demo"
+    steps = ["--steps", "drive,filter,report"]
+    capsys.readouterr()
+    assert main(["demo", "--quick", "--via", "inprocess", "--out", str(out), *steps]) == 0
+    printed = capsys.readouterr()
+    assert ".staging-" not in printed.out + printed.err
+    assert f"report: {out / 'report.html'}\n" in printed.out  # the report step
+    assert f"report: {out / 'report.html'} (" in printed.err  # the report's own last note
+    assert f"{out / 'drive' / 'filtered-daf.npz'}: daf kept" in printed.out  # a command's line
+    assert (out / "report.html").exists()
+
+
+def test_unstaged_output_names_the_final_directory(tmp_path, capsys) -> None:
+    stage = StagedDir(tmp_path / "run", command="test")
+    handler = logging.StreamHandler(sys.stderr)
+    logging.getLogger().addHandler(handler)
+    try:
+        with unstaged_output():
+            print(stage.path / "a.npz")
+            print(f"{stage.path}/b", file=sys.stderr)
+            logging.getLogger("workbench.test").warning("wrote %s", stage.path / "c")
+        print(stage.path)  # after it: as it is
+    finally:
+        logging.getLogger().removeHandler(handler)
+        stage.abort()
+    final = tmp_path / "run"
+    printed = capsys.readouterr()
+    assert printed.out == f"{final / 'a.npz'}\n{stage.path}\n"
+    assert printed.err == f"{final}/b\nwrote {final / 'c'}\n"
+    assert handler.stream is sys.stderr  # the log handler writes where it did before
 
 
 def test_demo_refuses_then_force_or_resume(tmp_path, capsys) -> None:

@@ -5,7 +5,8 @@ has run (`workbench.outputs`): an existing DIR is refused unless ``--force`` (a 
 replaces it at the end; `make demo` passes it, so `make demo` twice works) or ``--resume`` (the
 existing demo is the starting point: ``--steps map,report --resume`` redoes those steps). The
 steps write only inside the demo's own staging directory, so they pass ``--force`` to the
-commands they run (a resumed demo redoes its own outputs).
+commands they run (a resumed demo redoes its own outputs); what they print names DIR, never the
+staging directory (`workbench.outputs.unstaged_output`).
 
 Each step is a `Step(name, help, fn)` with `fn(ctx: DemoContext) -> dict` (the step's results,
 recorded in DIR/manifest.json). The acquisition steps come first; later steps (filter, map,
@@ -249,7 +250,7 @@ def run(args: argparse.Namespace) -> int:
 
     from workbench.cli import CommandError
     from workbench.manifest import Manifest
-    from workbench.outputs import StagedDir
+    from workbench.outputs import StagedDir, unstaged_output
 
     steps = STEPS
     if args.steps:
@@ -287,12 +288,13 @@ def run(args: argparse.Namespace) -> int:
         manifest.write()
 
     start = time.perf_counter()
-    for k, step in enumerate(steps, start=1):
-        print(f"[{k}/{len(steps)}] {step.name}: {step.help}")
-        t0 = time.perf_counter()
-        ctx.results[step.name] = step.fn(ctx)
-        timings[step.name] = round(time.perf_counter() - t0, 2)
-        record()
-    stage.commit()
+    with unstaged_output():  # the steps write into the staging directory, the user reads DIR
+        for k, step in enumerate(steps, start=1):
+            print(f"[{k}/{len(steps)}] {step.name}: {step.help}")
+            t0 = time.perf_counter()
+            ctx.results[step.name] = step.fn(ctx)
+            timings[step.name] = round(time.perf_counter() - t0, 2)
+            record()
+        stage.commit()
     print(f"demo: {len(steps)} steps in {time.perf_counter() - start:.1f} s -> {args.out}")
     return 0
