@@ -2,7 +2,8 @@
 over the data.
 
 `layout` places the title band, the legend panel and the render's viewport; `ground_grid` the
-metre grid on the ground of a 3D view; `compose` draws the render into its frame (title, the
+metre grid on the ground of a 3D view; `frame_view` both, with the camera, for the points of a
+picture; `compose` draws the render into its frame (title, the
 legend panel with swatches and the colour bar, the grid's labels; metre ticks, a scale bar and a
 north arrow round a top view); `save_png` writes the picture atomically.
 """
@@ -16,14 +17,15 @@ from typing import Any
 import numpy as np
 
 from workbench.atomic import atomic_path
-from workbench.viz.camera import Camera, nice_step, project
-from workbench.viz.colours import BACKGROUND, Legend, fmt_m
+from workbench.viz.camera import Camera, bounds, camera_for, nice_step, project
+from workbench.viz.colours import BACKGROUND, Legend, fmt_m, ground_level
 
 __all__ = [
     "GRID_RGB",
     "Frame",
     "Layout",
     "compose",
+    "frame_view",
     "grid_geometry",
     "ground_grid",
     "layout",
@@ -130,6 +132,22 @@ def ground_grid(
     labels = pick(x_sets) if xs.size else []
     labels += pick(y_sets) if ys.size else []
     return np.array(segs, np.float64), step, labels
+
+
+def frame_view(
+    points: np.ndarray, view: str, size: tuple[int, int], *, ground: float | None = None
+) -> tuple[Layout, Frame, np.ndarray | None]:
+    """The layout of a picture of `points` (n, 3) seen from `view`, its frame (the camera, and in
+    a 3D view the ground grid's step and labels) and the grid's segments (None in a top view):
+    the grid lies at `ground` (default the points' ground level)."""
+    lo, hi = bounds(points)
+    lay = layout(size, top=view == "top", extent=hi - lo)
+    frame = Frame(camera_for(points, view, lay.view_size))
+    segs = None
+    if view != "top":
+        z = ground_level(points[:, 2]) if ground is None else ground
+        segs, frame.grid_step, frame.labels = ground_grid(lo, hi, z, frame.camera, lay.view_size)
+    return lay, frame, segs
 
 
 def tick_digits(step: float) -> int:

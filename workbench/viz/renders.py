@@ -10,6 +10,7 @@ picture, byte for byte. Every name this module had before the split is still imp
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,7 @@ from workbench.viz.backend import (
     renderer_backend,
     try_open3d,
 )
-from workbench.viz.camera import DEFAULT_SIZE, VIEWS, bounds, camera_for, cell_pixels
+from workbench.viz.camera import DEFAULT_SIZE, VIEWS, bounds, cell_pixels
 from workbench.viz.colours import (
     BACKGROUND,
     COLOR_MODES,
@@ -32,16 +33,15 @@ from workbench.viz.colours import (
     OBSTACLE_RGBA,
     Legend,
     cloud_colours,
-    ground_level,
     height_scale,
 )
 from workbench.viz.frame import (
     GRID_RGB,
     Frame,
+    Layout,
     compose,
+    frame_view,
     grid_geometry,
-    ground_grid,
-    layout,
     save_png,
 )
 
@@ -105,6 +105,38 @@ def _outside(xyz: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> int:
     return int((~((xyz >= lo - margin) & (xyz <= hi + margin)).all(axis=1)).sum())
 
 
+def _picture(
+    path: str | Path,
+    lay: Layout,
+    frame: Frame,
+    segs: np.ndarray | None,
+    legend: Legend,
+    title: str | None,
+    open3d_geometries: Callable[[], list[tuple]],
+    fallback: Callable[[Any, tuple[int, int], tuple], np.ndarray],
+) -> Path:
+    """Draw with Open3D (the ground grid's lines and `open3d_geometries()`), else with the
+    matplotlib `fallback(camera, view_size, overlay)` (it draws the grid's labels itself), put the
+    render in its frame and write the PNG: the tail all three renderers share."""
+    backend = backend_or_warn()
+    image = None
+    if backend == "open3d":
+        geoms = [grid_geometry(segs)] if segs is not None else []
+        geoms += open3d_geometries()
+        image, backend = try_open3d(geoms, frame.camera, lay.view_size)
+    if image is None:
+        image = fallback(frame.camera, lay.view_size, (segs, GRID_RGB, frame.labels))
+        frame.draw_labels = False
+    return save_png(compose(image, lay, legend, title, backend, frame), path)
+
+
+def _mesh_fallback(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray) -> Callable:
+    def draw(camera: Any, vsize: tuple[int, int], overlay: tuple) -> np.ndarray:
+        return render_mpl_mesh(vertices, faces, colours, camera, vsize, overlay)
+
+    return draw
+
+
 def render_cloud(
     cloud: dict[str, np.ndarray],
     path: str | Path,
@@ -142,34 +174,24 @@ def render_cloud(
         msg = "render_cloud: the cloud has no points"
         raise ValueError(msg)
     rgb, highlight, legend = cloud_colours(cloud, color, layers=layers)
-    lo, hi = bounds(xyz)
-    lay = layout(size, top=view == "top", extent=hi - lo)
-    vsize = lay.view_size
-    camera = camera_for(xyz, view, vsize)
-    ground = legend.scale.ground if legend.scale is not None else ground_level(xyz[:, 2])
-    frame = Frame(camera)
-    segs = None
-    if view != "top":
-        segs, frame.grid_step, frame.labels = ground_grid(lo, hi, ground, camera, vsize)
-    far = _outside(xyz, lo, hi)
+    ground = legend.scale.ground if legend.scale is not None else None
+    lay, frame, segs = frame_view(xyz, view, size, ground=ground)
+    far = _outside(xyz, *bounds(xyz))
     if far:
         legend = replace(legend, notes=(*legend.notes, f"{far} far points outside the frame"))
-    backend = backend_or_warn()
-    image = None
-    if backend == "open3d":
-        ps = point_size or max(1.0, round(3.0 * vsize[0] / 1024))
-        geoms = [grid_geometry(segs)] if segs is not None else []
-        geoms += [
+
+    def points() -> list[tuple]:
+        ps = point_size or max(1.0, round(3.0 * lay.view_size[0] / 1024))
+        return [
             (name, xyz[sel], rgb[sel], None, s)
             for name, sel, s in (("base", ~highlight, ps), ("highlight", highlight, 2 * ps))
             if sel.any()
         ]
-        image, backend = try_open3d(geoms, camera, vsize)
-    if image is None:
-        overlay = (segs, GRID_RGB, frame.labels)
-        image = render_mpl_points(xyz, rgb, highlight, camera, vsize, overlay)
-        frame.draw_labels = False
-    return save_png(compose(image, lay, legend, title, backend, frame), path)
+
+    def fallback(camera: Any, vsize: tuple[int, int], overlay: tuple) -> np.ndarray:
+        return render_mpl_points(xyz, rgb, highlight, camera, vsize, overlay)
+
+    return _picture(path, lay, frame, segs, legend, title, points, fallback)
 
 
 #: light from the north-west, 45° up (the cartographic hillshade convention)
@@ -226,31 +248,20 @@ def render_mesh(
     """Render a trimesh mesh (its vertex colours, else the height ramp), hill-shaded, to a PNG,
     framed like `render_cloud` (metre grid in 3D views; ticks, scale bar, north arrow on top)."""
     vertices, faces, colours = _mesh_arrays(mesh)
-    lo, hi = bounds(vertices)
-    lay = layout(size, top=view == "top", extent=hi - lo)
-    vsize = lay.view_size
-    camera = camera_for(vertices, view, vsize)
+    lay, frame, segs = frame_view(vertices, view, size)
     if legend is None:
         legend = _height_legend("colour: height above ground", vertices[:, 2])
-    frame = Frame(camera)
-    segs = None
-    if view != "top":
-        segs, frame.grid_step, frame.labels = ground_grid(
-            lo, hi, ground_level(vertices[:, 2]), camera, vsize
-        )
-    backend = backend_or_warn()
     colours = np.clip(colours * _hillshade(vertices, faces)[:, None], 0, 1)
-    image = None
-    if backend == "open3d":
-        geoms = [grid_geometry(segs)] if segs is not None else []
-        geoms.append(("mesh", vertices, colours, faces, 1.0))
-        image, backend = try_open3d(geoms, camera, vsize)
-    if image is None:
-        image = render_mpl_mesh(
-            vertices, faces, colours, camera, vsize, (segs, GRID_RGB, frame.labels)
-        )
-        frame.draw_labels = False
-    return save_png(compose(image, lay, legend, title, backend, frame), path)
+    return _picture(
+        path,
+        lay,
+        frame,
+        segs,
+        legend,
+        title,
+        lambda: [("mesh", vertices, colours, faces, 1.0)],
+        _mesh_fallback(vertices, faces, colours),
+    )
 
 
 def render_map(
@@ -277,27 +288,14 @@ def render_map(
     legend = _height_legend("height map", mesh.vertex_attributes["height"], swatches)
     vertices, faces, colours = _mesh_arrays(mesh)
     colours = np.clip(colours * _hillshade(vertices, faces)[:, None], 0, 1)
-    lo, hi = bounds(vertices)
-    lay = layout(size, top=view == "top", extent=hi - lo)
-    vsize = lay.view_size
-    camera = camera_for(vertices, view, vsize)
-    frame = Frame(camera)
-    segs = None
-    if view != "top":
-        segs, frame.grid_step, frame.labels = ground_grid(
-            lo, hi, ground_level(vertices[:, 2]), camera, vsize
-        )
-    backend = backend_or_warn()
-    image = None
-    if backend == "open3d":
+    lay, frame, segs = frame_view(vertices, view, size)
+
+    def cells() -> list[tuple]:
         # one square point per cell, sized to cover it: a software rasteriser draws points in a
         # fraction of the time it needs for the same surface as triangles
-        geoms = [grid_geometry(segs)] if segs is not None else []
-        geoms.append(("cells", vertices, colours, None, cell_pixels(camera, vsize, layers.cell)))
-        image, backend = try_open3d(geoms, camera, vsize)
-    if image is None:
-        image = render_mpl_mesh(
-            vertices, faces, colours, camera, vsize, (segs, GRID_RGB, frame.labels)
-        )
-        frame.draw_labels = False
-    return save_png(compose(image, lay, legend, title, backend, frame), path)
+        px = cell_pixels(frame.camera, lay.view_size, layers.cell)
+        return [("cells", vertices, colours, None, px)]
+
+    return _picture(
+        path, lay, frame, segs, legend, title, cells, _mesh_fallback(vertices, faces, colours)
+    )
