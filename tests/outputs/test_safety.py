@@ -152,7 +152,8 @@ def test_the_demo_prints_final_paths_only(tmp_path, capsys, monkeypatch) -> None
     assert f"report: {out / 'report.html'}\n" in printed.out  # the report step
     assert f"report: {out / 'report.html'} (" in printed.err  # the report's own last note
     assert f"{out / 'drive' / 'filtered-daf.npz'}: daf kept" in printed.out  # a command's line
-    assert (out / "report.html").exists()
+    page = (out / "report.html").read_text()
+    assert ".staging-" not in page and f'<p class="muted">{out}</p>' in page  # its title too
 
 
 def test_unstaged_output_names_the_final_directory(tmp_path, capsys) -> None:

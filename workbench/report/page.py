@@ -58,6 +58,7 @@ def write_report(
     """
     from workbench.atomic import write_text_atomic
     from workbench.manifest import Manifest
+    from workbench.outputs import final_path
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -85,12 +86,13 @@ def write_report(
         live = _interactive(sections, max_points) if interactive else ""
         details = "".join(_details(sec, out) for sec in sections)
         toc = "".join(f'<li><a href="#{s.anchor}">{_esc(s.title)}</a></li>' for s in sections)
-        title = f"Turret workbench report — {run_dir.resolve().name}"
+        shown = final_path(run_dir).resolve()  # a demo writes its report while it stages
+        title = f"Turret workbench report — {shown.name}"
         doc = (
             '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             '<meta name="viewport" content="width=device-width, initial-scale=1">'
             f"<title>{_esc(title)}</title><style>{CSS}</style></head><body>"
-            f'<h1>{_esc(title)}</h1><p class="muted">{_esc(run_dir.resolve())}</p>'
+            f'<h1>{_esc(title)}</h1><p class="muted">{_esc(shown)}</p>'
             f"{summary}{key_html}{live}"
             f'<h2 id="details">Details</h2><nav><ul>{toc}</ul></nav>{details}</body></html>\n'
         )
