@@ -52,6 +52,7 @@ __all__ = [
     "run_command",
     "run_directory",
     "scope",
+    "staged_path",
     "unstage",
     "unstaged_output",
 ]
@@ -288,6 +289,20 @@ def final_path(path: str | Path) -> Path:
             break
         text = new
     return Path(text)
+
+
+def staged_path(path: str | Path) -> Path:
+    """Where `path`, named by the directory a staging directory becomes, is while it stages (the
+    inverse of `final_path`); `path` as it is when no staging directory becomes it."""
+    text = start = str(Path(path).absolute())
+    for _ in range(8):  # a run staged inside another one's staging directory: both steps
+        for stage, final in sorted(_ACTIVE.items(), key=lambda kv: -len(kv[1])):
+            if text == final or text.startswith(final + os.sep):
+                text = stage + text[len(final) :]
+                break
+        else:
+            break
+    return Path(text) if text != start else Path(path)
 
 
 def _map_text(text: str) -> str:

@@ -28,7 +28,9 @@ from workbench.outputs import (
     OutputExistsError,
     StagedDir,
     check_file,
+    final_path,
     run_directory,
+    staged_path,
     unstaged_output,
 )
 
@@ -144,7 +146,7 @@ def test_the_demo_prints_final_paths_only(tmp_path, capsys, monkeypatch) -> None
     """The steps write into the staging directory beside DIR; what the user reads names DIR."""
     monkeypatch.setenv("WORKBENCH_RENDERER", "matplotlib")  # fast and the same everywhere
     out = tmp_path / "demo"
-    steps = ["--steps", "drive,filter,report"]
+    steps = ["--steps", "survey,drive,filter,map,report"]
     capsys.readouterr()
     assert main(["demo", "--quick", "--via", "inprocess", "--out", str(out), *steps]) == 0
     printed = capsys.readouterr()
@@ -154,6 +156,9 @@ def test_the_demo_prints_final_paths_only(tmp_path, capsys, monkeypatch) -> None
     assert f"{out / 'drive' / 'filtered-daf.npz'}: daf kept" in printed.out  # a command's line
     page = (out / "report.html").read_text()
     assert ".staging-" not in page and f'<p class="muted">{out}</p>' in page  # its title too
+    # the map's truth is found where it is while the demo stages, and named where it ends up
+    assert '<span class="muted">(demo/drive/ground_truth.npz)</span>' in page
+    assert "no ground truth on disk" not in page
 
 
 def test_unstaged_output_names_the_final_directory(tmp_path, capsys) -> None:
@@ -174,6 +179,21 @@ def test_unstaged_output_names_the_final_directory(tmp_path, capsys) -> None:
     assert printed.out == f"{final / 'a.npz'}\n{stage.path}\n"
     assert printed.err == f"{final}/b\nwrote {final / 'c'}\n"
     assert handler.stream is sys.stderr  # the log handler writes where it did before
+
+
+def test_staged_path_is_the_inverse_of_final_path(tmp_path) -> None:
+    outer = StagedDir(tmp_path / "demo", command="test")
+    inner = StagedDir(outer.path / "map", command="test")  # a step's run inside the demo's
+    try:
+        final = tmp_path / "demo" / "map" / "map.npz"
+        assert staged_path(final) == inner.path / "map.npz"
+        assert final_path(staged_path(final)) == final
+        assert staged_path(tmp_path / "demo") == outer.path
+        assert staged_path("elsewhere/x.npz") == Path("elsewhere/x.npz")  # as it is
+    finally:
+        inner.abort()
+        outer.abort()
+    assert staged_path(final) == final  # nothing stages any more
 
 
 def test_demo_refuses_then_force_or_resume(tmp_path, capsys) -> None:

@@ -63,14 +63,17 @@ class _DiskTruth:
 
 
 def _truth_for(sec: _Section, by_dir: dict[Path, _Section]) -> Path | None:
-    """The ground truth of a map's input: its own run's, or that of the run it was made from."""
+    """The ground truth of a map's input: its own run's, or that of the run it was made from
+    (found where it is now: in the staging directory of a demo being written)."""
+    from workbench.outputs import staged_path
+
     if sec.run.ground_truth is not None:
         return sec.run.ground_truth
     source = str(sec.manifest.get("inputs", {}).get("source", ""))
     if "://" in source:
         source = source.split("://", 1)[1]
     if source:
-        candidate = Path(source).parent / "ground_truth.npz"
+        candidate = staged_path(Path(source).parent / "ground_truth.npz")
         if candidate.exists():
             return candidate
     return None

@@ -15,11 +15,15 @@ log = logging.getLogger("workbench.report")  # one logger for the package, as be
 
 
 def _rel(path: Any, base: Path) -> str:
+    """`path` relative to the folder holding the run `base`, both by their final names (a demo
+    writes its report while it stages); a URL or a path elsewhere as it is."""
+    from workbench.outputs import final_path
+
     text = str(path)
     if "://" in text:
         return text
     try:
-        return str(Path(text).resolve().relative_to(base.resolve().parent))
+        return str(final_path(text).resolve().relative_to(final_path(base).resolve().parent))
     except ValueError:
         return text
 
