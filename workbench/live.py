@@ -83,8 +83,8 @@ def _client_id(client: Any) -> Any:
 
 
 class LiveServer:
-    """Publish encoded messages (`drivers.recording.Encoded`, `workbench.io.foxglove`
-    `FoxgloveMessage`: anything with topic, schema_name, schema_encoding, schema,
+    """Publish encoded messages (`workbench.messages.Encoded`, as `drivers.recording` and
+    `workbench.io.foxglove` make them: anything with topic, schema_name, schema_encoding, schema,
     message_encoding, data, log_ns) to Foxglove clients over WebSocket.
 
     Parameters

@@ -10,11 +10,11 @@ metadata; a telegram keeps its device time in its `t` field). Writes are append-
 at least every second: a file cut by ``kill -9`` replays up to its last complete chunk.
 The ``replay://`` source scheme opens it (`drivers.urlhandler.replay`).
 
-One job per module: `schema` the topics, message definitions and `Encoded`; `encoder` scans →
-messages (`RosEncoder`); `writer` the MCAP file (`Recorder`, `stream_journal`); `records` an
-MCAP file's records surviving damage; `groups` its message groups, incomplete ones dropped;
-`decoder` messages → scan data; `reader` scans from a recording (`read_recording`); `bags` ROS
-bags (`import_bag`).
+One job per module: `schema` the topics, message definitions and `Encoded` (the core's
+`workbench.messages.Encoded`); `encoder` scans → messages (`RosEncoder`); `writer` the MCAP file
+(`Recorder`, `stream_journal`); `records` an MCAP file's records surviving damage; `groups` its
+message groups, incomplete ones dropped; `decoder` messages → scan data; `reader` scans from a
+recording (`read_recording`); `bags` ROS bags (`import_bag`).
 """
 
 from __future__ import annotations

@@ -4,9 +4,8 @@ format and metadata names, `Encoded` (one message with its channel) and `Recordi
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 from drivers import ros_frames as RF
+from workbench.messages import Encoded
 
 __all__ = [
     "CLOCK_METADATA",
@@ -93,20 +92,3 @@ _TOPIC_TYPES = {
 
 class RecordingError(ValueError):
     """A recording or bag that cannot be read or written; the message names the file."""
-
-
-class Encoded(NamedTuple):
-    """One message of a recording or a live view, encoded, with its channel.
-
-    schema_encoding : 'ros2msg' (ROS 2 message definitions) or 'protobuf' (Foxglove schemas);
-    message_encoding : 'cdr' or 'protobuf'; log_ns : log time, epoch nanoseconds.
-    """
-
-    topic: str
-    schema_name: str
-    schema_encoding: str
-    schema: bytes
-    message_encoding: str
-    data: bytes
-    log_ns: int
-    sequence: int = 0

@@ -5,6 +5,7 @@ two runs into one --out never mix, and a killed run leaves nothing under the fin
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -22,7 +23,16 @@ from tests.workbench.maps.test_pipeline import BOXES
 from workbench.cli import main
 from workbench.io import save_range_log, write_ply
 from workbench.manifest import file_sha256
-from workbench.outputs import MARKER, OutputExistsError, StagedDir, check_file, run_directory
+from workbench.outputs import (
+    MARKER,
+    OutputExistsError,
+    StagedDir,
+    check_file,
+    final_path,
+    run_directory,
+    staged_path,
+    unstaged_output,
+)
 
 
 @pytest.fixture(scope="module")
@@ -130,6 +140,60 @@ def test_force_never_replaces_another_commands_run_or_a_foreign_folder(
     (home / "thesis.tex").write_text("years of work\n")
     _refused(["map", "-i", str(log), "-o", str(home), "--force"], home, capsys)
     assert (home / "thesis.tex").read_text() == "years of work\n"
+
+
+def test_the_demo_prints_final_paths_only(tmp_path, capsys, monkeypatch) -> None:
+    """The steps write into the staging directory beside DIR; what the user reads names DIR."""
+    monkeypatch.setenv("WORKBENCH_RENDERER", "matplotlib")  # fast and the same everywhere
+    out = tmp_path / "demo"
+    steps = ["--steps", "survey,drive,filter,map,report"]
+    capsys.readouterr()
+    assert main(["demo", "--quick", "--via", "inprocess", "--out", str(out), *steps]) == 0
+    printed = capsys.readouterr()
+    assert ".staging-" not in printed.out + printed.err
+    assert f"report: {out / 'report.html'}\n" in printed.out  # the report step
+    assert f"report: {out / 'report.html'} (" in printed.err  # the report's own last note
+    assert f"{out / 'drive' / 'filtered-daf.npz'}: daf kept" in printed.out  # a command's line
+    page = (out / "report.html").read_text()
+    assert ".staging-" not in page and f'<p class="muted">{out}</p>' in page  # its title too
+    # the map's truth is found where it is while the demo stages, and named where it ends up
+    assert '<span class="muted">(demo/drive/ground_truth.npz)</span>' in page
+    assert "no ground truth on disk" not in page
+
+
+def test_unstaged_output_names_the_final_directory(tmp_path, capsys) -> None:
+    stage = StagedDir(tmp_path / "run", command="test")
+    handler = logging.StreamHandler(sys.stderr)
+    logging.getLogger().addHandler(handler)
+    try:
+        with unstaged_output():
+            print(stage.path / "a.npz")
+            print(f"{stage.path}/b", file=sys.stderr)
+            logging.getLogger("workbench.test").warning("wrote %s", stage.path / "c")
+        print(stage.path)  # after it: as it is
+    finally:
+        logging.getLogger().removeHandler(handler)
+        stage.abort()
+    final = tmp_path / "run"
+    printed = capsys.readouterr()
+    assert printed.out == f"{final / 'a.npz'}\n{stage.path}\n"
+    assert printed.err == f"{final}/b\nwrote {final / 'c'}\n"
+    assert handler.stream is sys.stderr  # the log handler writes where it did before
+
+
+def test_staged_path_is_the_inverse_of_final_path(tmp_path) -> None:
+    outer = StagedDir(tmp_path / "demo", command="test")
+    inner = StagedDir(outer.path / "map", command="test")  # a step's run inside the demo's
+    try:
+        final = tmp_path / "demo" / "map" / "map.npz"
+        assert staged_path(final) == inner.path / "map.npz"
+        assert final_path(staged_path(final)) == final
+        assert staged_path(tmp_path / "demo") == outer.path
+        assert staged_path("elsewhere/x.npz") == Path("elsewhere/x.npz")  # as it is
+    finally:
+        inner.abort()
+        outer.abort()
+    assert staged_path(final) == final  # nothing stages any more
 
 
 def test_demo_refuses_then_force_or_resume(tmp_path, capsys) -> None:
