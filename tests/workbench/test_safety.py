@@ -313,17 +313,35 @@ def _entirely_one_run(out: Path, sources: set[str]) -> str:
     return source
 
 
+def _kill_while_staging(proc: subprocess.Popen, out: Path, after: float) -> bool:
+    """SIGKILL `proc` `after` s once its staging directory beside `out` exists (it is writing
+    the run); False if it ended first."""
+    pattern = f".{out.name}.staging-{proc.pid}-*"
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and not any(out.parent.glob(pattern)):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    time.sleep(after)
+    if proc.poll() is not None:
+        return False
+    proc.send_signal(signal.SIGKILL)
+    return True
+
+
 def test_two_map_runs_into_one_out_one_killed_never_mix(tmp_path) -> None:
+    """Two `map` runs race for one --out; the second is killed at a random moment while it
+    writes its staging directory (3 rounds), then both complete (last round): the directory is
+    always entirely one run's, and a later run cleans what the killed ones left."""
     a = save_range_log(tmp_path / "a.npz", drive_log(n_scans=120, boxes=BOXES, seed=2))
     b = save_range_log(tmp_path / "b.npz", drive_log(n_scans=120, boxes=BOXES[:1], seed=5))
     out = tmp_path / "run"
     rng = np.random.default_rng(17)
     seen, killed = set(), 0
-    for delay in (*rng.uniform(0.5, 4.0, 3), 30.0):
+    for after in (*rng.uniform(0.0, 0.3, 3), None):
         first, second = _run_map(a, out), _run_map(b, out)
-        time.sleep(min(delay, 8.0))
-        if delay < 30.0:
-            second.send_signal(signal.SIGKILL)
+        if after is not None:
+            _kill_while_staging(second, out, after)
         assert first.wait(timeout=300) == 0, first.stderr.read()
         killed += second.wait(timeout=300) == -signal.SIGKILL
         seen.add(_entirely_one_run(out, {str(a), str(b)}))
