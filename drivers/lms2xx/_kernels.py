@@ -1,5 +1,5 @@
 """Compiled kernels (numba) for the LMS2xx parser's hot path, each beside the reference it
-replaces (tests/drivers/test_kernels.py holds them together, bit for bit):
+replaces (tests/drivers/lms2xx/test_kernels.py holds them together, bit for bit):
 
 ================  ==============================================================
 kernel            its reference (`drivers.lms2xx.protocol`)

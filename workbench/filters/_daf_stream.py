@@ -9,7 +9,7 @@ Two interchangeable forms with the same `push(block) -> keep` / `flush() -> keep
   that are its readings, in the same units).
 - `KernelWindow` — the compiled form (`workbench.filters._stream_kernels.daf_push`): one kernel
   call per push on preallocated ring buffers of the last scans; held to the reference by the
-  oracle tests (tests/filters/test_stream_kernels.py).
+  oracle tests (tests/workbench/filters/test_stream_kernels.py).
 
 Equal to the batch `daf` on the whole stream: Δρ_min and σ(ρ) read nothing beyond the window,
 the scale (codes or metres) is the batch one wherever the stream's scans all carry their codes

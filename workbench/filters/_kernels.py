@@ -1,6 +1,6 @@
 """Compiled kernels (numba) for the DAF's hot path, each beside the numpy reference it replaces:
 the references stay the definitions, oracle tests hold the two together
-(tests/filters/test_kernels.py).
+(tests/workbench/filters/test_kernels.py).
 
 =================  ===========================================================  ============
 kernel             what it replaces (the reference, `workbench.filters.daf`)    agreement

@@ -12,7 +12,7 @@ kernel           what it replaces (the reference, `maps.stream`)             agr
 ===============  ==========================================================  ==============
 
 Compiled on first use and cached on disk (``cache=True``); oracle tests in
-tests/maps/test_live_kernels.py.
+tests/workbench/maps/test_live_kernels.py.
 """
 
 from __future__ import annotations
