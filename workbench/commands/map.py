@@ -8,6 +8,9 @@ from pathlib import Path
 
 from workbench.outputs import add_force_argument
 
+#: compile times at least this long are reported (a load from numba's cache takes ~0.2 s)
+KERNEL_NOTE_S = 1.0
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -193,7 +196,9 @@ def run(args: argparse.Namespace) -> int:
     url, total = _source(args.input)
 
     from drivers.sources import open_source
+    from workbench.kernels import prepare
 
+    kernel_seconds = prepare()  # compiled on first use, then cached: not part of the scans/s
     started = time.perf_counter()
     live = publisher = None
     try:
@@ -234,6 +239,7 @@ def run(args: argparse.Namespace) -> int:
         "dropped": {name: getattr(pipe.stats, name) for name in DROP_COUNTS},
         "seconds": elapsed,
         "scans_per_s": pipe.stats.scans_mapped / elapsed if elapsed > 0 else None,
+        "kernel_seconds": kernel_seconds,
     }
     inputs = {"source": str(args.input), "robot": str(args.robot or rig.origin)}
     _write_run(args, stage, config, layers, results, inputs)
@@ -244,6 +250,11 @@ def run(args: argparse.Namespace) -> int:
         f"({pipe.stats.scans_mapped / max(elapsed, 1e-9):.0f} scans/s); mount d0 "
         f"{rig.mount.d0:g} d1 {rig.mount.d1:g} d2 {rig.mount.d2:g} m ({rig.origin})"
     )
+    if kernel_seconds is not None and kernel_seconds >= KERNEL_NOTE_S:
+        print(
+            f"  compiled kernels: {kernel_seconds:.1f} s before the map (first use after an "
+            "install or an update; cached for later runs)"
+        )
     _print_obstacles(args, layers)
     return 0
 

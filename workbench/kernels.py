@@ -1,0 +1,33 @@
+"""The compiled kernels made ready before a timed run.
+
+numba compiles a kernel on its first call and caches the machine code on disk (``cache=True``):
+the first run after an install or an update spends seconds compiling (the maps' kernels ~10 s on
+2 cores), every later run loads them in a fraction of a second. `prepare` does that work up
+front, so a command's throughput ("scans/s") never includes it and the command can say what it
+cost. With ``WORKBENCH_MAPS_KERNELS=0`` / ``WORKBENCH_FILTERS_KERNELS=0`` (the numpy reference
+paths) there is nothing to prepare.
+"""
+
+from __future__ import annotations
+
+__all__ = ["prepare"]
+
+
+def prepare(*, maps: bool = True, filters: bool = True) -> float | None:
+    """Compile or load the kernels of the maps and of the DAF; the seconds it took, or None when
+    both are switched to their numpy references."""
+    from workbench.filters import _kernels as filter_switch
+    from workbench.maps._switch import kernels_enabled
+
+    seconds, any_on = 0.0, False
+    if filters and filter_switch.enabled():
+        from workbench.filters import _stream_kernels
+
+        seconds += filter_switch.compile_all() + _stream_kernels.compile_all()
+        any_on = True
+    if maps and kernels_enabled():
+        from workbench.maps import _kernels, _live_kernels
+
+        seconds += _kernels.compile_all() + _live_kernels.compile_all()
+        any_on = True
+    return seconds if any_on else None
