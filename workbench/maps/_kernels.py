@@ -257,29 +257,47 @@ def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
 
 
 # -- eq. (12) at one cell ------------------------------------------------------------------------
+#
+# The (P, P) patch around a cell (P = 2·radius + 3: eq. 12's 3 × 3 and the smoothing window of
+# every hole in it) is read straight from the pools when it lies inside the cell's tile (most
+# cells), else gathered into a small buffer (`_gather`); the same functions then decide on
+# either, given the array, the centre's index and the row stride.
 
 
 @njit(cache=True, inline="always")
-def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known):
-    """The (P, P) surface around cell (m, n) (P = 2·radius + 3), row-major: `vals` the heights of
-    cells with at least `min_hits` points and 0 elsewhere, `known` 1.0 / 0.0. Inside one tile by
-    offsets, across tiles by lookups."""
-    half = radius + 1
+def _gather(height, hits, keys, slots, m, n, slot, bits, size, half, ph, pk):
+    """The patch around cell (m, n) (P = 2·half + 1, row-major) into `ph` (heights) and `pk`
+    (hits, 0 where the tile does not exist), for a patch that crosses tiles. The up to 2 × 2
+    tiles it covers are looked up once (P ≤ tile side), cell by cell otherwise."""
     p = 2 * half + 1
     t = np.int64(1) << bits
     tmask = t - 1
-    lm, ln = m & tmask, n & tmask
-    if lm >= half and lm + half < t and ln >= half and ln + half < t:
-        base = slot * size + (lm - half) * t + (ln - half)
+    tmc, tnc = m >> bits, n >> bits
+    if p <= t:
+        tm0, tm1 = (m - half) >> bits, (m + half) >> bits
+        tn0, tn1 = (n - half) >> bits, (n + half) >> bits
+        s00 = slot if tm0 == tmc and tn0 == tnc else _find(keys, slots, _tile_key(tm0, tn0))
+        s01 = slot if tm0 == tmc and tn1 == tnc else _find(keys, slots, _tile_key(tm0, tn1))
+        s10 = slot if tm1 == tmc and tn0 == tnc else _find(keys, slots, _tile_key(tm1, tn0))
+        s11 = slot if tm1 == tmc and tn1 == tnc else _find(keys, slots, _tile_key(tm1, tn1))
         for i in range(p):
-            row = base + i * t
+            mm = m + i - half
+            low = (mm >> bits) == tm0
+            sa, sb = (s00, s01) if low else (s10, s11)
+            row = (mm & tmask) << bits
             for j in range(p):
-                f = row + j
-                ok = hits[f] >= min_hits
-                vals[i * p + j] = height[f] if ok else 0.0
-                known[i * p + j] = 1.0 if ok else 0.0
+                nn = n + j - half
+                sl = sa if (nn >> bits) == tn0 else sb
+                q = i * p + j
+                if sl >= 0:
+                    f = sl * size + row + (nn & tmask)
+                    ph[q] = height[f]
+                    pk[q] = hits[f]
+                else:
+                    ph[q] = np.nan
+                    pk[q] = 0
         return
-    last_key, last_slot = _tile_key(m >> bits, n >> bits), slot
+    last_key, last_slot = _tile_key(tmc, tnc), slot
     for i in range(p):
         mm = m + i - half
         for j in range(p):
@@ -288,57 +306,89 @@ def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, 
             if key != last_key:
                 last_key = key
                 last_slot = _find(keys, slots, key)
-            ok = False
-            f = 0
+            q = i * p + j
             if last_slot >= 0:
                 f = last_slot * size + ((mm & tmask) << bits) + (nn & tmask)
-                ok = hits[f] >= min_hits
-            vals[i * p + j] = height[f] if ok else 0.0
-            known[i * p + j] = 1.0 if ok else 0.0
+                ph[q] = height[f]
+                pk[q] = hits[f]
+            else:
+                ph[q] = np.nan
+                pk[q] = 0
+
+
+#: `_flat`'s margin below the threshold (m): far above the rounding of a weighted mean of
+#: heights (a few ulps: 1e-15 m at 1 km), far below any height step that matters
+_FLAT_MARGIN = 1e-9
 
 
 @njit(cache=True, inline="always")
-def _step_metric(vals, known, radius, weights, least):
-    """`gradient_at` (metric) of one patch: max |A − centre| over the 3×3, the holes filled by
-    `fill_gaps_at` (eq. 11 normalised over the known cells; the known weight summed tap by tap as
-    there, the weighted heights in tap order where the reference uses a matrix product)."""
-    p = 2 * radius + 3
-    centre = vals[(radius + 1) * p + radius + 1]
+def _flat(height, hits, centre, stride, min_hits, half, threshold):
+    """True when every cell of the patch (P = 2·half + 1) around index `centre` that holds at
+    least `min_hits` points lies within threshold − `_FLAT_MARGIN` of the centre's height. Then
+    eq. (12)'s metric step there is at most the threshold — not an obstacle — whatever the holes
+    hold: a hole's value is a weighted mean of known cells of the patch (within their range up
+    to a rounding far below the margin), and a hole without enough weight is skipped. Decides
+    the flat cells (most of any map) without the gap-filling sums, branch-free; `_step_metric`
+    decides the rest."""
+    c = height[centre]
+    bound = threshold - _FLAT_MARGIN
+    p = 2 * half + 1
+    top = centre - half * stride - half
+    steep = False
+    for i in range(p):
+        row = top + i * stride
+        for j in range(p):
+            f = row + j
+            steep |= (hits[f] >= min_hits) & (abs(height[f] - c) > bound)
+    return not steep
+
+
+@njit(cache=True, inline="always")
+def _step_metric(height, hits, centre, stride, min_hits, radius, weights, least):
+    """`gradient_at` (metric) at index `centre` (a known cell; rows `stride` apart): max |A −
+    centre| over the 3 × 3, the holes filled by `fill_gaps_at` (eq. 11 normalised over the
+    known cells, the known weight summed tap by tap as there, the weighted heights in tap order
+    where the reference uses a matrix product). A hole's sums skip its unknown taps, which add
+    +0.0 in the reference (x + 0.0 = x: the sums start at +0.0 and never become −0.0): the same
+    numbers, bit for bit."""
+    c = height[centre]
     g = 0.0
     span = 2 * radius + 1
     for qa in range(3):
         for qb in range(3):
-            q = (radius + qa) * p + radius + qb
-            if known[q] != 0.0:
-                v = vals[q]
+            q = centre + (qa - 1) * stride + (qb - 1)
+            if hits[q] >= min_hits:
+                v = height[q]
             else:
                 num = 0.0
                 den = 0.0
+                top = q - radius * stride - radius
                 for ti in range(span):
-                    row = (qa + ti) * p + qb
+                    row = top + ti * stride
                     for tj in range(span):
-                        wt = weights[ti * span + tj]
-                        num += wt * vals[row + tj]
-                        den += wt * known[row + tj]
+                        f = row + tj
+                        if hits[f] >= min_hits:
+                            wt = weights[ti * span + tj]
+                            num += wt * height[f]
+                            den += wt * 1.0
                 if not (den >= least and den > 0):
                     continue
                 v = num / den
-            d = abs(v - centre)
+            d = abs(v - c)
             if d > g:
                 g = d
     return g
 
 
 @njit(cache=True, inline="always")
-def _step_paper(vals, known, radius, quantum):
-    """`gradient_at` (paper) of one patch: quantised heights, unknown = 0, in metres."""
-    p = 2 * radius + 3
-    ac = math.floor(vals[(radius + 1) * p + radius + 1] / quantum + _QUANTISE_EPS)
+def _step_paper(height, hits, centre, stride, min_hits, quantum):
+    """`gradient_at` (paper) at index `centre`: quantised heights, unknown = 0, in metres."""
+    ac = math.floor(height[centre] / quantum + _QUANTISE_EPS)
     g = 0.0
     for qa in range(3):
         for qb in range(3):
-            q = (radius + qa) * p + radius + qb
-            a = math.floor(vals[q] / quantum + _QUANTISE_EPS) if known[q] != 0.0 else 0.0
+            q = centre + (qa - 1) * stride + (qb - 1)
+            a = math.floor(height[q] / quantum + _QUANTISE_EPS) if hits[q] >= min_hits else 0.0
             d = abs(a - ac)
             if d > g:
                 g = d
@@ -346,17 +396,39 @@ def _step_paper(vals, known, radius, quantum):
 
 
 @njit(cache=True, inline="always")
+def _decide_at(height, hits, centre, stride, min_hits, radius, mode, weights, least, quantum,
+               threshold):  # fmt: skip
+    """`is_obstacle` of `gradient_at` at index `centre` of a patch (rows `stride` apart)."""
+    if mode == 0:
+        if _flat(height, hits, centre, stride, min_hits, radius + 1, threshold):
+            return False
+        g = _step_metric(height, hits, centre, stride, min_hits, radius, weights, least)
+        return g > threshold
+    g = _step_paper(height, hits, centre, stride, min_hits, quantum)
+    return np.rint(g / quantum) > threshold / quantum + 1e-9
+
+
+@njit(cache=True, inline="always")
 def _decide(
-    height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known, mode,
+    height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, ph, pk, mode,
     weights, least, quantum, threshold,
 ):  # fmt: skip
     """Eq. (12)'s obstacle test at cell (m, n) on the map as it stands (`is_obstacle` of
-    `gradient_at`)."""
-    _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known)
-    if mode == 0:
-        return _step_metric(vals, known, radius, weights, least) > threshold
-    g = _step_paper(vals, known, radius, quantum)
-    return np.rint(g / quantum) > threshold / quantum + 1e-9
+    `gradient_at`): from the pools when the patch lies inside the cell's tile, else from the
+    patch gathered into `ph`, `pk` ((P²,) float64, int64)."""
+    half = radius + 1
+    t = np.int64(1) << bits
+    lm, ln = m & (t - 1), n & (t - 1)
+    if lm >= half and lm + half < t and ln >= half and ln + half < t:
+        return _decide_at(
+            height, hits, slot * size + lm * t + ln, t, min_hits, radius, mode, weights, least,
+            quantum, threshold,
+        )  # fmt: skip
+    _gather(height, hits, keys, slots, m, n, slot, bits, size, half, ph, pk)
+    p = 2 * half + 1
+    return _decide_at(
+        ph, pk, half * p + half, p, min_hits, radius, mode, weights, least, quantum, threshold
+    )
 
 
 # -- eq. (13): forgetting --------------------------------------------------------------------------
@@ -466,8 +538,8 @@ def map_scans(
     if n_missing != 0:
         return n_missing
     p = 2 * radius + 3
-    vals = np.empty(p * p)
-    known = np.empty(p * p)
+    ph = np.empty(p * p)
+    pk = np.empty(p * p, np.int64)
     n_points = n_ticks = n_observed = n_obstacles = 0
     r = a
     while r < b:
@@ -539,23 +611,47 @@ def map_scans(
                 touched[n_touched, 2] = n
                 n_touched += 1
             n_points += 1
-        # eq. (12) and (13) at every cell the tick touched, on the map after the tick
+        # eq. (12) and (13) at every cell the tick touched, on the map after the tick: first
+        # the flat cells inside their tiles (`_flat`, most cells), then the others (`_decide`);
+        # the decisions read only the height map, so their order does not matter
+        half = radius + 1
         last_mkey, last_mslot = np.int64(-1), np.int64(-1)
+        n_hard = 0
         for q in range(n_touched):
             flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
             mark[flat >> 3] = 0  # (every cell of the byte was touched this tick, or is clear)
             if hits[flat] < min_hits:
                 continue
+            lm, ln = m & tmask, n & tmask
+            inside = lm >= half and lm + half <= tmask and ln >= half and ln + half <= tmask
+            easy = False
+            if mode == 0 and inside:
+                if radius == 1:  # the default, with constant loop bounds (unrolled)
+                    easy = _flat(height, hits, flat, tmask + 1, min_hits, 2, threshold)
+                else:
+                    easy = _flat(height, hits, flat, tmask + 1, min_hits, half, threshold)
+            if not easy:
+                touched[n_hard, 0], touched[n_hard, 1], touched[n_hard, 2] = flat, m, n
+                n_hard += 1
+                continue
+            key = _tile_key(m >> bits, n >> bits)
+            if key != last_mkey:
+                last_mkey = key
+                last_mslot = _find(mem_keys, mem_slots, key)
+            mem[last_mslot * size + (flat & (size - 1))] = 0
+            n_observed += 1
+        for q in range(n_hard):
+            flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
             slot = flat >> (2 * bits)
-            if radius == 1:  # the default, with constant loop bounds (unrolled)
+            if radius == 1:
                 obstacle = _decide(
-                    height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, 1, vals,
-                    known, mode, weights, least, quantum, threshold,
+                    height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, 1, ph, pk,
+                    mode, weights, least, quantum, threshold,
                 )  # fmt: skip
             else:
                 obstacle = _decide(
                     height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius,
-                    vals, known, mode, weights, least, quantum, threshold,
+                    ph, pk, mode, weights, least, quantum, threshold,
                 )  # fmt: skip
             key = _tile_key(m >> bits, n >> bits)
             if key != last_mkey:
