@@ -702,13 +702,136 @@ def _sums(values, known, weights, r, i, j):
 
 
 @njit(cache=True)
+def _tap_row(num, den, values, known, wt):
+    """One tap of eq. (11) over a row: num += values·known·wt, den += known·wt (a loop of its
+    own, so that it is vectorised)."""
+    for j in range(num.size):
+        q = known[j]
+        num[j] += values[j] * q * wt
+        den[j] += q * wt
+
+
+@njit(cache=True)
+def _taps3_row(num, den, v0, v1, v2, k0, k1, k2, w):
+    """The 3 × 3 taps of eq. (11) (radius 1) over a row, each cell's sums in `_correlate_at`'s
+    order (rows v0, v1, v2 start one column left of the first cell; vectorised over the row)."""
+    w0, w1, w2, w3, w4, w5, w6, w7, w8 = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
+    for j in range(num.size):
+        a = 0.0
+        d = 0.0
+        q = k0[j]
+        a += v0[j] * q * w0
+        d += q * w0
+        q = k0[j + 1]
+        a += v0[j + 1] * q * w1
+        d += q * w1
+        q = k0[j + 2]
+        a += v0[j + 2] * q * w2
+        d += q * w2
+        q = k1[j]
+        a += v1[j] * q * w3
+        d += q * w3
+        q = k1[j + 1]
+        a += v1[j + 1] * q * w4
+        d += q * w4
+        q = k1[j + 2]
+        a += v1[j + 2] * q * w5
+        d += q * w5
+        q = k2[j]
+        a += v2[j] * q * w6
+        d += q * w6
+        q = k2[j + 1]
+        a += v2[j + 1] * q * w7
+        d += q * w7
+        q = k2[j + 2]
+        a += v2[j + 2] * q * w8
+        d += q * w8
+        num[j] = a
+        den[j] = d
+
+
+@njit(cache=True, inline="always")
+def _row_sums(values, known, weights, r, pi, p0, num, den):
+    """Eq. (11)'s sums (Σ w·values, Σ w·known) of the cells (pi, p0 …) of a row into num, den."""
+    fw = num.size
+    if r == 1:
+        _taps3_row(
+            num, den, values[pi - 1, p0 - 1 : p0 + fw + 1], values[pi, p0 - 1 : p0 + fw + 1],
+            values[pi + 1, p0 - 1 : p0 + fw + 1], known[pi - 1, p0 - 1 : p0 + fw + 1],
+            known[pi, p0 - 1 : p0 + fw + 1], known[pi + 1, p0 - 1 : p0 + fw + 1], weights,
+        )  # fmt: skip
+        return
+    span = 2 * r + 1
+    num[:] = 0.0
+    den[:] = 0.0
+    for ti in range(span):
+        for tj in range(span):
+            c0 = p0 + tj - r
+            _tap_row(
+                num, den, values[pi + ti - r, c0 : c0 + fw], known[pi + ti - r, c0 : c0 + fw],
+                weights[ti * span + tj],
+            )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _smoothed_row(num, den, known, out, mode, least, total):
+    """Eq. (11)'s smoothed heights of a row from its sums: normalised over the known weight
+    (NaN without enough of it, unless the cell is known), or the paper's Σ w·A / Σ w."""
+    for j in range(out.size):
+        n_, d_ = num[j], den[j]
+        if mode == 1:
+            out[j] = n_ / total
+        else:
+            take = (known[j] or d_ >= least) and d_ > 0
+            out[j] = n_ / d_ if take else np.nan
+
+
+@njit(cache=True, error_model="numpy")
+def _filled_row(num, den, heights, seen, hi, lo, ok, mode, least, quantum):
+    """The heights eq. (12) sees along a row — the seen heights, the holes filled by eq. (11)
+    from their sums (metric; paper: unknown) — as what its 3×3 max and min read: the heights
+    with −inf / +inf for unknown (paper: the levels in quanta, 0 for unknown); `ok`: known."""
+    for j in range(hi.size):
+        n_, d_ = num[j], den[j]
+        hole = n_ / d_ if mode != 1 and d_ >= least and d_ > 0 else np.nan
+        v = heights[j] if seen[j] else hole
+        fin = math.isfinite(v)
+        ok[j] = fin
+        if mode == 1:
+            level = math.floor(v / quantum + _QUANTISE_EPS) if fin else 0.0
+            hi[j] = level
+            lo[j] = level
+        else:
+            hi[j] = v if fin else -np.inf
+            lo[j] = v if fin else np.inf
+
+
+@njit(cache=True)
+def _step_row(a0, a1, a2, b0, b1, b2, ok, out, mode, quantum):
+    """Eq. (12) along a row: the largest step from the centre to its 3×3 (rows a*/b* the max
+    and min inputs above, at and below; the row's cells 1 … n), NaN where the centre is
+    unknown; in metres (paper: whole quanta × quantum)."""
+    for j in range(out.size):
+        top = max(max(max(a0[j], a0[j + 1]), max(a0[j + 2], a1[j])),
+                  max(max(a1[j + 1], a1[j + 2]), max(max(a2[j], a2[j + 1]), a2[j + 2])))  # fmt: skip
+        low = min(min(min(b0[j], b0[j + 1]), min(b0[j + 2], b1[j])),
+                  min(min(b1[j + 1], b1[j + 2]), min(min(b2[j], b2[j + 1]), b2[j + 2])))  # fmt: skip
+        c = a1[j + 1]
+        step = max(top - c, c - low)
+        step = step * quantum if mode == 1 else step
+        out[j] = step if ok[j + 1] else np.nan
+
+
+@njit(cache=True, error_model="numpy")
 def dense_terrain(
     heights, values, known, seen, radius, pad, weights, least, total, mode, quantum, refill
 ):  # fmt: skip
-    """The dense layers `analysis.analyse` derives from the height map, in one pass: the smoothed
-    heights (eq. 11: `smooth` of the heights, normalised, or the paper's) and the gradient (eq.
-    12: `gradient` of `fill_gaps(seen heights, smooth(seen heights))`, or of the quantised seen
-    heights), the second smoothing only at the holes near a hit cell, where it is read.
+    """The dense layers `analysis.analyse` derives from the height map, in one pass over the
+    rows: the smoothed heights (eq. 11: `smooth` of the heights, normalised, or the paper's) and
+    the gradient (eq. 12: `gradient` of `fill_gaps(seen heights, smooth(seen heights))`, or of
+    the quantised seen heights), the second smoothing only at the holes near a hit cell, where it
+    is read. Each row's sums are taken tap by tap over the whole row (vectorised), and eq. (12)
+    follows a row behind from three rows of what its 3×3 reads: no full-size temporaries.
 
     Parameters
     ----------
@@ -736,69 +859,34 @@ def dense_terrain(
     off = r + pad  # the window's first row/column in `values`
     hh, ww = h_all - 2 * off, w_all - 2 * off
     fh, fw = hh + 2, ww + 2  # the window and the ring around it (eq. 12's 3×3 reads it)
-    # eq. (11) over every hit cell, branch-free (vectorised over a row)
-    num = np.empty((fh, fw))
-    den = np.empty((fh, fw))
-    for i in range(fh):
-        for j in range(fw):
-            num[i, j], den[i, j] = _sums(values, known, weights, r, off - 1 + i, off - 1 + j)
     smoothed = np.empty((hh, ww))
-    for i in range(hh):
-        for j in range(ww):
-            n_, d_ = num[i + 1, j + 1], den[i + 1, j + 1]
-            if mode == 1:
-                smoothed[i, j] = n_ / total
-            elif (known[off + i, off + j] or d_ >= least) and d_ > 0:
-                smoothed[i, j] = n_ / d_
-            else:
-                smoothed[i, j] = np.nan
-    # the heights eq. (12) sees: the seen heights, the holes filled by smooth(seen heights)
-    # (at min_hits = 1 the smoothed layer's sums themselves; paper: unfilled)
-    filled = np.empty((fh, fw))
+    gradient = np.empty((hh, ww))
+    # row by row over the window and its ring: eq. (11)'s sums, the smoothed layer, the heights
+    # eq. (12) sees (what its 3×3 max and min read: three rows kept), eq. (12) a row behind
+    num = np.empty(fw)
+    den = np.empty(fw)
+    hi = np.empty((3, fw))
+    lo = np.empty((3, fw))
+    ok = np.empty((3, fw), np.bool_)
     for i in range(fh):
         pi = off - 1 + i
-        for j in range(fw):
-            pj = off - 1 + j
-            if seen[pi, pj]:
-                filled[i, j] = heights[pi, pj]
-                continue
-            filled[i, j] = np.nan
-            if mode == 1 or not den[i, j] > 0:
-                continue
-            n_, d_ = num[i, j], den[i, j]
-            if refill:
-                n_, d_ = _sums(values, seen, weights, r, pi, pj)
-            if d_ >= least and d_ > 0:
-                filled[i, j] = n_ / d_
-    # eq. (12): the largest 3×3 step (paper: in whole quanta, unknown = 0); num and den now
-    # hold what the 3×3 max and min read
-    for i in range(fh):
-        for j in range(fw):
-            v = filled[i, j]
-            ok = math.isfinite(v)
-            if mode == 1:
-                level = math.floor(v / quantum + _QUANTISE_EPS) if ok else 0.0
-                num[i, j] = level
-                den[i, j] = level
-            else:
-                num[i, j] = v if ok else -np.inf
-                den[i, j] = v if ok else np.inf
-    gradient = np.empty((hh, ww))
-    for i in range(hh):
-        for j in range(ww):
-            hi = max(max(max(num[i, j], num[i, j + 1]), max(num[i, j + 2], num[i + 1, j])),
-                     max(max(num[i + 1, j + 1], num[i + 1, j + 2]),
-                         max(max(num[i + 2, j], num[i + 2, j + 1]), num[i + 2, j + 2])))  # fmt: skip
-            lo = min(min(min(den[i, j], den[i, j + 1]), min(den[i, j + 2], den[i + 1, j])),
-                     min(min(den[i + 1, j + 1], den[i + 1, j + 2]),
-                         min(min(den[i + 2, j], den[i + 2, j + 1]), den[i + 2, j + 2])))  # fmt: skip
-            c = num[i + 1, j + 1]
-            step = max(hi - c, c - lo)
-            gradient[i, j] = step * quantum if mode == 1 else step
-    for i in range(hh):
-        for j in range(ww):
-            if not math.isfinite(filled[i + 1, j + 1]):
-                gradient[i, j] = np.nan
+        _row_sums(values, known, weights, r, pi, off - 1, num, den)
+        if 1 <= i <= hh:
+            _smoothed_row(num[1 : ww + 1], den[1 : ww + 1], known[pi, off : off + ww],
+                          smoothed[i - 1], mode, least, total)  # fmt: skip
+        # the heights eq. (12) sees: the seen heights, the holes filled by smooth(seen heights)
+        # (at min_hits = 1 the smoothed layer's sums themselves; paper: unfilled)
+        b = i % 3
+        sr = seen[pi, off - 1 : off - 1 + fw]
+        if refill:  # the holes' sums over the seen cells alone
+            for j in range(fw):
+                if not sr[j] and den[j] > 0:
+                    num[j], den[j] = _sums(values, seen, weights, r, pi, off - 1 + j)
+        _filled_row(num, den, heights[pi, off - 1 : off - 1 + fw], sr, hi[b], lo[b], ok[b],
+                    mode, least, quantum)  # fmt: skip
+        if i >= 2:  # eq. (12) on the row before
+            _step_row(hi[(i - 2) % 3], hi[(i - 1) % 3], hi[b], lo[(i - 2) % 3],
+                      lo[(i - 1) % 3], lo[b], ok[(i - 1) % 3], gradient[i - 2], mode, quantum)  # fmt: skip
     return smoothed, gradient
 
 
