@@ -677,30 +677,6 @@ def map_scans(
 # -- the final dense analysis: eq. (11) and (12) on a window ------------------------------------
 
 
-@njit(cache=True, inline="always")
-def _correlate_at(values, known, weights, r, i, j):
-    """(Σ w·values, Σ w·known) over the (2r+1)² window around (i, j), the taps in row-major
-    order: `scipy.ndimage.correlate`'s sums in its order (unknown cells add 0, as there).
-    `known` is 0/1 (bool), `values` 0 where unknown: no branch per tap."""
-    span = 2 * r + 1
-    num = 0.0
-    den = 0.0
-    for ti in range(span):
-        for tj in range(span):
-            wt = weights[ti * span + tj]
-            q = known[i + ti - r, j + tj - r]
-            num += values[i + ti - r, j + tj - r] * q * wt
-            den += q * wt
-    return num, den
-
-
-@njit(cache=True, inline="always")
-def _sums(values, known, weights, r, i, j):
-    if r == 1:  # the default, with constant loop bounds (unrolled)
-        return _correlate_at(values, known, weights, 1, i, j)
-    return _correlate_at(values, known, weights, r, i, j)
-
-
 @njit(cache=True)
 def _tap_row(num, den, values, known, wt):
     """One tap of eq. (11) over a row: num += values·known·wt, den += known·wt (a loop of its
@@ -713,8 +689,8 @@ def _tap_row(num, den, values, known, wt):
 
 @njit(cache=True)
 def _taps3_row(num, den, v0, v1, v2, k0, k1, k2, w):
-    """The 3 × 3 taps of eq. (11) (radius 1) over a row, each cell's sums in `_correlate_at`'s
-    order (rows v0, v1, v2 start one column left of the first cell; vectorised over the row)."""
+    """The 3 × 3 taps of eq. (11) (radius 1) over a row, each cell's sums in
+    `scipy.ndimage.correlate`'s order (rows v0, v1, v2 start one column left of the first cell; vectorised over the row)."""
     w0, w1, w2, w3, w4, w5, w6, w7, w8 = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
     for j in range(num.size):
         a = 0.0
@@ -751,26 +727,63 @@ def _taps3_row(num, den, v0, v1, v2, k0, k1, k2, w):
 
 
 @njit(cache=True, inline="always")
-def _row_sums(values, known, weights, r, pi, p0, num, den):
-    """Eq. (11)'s sums (Σ w·values, Σ w·known) of the cells (pi, p0 …) of a row into num, den."""
+def _row_sums(vring, kring, weights, r, pi, p0, num, den):
+    """Eq. (11)'s sums (Σ w·values, Σ w·known) of the cells (pi, p0 …) of a row into num, den;
+    row k of the padded window is row k mod (2r + 1) of the rings."""
     fw = num.size
+    span = 2 * r + 1
     if r == 1:
+        a, b, c = (pi - 1) % 3, pi % 3, (pi + 1) % 3
         _taps3_row(
-            num, den, values[pi - 1, p0 - 1 : p0 + fw + 1], values[pi, p0 - 1 : p0 + fw + 1],
-            values[pi + 1, p0 - 1 : p0 + fw + 1], known[pi - 1, p0 - 1 : p0 + fw + 1],
-            known[pi, p0 - 1 : p0 + fw + 1], known[pi + 1, p0 - 1 : p0 + fw + 1], weights,
+            num, den, vring[a, p0 - 1 : p0 + fw + 1], vring[b, p0 - 1 : p0 + fw + 1],
+            vring[c, p0 - 1 : p0 + fw + 1], kring[a, p0 - 1 : p0 + fw + 1],
+            kring[b, p0 - 1 : p0 + fw + 1], kring[c, p0 - 1 : p0 + fw + 1], weights,
         )  # fmt: skip
         return
-    span = 2 * r + 1
     num[:] = 0.0
     den[:] = 0.0
     for ti in range(span):
+        row = (pi + ti - r) % span
         for tj in range(span):
             c0 = p0 + tj - r
             _tap_row(
-                num, den, values[pi + ti - r, c0 : c0 + fw], known[pi + ti - r, c0 : c0 + fw],
+                num, den, vring[row, c0 : c0 + fw], kring[row, c0 : c0 + fw],
                 weights[ti * span + tj],
             )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _ring_sums(vring, sring, weights, r, pi, pj):
+    """(Σ w·values·seen, Σ w·seen) over the (2r+1)² window around (pi, pj) from the rings, the
+    taps in row-major order: `scipy.ndimage.correlate`'s sums in its order."""
+    span = 2 * r + 1
+    num = 0.0
+    den = 0.0
+    for ti in range(span):
+        row = (pi + ti - r) % span
+        for tj in range(span):
+            wt = weights[ti * span + tj]
+            q = sring[row, pj + tj - r]
+            num += vring[row, pj + tj - r] * q * wt
+            den += q * wt
+    return num, den
+
+
+@njit(cache=True)
+def _prep_row(heights, hits, values, known, seen, mode, quantum, min_hits, inside, j0, j1):
+    """One row of what eq. (11) and (12) read: `values` the heights (paper: quantised × quantum)
+    and 0 where unknown, `known` a finite height, `seen` at least `min_hits` hits in the columns
+    [j0, j1) of an `inside` row (False elsewhere)."""
+    for j in range(values.size):
+        h = heights[j]
+        k = math.isfinite(h)
+        known[j] = k
+        if mode == 1:
+            v = math.floor(h / quantum + _QUANTISE_EPS) * quantum
+        else:
+            v = h
+        values[j] = v if k else 0.0
+        seen[j] = inside and j0 <= j < j1 and hits[j] >= min_hits
 
 
 @njit(cache=True, error_model="numpy")
@@ -823,9 +836,7 @@ def _step_row(a0, a1, a2, b0, b1, b2, ok, out, mode, quantum):
 
 
 @njit(cache=True, error_model="numpy")
-def dense_terrain(
-    heights, values, known, seen, radius, pad, weights, least, total, mode, quantum, refill
-):  # fmt: skip
+def dense_terrain(heights, hits, min_hits, radius, pad, weights, least, total, mode, quantum, refill):  # fmt: skip
     """The dense layers `analysis.analyse` derives from the height map, in one pass over the
     rows: the smoothed heights (eq. 11: `smooth` of the heights, normalised, or the paper's) and
     the gradient (eq. 12: `gradient` of `fill_gaps(seen heights, smooth(seen heights))`, or of
@@ -837,14 +848,12 @@ def dense_terrain(
     ----------
     heights : (H + 2·pad + 2·radius, W + 2·pad + 2·radius) float64 — the heights (m, NaN
         unknown) around the (H, W) window, as `analyse` reads them (`HeightMap.to_layers` of the
-        window grown by `pad`, plus the smoothing radius).
-    values : same shape, float64 — what eq. (11) sums: the heights (paper: the quantised heights
-        × quantum), 0 where unknown.
-    known : same shape, bool — a finite height (a hit cell).
-    seen : same shape, bool — a cell eq. (12) sees (at least min_hits hits); with `refill`,
-        only inside the window grown by `pad` (the reference smooths the seen heights on that
-        array, beyond it unknown) and the holes are filled from the seen cells alone (min_hits
-        > 1); without, from the smoothed layer's sums.
+        window grown by `pad`, plus the smoothing radius). What eq. (11) sums are the heights
+        (paper: the quantised heights × quantum), 0 where unknown.
+    hits : same shape, int — points per cell; a cell eq. (12) sees has at least `min_hits`.
+        With `refill` (min_hits > 1, metric) only the cells inside the window grown by `pad` are
+        seen (the reference smooths the seen heights on that array, beyond it unknown), and the
+        holes are filled from the seen cells alone; without, from the smoothed layer's sums.
     radius, weights (row-major (2R+1)²), least (= min_weight · total), total : eq. (11).
     pad : int — the margin `analyse` computes the gradient in (2). mode : 0 metric, 1 paper.
 
@@ -855,38 +864,51 @@ def dense_terrain(
     `scipy.ndimage.correlate`'s order, x·1 and x·0 exact).
     """
     r = radius
-    h_all, w_all = values.shape
-    off = r + pad  # the window's first row/column in `values`
+    span = 2 * r + 1
+    h_all, w_all = heights.shape
+    off = r + pad  # the window's first row/column in `heights`
     hh, ww = h_all - 2 * off, w_all - 2 * off
     fh, fw = hh + 2, ww + 2  # the window and the ring around it (eq. 12's 3×3 reads it)
     smoothed = np.empty((hh, ww))
     gradient = np.empty((hh, ww))
-    # row by row over the window and its ring: eq. (11)'s sums, the smoothed layer, the heights
-    # eq. (12) sees (what its 3×3 max and min read: three rows kept), eq. (12) a row behind
+    # rings of the 2r + 1 rows the sums read (row k of `heights` in ring row k mod span)
+    vring = np.zeros((span, w_all))
+    kring = np.zeros((span, w_all), np.bool_)
+    sring = np.zeros((span, w_all), np.bool_)
+    # three rows of what eq. (12)'s 3×3 max and min read
     num = np.empty(fw)
     den = np.empty(fw)
     hi = np.empty((3, fw))
     lo = np.empty((3, fw))
     ok = np.empty((3, fw), np.bool_)
-    for i in range(fh):
-        pi = off - 1 + i
-        _row_sums(values, known, weights, r, pi, off - 1, num, den)
+    # with `refill`, the reference's seen array ends `radius` short of the padded window
+    j0, j1 = (r, w_all - r) if refill else (0, w_all)
+    for k in range(off - 1 - r, off + fh - 1 + r):
+        q = k % span
+        _prep_row(heights[k], hits[k], vring[q], kring[q], sring[q], mode, quantum, min_hits,
+                  not refill or r <= k < h_all - r, j0, j1)  # fmt: skip
+        pi = k - r  # the row whose sums the ring now holds
+        i = pi - (off - 1)
+        if i < 0:
+            continue
+        _row_sums(vring, kring, weights, r, pi, off - 1, num, den)
+        b = pi % span
         if 1 <= i <= hh:
-            _smoothed_row(num[1 : ww + 1], den[1 : ww + 1], known[pi, off : off + ww],
+            _smoothed_row(num[1 : ww + 1], den[1 : ww + 1], kring[b, off : off + ww],
                           smoothed[i - 1], mode, least, total)  # fmt: skip
         # the heights eq. (12) sees: the seen heights, the holes filled by smooth(seen heights)
         # (at min_hits = 1 the smoothed layer's sums themselves; paper: unfilled)
-        b = i % 3
-        sr = seen[pi, off - 1 : off - 1 + fw]
+        sr = sring[b, off - 1 : off - 1 + fw]
         if refill:  # the holes' sums over the seen cells alone
             for j in range(fw):
                 if not sr[j] and den[j] > 0:
-                    num[j], den[j] = _sums(values, seen, weights, r, pi, off - 1 + j)
-        _filled_row(num, den, heights[pi, off - 1 : off - 1 + fw], sr, hi[b], lo[b], ok[b],
+                    num[j], den[j] = _ring_sums(vring, sring, weights, r, pi, off - 1 + j)
+        c = i % 3
+        _filled_row(num, den, heights[pi, off - 1 : off - 1 + fw], sr, hi[c], lo[c], ok[c],
                     mode, least, quantum)  # fmt: skip
         if i >= 2:  # eq. (12) on the row before
-            _step_row(hi[(i - 2) % 3], hi[(i - 1) % 3], hi[b], lo[(i - 2) % 3],
-                      lo[(i - 1) % 3], lo[b], ok[(i - 1) % 3], gradient[i - 2], mode, quantum)  # fmt: skip
+            _step_row(hi[(i - 2) % 3], hi[(i - 1) % 3], hi[c], lo[(i - 2) % 3],
+                      lo[(i - 1) % 3], lo[c], ok[(i - 1) % 3], gradient[i - 2], mode, quantum)  # fmt: skip
     return smoothed, gradient
 
 
@@ -924,9 +946,10 @@ def compile_all() -> float:
             np.empty((2 * beams, 3), np.int64), np.zeros(size, np.uint8), np.empty(4, np.int64),
             np.zeros(4, np.int64),
         )  # fmt: skip
-    heights, cells = np.zeros((7, 7)), np.ones((7, 7), bool)
+    heights, hits = np.zeros((7, 7)), np.ones((7, 7), np.int32)
     for mode in (0, 1):
-        dense_terrain(heights, heights, cells, cells, 1, 2, weights, 1.2, 9.0, mode, 0.02, True)
+        dense_terrain(heights, hits, 1, 1, 2, weights, 1.2, 9.0, mode, 0.02, False)
+    dense_terrain(heights, hits, 2, 1, 2, weights, 1.2, 9.0, 0, 0.02, True)
     return time.perf_counter() - start
 
 

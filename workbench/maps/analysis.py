@@ -11,7 +11,7 @@ import numpy as np
 
 from workbench.maps import memory as eq13
 from workbench.maps.gradient import TerrainMode, _check_mode, gradient, is_obstacle
-from workbench.maps.heightmap import HeightMap, quantise
+from workbench.maps.heightmap import HeightMap
 from workbench.maps.layers import MapLayers
 from workbench.maps.memory import ObstacleMemory
 from workbench.maps.segmentation import segment_obstacles
@@ -172,17 +172,10 @@ def _dense_layers(
     hits_padded = grid.dense("hits", m0 - e, m1 + e, n0 - e, n1 + e)
     weights = gaussian_kernel(radius, k)
     total = weights.sum()
-    known = np.isfinite(padded)
-    q = height_map.quantum
-    values = np.where(known, quantise(padded, q) * q if mode == "paper" else padded, 0.0)
-    seen = hits_padded >= min_hits
     refill = min_hits > 1 and mode != "paper"
-    if refill:  # the reference smooths the seen heights on the window grown by `pad`
-        seen[:radius], seen[-radius:] = False, False
-        seen[:, :radius], seen[:, -radius:] = False, False
     smoothed, g = _kernels.dense_terrain(
-        padded, values, known, seen, radius, pad, np.ascontiguousarray(weights.ravel()),
-        min_weight * total, total, 1 if mode == "paper" else 0, q, refill,
+        padded, hits_padded, min_hits, radius, pad, np.ascontiguousarray(weights.ravel()),
+        min_weight * total, total, 1 if mode == "paper" else 0, height_map.quantum, refill,
     )  # fmt: skip
     crop = np.s_[e : padded.shape[0] - e, e : padded.shape[1] - e]
     hits = hits_padded[crop]
