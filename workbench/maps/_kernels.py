@@ -44,6 +44,7 @@ __all__ = [
     "AGGREGATES",
     "KIN_FIELDS",
     "compile_all",
+    "dense_field",
     "dense_terrain",
     "deskew_points",
     "enabled",
@@ -835,58 +836,127 @@ def _step_row(a0, a1, a2, b0, b1, b2, ok, out, mode, quantum):
         out[j] = step if ok[j + 1] else np.nan
 
 
+@njit(cache=True)
+def _row_slots(keys, slots, tm, tn0, out):
+    """The slots of tiles (tm, tn0 …) of a tile row (−1: absent) into `out`."""
+    for q in range(out.size):
+        out[q] = _find(keys, slots, _tile_key(tm, tn0 + q))
+
+
+@njit(cache=True)
+def _pool_row(pool, fill, row_slots, bits, size, m, n0, out):
+    """Cells (m, n0 …) of a pool field along a row into `out` (`fill` where the tile is absent;
+    `row_slots` the slots of the tile row from tile n0 >> bits on)."""
+    t = np.int64(1) << bits
+    tmask = t - 1
+    lm = (m & tmask) << bits
+    tn0 = n0 >> bits
+    j = 0
+    w = out.size
+    while j < w:
+        n = n0 + j
+        seg = min(w - j, t - (n & tmask))
+        s = row_slots[(n >> bits) - tn0]
+        if s < 0:
+            for q in range(seg):
+                out[j + q] = fill
+        else:
+            base = s * size + lm + (n & tmask)
+            for q in range(seg):
+                out[j + q] = pool[base + q]
+        j += seg
+
+
+@njit(cache=True)
+def dense_field(pool, fill, keys, slots, bits, m0, n0, out):
+    """`TileGrid.dense` of one field: cells [m0, m0 + H) × [n0, n0 + W) of `pool` (a TileGrid
+    field, `keys`/`slots` its directory) into `out` (H, W), `fill` where there is no tile."""
+    size = np.int64(1) << (2 * bits)
+    h, w = out.shape
+    tn0 = n0 >> bits
+    row_slots = np.empty(((n0 + w - 1) >> bits) - tn0 + 1, np.int64)
+    tm = np.int64(-1)
+    for i in range(h):
+        m = m0 + i
+        if i == 0 or (m >> bits) != tm:
+            tm = m >> bits
+            _row_slots(keys, slots, tm, tn0, row_slots)
+        _pool_row(pool, fill, row_slots, bits, size, m, n0, out[i])
+
+
 @njit(cache=True, error_model="numpy")
-def dense_terrain(heights, hits, min_hits, radius, pad, weights, least, total, mode, quantum, refill):  # fmt: skip
-    """The dense layers `analysis.analyse` derives from the height map, in one pass over the
-    rows: the smoothed heights (eq. 11: `smooth` of the heights, normalised, or the paper's) and
-    the gradient (eq. 12: `gradient` of `fill_gaps(seen heights, smooth(seen heights))`, or of
-    the quantised seen heights), the second smoothing only at the holes near a hit cell, where it
-    is read. Each row's sums are taken tap by tap over the whole row (vectorised), and eq. (12)
-    follows a row behind from three rows of what its 3×3 reads: no full-size temporaries.
+def dense_terrain(
+    height_pool, hits_pool, keys, slots, bits, m0, n0, min_hits, radius, pad, weights, least,
+    total, mode, quantum, refill, height, hits, unknown, smoothed, gradient,
+):  # fmt: skip
+    """The dense layers `analysis.analyse` derives from the height map over the window of cells
+    [m0, m0 + H) × [n0, n0 + W), in one pass over the rows, read straight from the tiles: the
+    heights, hits and unknown cells (`HeightMap.to_layers`), the smoothed heights (eq. 11:
+    `smooth` of the heights, normalised, or the paper's) and the gradient (eq. 12: `gradient` of
+    `fill_gaps(seen heights, smooth(seen heights))`, or of the quantised seen heights, computed
+    `pad` cells beyond the window as `analyse` does), the second smoothing only at the holes near
+    a hit cell, where it is read. Each row's sums are taken tap by tap over the whole row
+    (vectorised), and eq. (12) follows a row behind from three rows of what its 3×3 reads: no
+    full-size temporaries.
 
     Parameters
     ----------
-    heights : (H + 2·pad + 2·radius, W + 2·pad + 2·radius) float64 — the heights (m, NaN
-        unknown) around the (H, W) window, as `analyse` reads them (`HeightMap.to_layers` of the
-        window grown by `pad`, plus the smoothing radius). What eq. (11) sums are the heights
-        (paper: the quantised heights × quantum), 0 where unknown.
-    hits : same shape, int — points per cell; a cell eq. (12) sees has at least `min_hits`.
-        With `refill` (min_hits > 1, metric) only the cells inside the window grown by `pad` are
-        seen (the reference smooths the seen heights on that array, beyond it unknown), and the
-        holes are filled from the seen cells alone; without, from the smoothed layer's sums.
+    height_pool, hits_pool : the height map's pools (`TileGrid.data`); keys, slots, bits : its
+        directory and tile bits. What eq. (11) sums are the heights (paper: the quantised
+        heights × quantum), 0 where unknown; a cell eq. (12) sees has at least `min_hits`
+        points. With `refill` (min_hits > 1, metric) only the cells inside the window grown by
+        `pad` are seen (the reference smooths the seen heights on that array, beyond it
+        unknown), and the holes are filled from the seen cells alone; without, from the
+        smoothed layer's sums.
     radius, weights (row-major (2R+1)²), least (= min_weight · total), total : eq. (11).
-    pad : int — the margin `analyse` computes the gradient in (2). mode : 0 metric, 1 paper.
-
-    Returns
-    -------
-    smoothed, gradient : (H, W) float64 — the window's `height_smoothed` and `gradient` layers;
-    the same numbers as the reference, bit for bit (the sums taken in
-    `scipy.ndimage.correlate`'s order, x·1 and x·0 exact).
+    pad : int ≥ 1 — the margin `analyse` computes the gradient in (2). mode : 0 metric, 1 paper.
+    height, hits, unknown, smoothed, gradient : (H, W) float64, int32, bool, float64, float64 —
+        written: the window's `height`, `hits`, `unknown`, `height_smoothed` and `gradient`
+        layers; the same numbers as the reference, bit for bit (the sums taken in
+        `scipy.ndimage.correlate`'s order, x·1 and x·0 exact).
     """
     r = radius
     span = 2 * r + 1
-    h_all, w_all = heights.shape
-    off = r + pad  # the window's first row/column in `heights`
-    hh, ww = h_all - 2 * off, w_all - 2 * off
+    size = np.int64(1) << (2 * bits)
+    hh, ww = height.shape
+    off = r + pad  # the window's first row/column in the padded box the reference reads
+    h_all, w_all = hh + 2 * off, ww + 2 * off
+    ma, na = m0 - off, n0 - off  # the padded box's first cell
     fh, fw = hh + 2, ww + 2  # the window and the ring around it (eq. 12's 3×3 reads it)
-    smoothed = np.empty((hh, ww))
-    gradient = np.empty((hh, ww))
-    # rings of the 2r + 1 rows the sums read (row k of `heights` in ring row k mod span)
+    # rings of the 2r + 1 rows the sums read (row k of the box in ring row k mod span)
+    hring = np.empty((span, w_all))
     vring = np.zeros((span, w_all))
     kring = np.zeros((span, w_all), np.bool_)
     sring = np.zeros((span, w_all), np.bool_)
+    hit_row = np.empty(w_all, np.int32)
+    tn0 = na >> bits
+    row_slots = np.empty(((na + w_all - 1) >> bits) - tn0 + 1, np.int64)
+    tm = np.int64(-1)
     # three rows of what eq. (12)'s 3×3 max and min read
     num = np.empty(fw)
     den = np.empty(fw)
     hi = np.empty((3, fw))
     lo = np.empty((3, fw))
     ok = np.empty((3, fw), np.bool_)
-    # with `refill`, the reference's seen array ends `radius` short of the padded window
+    # with `refill`, the reference's seen array ends `radius` short of the padded box
     j0, j1 = (r, w_all - r) if refill else (0, w_all)
     for k in range(off - 1 - r, off + fh - 1 + r):
         q = k % span
-        _prep_row(heights[k], hits[k], vring[q], kring[q], sring[q], mode, quantum, min_hits,
+        m = ma + k
+        if k == off - 1 - r or (m >> bits) != tm:
+            tm = m >> bits
+            _row_slots(keys, slots, tm, tn0, row_slots)
+        _pool_row(height_pool, np.nan, row_slots, bits, size, m, na, hring[q])
+        _pool_row(hits_pool, 0, row_slots, bits, size, m, na, hit_row)
+        _prep_row(hring[q], hit_row, vring[q], kring[q], sring[q], mode, quantum, min_hits,
                   not refill or r <= k < h_all - r, j0, j1)  # fmt: skip
+        if off <= k < off + hh:
+            i = k - off
+            height[i] = hring[q, off : off + ww]
+            for j in range(ww):
+                c = hit_row[off + j]
+                hits[i, j] = c
+                unknown[i, j] = c == 0
         pi = k - r  # the row whose sums the ring now holds
         i = pi - (off - 1)
         if i < 0:
@@ -903,13 +973,12 @@ def dense_terrain(heights, hits, min_hits, radius, pad, weights, least, total, m
             for j in range(fw):
                 if not sr[j] and den[j] > 0:
                     num[j], den[j] = _ring_sums(vring, sring, weights, r, pi, off - 1 + j)
-        c = i % 3
-        _filled_row(num, den, heights[pi, off - 1 : off - 1 + fw], sr, hi[c], lo[c], ok[c],
+        c3 = i % 3
+        _filled_row(num, den, hring[b, off - 1 : off - 1 + fw], sr, hi[c3], lo[c3], ok[c3],
                     mode, least, quantum)  # fmt: skip
         if i >= 2:  # eq. (12) on the row before
-            _step_row(hi[(i - 2) % 3], hi[(i - 1) % 3], hi[c], lo[(i - 2) % 3],
-                      lo[(i - 1) % 3], lo[c], ok[(i - 1) % 3], gradient[i - 2], mode, quantum)  # fmt: skip
-    return smoothed, gradient
+            _step_row(hi[(i - 2) % 3], hi[(i - 1) % 3], hi[c3], lo[(i - 2) % 3],
+                      lo[(i - 1) % 3], lo[c3], ok[(i - 1) % 3], gradient[i - 2], mode, quantum)  # fmt: skip
 
 
 def compile_all() -> float:
@@ -946,10 +1015,17 @@ def compile_all() -> float:
             np.empty((2 * beams, 3), np.int64), np.zeros(size, np.uint8), np.empty(4, np.int64),
             np.zeros(4, np.int64),
         )  # fmt: skip
-    heights, hits = np.zeros((7, 7)), np.ones((7, 7), np.int32)
-    for mode in (0, 1):
-        dense_terrain(heights, hits, 1, 1, 2, weights, 1.2, 9.0, mode, 0.02, False)
-    dense_terrain(heights, hits, 2, 1, 2, weights, 1.2, 9.0, 0, 0.02, True)
+    pool_h, pool_k = np.zeros(size), np.ones(size, np.int32)
+    outs = (np.empty((2, 2)), np.empty((2, 2), np.int32), np.empty((2, 2), np.bool_),
+            np.empty((2, 2)), np.empty((2, 2)))  # fmt: skip
+    for mode, min_hits in ((0, 1), (1, 1), (0, 2)):
+        dense_terrain(
+            pool_h, pool_k, hm_keys, slots, 2, 0, 0, min_hits, 1, 2, weights, 1.2, 9.0, mode,
+            0.02, min_hits > 1, *outs,
+        )  # fmt: skip
+    dense_field(pool_h, np.nan, hm_keys, slots, 2, 0, 0, outs[0])
+    dense_field(pool_k, 0, hm_keys, slots, 2, 0, 0, outs[1])
+    dense_field(np.zeros(size, np.int8), -1, hm_keys, slots, 2, 0, 0, np.empty((2, 2), np.int8))
     return time.perf_counter() - start
 
 

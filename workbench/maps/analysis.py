@@ -96,7 +96,16 @@ def analyse(
         kernels = kernels_enabled()
     if kernels:
         layers = _dense_layers(
-            height_map, (m0, m1, n0, n1), pad, mode, radius, k, min_weight, min_hits, max_cells
+            height_map,
+            (m0, m1, n0, n1),
+            pad,
+            mode,
+            radius,
+            k,
+            min_weight,
+            min_hits,
+            max_cells,
+            memory,
         )
         meta = {
             "aggregate": height_map.aggregate,
@@ -150,9 +159,11 @@ def _dense_layers(
     min_weight: float,
     min_hits: int,
     max_cells: int,
+    memory: ObstacleMemory | None,
 ) -> dict[str, np.ndarray]:
-    """height, height_smoothed, hits, last_hit, unknown and gradient over `bounds` with the
-    compiled `dense_terrain` (what `to_layers` and the reference lines of `analyse` give)."""
+    """height, height_smoothed, hits, last_hit, unknown, gradient (and the memory) over `bounds`
+    with the compiled `dense_terrain` and `dense_field`, read straight from the tiles (what
+    `to_layers`, the reference lines of `analyse` and `ObstacleMemory.values` give)."""
     from workbench.maps import _kernels
 
     m0, m1, n0, n1 = bounds
@@ -167,26 +178,34 @@ def _dense_layers(
         )
         raise ValueError(msg)
     grid = height_map.grid
-    e = pad + radius
-    padded = grid.dense("height", m0 - e, m1 + e, n0 - e, n1 + e)
-    hits_padded = grid.dense("hits", m0 - e, m1 + e, n0 - e, n1 + e)
+    keys, slots = grid.directory()
+    shape = (m1 - m0, n1 - n0)
+    layers = {
+        "height": np.empty(shape),
+        "height_smoothed": np.empty(shape),
+        "hits": np.empty(shape, np.int32),
+        "last_hit": np.empty(shape),
+        "unknown": np.empty(shape, bool),
+        "gradient": np.empty(shape),
+    }
     weights = gaussian_kernel(radius, k)
     total = weights.sum()
-    refill = min_hits > 1 and mode != "paper"
-    smoothed, g = _kernels.dense_terrain(
-        padded, hits_padded, min_hits, radius, pad, np.ascontiguousarray(weights.ravel()),
-        min_weight * total, total, 1 if mode == "paper" else 0, height_map.quantum, refill,
+    _kernels.dense_terrain(
+        grid.data["height"], grid.data["hits"], keys, slots, grid.bits, m0, n0, min_hits,
+        radius, pad, np.ascontiguousarray(weights.ravel()), min_weight * total, total,
+        1 if mode == "paper" else 0, height_map.quantum, min_hits > 1 and mode != "paper",
+        layers["height"], layers["hits"], layers["unknown"], layers["height_smoothed"],
+        layers["gradient"],
     )  # fmt: skip
-    crop = np.s_[e : padded.shape[0] - e, e : padded.shape[1] - e]
-    hits = hits_padded[crop]
-    return {
-        "height": padded[crop],
-        "height_smoothed": smoothed,
-        "hits": hits,
-        "last_hit": grid.dense("last_hit", m0, m1, n0, n1),
-        "unknown": hits == 0,
-        "gradient": g,
-    }
+    _kernels.dense_field(grid.data["last_hit"], np.nan, keys, slots, grid.bits, m0, n0,
+                         layers["last_hit"])  # fmt: skip
+    if memory is not None:
+        mem = memory.grid
+        layers["memory"] = np.empty(shape, np.int8)
+        mem_keys, mem_slots = mem.directory()
+        _kernels.dense_field(mem.data["memory"], eq13.UNKNOWN, mem_keys, mem_slots, mem.bits,
+                             m0, n0, layers["memory"])  # fmt: skip
+    return layers
 
 
 def _finish(
@@ -207,7 +226,8 @@ def _finish(
     """The memory layer and the obstacle list over the dense layers of `bounds`."""
     m0, m1, n0, n1 = bounds
     if memory is not None:
-        layers["memory"] = memory.values((m0, m1, n0, n1))
+        if "memory" not in layers:  # (the compiled path reads it with the other layers)
+            layers["memory"] = memory.values((m0, m1, n0, n1))
     else:
         obst = is_obstacle(layers["gradient"], threshold, mode=mode, quantum=height_map.quantum)
         once = eq13.step(np.full(obst.shape, eq13.UNKNOWN), obst, increment=increment, cap=cap)
