@@ -3,12 +3,14 @@ reference it replaced, with the tolerance its docstring states and no decision c
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
 
 import numpy as np
 import pytest
 
+from experiments.bench_maps import drive_block
 from tests.maps.synth import drive_log
 from workbench.geometry import Mount
 from workbench.maps import _kernels as kern
@@ -16,6 +18,7 @@ from workbench.maps.analysis import analyse
 from workbench.maps.config import GridConfig, MapConfig, SmoothingConfig, TerrainConfig
 from workbench.maps.deskew import deskewed_points
 from workbench.maps.heightmap import HeightMap
+from workbench.maps.memory import ObstacleMemory
 from workbench.maps.pipeline import MapPipeline, build_map
 from workbench.scan import ScanBlock
 
@@ -282,6 +285,62 @@ def test_dense_kernel_is_bit_identical_to_the_reference_analysis(mode, min_hits,
             assert got.layers[name].dtype == arr.dtype
             assert np.array_equal(got.layers[name], arr, equal_nan=True), name
         assert got.meta == want.meta and got.obstacles == want.obstacles
+    # with a streaming memory (its layer read from the tiles on the compiled path)
+    memory = ObstacleMemory(tile=16)
+    keys = hm.grid.keys(*hm.cell_of(xyz[:5000, 0], xyz[:5000, 1]))
+    memory.observe_keys(np.unique(keys), np.arange(np.unique(keys).size) % 3 == 0)
+    for bounds in (None, (-40, 10, 5, 90)):
+        want = analyse(hm, bounds, mode=mode, radius=radius, memory=memory, kernels=False)
+        got = analyse(hm, bounds, mode=mode, radius=radius, memory=memory, kernels=True)
+        assert (want.layers["memory"] >= 1).any()
+        for name, arr in want.layers.items():
+            assert np.array_equal(got.layers[name], arr, equal_nan=True), name
+        assert got.obstacles == want.obstacles
+
+
+def _digest(layers) -> str:
+    """sha256 of every layer (floats rounded to 1e-9: a libm may differ in the last bit) and of
+    the obstacles' cells."""
+    h = hashlib.sha256()
+    for name, arr in layers.layers.items():
+        h.update(name.encode())
+        a = np.round(arr, 9) if arr.dtype.kind == "f" else arr
+        h.update(np.ascontiguousarray(a).tobytes())
+    for ob in layers.obstacles:
+        key = (ob["id"], ob["kind"], ob["cells"], ob["cell_bbox"], ob["memory"], ob["hits"])
+        h.update(repr(key).encode())
+    return h.hexdigest()[:16]
+
+
+#: the maps of seeded drives as the compiled path built them before its kernels were tuned
+#: (issue 14; the same digests as the numpy reference's layers rounded to 1e-9): a change of
+#: speed must not change a map
+KNOWN_MAPS = {
+    "straight-daf": "2944c7b6ba6a60cf",
+    "loop-daf": "9fed12e1da330e72",
+    "boxes-default": "f8deb4e7a2b98423",
+    "boxes-paper": "9499f8c031e84cb7",
+    "boxes-mean": "749c7d2fa5405cd4",
+    "boxes-min-hits-3-radius-2": "694ec1adc6297807",
+    "moving-daf": "b6dd104760cf78d0",
+}
+
+
+@pytest.mark.parametrize("name", list(KNOWN_MAPS))
+def test_compiled_maps_of_seeded_drives_are_the_known_maps(log, name):
+    daf = [{"method": "daf", "sigma": 0.02, "v_target": 1.0, "v_robot": 0.25}]
+    block, config, filters = {
+        "straight-daf": (drive_block(300, seed=1), None, daf),
+        "loop-daf": (drive_block(400, loop_radius=3.0, seed=2), None, daf),
+        "boxes-default": (log, CONFIGS["default"], "none"),
+        "boxes-paper": (log, CONFIGS["paper"], "none"),
+        "boxes-mean": (log, CONFIGS["mean"], "none"),
+        "boxes-min-hits-3-radius-2": (log, CONFIGS["min-hits-3-radius-2"], "none"),
+        "moving-daf": (_moving(log, seed=5), None, daf),
+    }[name]
+    pipe = MapPipeline(None, config, filters, kernels=True)
+    pipe.push(block)
+    assert _digest(pipe.finish()) == KNOWN_MAPS[name]
 
 
 def test_dense_kernel_refuses_huge_windows_as_the_reference():
