@@ -248,21 +248,21 @@ def test_map_window_and_range_max_options(tmp_path, capsys):
 def test_a_pose_beyond_the_grids_reach_drops_its_points_not_the_map():
     a = drive_log(n_scans=120, boxes=[BOX])
     b = drive_log(n_scans=30, start=(1e8, 0.0), t0=float(a.t[-1]) + 3600.0)  # 100,000 km
-    # the reference path drops and counts such points; the compiled one stops with a clear error
-    with pytest.raises(ValueError, match="beyond"):
-        fast = MapPipeline(None, None, "none", kernels=True)
-        fast.push(ScanBlock.concat([a, b]))
-        fast.finish()
-    pipe = MapPipeline(None, None, "none", kernels=False)
-    pipe.push(ScanBlock.concat([a, b]))
-    layers = pipe.finish()
-    assert pipe.stats.dropped_reach > 0
-    # the drive's map survives (its last beams, deskewed toward the broken pose, are smeared
-    # over a line of small regions), and every mapped point is in a region
-    obstacles = [ob for r in layers.all_regions() for ob in r.obstacles]
-    assert any(ob["max_height"] > 0.1 and ob["centroid"][0] < 2 for ob in obstacles)
-    held = sum(int(r.layers["hits"].sum()) for r in layers.all_regions())
-    assert held == pipe.stats.points
+    # both paths drop and count such points (the compiled one in its kernel) and map the rest
+    stats = []
+    for kernels in (False, True):
+        pipe = MapPipeline(None, None, "none", kernels=kernels)
+        pipe.push(ScanBlock.concat([a, b]))
+        layers = pipe.finish()
+        assert pipe.stats.dropped_reach > 0
+        # the drive's map survives (its last beams, deskewed toward the broken pose, are
+        # smeared over a line of small regions), and every mapped point is in a region
+        obstacles = [ob for r in layers.all_regions() for ob in r.obstacles]
+        assert any(ob["max_height"] > 0.1 and ob["centroid"][0] < 2 for ob in obstacles)
+        held = sum(int(r.layers["hits"].sum()) for r in layers.all_regions())
+        assert held == pipe.stats.points
+        stats.append((pipe.stats.dropped_reach, pipe.stats.points, len(layers.all_regions())))
+    assert stats[0] == stats[1]
 
 
 # -- time gaps --------------------------------------------------------------------------------

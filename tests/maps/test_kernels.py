@@ -245,17 +245,37 @@ def test_ring_buffers_compact_and_grow(log):
     assert one._mapper.nbytes < 1_000_000
 
 
-def test_kernel_path_errors_match_the_reference():
+def test_kernel_path_drops_and_counts_points_beyond_reach_as_the_reference():
+    """A broken pose (1e9 m: beyond the grid's ±2,000 km) drops and counts its points on both
+    paths, and the map of the other scans is the same."""
     block = drive_log(n_scans=4)
     far = block.replace(pose=block.poses() + np.array([1e9, 0, 0, 0, 0, 0]))
-    pipe = MapPipeline(None, None, "none", kernels=False)  # drops and counts (bounded maps)
-    pipe.push(far)
-    pipe.finish()
-    assert pipe.stats.dropped_reach > 0 and pipe.stats.points == 0
-    pipe = MapPipeline(None, None, "none", kernels=True)  # stops with an error naming it
-    with pytest.raises(ValueError, match="beyond"):
+    for kernels in (False, True):
+        pipe = MapPipeline(None, None, "none", kernels=kernels)
         pipe.push(far)
         pipe.finish()
+        assert pipe.stats.dropped_reach == np.isfinite(far.ranges).sum()
+        assert pipe.stats.points == 0 and pipe.stats.ticks > 0
+    log = drive_log(n_scans=120, boxes=BOXES, walker=WALKER, noise=0.003, seed=4)
+    pose = log.poses().copy()
+    pose[50:53, 0] += 3e7  # three scans 30,000 km away (x only: beyond the reach in m)
+    pose[80, 1] -= 5e6  # one 5,000 km to the side
+    broken = log.replace(pose=pose)
+    runs = {}
+    for kernels in (False, True):
+        pipe = MapPipeline(None, None, "none", kernels=kernels)
+        infos = [pipe.push(broken.scans(slice(i, i + 10))) for i in range(0, 120, 10)]
+        runs[kernels] = (pipe, pipe.finish(), sum(i.dropped_reach for i in infos))
+    (ref, want, ref_pushed), (pipe, got, pushed) = runs[False], runs[True]
+    _assert_same_map(got, want)
+    assert pipe.stats.dropped_reach == ref.stats.dropped_reach > 0
+    assert pushed == ref_pushed  # counted by the same pushes
+    for key in ("scans_mapped", "ticks", "points", "cells_observed", "obstacle_cells"):
+        assert getattr(pipe.stats, key) == getattr(ref.stats, key), key
+
+
+def test_kernel_path_errors_match_the_reference():
+    block = drive_log(n_scans=4)
     for kernels in (False, True):
         pipe = MapPipeline(None, None, "none", kernels=kernels)
         pipe.push(block.scans(slice(0, 2)))

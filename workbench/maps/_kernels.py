@@ -226,19 +226,24 @@ def _find(keys, slots, key):
 
 @njit(cache=True)
 def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing):
-    """Tile keys the points fall in that either grid lacks (into `missing`); −1 for a cell beyond
-    the grids' reach, −2 when `missing` is full."""
+    """Tile keys the points fall in that either grid lacks (into `missing`), and the points
+    beyond the grids' reach (±`limit` cells: a broken pose), which are dropped (x set to NaN,
+    as `MapPipeline`'s reference path drops and counts them). Returns (the number of missing
+    tiles, −2 when `missing` is full; the points dropped)."""
     n_missing = 0
+    n_beyond = 0
     last = -1
     for i in range(k):
         x, y = pts[i, 0], pts[i, 1]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(pts[i, 2])):
             continue  # not mapped (as the reference drops rows with a NaN)
-        m = np.int64(math.floor((x - ax) / cell))
-        n = np.int64(math.floor((y - ay) / cell))
-        if m < -limit or m >= limit or n < -limit or n >= limit:
-            return -1
-        key = _tile_key(m >> bits, n >> bits)
+        fm = math.floor((x - ax) / cell)
+        fn = math.floor((y - ay) / cell)
+        if fm < -limit or fm >= limit or fn < -limit or fn >= limit:
+            pts[i, 0] = np.nan
+            n_beyond += 1
+            continue
+        key = _tile_key(np.int64(fm) >> bits, np.int64(fn) >> bits)
         if key == last:
             continue
         last = key
@@ -251,10 +256,10 @@ def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
                 break
         if not known:
             if n_missing == missing.size:
-                return -2
+                return -2, n_beyond
             missing[n_missing] = key
             n_missing += 1
-    return n_missing
+    return n_missing, n_beyond
 
 
 # -- eq. (12) at one cell ------------------------------------------------------------------------
@@ -514,13 +519,14 @@ def map_scans(
     pts, row_ptr, touched, mark, missing : scratch — (≥ readings, 4), (≥ b − a + 1,),
         (≥ readings, 3) int64, (≥ height.size / 8,) uint8 all zero (a bit per cell), (m,)
         int64.
-    counts : (4,) int64 — out, added to: points, ticks, cells observed, obstacle observations.
+    counts : (4,) or (5,) int64 — out, added to: points, ticks, cells observed, obstacle
+        observations (and points dropped beyond the grids' reach, ±2²⁰ tiles: a broken pose;
+        such points are never mapped, as on the reference path).
 
     Returns
     -------
     int — 0 when mapped; n > 0 when n tiles are missing (their keys in `missing[:n]`, nothing
-    changed: create them and call again); −1 for a point beyond the grids' reach, −2 when
-    `missing` is too small (nothing changed).
+    changed: create them and call again); −2 when `missing` is too small (nothing changed).
     """
     ax, ay, cell = fp[FP_AX], fp[FP_AY], fp[FP_CELL]
     quantum, gap, threshold, least = fp[FP_QUANTUM], fp[FP_GAP], fp[FP_THRESHOLD], fp[FP_LEAST]
@@ -535,7 +541,9 @@ def map_scans(
         ranges, kin, a, b, n_rows, ip[IP_DESKEW] != 0, cos_l, sin_l, beam_time, order,
         fp[FP_D0 : FP_D2 + 1], pts, row_ptr,
     )  # fmt: skip
-    n_missing = _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing)
+    n_missing, n_beyond = _missing_tiles(
+        pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
+    )
     if n_missing != 0:
         return n_missing
     p = 2 * radius + 3
@@ -672,6 +680,8 @@ def map_scans(
     counts[1] += n_ticks
     counts[2] += n_observed
     counts[3] += n_obstacles
+    if counts.size > 4:
+        counts[4] += n_beyond
     return 0
 
 

@@ -357,7 +357,11 @@ class MapPipeline:
         far, mapper.dropped_range = mapper.dropped_range, 0
         info.dropped_range += far
         self.stats.dropped_range += far
+        beyond = int(mapper.counts[4])  # points beyond the grid's reach, dropped by the kernel
         scans, (points, ticks, observed, obstacles) = mapper.map(final=final)
+        beyond = int(mapper.counts[4]) - beyond
+        info.dropped_reach += beyond
+        self.stats.dropped_reach += beyond
         if scans:
             self.height_map.n_points += points
             for target in (info, self.stats):

@@ -80,7 +80,8 @@ class TickMapper:
         self.kin = np.empty((0, len(kern.KIN_FIELDS)))
         self.ranges = np.empty((0, 0))
         self.clock = np.array([math.nan, 0.0, math.nan])
-        self.counts = np.zeros(4, np.int64)
+        # points, ticks, cells observed, obstacle observations, points beyond the grid's reach
+        self.counts = np.zeros(5, np.int64)
         self._missing = np.empty(64, np.int64)
         self._pts = np.empty((0, 4))
         self._touched = np.empty((0, 3), np.int64)
@@ -284,17 +285,8 @@ class TickMapper:
                 cells = self._missing[:status] << (2 * hm.grid.bits)
                 hm.grid.index(cells, create=True)
                 mem.grid.index(cells, create=True)
-            elif status == -2:
+            else:  # -2 (points beyond the grid's reach are dropped and counted in counts[4])
                 self._missing = np.empty(4 * self._missing.size, np.int64)
-            else:  # beyond the grid's reach: the TileGrid's own error
-                k = int(self._row_ptr[b - a])
-                m, n = hm.cell_of(self._pts[:k, 0], self._pts[:k, 1])
-                hm.grid.keys(m, n)
-                msg = (
-                    "a point beyond the grid's reach (a broken pose): the compiled path stops; "
-                    "WORKBENCH_MAPS_KERNELS=0 (the reference path) drops and counts such points"
-                )
-                raise ValueError(msg)
         t0 = float(self.clock[0])
         if t0 == t0:  # started
             mem.t0 = t0
