@@ -228,8 +228,10 @@ def _find(keys, slots, key):
 def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing):
     """Tile keys the points fall in that either grid lacks (into `missing`), and the points
     beyond the grids' reach (±`limit` cells: a broken pose), which are dropped (x set to NaN,
-    as `MapPipeline`'s reference path drops and counts them). Returns (the number of missing
-    tiles, −2 when `missing` is full; the points dropped)."""
+    as `MapPipeline`'s reference path drops and counts them). The x, y of every other point
+    with a finite x, y, z become its cell (m, n) of eq. (7), as floats (exact: |m|, |n| <
+    2²⁶). Returns (the number of missing tiles, −2 when `missing` is full; the points
+    dropped)."""
     n_missing = 0
     n_beyond = 0
     last = -1
@@ -243,6 +245,8 @@ def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
             pts[i, 0] = np.nan
             n_beyond += 1
             continue
+        pts[i, 0] = fm
+        pts[i, 1] = fn
         key = _tile_key(np.int64(fm) >> bits, np.int64(fn) >> bits)
         if key == last:
             continue
@@ -586,8 +590,8 @@ def map_scans(
                 math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(t)
             ):
                 continue
-            m = np.int64(math.floor((x - ax) / cell))
-            n = np.int64(math.floor((y - ay) / cell))
+            m = np.int64(x)  # the cell, from `_missing_tiles`
+            n = np.int64(y)
             key = _tile_key(m >> bits, n >> bits)
             if key != last_key:
                 last_key = key
