@@ -318,6 +318,20 @@ def test_dense_kernel_is_bit_identical_to_the_reference_analysis(mode, min_hits,
         assert got.obstacles == want.obstacles
 
 
+def test_tile_extents_kernel_equals_the_height_maps(log):
+    for tile in (8, 64):
+        pipe = MapPipeline(None, MapConfig(grid=GridConfig(tile=tile)), "none", kernels=True)
+        pipe.push(log)
+        grid = pipe.height_map.grid
+        grid.index(grid.keys([500], [-500]), create=True)  # a tile without hits
+        want = pipe.height_map.tile_extents()
+        got = kern.tile_extents(grid.data["hits"], *grid.directory(), grid.bits)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+        assert pipe.height_map.regions(extents=got) == pipe.height_map.regions()
+    empty = HeightMap().grid
+    assert kern.tile_extents(empty.data["hits"], *empty.directory(), empty.bits).shape == (0, 6)
+
+
 def _digest(layers) -> str:
     """sha256 of every layer (floats rounded to 1e-9: a libm may differ in the last bit) and of
     the obstacles' cells."""

@@ -49,6 +49,7 @@ __all__ = [
     "deskew_points",
     "enabled",
     "map_scans",
+    "tile_extents",
 ]
 
 #: the per-scan kinematics row of the pipeline's ring buffer: (C, 10) float64
@@ -995,6 +996,52 @@ def dense_terrain(
                       lo[(i - 1) % 3], lo[c3], ok[(i - 1) % 3], gradient[i - 2], mode, quantum)  # fmt: skip
 
 
+@njit(cache=True)
+def tile_extents(hits, keys, slots, bits):
+    """`HeightMap.tile_extents` from the hits pool and the directory: (k, 6) int64 — for every
+    tile holding a hit cell, (tm, tn, m0, m1, n0, n1), the tight cell range of its hit cells;
+    rows in tile-creation (slot) order."""
+    n_tiles = keys.size
+    t = np.int64(1) << bits
+    size = t * t
+    key_of = np.empty(n_tiles, np.int64)
+    for i in range(n_tiles):
+        key_of[slots[i]] = keys[i]
+    out = np.empty((n_tiles, 6), np.int64)
+    k = 0
+    for s in range(n_tiles):
+        base = s * size
+        r0, r1, c0, c1 = t, np.int64(-1), t, np.int64(-1)
+        for i in range(t):
+            row = base + i * t
+            first = np.int64(-1)
+            for j in range(t):
+                if hits[row + j] > 0:
+                    first = j
+                    break
+            if first < 0:
+                continue
+            last = first
+            for j in range(t - 1, first, -1):
+                if hits[row + j] > 0:
+                    last = j
+                    break
+            r0 = min(r0, i)
+            r1 = i
+            c0 = min(c0, first)
+            c1 = max(c1, last)
+        if r1 < 0:
+            continue
+        key = key_of[s]
+        tm = (key >> _TILE_BITS_AXIS) - _TILE_OFFSET
+        tn = (key & _TILE_MASK_AXIS) - _TILE_OFFSET
+        out[k, 0], out[k, 1] = tm, tn
+        out[k, 2], out[k, 3] = tm * t + r0, tm * t + r1 + 1
+        out[k, 4], out[k, 5] = tn * t + c0, tn * t + c1 + 1
+        k += 1
+    return out[:k].copy()
+
+
 def compile_all() -> float:
     """Compile (or load from the on-disk cache) every kernel on tiny inputs; returns seconds."""
     start = time.perf_counter()
@@ -1038,6 +1085,7 @@ def compile_all() -> float:
             0.02, min_hits > 1, *outs,
         )  # fmt: skip
     dense_field(pool_h, np.nan, hm_keys, slots, 2, 0, 0, outs[0])
+    tile_extents(pool_k, hm_keys, slots, 2)
     dense_field(pool_k, 0, hm_keys, slots, 2, 0, 0, outs[1])
     dense_field(np.zeros(size, np.int8), -1, hm_keys, slots, 2, 0, 0, np.empty((2, 2), np.int8))
     return time.perf_counter() - start

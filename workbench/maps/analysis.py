@@ -74,8 +74,19 @@ def analyse(
         "max_cells": max_cells,
         "min_hits": min_hits,
     }
+    if kernels is None:
+        from workbench.maps._switch import kernels_enabled
+
+        kernels = kernels_enabled()
+    kwargs["kernels"] = kernels
     if bounds is None:
-        regions = height_map.regions() or [(0, 0, 0, 0)]
+        extents = None
+        if kernels:
+            from workbench.maps import _kernels
+
+            grid = height_map.grid
+            extents = _kernels.tile_extents(grid.data["hits"], *grid.directory(), grid.bits)
+        regions = height_map.regions(extents=extents) or [(0, 0, 0, 0)]
         parts = [analyse(height_map, b, **kwargs) for b in regions]  # type: ignore[arg-type]
         first_id = 0
         for part in parts:
@@ -90,10 +101,6 @@ def analyse(
     m0, m1, n0, n1 = (int(v) for v in bounds)
     pad = 2
     min_hits = height_map.min_hits if min_hits is None else int(min_hits)
-    if kernels is None:
-        from workbench.maps._switch import kernels_enabled
-
-        kernels = kernels_enabled()
     if kernels:
         layers = _dense_layers(
             height_map,

@@ -364,13 +364,16 @@ class HeightMap:
             int(ext[:, 5].max()),
         )
 
-    def regions(self, **kwargs: Any) -> list[tuple[int, int, int, int]]:
+    def regions(
+        self, *, extents: np.ndarray | None = None, **kwargs: Any
+    ) -> list[tuple[int, int, int, int]]:
         """The hit cells as disjoint regions (m0, m1, n0, n1), each the tight cell range of its
         hit cells, whose boxes are mostly full (`workbench.maps.tiles.partition_tiles`,
         `kwargs` its limits): one region, `bounds()`, for any map that fits in one box; several
         for patches far apart or a long diagonal drive. Largest first (most hit tiles; ties in
-        tile order)."""
-        ext = self.tile_extents()
+        tile order). `extents`: `tile_extents()` when the caller has it (the compiled
+        `_kernels.tile_extents`)."""
+        ext = self.tile_extents() if extents is None else extents
         if ext.shape[0] == 0:
             return []
         parts = partition_tiles(ext[:, 0], ext[:, 1], **kwargs)
