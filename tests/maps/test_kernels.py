@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from experiments.bench_maps import drive_block
 from tests.maps.synth import drive_log
@@ -316,6 +317,18 @@ def test_dense_kernel_is_bit_identical_to_the_reference_analysis(mode, min_hits,
         for name, arr in want.layers.items():
             assert np.array_equal(got.layers[name], arr, equal_nan=True), name
         assert got.obstacles == want.obstacles
+
+
+def test_tile_lookup_equals_searchsorted():
+    find = njit(lambda keys, slots, key: kern._find(keys, slots, key))
+    gen = np.random.default_rng(0)
+    for n in (0, 1, 2, 3, 7, 8, 9, 144, 1000):
+        keys = np.sort(gen.choice(5000, n, replace=False)).astype(np.int64)
+        slots = gen.permutation(n).astype(np.int64)
+        for key in [-1, 0, 4999, 5000, *keys[:50].tolist(), *gen.integers(0, 5000, 50).tolist()]:
+            i = int(np.searchsorted(keys, key))
+            want = int(slots[i]) if i < n and keys[i] == key else -1
+            assert find(keys, slots, np.int64(key)) == want, (n, key)
 
 
 def test_tile_extents_kernel_equals_the_height_maps(log):

@@ -212,16 +212,18 @@ def _tile_key(tm, tn):
 
 @njit(cache=True, inline="always")
 def _find(keys, slots, key):
-    """The slot of tile `key` in the sorted `keys` (TileGrid.directory), −1 if absent."""
-    lo, hi = 0, keys.size
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if keys[mid] < key:
-            lo = mid + 1
-        else:
-            hi = mid
-    if lo < keys.size and keys[lo] == key:
-        return slots[lo]
+    """The slot of tile `key` in the sorted `keys` (TileGrid.directory), −1 if absent. A
+    branch-free binary search (its steps depend on the size only: no mispredicted branches)."""
+    n = keys.size
+    if n == 0:
+        return -1
+    base = 0
+    while n > 1:
+        half = n >> 1
+        base = base + half if keys[base + half - 1] < key else base
+        n -= half
+    if keys[base] == key:
+        return slots[base]
     return -1
 
 
@@ -355,6 +357,64 @@ def _flat(height, hits, centre, stride, min_hits, half, threshold):
 
 
 @njit(cache=True, inline="always")
+def _flat_row5(height, hits, f, c, min_hits, bound):
+    """`_flat`'s test of the five cells f … f + 4 of a row (straight-line code: a loop here is
+    vectorised with gathers, slow on some CPUs)."""
+    s = (hits[f] >= min_hits) & (abs(height[f] - c) > bound)
+    s |= (hits[f + 1] >= min_hits) & (abs(height[f + 1] - c) > bound)
+    s |= (hits[f + 2] >= min_hits) & (abs(height[f + 2] - c) > bound)
+    s |= (hits[f + 3] >= min_hits) & (abs(height[f + 3] - c) > bound)
+    s |= (hits[f + 4] >= min_hits) & (abs(height[f + 4] - c) > bound)
+    return s
+
+
+@njit(cache=True, inline="always")
+def _flat5(height, hits, centre, stride, min_hits, threshold):
+    """`_flat` of the 5 × 5 patch (radius 1), unrolled."""
+    c = height[centre]
+    bound = threshold - _FLAT_MARGIN
+    top = centre - 2 * stride - 2
+    steep = _flat_row5(height, hits, top, c, min_hits, bound)
+    steep |= _flat_row5(height, hits, top + stride, c, min_hits, bound)
+    steep |= _flat_row5(height, hits, top + 2 * stride, c, min_hits, bound)
+    steep |= _flat_row5(height, hits, top + 3 * stride, c, min_hits, bound)
+    steep |= _flat_row5(height, hits, top + 4 * stride, c, min_hits, bound)
+    return not steep
+
+
+@njit(cache=True, inline="always")
+def _flat_across(height, hits, keys, slots, m, n, slot, bits, size, min_hits, half, threshold):
+    """`_flat` of the patch around cell (m, n) when it crosses tiles (P = 2·half + 1 ≤ the tile
+    side: at most 2 × 2 tiles, each looked up once), from the pools; a cell of an absent tile
+    is unknown."""
+    t = np.int64(1) << bits
+    tmask = t - 1
+    tmc, tnc = m >> bits, n >> bits
+    tm0, tm1 = (m - half) >> bits, (m + half) >> bits
+    tn0, tn1 = (n - half) >> bits, (n + half) >> bits
+    s00 = slot if tm0 == tmc and tn0 == tnc else _find(keys, slots, _tile_key(tm0, tn0))
+    s01 = slot if tm0 == tmc and tn1 == tnc else _find(keys, slots, _tile_key(tm0, tn1))
+    s10 = slot if tm1 == tmc and tn0 == tnc else _find(keys, slots, _tile_key(tm1, tn0))
+    s11 = slot if tm1 == tmc and tn1 == tnc else _find(keys, slots, _tile_key(tm1, tn1))
+    c = height[slot * size + ((m & tmask) << bits) + (n & tmask)]
+    bound = threshold - _FLAT_MARGIN
+    for i in range(2 * half + 1):
+        mm = m + i - half
+        low = (mm >> bits) == tm0
+        sa = s00 if low else s10
+        sb = s01 if low else s11
+        row = (mm & tmask) << bits
+        for j in range(2 * half + 1):
+            nn = n + j - half
+            sl = sa if (nn >> bits) == tn0 else sb
+            if sl >= 0:
+                f = sl * size + row + (nn & tmask)
+                if hits[f] >= min_hits and abs(height[f] - c) > bound:
+                    return False
+    return True
+
+
+@njit(cache=True, inline="always")
 def _step_metric(height, hits, centre, stride, min_hits, radius, weights, least):
     """`gradient_at` (metric) at index `centre` (a known cell; rows `stride` apart): max |A −
     centre| over the 3 × 3, the holes filled by `fill_gaps_at` (eq. 11 normalised over the
@@ -411,7 +471,11 @@ def _decide_at(height, hits, centre, stride, min_hits, radius, mode, weights, le
                threshold):  # fmt: skip
     """`is_obstacle` of `gradient_at` at index `centre` of a patch (rows `stride` apart)."""
     if mode == 0:
-        if _flat(height, hits, centre, stride, min_hits, radius + 1, threshold):
+        if radius == 1:
+            easy = _flat5(height, hits, centre, stride, min_hits, threshold)
+        else:
+            easy = _flat(height, hits, centre, stride, min_hits, radius + 1, threshold)
+        if easy:
             return False
         g = _step_metric(height, hits, centre, stride, min_hits, radius, weights, least)
         return g > threshold
@@ -470,6 +534,108 @@ def _forget(mem, mem_keys, mem_slots, bits, size, m_c, n_c, window, steps):
 
 
 # -- the tick loop: eq. (7), (12), (13) ------------------------------------------------------------
+
+
+@njit(cache=True)
+def _add_tick(pts, p0, p1, perm, ordered, height, hits, last_hit, zsum, vcount, hm_keys,
+              hm_slots, bits, aggregate, gap, mark, touched):  # fmt: skip
+    """Eq. (7): the points p0 … p1 of one tick (cells from `_missing_tiles`) into the height
+    map, in time order (`perm` unless `ordered`); every cell the tick touches once into
+    `touched` (pool index, m, n; `mark` a bit per cell, set). Returns (points, cells)."""
+    size = np.int64(1) << (2 * bits)
+    tmask = (np.int64(1) << bits) - 1
+    n_points = n_touched = 0
+    last_key, last_slot = np.int64(-1), np.int64(-1)
+    for ii in range(p1 - p0):
+        i = p0 + ii if ordered else perm[ii]
+        x, y, z, t = pts[i, 0], pts[i, 1], pts[i, 2], pts[i, 3]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(t)):
+            continue
+        m = np.int64(x)  # the cell, from `_missing_tiles`
+        n = np.int64(y)
+        key = _tile_key(m >> bits, n >> bits)
+        if key != last_key:
+            last_key = key
+            last_slot = _find(hm_keys, hm_slots, key)
+        flat = last_slot * size + ((m & tmask) << bits) + (n & tmask)
+        h = hits[flat]
+        if aggregate == 2:
+            height[flat] = z
+        else:
+            new_visit = h == 0 or t - last_hit[flat] > gap
+            if aggregate == 0:
+                height[flat] = z if new_visit else max(height[flat], z)
+            else:
+                micro = np.int64(np.rint(z * _MEAN_SCALE))
+                if new_visit:
+                    zsum[flat] = micro
+                    vcount[flat] = 1
+                else:
+                    zsum[flat] += micro
+                    vcount[flat] += 1
+                height[flat] = zsum[flat] / (vcount[flat] * _MEAN_SCALE)
+        hits[flat] = h + 1
+        if not t <= last_hit[flat]:  # fmax: NaN (never hit) or later
+            last_hit[flat] = t
+        bit = np.uint8(1) << np.uint8(flat & 7)
+        if mark[flat >> 3] & bit == 0:
+            mark[flat >> 3] |= bit
+            touched[n_touched, 0] = flat
+            touched[n_touched, 1] = m
+            touched[n_touched, 2] = n
+            n_touched += 1
+        n_points += 1
+    return n_points, n_touched
+
+
+@njit(cache=True, inline="always")
+def _mem_index(mem_keys, mem_slots, m, n, flat, bits):
+    """The memory pool's index of cell (m, n) (pool index `flat` in the height map)."""
+    size = np.int64(1) << (2 * bits)
+    return _find(mem_keys, mem_slots, _tile_key(m >> bits, n >> bits)) * size + (flat & (size - 1))
+
+
+@njit(cache=True)
+def _observe_flat(touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem, mem_keys,
+                  mem_slots, bits, min_hits, radius, mode, threshold):  # fmt: skip
+    """The first pass of eq. (12) and (13) over the cells a tick touched (`mark` cleared): the
+    seen cells that `_flat` decides are free (memory 0; metric mode); the other seen cells are
+    moved to the front of `touched`. Returns (those cells, the cells observed)."""
+    size = np.int64(1) << (2 * bits)
+    t = np.int64(1) << bits
+    tmask = t - 1
+    half = radius + 1
+    last_mkey, last_mslot = np.int64(-1), np.int64(-1)
+    n_hard = n_observed = 0
+    for q in range(n_touched):
+        flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
+        mark[flat >> 3] = 0  # (every cell of the byte was touched this tick, or is clear)
+        if hits[flat] < min_hits:
+            continue
+        lm, ln = m & tmask, n & tmask
+        inside = lm >= half and lm + half <= tmask and ln >= half and ln + half <= tmask
+        easy = False
+        if mode == 0 and inside:
+            if radius == 1:  # the default, unrolled
+                easy = _flat5(height, hits, flat, t, min_hits, threshold)
+            else:
+                easy = _flat(height, hits, flat, t, min_hits, half, threshold)
+        elif mode == 0 and 2 * half + 1 <= t:
+            easy = _flat_across(
+                height, hits, hm_keys, hm_slots, m, n, flat >> (2 * bits), bits, size, min_hits,
+                half, threshold,
+            )  # fmt: skip
+        if not easy:
+            touched[n_hard, 0], touched[n_hard, 1], touched[n_hard, 2] = flat, m, n
+            n_hard += 1
+            continue
+        key = _tile_key(m >> bits, n >> bits)
+        if key != last_mkey:
+            last_mkey = key
+            last_mslot = _find(mem_keys, mem_slots, key)
+        mem[last_mslot * size + (flat & (size - 1))] = 0
+        n_observed += 1
+    return n_hard, n_observed
 
 
 @njit(cache=True)
@@ -540,7 +706,6 @@ def map_scans(
     increment, cap, radius = ip[IP_INCREMENT], ip[IP_CAP], ip[IP_RADIUS]
     window = ip[IP_FORGET_WINDOW]
     size = np.int64(1) << (2 * bits)
-    tmask = (np.int64(1) << bits) - 1
     limit = np.int64(_TILE_OFFSET) << bits
     k = deskew_points(
         ranges, kin, a, b, n_rows, ip[IP_DESKEW] != 0, cos_l, sin_l, beam_time, order,
@@ -582,78 +747,19 @@ def map_scans(
         perm = (
             np.empty(0, np.int64) if ordered else p0 + np.argsort(pts[p0:p1, 3], kind="mergesort")
         )
-        n_touched = 0
-        last_key, last_slot = np.int64(-1), np.int64(-1)
-        for ii in range(p1 - p0):
-            i = p0 + ii if ordered else perm[ii]
-            x, y, z, t = pts[i, 0], pts[i, 1], pts[i, 2], pts[i, 3]
-            if not (
-                math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(t)
-            ):
-                continue
-            m = np.int64(x)  # the cell, from `_missing_tiles`
-            n = np.int64(y)
-            key = _tile_key(m >> bits, n >> bits)
-            if key != last_key:
-                last_key = key
-                last_slot = _find(hm_keys, hm_slots, key)
-            flat = last_slot * size + ((m & tmask) << bits) + (n & tmask)
-            h = hits[flat]
-            if aggregate == 2:
-                height[flat] = z
-            else:
-                new_visit = h == 0 or t - last_hit[flat] > gap
-                if aggregate == 0:
-                    height[flat] = z if new_visit else max(height[flat], z)
-                else:
-                    micro = np.int64(np.rint(z * _MEAN_SCALE))
-                    if new_visit:
-                        zsum[flat] = micro
-                        vcount[flat] = 1
-                    else:
-                        zsum[flat] += micro
-                        vcount[flat] += 1
-                    height[flat] = zsum[flat] / (vcount[flat] * _MEAN_SCALE)
-            hits[flat] = h + 1
-            if not t <= last_hit[flat]:  # fmax: NaN (never hit) or later
-                last_hit[flat] = t
-            bit = np.uint8(1) << np.uint8(flat & 7)
-            if mark[flat >> 3] & bit == 0:
-                mark[flat >> 3] |= bit
-                touched[n_touched, 0] = flat
-                touched[n_touched, 1] = m
-                touched[n_touched, 2] = n
-                n_touched += 1
-            n_points += 1
+        n_added, n_touched = _add_tick(
+            pts, p0, p1, perm, ordered, height, hits, last_hit, zsum, vcount, hm_keys, hm_slots,
+            bits, aggregate, gap, mark, touched,
+        )  # fmt: skip
+        n_points += n_added
         # eq. (12) and (13) at every cell the tick touched, on the map after the tick: first
         # the flat cells inside their tiles (`_flat`, most cells), then the others (`_decide`);
         # the decisions read only the height map, so their order does not matter
-        half = radius + 1
-        last_mkey, last_mslot = np.int64(-1), np.int64(-1)
-        n_hard = 0
-        for q in range(n_touched):
-            flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
-            mark[flat >> 3] = 0  # (every cell of the byte was touched this tick, or is clear)
-            if hits[flat] < min_hits:
-                continue
-            lm, ln = m & tmask, n & tmask
-            inside = lm >= half and lm + half <= tmask and ln >= half and ln + half <= tmask
-            easy = False
-            if mode == 0 and inside:
-                if radius == 1:  # the default, with constant loop bounds (unrolled)
-                    easy = _flat(height, hits, flat, tmask + 1, min_hits, 2, threshold)
-                else:
-                    easy = _flat(height, hits, flat, tmask + 1, min_hits, half, threshold)
-            if not easy:
-                touched[n_hard, 0], touched[n_hard, 1], touched[n_hard, 2] = flat, m, n
-                n_hard += 1
-                continue
-            key = _tile_key(m >> bits, n >> bits)
-            if key != last_mkey:
-                last_mkey = key
-                last_mslot = _find(mem_keys, mem_slots, key)
-            mem[last_mslot * size + (flat & (size - 1))] = 0
-            n_observed += 1
+        n_hard, n_free = _observe_flat(
+            touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem, mem_keys, mem_slots,
+            bits, min_hits, radius, mode, threshold,
+        )  # fmt: skip
+        n_observed += n_free
         for q in range(n_hard):
             flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
             slot = flat >> (2 * bits)
@@ -667,11 +773,7 @@ def map_scans(
                     height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius,
                     ph, pk, mode, weights, least, quantum, threshold,
                 )  # fmt: skip
-            key = _tile_key(m >> bits, n >> bits)
-            if key != last_mkey:
-                last_mkey = key
-                last_mslot = _find(mem_keys, mem_slots, key)
-            mflat = last_mslot * size + (flat & (size - 1))
+            mflat = _mem_index(mem_keys, mem_slots, m, n, flat, bits)
             if obstacle:
                 mem[mflat] = min(max(mem[mflat], 0) + increment, cap)
                 n_obstacles += 1
