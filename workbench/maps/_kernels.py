@@ -277,7 +277,7 @@ def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
 # either, given the array, the centre's index and the row stride.
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _gather(height, hits, keys, slots, m, n, slot, bits, size, half, ph, pk):
     """The patch around cell (m, n) (P = 2·half + 1, row-major) into `ph` (heights) and `pk`
     (hits, 0 where the tile does not exist), for a patch that crosses tiles. The up to 2 × 2
@@ -466,7 +466,7 @@ def _step_paper(height, hits, centre, stride, min_hits, quantum):
     return g * quantum
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _decide_at(height, hits, centre, stride, min_hits, radius, mode, weights, least, quantum,
                threshold):  # fmt: skip
     """`is_obstacle` of `gradient_at` at index `centre` of a patch (rows `stride` apart)."""
@@ -483,14 +483,15 @@ def _decide_at(height, hits, centre, stride, min_hits, radius, mode, weights, le
     return np.rint(g / quantum) > threshold / quantum + 1e-9
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _decide(
     height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, ph, pk, mode,
     weights, least, quantum, threshold,
 ):  # fmt: skip
     """Eq. (12)'s obstacle test at cell (m, n) on the map as it stands (`is_obstacle` of
     `gradient_at`): from the pools when the patch lies inside the cell's tile, else from the
-    patch gathered into `ph`, `pk` ((P²,) float64, int64)."""
+    patch gathered into `ph`, `pk` ((P²,) float64, int32: as the pools). For the cells the
+    first pass (`_observe_first`) leaves: few, so a function of its own."""
     half = radius + 1
     t = np.int64(1) << bits
     lm, ln = m & (t - 1), n & (t - 1)
@@ -596,17 +597,19 @@ def _mem_index(mem_keys, mem_slots, m, n, flat, bits):
 
 
 @njit(cache=True)
-def _observe_flat(touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem, mem_keys,
-                  mem_slots, bits, min_hits, radius, mode, threshold):  # fmt: skip
+def _observe_first(touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem, mem_keys,
+                   mem_slots, bits, min_hits, radius, mode, threshold, quantum, increment,
+                   cap):  # fmt: skip
     """The first pass of eq. (12) and (13) over the cells a tick touched (`mark` cleared): the
-    seen cells that `_flat` decides are free (memory 0; metric mode); the other seen cells are
-    moved to the front of `touched`. Returns (those cells, the cells observed)."""
+    seen cells `_flat` decides are free (metric), and the paper's test at the seen cells inside
+    their tiles; the other seen cells are moved to the front of `touched` (for `_decide`).
+    Returns (those cells, cells observed, obstacle observations)."""
     size = np.int64(1) << (2 * bits)
     t = np.int64(1) << bits
     tmask = t - 1
     half = radius + 1
     last_mkey, last_mslot = np.int64(-1), np.int64(-1)
-    n_hard = n_observed = 0
+    n_hard = n_observed = n_obstacles = 0
     for q in range(n_touched):
         flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
         mark[flat >> 3] = 0  # (every cell of the byte was touched this tick, or is clear)
@@ -614,18 +617,24 @@ def _observe_flat(touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem
             continue
         lm, ln = m & tmask, n & tmask
         inside = lm >= half and lm + half <= tmask and ln >= half and ln + half <= tmask
-        easy = False
-        if mode == 0 and inside:
+        known = False  # decided here
+        obstacle = False
+        if mode == 1:
+            if inside:
+                g = _step_paper(height, hits, flat, t, min_hits, quantum)
+                obstacle = np.rint(g / quantum) > threshold / quantum + 1e-9
+                known = True
+        elif inside:
             if radius == 1:  # the default, unrolled
-                easy = _flat5(height, hits, flat, t, min_hits, threshold)
+                known = _flat5(height, hits, flat, t, min_hits, threshold)
             else:
-                easy = _flat(height, hits, flat, t, min_hits, half, threshold)
-        elif mode == 0 and 2 * half + 1 <= t:
-            easy = _flat_across(
+                known = _flat(height, hits, flat, t, min_hits, half, threshold)
+        elif 2 * half + 1 <= t:
+            known = _flat_across(
                 height, hits, hm_keys, hm_slots, m, n, flat >> (2 * bits), bits, size, min_hits,
                 half, threshold,
             )  # fmt: skip
-        if not easy:
+        if not known:
             touched[n_hard, 0], touched[n_hard, 1], touched[n_hard, 2] = flat, m, n
             n_hard += 1
             continue
@@ -633,9 +642,14 @@ def _observe_flat(touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem
         if key != last_mkey:
             last_mkey = key
             last_mslot = _find(mem_keys, mem_slots, key)
-        mem[last_mslot * size + (flat & (size - 1))] = 0
+        mflat = last_mslot * size + (flat & (size - 1))
+        if obstacle:
+            mem[mflat] = min(max(mem[mflat], 0) + increment, cap)
+            n_obstacles += 1
+        else:
+            mem[mflat] = 0
         n_observed += 1
-    return n_hard, n_observed
+    return n_hard, n_observed, n_obstacles
 
 
 @njit(cache=True)
@@ -718,7 +732,7 @@ def map_scans(
         return n_missing
     p = 2 * radius + 3
     ph = np.empty(p * p)
-    pk = np.empty(p * p, np.int64)
+    pk = np.empty(p * p, np.int32)
     n_points = n_ticks = n_observed = n_obstacles = 0
     r = a
     while r < b:
@@ -753,26 +767,21 @@ def map_scans(
         )  # fmt: skip
         n_points += n_added
         # eq. (12) and (13) at every cell the tick touched, on the map after the tick: first
-        # the flat cells inside their tiles (`_flat`, most cells), then the others (`_decide`);
-        # the decisions read only the height map, so their order does not matter
-        n_hard, n_free = _observe_flat(
+        # the flat cells (`_flat`, most cells) and the paper's inside their tiles, then the
+        # others (`_decide`); the decisions read only the height map: their order is free
+        n_hard, n_first, n_obst = _observe_first(
             touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem, mem_keys, mem_slots,
-            bits, min_hits, radius, mode, threshold,
+            bits, min_hits, radius, mode, threshold, quantum, increment, cap,
         )  # fmt: skip
-        n_observed += n_free
+        n_observed += n_first
+        n_obstacles += n_obst
         for q in range(n_hard):
             flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
             slot = flat >> (2 * bits)
-            if radius == 1:
-                obstacle = _decide(
-                    height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, 1, ph, pk,
-                    mode, weights, least, quantum, threshold,
-                )  # fmt: skip
-            else:
-                obstacle = _decide(
-                    height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius,
-                    ph, pk, mode, weights, least, quantum, threshold,
-                )  # fmt: skip
+            obstacle = _decide(
+                height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius, ph,
+                pk, mode, weights, least, quantum, threshold,
+            )  # fmt: skip
             mflat = _mem_index(mem_keys, mem_slots, m, n, flat, bits)
             if obstacle:
                 mem[mflat] = min(max(mem[mflat], 0) + increment, cap)
@@ -844,7 +853,7 @@ def _taps3_row(num, den, v0, v1, v2, k0, k1, k2, w):
         den[j] = d
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _row_sums(vring, kring, weights, r, pi, p0, num, den):
     """Eq. (11)'s sums (Σ w·values, Σ w·known) of the cells (pi, p0 …) of a row into num, den;
     row k of the padded window is row k mod (2r + 1) of the rings."""
@@ -858,8 +867,8 @@ def _row_sums(vring, kring, weights, r, pi, p0, num, den):
             kring[b, p0 - 1 : p0 + fw + 1], kring[c, p0 - 1 : p0 + fw + 1], weights,
         )  # fmt: skip
         return
-    num[:] = 0.0
-    den[:] = 0.0
+    num.fill(0.0)
+    den.fill(0.0)
     for ti in range(span):
         row = (pi + ti - r) % span
         for tj in range(span):
@@ -870,7 +879,7 @@ def _row_sums(vring, kring, weights, r, pi, p0, num, den):
             )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _ring_sums(vring, sring, weights, r, pi, pj):
     """(Σ w·values·seen, Σ w·seen) over the (2r+1)² window around (pi, pj) from the rings, the
     taps in row-major order: `scipy.ndimage.correlate`'s sums in its order."""
@@ -1069,8 +1078,8 @@ def dense_terrain(
                   not refill or r <= k < h_all - r, j0, j1)  # fmt: skip
         if off <= k < off + hh:
             i = k - off
-            height[i] = hring[q, off : off + ww]
             for j in range(ww):
+                height[i, j] = hring[q, off + j]
                 c = hit_row[off + j]
                 hits[i, j] = c
                 unknown[i, j] = c == 0
@@ -1188,7 +1197,6 @@ def compile_all() -> float:
         )  # fmt: skip
     dense_field(pool_h, np.nan, hm_keys, slots, 2, 0, 0, outs[0])
     tile_extents(pool_k, hm_keys, slots, 2)
-    dense_field(pool_k, 0, hm_keys, slots, 2, 0, 0, outs[1])
     dense_field(np.zeros(size, np.int8), -1, hm_keys, slots, 2, 0, 0, np.empty((2, 2), np.int8))
     return time.perf_counter() - start
 
