@@ -101,7 +101,7 @@ class TileGrid:
     at 64 cells of 3 cm). The tiles live in one pool per field (`data[name]`, flat, tile slot ×
     T² + local index) that doubles when full, so a batch of cells is read and written with one
     fancy-indexing operation whatever the number of tiles it touches; `slots` maps a tile key to
-    its slot.
+    its slot. A pool's spare capacity (beyond the tiles in use) is zero and costs no writes.
 
     Parameters
     ----------
@@ -186,16 +186,20 @@ class TileGrid:
         new = [int(k) for k in np.unique(tile_keys) if int(k) not in self.slots]
         if not new:
             return
-        need = len(self.slots) + len(new)
+        used = len(self.slots)
+        need = used + len(new)
         if need > self._capacity:
+            # zeroed pages of their own (untouched until a tile uses them: a pool's spare
+            # capacity costs no writes), the tiles in use copied
             cap = max(need, 2 * self._capacity, 4)
-            used = self._capacity * self.size
-            for name, (dt, fill) in self.fields.items():
-                grown = np.empty(cap * self.size, dt)  # each page written once
-                grown[:used] = self.data[name]
-                grown[used:] = fill
+            for name, (dt, _) in self.fields.items():
+                grown = np.zeros(cap * self.size, dt)
+                grown[: used * self.size] = self.data[name][: used * self.size]
                 self.data[name] = grown
             self._capacity = cap
+        for name, (_, fill) in self.fields.items():  # the new tiles, each page written once
+            if fill != 0:
+                self.data[name][used * self.size : need * self.size] = fill
         for k in new:
             self.slots[k] = len(self.slots)
         keys = np.fromiter(self.slots.keys(), np.int64, len(self.slots))
