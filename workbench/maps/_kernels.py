@@ -334,7 +334,7 @@ def _gather(height, hits, keys, slots, m, n, slot, bits, size, half, ph, pk):
 _FLAT_MARGIN = 1e-9
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _flat(height, hits, centre, stride, min_hits, half, threshold):
     """True when every cell of the patch (P = 2·half + 1) around index `centre` that holds at
     least `min_hits` points lies within threshold − `_FLAT_MARGIN` of the centre's height. Then
@@ -382,7 +382,7 @@ def _flat5(height, hits, centre, stride, min_hits, threshold):
     return not steep
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _flat_across(height, hits, keys, slots, m, n, slot, bits, size, min_hits, half, threshold):
     """`_flat` of the patch around cell (m, n) when it crosses tiles (P = 2·half + 1 ≤ the tile
     side: at most 2 × 2 tiles, each looked up once), from the pools; a cell of an absent tile
@@ -414,7 +414,7 @@ def _flat_across(height, hits, keys, slots, m, n, slot, bits, size, min_hits, ha
     return True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _step_metric(height, hits, centre, stride, min_hits, radius, weights, least):
     """`gradient_at` (metric) at index `centre` (a known cell; rows `stride` apart): max |A −
     centre| over the 3 × 3, the holes filled by `fill_gaps_at` (eq. 11 normalised over the
