@@ -13,11 +13,20 @@ kernel                      what it replaces (the reference)                 agr
                             replay`, `TileGrid.neighbour_index`,             decisions; heights
                             `gradient_at` and `ObstacleMemory.observe_keys`  within 1e-12 m
                             / `advance` (eq. 7, 12, 13), one tick at a time
-                            in time order
-`dense_terrain`             `analysis.analyse`'s dense part: `smooth`        bit for bit
-                            (eq. 11, both smoothings in one pass) and
-                            `gradient` (eq. 12)
+                            in time order; points beyond the grid's reach
+                            dropped and counted as `MapPipeline` does
+`dense_terrain`             `analysis.analyse`'s dense part from the tiles:  bit for bit
+                            `HeightMap.to_layers` (height, hits, unknown),
+                            `smooth` (eq. 11, both smoothings in one pass
+                            over the rows) and `gradient` (eq. 12)
+`dense_field`               `TileGrid.dense` of one field                    bit for bit
+`tile_extents`              `HeightMap.tile_extents`                         equal
 ==========================  ===============================================  =====================
+
+Eq. (12) in `map_scans` decides most cells without computing g: where every known cell of the
+patch lies within threshold − 1e-9 m of the centre (`_flat`), g cannot exceed the threshold
+(a gap-filled value is a weighted mean of known cells of the patch), so the cell is free — the
+same decision as g's, proven rather than computed; g is computed for the others.
 
 The tolerances come from the trigonometry (numba's libm and numpy's SIMD loops may differ in
 the last bit, and a constant pan interpolated between two equal values is not always the value
