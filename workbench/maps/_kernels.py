@@ -13,11 +13,20 @@ kernel                      what it replaces (the reference)                 agr
                             replay`, `TileGrid.neighbour_index`,             decisions; heights
                             `gradient_at` and `ObstacleMemory.observe_keys`  within 1e-12 m
                             / `advance` (eq. 7, 12, 13), one tick at a time
-                            in time order
-`dense_terrain`             `analysis.analyse`'s dense part: `smooth`        bit for bit
-                            (eq. 11, both smoothings in one pass) and
-                            `gradient` (eq. 12)
+                            in time order; points beyond the grid's reach
+                            dropped and counted as `MapPipeline` does
+`dense_terrain`             `analysis.analyse`'s dense part from the tiles:  bit for bit
+                            `HeightMap.to_layers` (height, hits, unknown),
+                            `smooth` (eq. 11, both smoothings in one pass
+                            over the rows) and `gradient` (eq. 12)
+`dense_field`               `TileGrid.dense` of one field                    bit for bit
+`tile_extents`              `HeightMap.tile_extents`                         equal
 ==========================  ===============================================  =====================
+
+Eq. (12) in `map_scans` decides most cells without computing g: where every known cell of the
+patch lies within threshold − 1e-9 m of the centre (`_flat`), g cannot exceed the threshold
+(a gap-filled value is a weighted mean of known cells of the patch), so the cell is free — the
+same decision as g's, proven rather than computed; g is computed for the others.
 
 The tolerances come from the trigonometry (numba's libm and numpy's SIMD loops may differ in
 the last bit, and a constant pan interpolated between two equal values is not always the value
@@ -44,10 +53,12 @@ __all__ = [
     "AGGREGATES",
     "KIN_FIELDS",
     "compile_all",
+    "dense_field",
     "dense_terrain",
     "deskew_points",
     "enabled",
     "map_scans",
+    "tile_extents",
 ]
 
 #: the per-scan kinematics row of the pipeline's ring buffer: (C, 10) float64
@@ -210,34 +221,45 @@ def _tile_key(tm, tn):
 
 @njit(cache=True, inline="always")
 def _find(keys, slots, key):
-    """The slot of tile `key` in the sorted `keys` (TileGrid.directory), −1 if absent."""
-    lo, hi = 0, keys.size
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if keys[mid] < key:
-            lo = mid + 1
-        else:
-            hi = mid
-    if lo < keys.size and keys[lo] == key:
-        return slots[lo]
+    """The slot of tile `key` in the sorted `keys` (TileGrid.directory), −1 if absent. A
+    branch-free binary search (its steps depend on the size only: no mispredicted branches)."""
+    n = keys.size
+    if n == 0:
+        return -1
+    base = 0
+    while n > 1:
+        half = n >> 1
+        base = base + half if keys[base + half - 1] < key else base
+        n -= half
+    if keys[base] == key:
+        return slots[base]
     return -1
 
 
 @njit(cache=True)
 def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing):
-    """Tile keys the points fall in that either grid lacks (into `missing`); −1 for a cell beyond
-    the grids' reach, −2 when `missing` is full."""
+    """Tile keys the points fall in that either grid lacks (into `missing`), and the points
+    beyond the grids' reach (±`limit` cells: a broken pose), which are dropped (x set to NaN,
+    as `MapPipeline`'s reference path drops and counts them). The x, y of every other point
+    with a finite x, y, z become its cell (m, n) of eq. (7), as floats (exact: |m|, |n| <
+    2²⁶). Returns (the number of missing tiles, −2 when `missing` is full; the points
+    dropped)."""
     n_missing = 0
+    n_beyond = 0
     last = -1
     for i in range(k):
         x, y = pts[i, 0], pts[i, 1]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(pts[i, 2])):
             continue  # not mapped (as the reference drops rows with a NaN)
-        m = np.int64(math.floor((x - ax) / cell))
-        n = np.int64(math.floor((y - ay) / cell))
-        if m < -limit or m >= limit or n < -limit or n >= limit:
-            return -1
-        key = _tile_key(m >> bits, n >> bits)
+        fm = math.floor((x - ax) / cell)
+        fn = math.floor((y - ay) / cell)
+        if fm < -limit or fm >= limit or fn < -limit or fn >= limit:
+            pts[i, 0] = np.nan
+            n_beyond += 1
+            continue
+        pts[i, 0] = fm
+        pts[i, 1] = fn
+        key = _tile_key(np.int64(fm) >> bits, np.int64(fn) >> bits)
         if key == last:
             continue
         last = key
@@ -250,36 +272,54 @@ def _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
                 break
         if not known:
             if n_missing == missing.size:
-                return -2
+                return -2, n_beyond
             missing[n_missing] = key
             n_missing += 1
-    return n_missing
+    return n_missing, n_beyond
 
 
 # -- eq. (12) at one cell ------------------------------------------------------------------------
+#
+# The (P, P) patch around a cell (P = 2·radius + 3: eq. 12's 3 × 3 and the smoothing window of
+# every hole in it) is read straight from the pools when it lies inside the cell's tile (most
+# cells), else gathered into a small buffer (`_gather`); the same functions then decide on
+# either, given the array, the centre's index and the row stride.
 
 
-@njit(cache=True, inline="always")
-def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known):
-    """The (P, P) surface around cell (m, n) (P = 2·radius + 3), row-major: `vals` the heights of
-    cells with at least `min_hits` points and 0 elsewhere, `known` 1.0 / 0.0. Inside one tile by
-    offsets, across tiles by lookups."""
-    half = radius + 1
+@njit(cache=True)
+def _gather(height, hits, keys, slots, m, n, slot, bits, size, half, ph, pk):
+    """The patch around cell (m, n) (P = 2·half + 1, row-major) into `ph` (heights) and `pk`
+    (hits, 0 where the tile does not exist), for a patch that crosses tiles. The up to 2 × 2
+    tiles it covers are looked up once (P ≤ tile side), cell by cell otherwise."""
     p = 2 * half + 1
     t = np.int64(1) << bits
     tmask = t - 1
-    lm, ln = m & tmask, n & tmask
-    if lm >= half and lm + half < t and ln >= half and ln + half < t:
-        base = slot * size + (lm - half) * t + (ln - half)
+    tmc, tnc = m >> bits, n >> bits
+    if p <= t:
+        tm0, tm1 = (m - half) >> bits, (m + half) >> bits
+        tn0, tn1 = (n - half) >> bits, (n + half) >> bits
+        s00 = slot if tm0 == tmc and tn0 == tnc else _find(keys, slots, _tile_key(tm0, tn0))
+        s01 = slot if tm0 == tmc and tn1 == tnc else _find(keys, slots, _tile_key(tm0, tn1))
+        s10 = slot if tm1 == tmc and tn0 == tnc else _find(keys, slots, _tile_key(tm1, tn0))
+        s11 = slot if tm1 == tmc and tn1 == tnc else _find(keys, slots, _tile_key(tm1, tn1))
         for i in range(p):
-            row = base + i * t
+            mm = m + i - half
+            low = (mm >> bits) == tm0
+            sa, sb = (s00, s01) if low else (s10, s11)
+            row = (mm & tmask) << bits
             for j in range(p):
-                f = row + j
-                ok = hits[f] >= min_hits
-                vals[i * p + j] = height[f] if ok else 0.0
-                known[i * p + j] = 1.0 if ok else 0.0
+                nn = n + j - half
+                sl = sa if (nn >> bits) == tn0 else sb
+                q = i * p + j
+                if sl >= 0:
+                    f = sl * size + row + (nn & tmask)
+                    ph[q] = height[f]
+                    pk[q] = hits[f]
+                else:
+                    ph[q] = np.nan
+                    pk[q] = 0
         return
-    last_key, last_slot = _tile_key(m >> bits, n >> bits), slot
+    last_key, last_slot = _tile_key(tmc, tnc), slot
     for i in range(p):
         mm = m + i - half
         for j in range(p):
@@ -288,75 +328,192 @@ def _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, 
             if key != last_key:
                 last_key = key
                 last_slot = _find(keys, slots, key)
-            ok = False
-            f = 0
+            q = i * p + j
             if last_slot >= 0:
                 f = last_slot * size + ((mm & tmask) << bits) + (nn & tmask)
-                ok = hits[f] >= min_hits
-            vals[i * p + j] = height[f] if ok else 0.0
-            known[i * p + j] = 1.0 if ok else 0.0
+                ph[q] = height[f]
+                pk[q] = hits[f]
+            else:
+                ph[q] = np.nan
+                pk[q] = 0
+
+
+#: `_flat`'s margin below the threshold (m): far above the rounding of a weighted mean of
+#: heights (a few ulps: 1e-15 m at 1 km), far below any height step that matters
+_FLAT_MARGIN = 1e-9
+
+
+@njit(cache=True)
+def _flat(height, hits, centre, stride, min_hits, half, threshold):
+    """True when every cell of the patch (P = 2·half + 1) around index `centre` that holds at
+    least `min_hits` points lies within threshold − `_FLAT_MARGIN` of the centre's height. Then
+    eq. (12)'s metric step there is at most the threshold — not an obstacle — whatever the holes
+    hold: a hole's value is a weighted mean of known cells of the patch (within their range up
+    to a rounding far below the margin), and a hole without enough weight is skipped. Decides
+    the flat cells (most of any map) without the gap-filling sums, branch-free; `_step_metric`
+    decides the rest."""
+    c = height[centre]
+    bound = threshold - _FLAT_MARGIN
+    p = 2 * half + 1
+    top = centre - half * stride - half
+    steep = False
+    for i in range(p):
+        row = top + i * stride
+        for j in range(p):
+            f = row + j
+            steep |= (hits[f] >= min_hits) & (abs(height[f] - c) > bound)
+    return not steep
 
 
 @njit(cache=True, inline="always")
-def _step_metric(vals, known, radius, weights, least):
-    """`gradient_at` (metric) of one patch: max |A − centre| over the 3×3, the holes filled by
-    `fill_gaps_at` (eq. 11 normalised over the known cells; the known weight summed tap by tap as
-    there, the weighted heights in tap order where the reference uses a matrix product)."""
-    p = 2 * radius + 3
-    centre = vals[(radius + 1) * p + radius + 1]
+def _flat_row5(height, hits, f, c, min_hits, bound):
+    """`_flat`'s test of the five cells f … f + 4 of a row (straight-line code: a loop here is
+    vectorised with gathers, slow on some CPUs)."""
+    s = (hits[f] >= min_hits) & (abs(height[f] - c) > bound)
+    s |= (hits[f + 1] >= min_hits) & (abs(height[f + 1] - c) > bound)
+    s |= (hits[f + 2] >= min_hits) & (abs(height[f + 2] - c) > bound)
+    s |= (hits[f + 3] >= min_hits) & (abs(height[f + 3] - c) > bound)
+    s |= (hits[f + 4] >= min_hits) & (abs(height[f + 4] - c) > bound)
+    return s
+
+
+@njit(cache=True, inline="always")
+def _flat5(height, hits, centre, stride, min_hits, threshold):
+    """`_flat` of the 5 × 5 patch (radius 1), unrolled."""
+    c = height[centre]
+    bound = threshold - _FLAT_MARGIN
+    top = centre - 2 * stride - 2
+    steep = _flat_row5(height, hits, top, c, min_hits, bound)
+    steep |= _flat_row5(height, hits, top + stride, c, min_hits, bound)
+    steep |= _flat_row5(height, hits, top + 2 * stride, c, min_hits, bound)
+    steep |= _flat_row5(height, hits, top + 3 * stride, c, min_hits, bound)
+    steep |= _flat_row5(height, hits, top + 4 * stride, c, min_hits, bound)
+    return not steep
+
+
+@njit(cache=True)
+def _flat_across(height, hits, keys, slots, m, n, slot, bits, size, min_hits, half, threshold):
+    """`_flat` of the patch around cell (m, n) when it crosses tiles (P = 2·half + 1 ≤ the tile
+    side: at most 2 × 2 tiles, each looked up once), from the pools; a cell of an absent tile
+    is unknown."""
+    t = np.int64(1) << bits
+    tmask = t - 1
+    tmc, tnc = m >> bits, n >> bits
+    tm0, tm1 = (m - half) >> bits, (m + half) >> bits
+    tn0, tn1 = (n - half) >> bits, (n + half) >> bits
+    s00 = slot if tm0 == tmc and tn0 == tnc else _find(keys, slots, _tile_key(tm0, tn0))
+    s01 = slot if tm0 == tmc and tn1 == tnc else _find(keys, slots, _tile_key(tm0, tn1))
+    s10 = slot if tm1 == tmc and tn0 == tnc else _find(keys, slots, _tile_key(tm1, tn0))
+    s11 = slot if tm1 == tmc and tn1 == tnc else _find(keys, slots, _tile_key(tm1, tn1))
+    c = height[slot * size + ((m & tmask) << bits) + (n & tmask)]
+    bound = threshold - _FLAT_MARGIN
+    for i in range(2 * half + 1):
+        mm = m + i - half
+        low = (mm >> bits) == tm0
+        sa = s00 if low else s10
+        sb = s01 if low else s11
+        row = (mm & tmask) << bits
+        for j in range(2 * half + 1):
+            nn = n + j - half
+            sl = sa if (nn >> bits) == tn0 else sb
+            if sl >= 0:
+                f = sl * size + row + (nn & tmask)
+                if hits[f] >= min_hits and abs(height[f] - c) > bound:
+                    return False
+    return True
+
+
+@njit(cache=True)
+def _step_metric(height, hits, centre, stride, min_hits, radius, weights, least):
+    """`gradient_at` (metric) at index `centre` (a known cell; rows `stride` apart): max |A −
+    centre| over the 3 × 3, the holes filled by `fill_gaps_at` (eq. 11 normalised over the
+    known cells, the known weight summed tap by tap as there, the weighted heights in tap order
+    where the reference uses a matrix product). A hole's sums skip its unknown taps, which add
+    +0.0 in the reference (x + 0.0 = x: the sums start at +0.0 and never become −0.0): the same
+    numbers, bit for bit."""
+    c = height[centre]
     g = 0.0
     span = 2 * radius + 1
     for qa in range(3):
         for qb in range(3):
-            q = (radius + qa) * p + radius + qb
-            if known[q] != 0.0:
-                v = vals[q]
+            q = centre + (qa - 1) * stride + (qb - 1)
+            if hits[q] >= min_hits:
+                v = height[q]
             else:
                 num = 0.0
                 den = 0.0
+                top = q - radius * stride - radius
                 for ti in range(span):
-                    row = (qa + ti) * p + qb
+                    row = top + ti * stride
                     for tj in range(span):
-                        wt = weights[ti * span + tj]
-                        num += wt * vals[row + tj]
-                        den += wt * known[row + tj]
+                        f = row + tj
+                        if hits[f] >= min_hits:
+                            wt = weights[ti * span + tj]
+                            num += wt * height[f]
+                            den += wt * 1.0
                 if not (den >= least and den > 0):
                     continue
                 v = num / den
-            d = abs(v - centre)
+            d = abs(v - c)
             if d > g:
                 g = d
     return g
 
 
 @njit(cache=True, inline="always")
-def _step_paper(vals, known, radius, quantum):
-    """`gradient_at` (paper) of one patch: quantised heights, unknown = 0, in metres."""
-    p = 2 * radius + 3
-    ac = math.floor(vals[(radius + 1) * p + radius + 1] / quantum + _QUANTISE_EPS)
+def _step_paper(height, hits, centre, stride, min_hits, quantum):
+    """`gradient_at` (paper) at index `centre`: quantised heights, unknown = 0, in metres."""
+    ac = math.floor(height[centre] / quantum + _QUANTISE_EPS)
     g = 0.0
     for qa in range(3):
         for qb in range(3):
-            q = (radius + qa) * p + radius + qb
-            a = math.floor(vals[q] / quantum + _QUANTISE_EPS) if known[q] != 0.0 else 0.0
+            q = centre + (qa - 1) * stride + (qb - 1)
+            a = math.floor(height[q] / quantum + _QUANTISE_EPS) if hits[q] >= min_hits else 0.0
             d = abs(a - ac)
             if d > g:
                 g = d
     return g * quantum
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
+def _decide_at(height, hits, centre, stride, min_hits, radius, mode, weights, least, quantum,
+               threshold):  # fmt: skip
+    """`is_obstacle` of `gradient_at` at index `centre` of a patch (rows `stride` apart)."""
+    if mode == 0:
+        if radius == 1:
+            easy = _flat5(height, hits, centre, stride, min_hits, threshold)
+        else:
+            easy = _flat(height, hits, centre, stride, min_hits, radius + 1, threshold)
+        if easy:
+            return False
+        g = _step_metric(height, hits, centre, stride, min_hits, radius, weights, least)
+        return g > threshold
+    g = _step_paper(height, hits, centre, stride, min_hits, quantum)
+    return np.rint(g / quantum) > threshold / quantum + 1e-9
+
+
+@njit(cache=True)
 def _decide(
-    height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known, mode,
+    height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, ph, pk, mode,
     weights, least, quantum, threshold,
 ):  # fmt: skip
     """Eq. (12)'s obstacle test at cell (m, n) on the map as it stands (`is_obstacle` of
-    `gradient_at`)."""
-    _patch(height, hits, keys, slots, m, n, slot, bits, size, min_hits, radius, vals, known)
-    if mode == 0:
-        return _step_metric(vals, known, radius, weights, least) > threshold
-    g = _step_paper(vals, known, radius, quantum)
-    return np.rint(g / quantum) > threshold / quantum + 1e-9
+    `gradient_at`): from the pools when the patch lies inside the cell's tile, else from the
+    patch gathered into `ph`, `pk` ((P²,) float64, int32: as the pools). For the cells the
+    first pass (`_observe_first`) leaves: few, so a function of its own."""
+    half = radius + 1
+    t = np.int64(1) << bits
+    lm, ln = m & (t - 1), n & (t - 1)
+    if lm >= half and lm + half < t and ln >= half and ln + half < t:
+        return _decide_at(
+            height, hits, slot * size + lm * t + ln, t, min_hits, radius, mode, weights, least,
+            quantum, threshold,
+        )  # fmt: skip
+    _gather(height, hits, keys, slots, m, n, slot, bits, size, half, ph, pk)
+    p = 2 * half + 1
+    return _decide_at(
+        ph, pk, half * p + half, p, min_hits, radius, mode, weights, least, quantum, threshold
+    )
 
 
 # -- eq. (13): forgetting --------------------------------------------------------------------------
@@ -387,6 +544,121 @@ def _forget(mem, mem_keys, mem_slots, bits, size, m_c, n_c, window, steps):
 
 
 # -- the tick loop: eq. (7), (12), (13) ------------------------------------------------------------
+
+
+@njit(cache=True)
+def _add_tick(pts, p0, p1, perm, ordered, height, hits, last_hit, zsum, vcount, hm_keys,
+              hm_slots, bits, aggregate, gap, mark, touched):  # fmt: skip
+    """Eq. (7): the points p0 … p1 of one tick (cells from `_missing_tiles`) into the height
+    map, in time order (`perm` unless `ordered`); every cell the tick touches once into
+    `touched` (pool index, m, n; `mark` a bit per cell, set). Returns (points, cells)."""
+    size = np.int64(1) << (2 * bits)
+    tmask = (np.int64(1) << bits) - 1
+    n_points = n_touched = 0
+    last_key, last_slot = np.int64(-1), np.int64(-1)
+    for ii in range(p1 - p0):
+        i = p0 + ii if ordered else perm[ii]
+        x, y, z, t = pts[i, 0], pts[i, 1], pts[i, 2], pts[i, 3]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(t)):
+            continue
+        m = np.int64(x)  # the cell, from `_missing_tiles`
+        n = np.int64(y)
+        key = _tile_key(m >> bits, n >> bits)
+        if key != last_key:
+            last_key = key
+            last_slot = _find(hm_keys, hm_slots, key)
+        flat = last_slot * size + ((m & tmask) << bits) + (n & tmask)
+        h = hits[flat]
+        if aggregate == 2:
+            height[flat] = z
+        else:
+            new_visit = h == 0 or t - last_hit[flat] > gap
+            if aggregate == 0:
+                height[flat] = z if new_visit else max(height[flat], z)
+            else:
+                micro = np.int64(np.rint(z * _MEAN_SCALE))
+                if new_visit:
+                    zsum[flat] = micro
+                    vcount[flat] = 1
+                else:
+                    zsum[flat] += micro
+                    vcount[flat] += 1
+                height[flat] = zsum[flat] / (vcount[flat] * _MEAN_SCALE)
+        hits[flat] = h + 1
+        if not t <= last_hit[flat]:  # fmax: NaN (never hit) or later
+            last_hit[flat] = t
+        bit = np.uint8(1) << np.uint8(flat & 7)
+        if mark[flat >> 3] & bit == 0:
+            mark[flat >> 3] |= bit
+            touched[n_touched, 0] = flat
+            touched[n_touched, 1] = m
+            touched[n_touched, 2] = n
+            n_touched += 1
+        n_points += 1
+    return n_points, n_touched
+
+
+@njit(cache=True, inline="always")
+def _mem_index(mem_keys, mem_slots, m, n, flat, bits):
+    """The memory pool's index of cell (m, n) (pool index `flat` in the height map)."""
+    size = np.int64(1) << (2 * bits)
+    return _find(mem_keys, mem_slots, _tile_key(m >> bits, n >> bits)) * size + (flat & (size - 1))
+
+
+@njit(cache=True)
+def _observe_first(touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem, mem_keys,
+                   mem_slots, bits, min_hits, radius, mode, threshold, quantum, increment,
+                   cap):  # fmt: skip
+    """The first pass of eq. (12) and (13) over the cells a tick touched (`mark` cleared): the
+    seen cells `_flat` decides are free (metric), and the paper's test at the seen cells inside
+    their tiles; the other seen cells are moved to the front of `touched` (for `_decide`).
+    Returns (those cells, cells observed, obstacle observations)."""
+    size = np.int64(1) << (2 * bits)
+    t = np.int64(1) << bits
+    tmask = t - 1
+    half = radius + 1
+    last_mkey, last_mslot = np.int64(-1), np.int64(-1)
+    n_hard = n_observed = n_obstacles = 0
+    for q in range(n_touched):
+        flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
+        mark[flat >> 3] = 0  # (every cell of the byte was touched this tick, or is clear)
+        if hits[flat] < min_hits:
+            continue
+        lm, ln = m & tmask, n & tmask
+        inside = lm >= half and lm + half <= tmask and ln >= half and ln + half <= tmask
+        known = False  # decided here
+        obstacle = False
+        if mode == 1:
+            if inside:
+                g = _step_paper(height, hits, flat, t, min_hits, quantum)
+                obstacle = np.rint(g / quantum) > threshold / quantum + 1e-9
+                known = True
+        elif inside:
+            if radius == 1:  # the default, unrolled
+                known = _flat5(height, hits, flat, t, min_hits, threshold)
+            else:
+                known = _flat(height, hits, flat, t, min_hits, half, threshold)
+        elif 2 * half + 1 <= t:
+            known = _flat_across(
+                height, hits, hm_keys, hm_slots, m, n, flat >> (2 * bits), bits, size, min_hits,
+                half, threshold,
+            )  # fmt: skip
+        if not known:
+            touched[n_hard, 0], touched[n_hard, 1], touched[n_hard, 2] = flat, m, n
+            n_hard += 1
+            continue
+        key = _tile_key(m >> bits, n >> bits)
+        if key != last_mkey:
+            last_mkey = key
+            last_mslot = _find(mem_keys, mem_slots, key)
+        mflat = last_mslot * size + (flat & (size - 1))
+        if obstacle:
+            mem[mflat] = min(max(mem[mflat], 0) + increment, cap)
+            n_obstacles += 1
+        else:
+            mem[mflat] = 0
+        n_observed += 1
+    return n_hard, n_observed, n_obstacles
 
 
 @njit(cache=True)
@@ -441,13 +713,14 @@ def map_scans(
     pts, row_ptr, touched, mark, missing : scratch — (≥ readings, 4), (≥ b − a + 1,),
         (≥ readings, 3) int64, (≥ height.size / 8,) uint8 all zero (a bit per cell), (m,)
         int64.
-    counts : (4,) int64 — out, added to: points, ticks, cells observed, obstacle observations.
+    counts : (4,) or (5,) int64 — out, added to: points, ticks, cells observed, obstacle
+        observations (and points dropped beyond the grids' reach, ±2²⁰ tiles: a broken pose;
+        such points are never mapped, as on the reference path).
 
     Returns
     -------
     int — 0 when mapped; n > 0 when n tiles are missing (their keys in `missing[:n]`, nothing
-    changed: create them and call again); −1 for a point beyond the grids' reach, −2 when
-    `missing` is too small (nothing changed).
+    changed: create them and call again); −2 when `missing` is too small (nothing changed).
     """
     ax, ay, cell = fp[FP_AX], fp[FP_AY], fp[FP_CELL]
     quantum, gap, threshold, least = fp[FP_QUANTUM], fp[FP_GAP], fp[FP_THRESHOLD], fp[FP_LEAST]
@@ -456,18 +729,19 @@ def map_scans(
     increment, cap, radius = ip[IP_INCREMENT], ip[IP_CAP], ip[IP_RADIUS]
     window = ip[IP_FORGET_WINDOW]
     size = np.int64(1) << (2 * bits)
-    tmask = (np.int64(1) << bits) - 1
     limit = np.int64(_TILE_OFFSET) << bits
     k = deskew_points(
         ranges, kin, a, b, n_rows, ip[IP_DESKEW] != 0, cos_l, sin_l, beam_time, order,
         fp[FP_D0 : FP_D2 + 1], pts, row_ptr,
     )  # fmt: skip
-    n_missing = _missing_tiles(pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing)
+    n_missing, n_beyond = _missing_tiles(
+        pts, k, ax, ay, cell, bits, limit, hm_keys, mem_keys, missing
+    )
     if n_missing != 0:
         return n_missing
     p = 2 * radius + 3
-    vals = np.empty(p * p)
-    known = np.empty(p * p)
+    ph = np.empty(p * p)
+    pk = np.empty(p * p, np.int32)
     n_points = n_ticks = n_observed = n_obstacles = 0
     r = a
     while r < b:
@@ -496,72 +770,28 @@ def map_scans(
         perm = (
             np.empty(0, np.int64) if ordered else p0 + np.argsort(pts[p0:p1, 3], kind="mergesort")
         )
-        n_touched = 0
-        last_key, last_slot = np.int64(-1), np.int64(-1)
-        for ii in range(p1 - p0):
-            i = p0 + ii if ordered else perm[ii]
-            x, y, z, t = pts[i, 0], pts[i, 1], pts[i, 2], pts[i, 3]
-            if not (
-                math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(t)
-            ):
-                continue
-            m = np.int64(math.floor((x - ax) / cell))
-            n = np.int64(math.floor((y - ay) / cell))
-            key = _tile_key(m >> bits, n >> bits)
-            if key != last_key:
-                last_key = key
-                last_slot = _find(hm_keys, hm_slots, key)
-            flat = last_slot * size + ((m & tmask) << bits) + (n & tmask)
-            h = hits[flat]
-            if aggregate == 2:
-                height[flat] = z
-            else:
-                new_visit = h == 0 or t - last_hit[flat] > gap
-                if aggregate == 0:
-                    height[flat] = z if new_visit else max(height[flat], z)
-                else:
-                    micro = np.int64(np.rint(z * _MEAN_SCALE))
-                    if new_visit:
-                        zsum[flat] = micro
-                        vcount[flat] = 1
-                    else:
-                        zsum[flat] += micro
-                        vcount[flat] += 1
-                    height[flat] = zsum[flat] / (vcount[flat] * _MEAN_SCALE)
-            hits[flat] = h + 1
-            if not t <= last_hit[flat]:  # fmax: NaN (never hit) or later
-                last_hit[flat] = t
-            bit = np.uint8(1) << np.uint8(flat & 7)
-            if mark[flat >> 3] & bit == 0:
-                mark[flat >> 3] |= bit
-                touched[n_touched, 0] = flat
-                touched[n_touched, 1] = m
-                touched[n_touched, 2] = n
-                n_touched += 1
-            n_points += 1
-        # eq. (12) and (13) at every cell the tick touched, on the map after the tick
-        last_mkey, last_mslot = np.int64(-1), np.int64(-1)
-        for q in range(n_touched):
+        n_added, n_touched = _add_tick(
+            pts, p0, p1, perm, ordered, height, hits, last_hit, zsum, vcount, hm_keys, hm_slots,
+            bits, aggregate, gap, mark, touched,
+        )  # fmt: skip
+        n_points += n_added
+        # eq. (12) and (13) at every cell the tick touched, on the map after the tick: first
+        # the flat cells (`_flat`, most cells) and the paper's inside their tiles, then the
+        # others (`_decide`); the decisions read only the height map: their order is free
+        n_hard, n_first, n_obst = _observe_first(
+            touched, n_touched, mark, height, hits, hm_keys, hm_slots, mem, mem_keys, mem_slots,
+            bits, min_hits, radius, mode, threshold, quantum, increment, cap,
+        )  # fmt: skip
+        n_observed += n_first
+        n_obstacles += n_obst
+        for q in range(n_hard):
             flat, m, n = touched[q, 0], touched[q, 1], touched[q, 2]
-            mark[flat >> 3] = 0  # (every cell of the byte was touched this tick, or is clear)
-            if hits[flat] < min_hits:
-                continue
             slot = flat >> (2 * bits)
-            if radius == 1:  # the default, with constant loop bounds (unrolled)
-                obstacle = _decide(
-                    height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, 1, vals,
-                    known, mode, weights, least, quantum, threshold,
-                )  # fmt: skip
-            else:
-                obstacle = _decide(
-                    height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius,
-                    vals, known, mode, weights, least, quantum, threshold,
-                )  # fmt: skip
-            key = _tile_key(m >> bits, n >> bits)
-            if key != last_mkey:
-                last_mkey = key
-                last_mslot = _find(mem_keys, mem_slots, key)
-            mflat = last_mslot * size + (flat & (size - 1))
+            obstacle = _decide(
+                height, hits, hm_keys, hm_slots, m, n, slot, bits, size, min_hits, radius, ph,
+                pk, mode, weights, least, quantum, threshold,
+            )  # fmt: skip
+            mflat = _mem_index(mem_keys, mem_slots, m, n, flat, bits)
             if obstacle:
                 mem[mflat] = min(max(mem[mflat], 0) + increment, cap)
                 n_obstacles += 1
@@ -575,135 +805,361 @@ def map_scans(
     counts[1] += n_ticks
     counts[2] += n_observed
     counts[3] += n_obstacles
+    if counts.size > 4:
+        counts[4] += n_beyond
     return 0
 
 
 # -- the final dense analysis: eq. (11) and (12) on a window ------------------------------------
 
 
-@njit(cache=True, inline="always")
-def _correlate_at(values, known, weights, r, i, j):
-    """(Σ w·values, Σ w·known) over the (2r+1)² window around (i, j), the taps in row-major
-    order: `scipy.ndimage.correlate`'s sums in its order (unknown cells add 0, as there).
-    `known` is 0/1 (bool), `values` 0 where unknown: no branch per tap."""
+@njit(cache=True)
+def _tap_row(num, den, values, known, wt):
+    """One tap of eq. (11) over a row: num += values·known·wt, den += known·wt (a loop of its
+    own, so that it is vectorised)."""
+    for j in range(num.size):
+        q = known[j]
+        num[j] += values[j] * q * wt
+        den[j] += q * wt
+
+
+@njit(cache=True)
+def _taps3_row(num, den, v0, v1, v2, k0, k1, k2, w):
+    """The 3 × 3 taps of eq. (11) (radius 1) over a row, each cell's sums in
+    `scipy.ndimage.correlate`'s order (rows v0, v1, v2 start one column left of the first cell; vectorised over the row)."""
+    w0, w1, w2, w3, w4, w5, w6, w7, w8 = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
+    for j in range(num.size):
+        a = 0.0
+        d = 0.0
+        q = k0[j]
+        a += v0[j] * q * w0
+        d += q * w0
+        q = k0[j + 1]
+        a += v0[j + 1] * q * w1
+        d += q * w1
+        q = k0[j + 2]
+        a += v0[j + 2] * q * w2
+        d += q * w2
+        q = k1[j]
+        a += v1[j] * q * w3
+        d += q * w3
+        q = k1[j + 1]
+        a += v1[j + 1] * q * w4
+        d += q * w4
+        q = k1[j + 2]
+        a += v1[j + 2] * q * w5
+        d += q * w5
+        q = k2[j]
+        a += v2[j] * q * w6
+        d += q * w6
+        q = k2[j + 1]
+        a += v2[j + 1] * q * w7
+        d += q * w7
+        q = k2[j + 2]
+        a += v2[j + 2] * q * w8
+        d += q * w8
+        num[j] = a
+        den[j] = d
+
+
+@njit(cache=True)
+def _row_sums(vring, kring, weights, r, pi, p0, num, den):
+    """Eq. (11)'s sums (Σ w·values, Σ w·known) of the cells (pi, p0 …) of a row into num, den;
+    row k of the padded window is row k mod (2r + 1) of the rings."""
+    fw = num.size
+    span = 2 * r + 1
+    if r == 1:
+        a, b, c = (pi - 1) % 3, pi % 3, (pi + 1) % 3
+        _taps3_row(
+            num, den, vring[a, p0 - 1 : p0 + fw + 1], vring[b, p0 - 1 : p0 + fw + 1],
+            vring[c, p0 - 1 : p0 + fw + 1], kring[a, p0 - 1 : p0 + fw + 1],
+            kring[b, p0 - 1 : p0 + fw + 1], kring[c, p0 - 1 : p0 + fw + 1], weights,
+        )  # fmt: skip
+        return
+    num.fill(0.0)
+    den.fill(0.0)
+    for ti in range(span):
+        row = (pi + ti - r) % span
+        for tj in range(span):
+            c0 = p0 + tj - r
+            _tap_row(
+                num, den, vring[row, c0 : c0 + fw], kring[row, c0 : c0 + fw],
+                weights[ti * span + tj],
+            )  # fmt: skip
+
+
+@njit(cache=True)
+def _ring_sums(vring, sring, weights, r, pi, pj):
+    """(Σ w·values·seen, Σ w·seen) over the (2r+1)² window around (pi, pj) from the rings, the
+    taps in row-major order: `scipy.ndimage.correlate`'s sums in its order."""
     span = 2 * r + 1
     num = 0.0
     den = 0.0
     for ti in range(span):
+        row = (pi + ti - r) % span
         for tj in range(span):
             wt = weights[ti * span + tj]
-            q = known[i + ti - r, j + tj - r]
-            num += values[i + ti - r, j + tj - r] * q * wt
+            q = sring[row, pj + tj - r]
+            num += vring[row, pj + tj - r] * q * wt
             den += q * wt
     return num, den
 
 
-@njit(cache=True, inline="always")
-def _sums(values, known, weights, r, i, j):
-    if r == 1:  # the default, with constant loop bounds (unrolled)
-        return _correlate_at(values, known, weights, 1, i, j)
-    return _correlate_at(values, known, weights, r, i, j)
+@njit(cache=True)
+def _prep_row(heights, hits, values, known, seen, mode, quantum, min_hits, inside, j0, j1):
+    """One row of what eq. (11) and (12) read: `values` the heights (paper: quantised × quantum)
+    and 0 where unknown, `known` a finite height, `seen` at least `min_hits` hits in the columns
+    [j0, j1) of an `inside` row (False elsewhere)."""
+    for j in range(values.size):
+        h = heights[j]
+        k = math.isfinite(h)
+        known[j] = k
+        if mode == 1:
+            v = math.floor(h / quantum + _QUANTISE_EPS) * quantum
+        else:
+            v = h
+        values[j] = v if k else 0.0
+        seen[j] = inside and j0 <= j < j1 and hits[j] >= min_hits
+
+
+@njit(cache=True, error_model="numpy")
+def _smoothed_row(num, den, known, out, mode, least, total):
+    """Eq. (11)'s smoothed heights of a row from its sums: normalised over the known weight
+    (NaN without enough of it, unless the cell is known), or the paper's Σ w·A / Σ w."""
+    for j in range(out.size):
+        n_, d_ = num[j], den[j]
+        if mode == 1:
+            out[j] = n_ / total
+        else:
+            take = (known[j] or d_ >= least) and d_ > 0
+            out[j] = n_ / d_ if take else np.nan
+
+
+@njit(cache=True, error_model="numpy")
+def _filled_row(num, den, heights, seen, hi, lo, ok, mode, least, quantum):
+    """The heights eq. (12) sees along a row — the seen heights, the holes filled by eq. (11)
+    from their sums (metric; paper: unknown) — as what its 3×3 max and min read: the heights
+    with −inf / +inf for unknown (paper: the levels in quanta, 0 for unknown); `ok`: known."""
+    for j in range(hi.size):
+        n_, d_ = num[j], den[j]
+        hole = n_ / d_ if mode != 1 and d_ >= least and d_ > 0 else np.nan
+        v = heights[j] if seen[j] else hole
+        fin = math.isfinite(v)
+        ok[j] = fin
+        if mode == 1:
+            level = math.floor(v / quantum + _QUANTISE_EPS) if fin else 0.0
+            hi[j] = level
+            lo[j] = level
+        else:
+            hi[j] = v if fin else -np.inf
+            lo[j] = v if fin else np.inf
 
 
 @njit(cache=True)
+def _step_row(a0, a1, a2, b0, b1, b2, ok, out, mode, quantum):
+    """Eq. (12) along a row: the largest step from the centre to its 3×3 (rows a*/b* the max
+    and min inputs above, at and below; the row's cells 1 … n), NaN where the centre is
+    unknown; in metres (paper: whole quanta × quantum)."""
+    for j in range(out.size):
+        top = max(max(max(a0[j], a0[j + 1]), max(a0[j + 2], a1[j])),
+                  max(max(a1[j + 1], a1[j + 2]), max(max(a2[j], a2[j + 1]), a2[j + 2])))  # fmt: skip
+        low = min(min(min(b0[j], b0[j + 1]), min(b0[j + 2], b1[j])),
+                  min(min(b1[j + 1], b1[j + 2]), min(min(b2[j], b2[j + 1]), b2[j + 2])))  # fmt: skip
+        c = a1[j + 1]
+        step = max(top - c, c - low)
+        step = step * quantum if mode == 1 else step
+        out[j] = step if ok[j + 1] else np.nan
+
+
+@njit(cache=True)
+def _row_slots(keys, slots, tm, tn0, out):
+    """The slots of tiles (tm, tn0 …) of a tile row (−1: absent) into `out`."""
+    for q in range(out.size):
+        out[q] = _find(keys, slots, _tile_key(tm, tn0 + q))
+
+
+@njit(cache=True)
+def _pool_row(pool, fill, row_slots, bits, size, m, n0, out):
+    """Cells (m, n0 …) of a pool field along a row into `out` (`fill` where the tile is absent;
+    `row_slots` the slots of the tile row from tile n0 >> bits on)."""
+    t = np.int64(1) << bits
+    tmask = t - 1
+    lm = (m & tmask) << bits
+    tn0 = n0 >> bits
+    j = 0
+    w = out.size
+    while j < w:
+        n = n0 + j
+        seg = min(w - j, t - (n & tmask))
+        s = row_slots[(n >> bits) - tn0]
+        if s < 0:
+            for q in range(seg):
+                out[j + q] = fill
+        else:
+            base = s * size + lm + (n & tmask)
+            for q in range(seg):
+                out[j + q] = pool[base + q]
+        j += seg
+
+
+@njit(cache=True)
+def dense_field(pool, fill, keys, slots, bits, m0, n0, out):
+    """`TileGrid.dense` of one field: cells [m0, m0 + H) × [n0, n0 + W) of `pool` (a TileGrid
+    field, `keys`/`slots` its directory) into `out` (H, W), `fill` where there is no tile."""
+    size = np.int64(1) << (2 * bits)
+    h, w = out.shape
+    tn0 = n0 >> bits
+    row_slots = np.empty(((n0 + w - 1) >> bits) - tn0 + 1, np.int64)
+    tm = np.int64(-1)
+    for i in range(h):
+        m = m0 + i
+        if i == 0 or (m >> bits) != tm:
+            tm = m >> bits
+            _row_slots(keys, slots, tm, tn0, row_slots)
+        _pool_row(pool, fill, row_slots, bits, size, m, n0, out[i])
+
+
+@njit(cache=True, error_model="numpy")
 def dense_terrain(
-    heights, values, known, seen, radius, pad, weights, least, total, mode, quantum, refill
+    height_pool, hits_pool, keys, slots, bits, m0, n0, min_hits, radius, pad, weights, least,
+    total, mode, quantum, refill, height, hits, unknown, smoothed, gradient,
 ):  # fmt: skip
-    """The dense layers `analysis.analyse` derives from the height map, in one pass: the smoothed
-    heights (eq. 11: `smooth` of the heights, normalised, or the paper's) and the gradient (eq.
-    12: `gradient` of `fill_gaps(seen heights, smooth(seen heights))`, or of the quantised seen
-    heights), the second smoothing only at the holes near a hit cell, where it is read.
+    """The dense layers `analysis.analyse` derives from the height map over the window of cells
+    [m0, m0 + H) × [n0, n0 + W), in one pass over the rows, read straight from the tiles: the
+    heights, hits and unknown cells (`HeightMap.to_layers`), the smoothed heights (eq. 11:
+    `smooth` of the heights, normalised, or the paper's) and the gradient (eq. 12: `gradient` of
+    `fill_gaps(seen heights, smooth(seen heights))`, or of the quantised seen heights, computed
+    `pad` cells beyond the window as `analyse` does), the second smoothing only at the holes near
+    a hit cell, where it is read. Each row's sums are taken tap by tap over the whole row
+    (vectorised), and eq. (12) follows a row behind from three rows of what its 3×3 reads: no
+    full-size temporaries.
 
     Parameters
     ----------
-    heights : (H + 2·pad + 2·radius, W + 2·pad + 2·radius) float64 — the heights (m, NaN
-        unknown) around the (H, W) window, as `analyse` reads them (`HeightMap.to_layers` of the
-        window grown by `pad`, plus the smoothing radius).
-    values : same shape, float64 — what eq. (11) sums: the heights (paper: the quantised heights
-        × quantum), 0 where unknown.
-    known : same shape, bool — a finite height (a hit cell).
-    seen : same shape, bool — a cell eq. (12) sees (at least min_hits hits); with `refill`,
-        only inside the window grown by `pad` (the reference smooths the seen heights on that
-        array, beyond it unknown) and the holes are filled from the seen cells alone (min_hits
-        > 1); without, from the smoothed layer's sums.
+    height_pool, hits_pool : the height map's pools (`TileGrid.data`); keys, slots, bits : its
+        directory and tile bits. What eq. (11) sums are the heights (paper: the quantised
+        heights × quantum), 0 where unknown; a cell eq. (12) sees has at least `min_hits`
+        points. With `refill` (min_hits > 1, metric) only the cells inside the window grown by
+        `pad` are seen (the reference smooths the seen heights on that array, beyond it
+        unknown), and the holes are filled from the seen cells alone; without, from the
+        smoothed layer's sums.
     radius, weights (row-major (2R+1)²), least (= min_weight · total), total : eq. (11).
-    pad : int — the margin `analyse` computes the gradient in (2). mode : 0 metric, 1 paper.
-
-    Returns
-    -------
-    smoothed, gradient : (H, W) float64 — the window's `height_smoothed` and `gradient` layers;
-    the same numbers as the reference, bit for bit (the sums taken in
-    `scipy.ndimage.correlate`'s order, x·1 and x·0 exact).
+    pad : int ≥ 1 — the margin `analyse` computes the gradient in (2). mode : 0 metric, 1 paper.
+    height, hits, unknown, smoothed, gradient : (H, W) float64, int32, bool, float64, float64 —
+        written: the window's `height`, `hits`, `unknown`, `height_smoothed` and `gradient`
+        layers; the same numbers as the reference, bit for bit (the sums taken in
+        `scipy.ndimage.correlate`'s order, x·1 and x·0 exact).
     """
     r = radius
-    h_all, w_all = values.shape
-    off = r + pad  # the window's first row/column in `values`
-    hh, ww = h_all - 2 * off, w_all - 2 * off
+    span = 2 * r + 1
+    size = np.int64(1) << (2 * bits)
+    hh, ww = height.shape
+    off = r + pad  # the window's first row/column in the padded box the reference reads
+    h_all, w_all = hh + 2 * off, ww + 2 * off
+    ma, na = m0 - off, n0 - off  # the padded box's first cell
     fh, fw = hh + 2, ww + 2  # the window and the ring around it (eq. 12's 3×3 reads it)
-    # eq. (11) over every hit cell, branch-free (vectorised over a row)
-    num = np.empty((fh, fw))
-    den = np.empty((fh, fw))
-    for i in range(fh):
-        for j in range(fw):
-            num[i, j], den[i, j] = _sums(values, known, weights, r, off - 1 + i, off - 1 + j)
-    smoothed = np.empty((hh, ww))
-    for i in range(hh):
-        for j in range(ww):
-            n_, d_ = num[i + 1, j + 1], den[i + 1, j + 1]
-            if mode == 1:
-                smoothed[i, j] = n_ / total
-            elif (known[off + i, off + j] or d_ >= least) and d_ > 0:
-                smoothed[i, j] = n_ / d_
-            else:
-                smoothed[i, j] = np.nan
-    # the heights eq. (12) sees: the seen heights, the holes filled by smooth(seen heights)
-    # (at min_hits = 1 the smoothed layer's sums themselves; paper: unfilled)
-    filled = np.empty((fh, fw))
-    for i in range(fh):
-        pi = off - 1 + i
-        for j in range(fw):
-            pj = off - 1 + j
-            if seen[pi, pj]:
-                filled[i, j] = heights[pi, pj]
+    # rings of the 2r + 1 rows the sums read (row k of the box in ring row k mod span)
+    hring = np.empty((span, w_all))
+    vring = np.zeros((span, w_all))
+    kring = np.zeros((span, w_all), np.bool_)
+    sring = np.zeros((span, w_all), np.bool_)
+    hit_row = np.empty(w_all, np.int32)
+    tn0 = na >> bits
+    row_slots = np.empty(((na + w_all - 1) >> bits) - tn0 + 1, np.int64)
+    tm = np.int64(-1)
+    # three rows of what eq. (12)'s 3×3 max and min read
+    num = np.empty(fw)
+    den = np.empty(fw)
+    hi = np.empty((3, fw))
+    lo = np.empty((3, fw))
+    ok = np.empty((3, fw), np.bool_)
+    # with `refill`, the reference's seen array ends `radius` short of the padded box
+    j0, j1 = (r, w_all - r) if refill else (0, w_all)
+    for k in range(off - 1 - r, off + fh - 1 + r):
+        q = k % span
+        m = ma + k
+        if k == off - 1 - r or (m >> bits) != tm:
+            tm = m >> bits
+            _row_slots(keys, slots, tm, tn0, row_slots)
+        _pool_row(height_pool, np.nan, row_slots, bits, size, m, na, hring[q])
+        _pool_row(hits_pool, 0, row_slots, bits, size, m, na, hit_row)
+        _prep_row(hring[q], hit_row, vring[q], kring[q], sring[q], mode, quantum, min_hits,
+                  not refill or r <= k < h_all - r, j0, j1)  # fmt: skip
+        if off <= k < off + hh:
+            i = k - off
+            for j in range(ww):
+                height[i, j] = hring[q, off + j]
+                c = hit_row[off + j]
+                hits[i, j] = c
+                unknown[i, j] = c == 0
+        pi = k - r  # the row whose sums the ring now holds
+        i = pi - (off - 1)
+        if i < 0:
+            continue
+        _row_sums(vring, kring, weights, r, pi, off - 1, num, den)
+        b = pi % span
+        if 1 <= i <= hh:
+            _smoothed_row(num[1 : ww + 1], den[1 : ww + 1], kring[b, off : off + ww],
+                          smoothed[i - 1], mode, least, total)  # fmt: skip
+        # the heights eq. (12) sees: the seen heights, the holes filled by smooth(seen heights)
+        # (at min_hits = 1 the smoothed layer's sums themselves; paper: unfilled)
+        sr = sring[b, off - 1 : off - 1 + fw]
+        if refill:  # the holes' sums over the seen cells alone
+            for j in range(fw):
+                if not sr[j] and den[j] > 0:
+                    num[j], den[j] = _ring_sums(vring, sring, weights, r, pi, off - 1 + j)
+        c3 = i % 3
+        _filled_row(num, den, hring[b, off - 1 : off - 1 + fw], sr, hi[c3], lo[c3], ok[c3],
+                    mode, least, quantum)  # fmt: skip
+        if i >= 2:  # eq. (12) on the row before
+            _step_row(hi[(i - 2) % 3], hi[(i - 1) % 3], hi[c3], lo[(i - 2) % 3],
+                      lo[(i - 1) % 3], lo[c3], ok[(i - 1) % 3], gradient[i - 2], mode, quantum)  # fmt: skip
+
+
+@njit(cache=True)
+def tile_extents(hits, keys, slots, bits):
+    """`HeightMap.tile_extents` from the hits pool and the directory: (k, 6) int64 — for every
+    tile holding a hit cell, (tm, tn, m0, m1, n0, n1), the tight cell range of its hit cells;
+    rows in tile-creation (slot) order."""
+    n_tiles = keys.size
+    t = np.int64(1) << bits
+    size = t * t
+    key_of = np.empty(n_tiles, np.int64)
+    for i in range(n_tiles):
+        key_of[slots[i]] = keys[i]
+    out = np.empty((n_tiles, 6), np.int64)
+    k = 0
+    for s in range(n_tiles):
+        base = s * size
+        r0, r1, c0, c1 = t, np.int64(-1), t, np.int64(-1)
+        for i in range(t):
+            row = base + i * t
+            first = np.int64(-1)
+            for j in range(t):
+                if hits[row + j] > 0:
+                    first = j
+                    break
+            if first < 0:
                 continue
-            filled[i, j] = np.nan
-            if mode == 1 or not den[i, j] > 0:
-                continue
-            n_, d_ = num[i, j], den[i, j]
-            if refill:
-                n_, d_ = _sums(values, seen, weights, r, pi, pj)
-            if d_ >= least and d_ > 0:
-                filled[i, j] = n_ / d_
-    # eq. (12): the largest 3×3 step (paper: in whole quanta, unknown = 0); num and den now
-    # hold what the 3×3 max and min read
-    for i in range(fh):
-        for j in range(fw):
-            v = filled[i, j]
-            ok = math.isfinite(v)
-            if mode == 1:
-                level = math.floor(v / quantum + _QUANTISE_EPS) if ok else 0.0
-                num[i, j] = level
-                den[i, j] = level
-            else:
-                num[i, j] = v if ok else -np.inf
-                den[i, j] = v if ok else np.inf
-    gradient = np.empty((hh, ww))
-    for i in range(hh):
-        for j in range(ww):
-            hi = max(max(max(num[i, j], num[i, j + 1]), max(num[i, j + 2], num[i + 1, j])),
-                     max(max(num[i + 1, j + 1], num[i + 1, j + 2]),
-                         max(max(num[i + 2, j], num[i + 2, j + 1]), num[i + 2, j + 2])))  # fmt: skip
-            lo = min(min(min(den[i, j], den[i, j + 1]), min(den[i, j + 2], den[i + 1, j])),
-                     min(min(den[i + 1, j + 1], den[i + 1, j + 2]),
-                         min(min(den[i + 2, j], den[i + 2, j + 1]), den[i + 2, j + 2])))  # fmt: skip
-            c = num[i + 1, j + 1]
-            step = max(hi - c, c - lo)
-            gradient[i, j] = step * quantum if mode == 1 else step
-    for i in range(hh):
-        for j in range(ww):
-            if not math.isfinite(filled[i + 1, j + 1]):
-                gradient[i, j] = np.nan
-    return smoothed, gradient
+            last = first
+            for j in range(t - 1, first, -1):
+                if hits[row + j] > 0:
+                    last = j
+                    break
+            r0 = min(r0, i)
+            r1 = i
+            c0 = min(c0, first)
+            c1 = max(c1, last)
+        if r1 < 0:
+            continue
+        key = key_of[s]
+        tm = (key >> _TILE_BITS_AXIS) - _TILE_OFFSET
+        tn = (key & _TILE_MASK_AXIS) - _TILE_OFFSET
+        out[k, 0], out[k, 1] = tm, tn
+        out[k, 2], out[k, 3] = tm * t + r0, tm * t + r1 + 1
+        out[k, 4], out[k, 5] = tn * t + c0, tn * t + c1 + 1
+        k += 1
+    return out[:k].copy()
 
 
 def compile_all() -> float:
@@ -740,9 +1196,17 @@ def compile_all() -> float:
             np.empty((2 * beams, 3), np.int64), np.zeros(size, np.uint8), np.empty(4, np.int64),
             np.zeros(4, np.int64),
         )  # fmt: skip
-    heights, cells = np.zeros((7, 7)), np.ones((7, 7), bool)
-    for mode in (0, 1):
-        dense_terrain(heights, heights, cells, cells, 1, 2, weights, 1.2, 9.0, mode, 0.02, True)
+    pool_h, pool_k = np.zeros(size), np.ones(size, np.int32)
+    outs = (np.empty((2, 2)), np.empty((2, 2), np.int32), np.empty((2, 2), np.bool_),
+            np.empty((2, 2)), np.empty((2, 2)))  # fmt: skip
+    for mode, min_hits in ((0, 1), (1, 1), (0, 2)):
+        dense_terrain(
+            pool_h, pool_k, hm_keys, slots, 2, 0, 0, min_hits, 1, 2, weights, 1.2, 9.0, mode,
+            0.02, min_hits > 1, *outs,
+        )  # fmt: skip
+    dense_field(pool_h, np.nan, hm_keys, slots, 2, 0, 0, outs[0])
+    tile_extents(pool_k, hm_keys, slots, 2)
+    dense_field(np.zeros(size, np.int8), -1, hm_keys, slots, 2, 0, 0, np.empty((2, 2), np.int8))
     return time.perf_counter() - start
 
 

@@ -3,12 +3,15 @@ reference it replaced, with the tolerance its docstring states and no decision c
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
 
 import numpy as np
 import pytest
+from numba import njit
 
+from experiments.bench_maps import drive_block
 from tests.workbench.maps.synth import drive_log
 from workbench.geometry import Mount
 from workbench.maps import _kernels as kern
@@ -16,6 +19,7 @@ from workbench.maps.analysis import analyse
 from workbench.maps.config import GridConfig, MapConfig, SmoothingConfig, TerrainConfig
 from workbench.maps.deskew import deskewed_points
 from workbench.maps.heightmap import HeightMap
+from workbench.maps.memory import ObstacleMemory
 from workbench.maps.pipeline import MapPipeline, build_map
 from workbench.scan import ScanBlock
 
@@ -242,17 +246,37 @@ def test_ring_buffers_compact_and_grow(log):
     assert one._mapper.nbytes < 1_000_000
 
 
-def test_kernel_path_errors_match_the_reference():
+def test_kernel_path_drops_and_counts_points_beyond_reach_as_the_reference():
+    """A broken pose (1e9 m: beyond the grid's ±2,000 km) drops and counts its points on both
+    paths, and the map of the other scans is the same."""
     block = drive_log(n_scans=4)
     far = block.replace(pose=block.poses() + np.array([1e9, 0, 0, 0, 0, 0]))
-    pipe = MapPipeline(None, None, "none", kernels=False)  # drops and counts (bounded maps)
-    pipe.push(far)
-    pipe.finish()
-    assert pipe.stats.dropped_reach > 0 and pipe.stats.points == 0
-    pipe = MapPipeline(None, None, "none", kernels=True)  # stops with an error naming it
-    with pytest.raises(ValueError, match="beyond"):
+    for kernels in (False, True):
+        pipe = MapPipeline(None, None, "none", kernels=kernels)
         pipe.push(far)
         pipe.finish()
+        assert pipe.stats.dropped_reach == np.isfinite(far.ranges).sum()
+        assert pipe.stats.points == 0 and pipe.stats.ticks > 0
+    log = drive_log(n_scans=120, boxes=BOXES, walker=WALKER, noise=0.003, seed=4)
+    pose = log.poses().copy()
+    pose[50:53, 0] += 3e7  # three scans 30,000 km away (x only: beyond the reach in m)
+    pose[80, 1] -= 5e6  # one 5,000 km to the side
+    broken = log.replace(pose=pose)
+    runs = {}
+    for kernels in (False, True):
+        pipe = MapPipeline(None, None, "none", kernels=kernels)
+        infos = [pipe.push(broken.scans(slice(i, i + 10))) for i in range(0, 120, 10)]
+        runs[kernels] = (pipe, pipe.finish(), sum(i.dropped_reach for i in infos))
+    (ref, want, ref_pushed), (pipe, got, pushed) = runs[False], runs[True]
+    _assert_same_map(got, want)
+    assert pipe.stats.dropped_reach == ref.stats.dropped_reach > 0
+    assert pushed == ref_pushed  # counted by the same pushes
+    for key in ("scans_mapped", "ticks", "points", "cells_observed", "obstacle_cells"):
+        assert getattr(pipe.stats, key) == getattr(ref.stats, key), key
+
+
+def test_kernel_path_errors_match_the_reference():
+    block = drive_log(n_scans=4)
     for kernels in (False, True):
         pipe = MapPipeline(None, None, "none", kernels=kernels)
         pipe.push(block.scans(slice(0, 2)))
@@ -282,6 +306,88 @@ def test_dense_kernel_is_bit_identical_to_the_reference_analysis(mode, min_hits,
             assert got.layers[name].dtype == arr.dtype
             assert np.array_equal(got.layers[name], arr, equal_nan=True), name
         assert got.meta == want.meta and got.obstacles == want.obstacles
+    # with a streaming memory (its layer read from the tiles on the compiled path)
+    memory = ObstacleMemory(tile=16)
+    keys = hm.grid.keys(*hm.cell_of(xyz[:5000, 0], xyz[:5000, 1]))
+    memory.observe_keys(np.unique(keys), np.arange(np.unique(keys).size) % 3 == 0)
+    for bounds in (None, (-40, 10, 5, 90)):
+        want = analyse(hm, bounds, mode=mode, radius=radius, memory=memory, kernels=False)
+        got = analyse(hm, bounds, mode=mode, radius=radius, memory=memory, kernels=True)
+        assert (want.layers["memory"] >= 1).any()
+        for name, arr in want.layers.items():
+            assert np.array_equal(got.layers[name], arr, equal_nan=True), name
+        assert got.obstacles == want.obstacles
+
+
+def test_tile_lookup_equals_searchsorted():
+    find = njit(lambda keys, slots, key: kern._find(keys, slots, key))
+    gen = np.random.default_rng(0)
+    for n in (0, 1, 2, 3, 7, 8, 9, 144, 1000):
+        keys = np.sort(gen.choice(5000, n, replace=False)).astype(np.int64)
+        slots = gen.permutation(n).astype(np.int64)
+        for key in [-1, 0, 4999, 5000, *keys[:50].tolist(), *gen.integers(0, 5000, 50).tolist()]:
+            i = int(np.searchsorted(keys, key))
+            want = int(slots[i]) if i < n and keys[i] == key else -1
+            assert find(keys, slots, np.int64(key)) == want, (n, key)
+
+
+def test_tile_extents_kernel_equals_the_height_maps(log):
+    for tile in (8, 64):
+        pipe = MapPipeline(None, MapConfig(grid=GridConfig(tile=tile)), "none", kernels=True)
+        pipe.push(log)
+        grid = pipe.height_map.grid
+        grid.index(grid.keys([500], [-500]), create=True)  # a tile without hits
+        want = pipe.height_map.tile_extents()
+        got = kern.tile_extents(grid.data["hits"], *grid.directory(), grid.bits)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+        assert pipe.height_map.regions(extents=got) == pipe.height_map.regions()
+    empty = HeightMap().grid
+    assert kern.tile_extents(empty.data["hits"], *empty.directory(), empty.bits).shape == (0, 6)
+
+
+def _digest(layers) -> str:
+    """sha256 of every layer (floats rounded to 1e-9: a libm may differ in the last bit) and of
+    the obstacles' cells."""
+    h = hashlib.sha256()
+    for name, arr in layers.layers.items():
+        h.update(name.encode())
+        a = np.round(arr, 9) if arr.dtype.kind == "f" else arr
+        h.update(np.ascontiguousarray(a).tobytes())
+    for ob in layers.obstacles:
+        key = (ob["id"], ob["kind"], ob["cells"], ob["cell_bbox"], ob["memory"], ob["hits"])
+        h.update(repr(key).encode())
+    return h.hexdigest()[:16]
+
+
+#: the maps of seeded drives as the compiled path built them before its kernels were tuned
+#: (issue 14; the same digests as the numpy reference's layers rounded to 1e-9): a change of
+#: speed must not change a map
+KNOWN_MAPS = {
+    "straight-daf": "2944c7b6ba6a60cf",
+    "loop-daf": "9fed12e1da330e72",
+    "boxes-default": "f8deb4e7a2b98423",
+    "boxes-paper": "9499f8c031e84cb7",
+    "boxes-mean": "749c7d2fa5405cd4",
+    "boxes-min-hits-3-radius-2": "694ec1adc6297807",
+    "moving-daf": "b6dd104760cf78d0",
+}
+
+
+@pytest.mark.parametrize("name", list(KNOWN_MAPS))
+def test_compiled_maps_of_seeded_drives_are_the_known_maps(log, name):
+    daf = [{"method": "daf", "sigma": 0.02, "v_target": 1.0, "v_robot": 0.25}]
+    block, config, filters = {
+        "straight-daf": (drive_block(300, seed=1), None, daf),
+        "loop-daf": (drive_block(400, loop_radius=3.0, seed=2), None, daf),
+        "boxes-default": (log, CONFIGS["default"], "none"),
+        "boxes-paper": (log, CONFIGS["paper"], "none"),
+        "boxes-mean": (log, CONFIGS["mean"], "none"),
+        "boxes-min-hits-3-radius-2": (log, CONFIGS["min-hits-3-radius-2"], "none"),
+        "moving-daf": (_moving(log, seed=5), None, daf),
+    }[name]
+    pipe = MapPipeline(None, config, filters, kernels=True)
+    pipe.push(block)
+    assert _digest(pipe.finish()) == KNOWN_MAPS[name]
 
 
 def test_dense_kernel_refuses_huge_windows_as_the_reference():
