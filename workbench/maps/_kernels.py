@@ -47,7 +47,6 @@ import numpy as np
 from numba import njit
 
 from workbench.maps._switch import kernels_enabled as enabled
-from workbench.maps.tiles import _TILE_BITS_AXIS, _TILE_OFFSET
 
 __all__ = [
     "AGGREGATES",
@@ -74,8 +73,14 @@ IP_BITS, IP_AGGREGATE, IP_MIN_HITS, IP_MODE, IP_INCREMENT, IP_CAP = range(6)
 IP_RADIUS, IP_FORGET_WINDOW, IP_DESKEW = range(6, 9)
 IP_SIZE = 9
 
+# Constants the kernels read are written here, not imported: numba freezes a global into the
+# cached machine code and sees changes only in this file (numba#1833), so a constant imported
+# from tiles.py or heightmap.py could change under a stale cache. tests/workbench/maps/
+# test_kernels.py holds each equal to the reference module's.
 _MEAN_SCALE = 1e6  # as heightmap._MEAN_SCALE
 _QUANTISE_EPS = 1e-9  # as heightmap.QUANTISE_EPS
+_TILE_OFFSET = 1 << 20  # as tiles._TILE_OFFSET
+_TILE_BITS_AXIS = 21  # as tiles._TILE_BITS_AXIS
 _TILE_MASK_AXIS = (1 << _TILE_BITS_AXIS) - 1
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -410,3 +411,34 @@ def test_the_switch_selects_the_reference_path(monkeypatch, log):
 def test_compile_all_reports_seconds():
     seconds = kern.compile_all()
     assert math.isfinite(seconds) and seconds >= 0
+
+
+def test_the_constants_the_kernels_freeze_equal_their_references() -> None:
+    """numba freezes a kernel's globals into its on-disk cache and notices changes only in the
+    kernel's own file (numba#1833): the kernels write the constants they read themselves, and
+    this holds each equal to the module the numpy reference reads it from."""
+    from workbench.filters import _kernels as fk
+    from workbench.filters import exact
+    from workbench.maps import heightmap, tiles
+
+    assert kern._TILE_OFFSET == tiles._TILE_OFFSET
+    assert kern._TILE_BITS_AXIS == tiles._TILE_BITS_AXIS
+    assert kern._MEAN_SCALE == heightmap._MEAN_SCALE
+    assert kern._QUANTISE_EPS == heightmap.QUANTISE_EPS
+    assert fk._CODE_TOLERANCE == exact.CODE_TOLERANCE
+
+
+def test_every_cached_kernel_calls_only_kernels_of_its_own_file() -> None:
+    """A cached kernel that calls a kernel of another file keeps the old callee after that file
+    changes (numba#1833): no kernel module imports a dispatcher from another kernel module."""
+    import ast
+
+    root = Path(__file__).resolve().parents[3]
+    for path in sorted([*root.glob("workbench/**/*.py"), *root.glob("drivers/**/*.py")]):
+        text = path.read_text()
+        if "@njit" not in text:
+            continue
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                if node.module.startswith(("workbench", "drivers")):
+                    assert node.module.endswith("_switch"), f"{path}: imports {node.module}"
