@@ -9,6 +9,8 @@ kernel            its reference (`drivers.lms2xx.protocol`)
                   CRC of every complete frame back to back in a buffer
 `decode_words`    `protocol.decode_words` (numpy tables): a B0 telegram's values
                   to ranges, masked values, special codes and flag bits
+`screen_values`   `screen.PlausibilityScreen._values_reference` (numpy): the
+                  readings a bit flip away from their surface
 ================  ==============================================================
 
 The loop is the reference loop itself, branch-free; the frame walk is only a guess at where
@@ -25,7 +27,7 @@ import os
 import numpy as np
 from numba import njit
 
-__all__ = ["ENV", "decode_words", "enabled", "frame_crcs"]
+__all__ = ["ENV", "decode_words", "enabled", "frame_crcs", "screen_values"]
 
 #: the environment variable; 0, false, no or off select the numpy path
 ENV = "WORKBENCH_LMS2XX_KERNELS"
@@ -100,3 +102,80 @@ def decode_words(
         codes[k] = v if special else 0
         flags[k] = (w >> shift) if shift < 16 else 0
     return ranges, values, codes, flags
+
+
+@njit(cache=True, nogil=True)
+def screen_values(
+    v: np.ndarray,
+    prev: np.ndarray,
+    code: int,
+    masks: np.ndarray,
+    par: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """`PlausibilityScreen._values_reference` in one pass over the beams: `out[i]` where beam i
+    fits none of its references (neighbours, the lines through them, the previous scan) and one
+    undone flip of `masks` fits both sides closely; False, `out` all False, when the scan is no
+    scan of surfaces (fewer than half the beams fit their right neighbour). `prev`: the previous
+    scan's values or an empty array; `par` = (abs_tol, rel_tol, lonely, fit_abs, fit_rel), the
+    tolerances in the values' units. The reference's integer and float64 operations."""
+    abs_tol, rel_tol, lonely, fit_abs, fit_rel = par[0], par[1], par[2], par[3], par[4]
+    n = v.size
+    k = 7 if prev.size == n and n > 0 else 6
+    r = np.empty(k, np.int64)
+    tol = np.empty(k, np.float64)
+    right_fits = 0
+    for i in range(n):
+        out[i] = False
+        r[0] = v[i - 1] if i >= 1 else -1
+        r[1] = v[i - 2] if i >= 2 else -1
+        r[3] = v[i + 1] if i + 1 < n else -1
+        r[4] = v[i + 2] if i + 2 < n else -1
+        r[2] = 2 * r[0] - r[1] if r[0] >= 0 and r[1] >= 0 else -1
+        r[5] = 2 * r[3] - r[4] if r[3] >= 0 and r[4] >= 0 else -1
+        if k == 7:
+            r[6] = prev[i]
+        for j in range(k):
+            tol[j] = max(abs_tol, rel_tol * r[j]) if 0 <= r[j] < code else 0.0
+        for line, a, b in ((2, 0, 1), (5, 3, 4)):
+            if abs(r[a] - r[b]) > max(tol[a], tol[b]):
+                r[line] = -1
+                tol[line] = 0.0
+        vi = v[i]
+        any_fit = False
+        all_valued = True
+        for j in range(k):
+            present = r[j] >= 0
+            if not (present and r[j] < code):
+                all_valued = False
+            if present and abs(vi - r[j]) <= lonely * tol[j]:
+                any_fit = True
+                if j == 3 and i < n - 1:
+                    right_fits += 1
+        if not (r[0] >= 0 and r[3] >= 0) or any_fit or not (vi < code or all_valued):
+            continue
+        # lonely: does one flip undone fit closely on both sides?
+        for f in range(masks.size):
+            x = vi ^ masks[f]
+            left = False
+            right = False
+            for j in range(6):
+                if r[j] >= 0 and r[j] < code:  # valued: a code has no fit tolerance
+                    fit_tol = max(fit_abs, fit_rel * r[j])
+                elif r[j] >= 0:
+                    fit_tol = 0.0
+                else:
+                    continue
+                if abs(x - r[j]) <= fit_tol:
+                    if j < 3:
+                        left = True
+                    else:
+                        right = True
+            if left and right:
+                out[i] = True
+                break
+    if n > 1 and right_fits / (n - 1) < 0.5:
+        for i in range(n):
+            out[i] = False
+        return False
+    return True

@@ -37,6 +37,7 @@ from collections import deque
 
 import numpy as np
 
+from drivers.lms2xx import _switch
 from drivers.lms2xx import protocol as P
 
 __all__ = ["PlausibilityScreen", "documented_codes", "flip_masks"]
@@ -213,6 +214,35 @@ class PlausibilityScreen:
         return None
 
     def _values(self, values: np.ndarray, units: str) -> np.ndarray:
+        """(n,) bool: the readings a bit flip away from their surface (`_values_reference`;
+        the compiled `_kernels.screen_values` once the LMS kernels are loaded)."""
+        if not _switch._WARM:
+            return self._values_reference(values, units)
+        mask = P.distance_mask(self.measuring_mode)
+        scale = _SCALE[units]
+        prev = self._prev_values
+        prev = prev.astype(np.int64) if prev is not None else np.empty(0, np.int64)
+        out = np.zeros(values.size, np.bool_)
+        _switch._kernels_mod().screen_values(
+            values.astype(np.int64),
+            prev,
+            mask - 8,
+            flip_masks(mask.bit_length()),
+            np.array(
+                [
+                    self.abs_tol_m * scale,
+                    self.rel_tol,
+                    self.lonely,
+                    self.fit_abs_m * scale,
+                    self.fit_rel,
+                ]
+            ),
+            out,
+        )
+        return out
+
+    def _values_reference(self, values: np.ndarray, units: str) -> np.ndarray:
+        """`_values` in numpy: the definition the kernel is held to."""
         mask = P.distance_mask(self.measuring_mode)
         v = values.astype(np.int64)
         scale = _SCALE[units]
@@ -241,7 +271,7 @@ class PlausibilityScreen:
         fits = present & (np.abs(v[None, :] - r) <= self.lonely * tol)
         out = np.zeros(v.size, bool)
         # a scan of surfaces: most neighbours agree (random values have no surface to fit)
-        if np.mean(fits[3, :-1]) < 0.5:
+        if v.size > 1 and np.mean(fits[3, :-1]) < 0.5:  # (one beam: no neighbour to agree)
             return out
         lonely = present[[0, 3]].all(axis=0) & ~fits.any(axis=0)
         lonely &= (v < code) | valued.all(axis=0)  # a code amid codes is no range either way

@@ -9,6 +9,7 @@ import pytest
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.assembler import ClientCounters, ScanAssembler
 from drivers.lms2xx.screen import PlausibilityScreen, documented_codes
+from drivers.lms2xx.screen import flip_masks as screen_flip_masks
 from experiments.crc_screen import clean_frames, false_rejections, fuzz, sim_frames
 
 
@@ -189,3 +190,53 @@ def test_no_false_rejection_on_clean_simulator_data_and_what_the_fuzz_finds() ->
     diag = f["diagonal"]
     assert diag["passed"] >= 390  # the blind spot: nearly all pass the CRC
     assert diag["harmful caught"] >= 0.7 * diag["harmful"]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_compiled_screen_finds_the_suspects_the_reference_finds(seed: int) -> None:
+    """`_kernels.screen_values` against `_values_reference` (numpy) on surfaces with noise,
+    flipped bits (single and CRC-pair), codes, depth edges, random scans, a previous scan
+    present, absent or of another length, scans of 0–3 beams and every tolerance setting: the
+    same suspects, beam for beam, through `_values` with the kernels loaded and without."""
+    from drivers.lms2xx import _switch
+
+    gen = np.random.default_rng(seed)
+    mask = P.distance_mask(0)
+    masks = screen_flip_masks(mask.bit_length())
+    found = 0
+    for trial in range(240):
+        n = int(gen.choice([0, 1, 2, 3, 181, 361]))
+        kind = trial % 6
+        lonely, fit_abs = float(gen.choice([1.0, 2.0, 3.5])), float(gen.choice([0.01, 0.03]))
+        if kind == 5:  # ties: a flat wall in cm with beams exactly the 3 cm tolerance off
+            v = np.full(n, int(gen.integers(20, 140)), np.int64)
+            v[gen.random(n) < 0.05] += 3
+            lonely, fit_abs = 1.0, 0.03
+        elif kind == 0:  # random values: no surface
+            v = gen.integers(0, mask + 1, n)
+        else:
+            v = _surface(n, base=int(gen.integers(20, 4000))).astype(np.int64)
+            v += gen.integers(-3, 4, n)
+            if kind >= 2 and n:  # flips, codes, a depth edge
+                flip = gen.random(n) < 0.03
+                v[flip] ^= masks[gen.integers(0, masks.size, flip.sum())]
+                v[gen.random(n) < 0.02] = gen.choice(sorted(documented_codes(mask)))
+                if kind == 4:
+                    v[n // 2 :] += 900
+        values = np.clip(v, 0, mask).astype(np.uint16)
+        screen = PlausibilityScreen(lonely=lonely, fit_abs_m=fit_abs)
+        if trial % 3 == 1:
+            near = values.astype(np.int64) + gen.integers(-2, 3, n)
+            screen._prev_values = np.clip(near, 0, mask).astype(np.uint16)
+        elif trial % 3 == 2:
+            screen._prev_values = np.zeros(max(n - 1, 0), np.uint16)
+        units = "cm" if trial % 2 or kind == 5 else "mm"
+        want = screen._values_reference(values, units)
+        try:
+            _switch._WARM.append(True)
+            got = screen._values(values, units)
+        finally:
+            _switch._WARM.pop()
+        np.testing.assert_array_equal(got, want, err_msg=f"trial {trial}")
+        found += int(want.sum())
+    assert found > 0  # the flip stage was reached and agreed, not only the quick exits
