@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("workbench", "drivers")
 CORE = ("workbench.scan", "workbench.geometry", "workbench.rangelog", "workbench.schema")
 CORE += ("workbench.atomic", "workbench.resources", "workbench.messages")  # stdlib-only leaves
+CORE += ("workbench.switches",)  # stdlib-only: which path, kernels or numpy
 CORE += ("workbench.filters", "workbench.maps", "workbench.metrics")
 CORE += ("workbench.heightmap", "workbench.terrain")  # old maps modules
 CORE += ("workbench.maplayers", "workbench.cloud")

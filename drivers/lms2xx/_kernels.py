@@ -22,20 +22,20 @@ process loads the kernels (`_switch._warm_kernels`) — the decoder its tables.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from numba import njit
+
+from workbench import switches
 
 __all__ = ["ENV", "decode_words", "enabled", "frame_crcs", "screen_values"]
 
 #: the environment variable; 0, false, no or off select the numpy path
-ENV = "WORKBENCH_LMS2XX_KERNELS"
+ENV = switches.LMS2XX
 
 
 def enabled() -> bool:
     """True unless ``WORKBENCH_LMS2XX_KERNELS`` is ``0`` (or ``false``/``no``/``off``)."""
-    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+    return switches.enabled(ENV)
 
 
 @njit(cache=True, nogil=True)

@@ -5,24 +5,19 @@ per process when the first reply parser is made. Light: reading the switch impor
 
 from __future__ import annotations
 
-import os
 from types import ModuleType
 
 import numpy as np
 
 from drivers.lms2xx.telegram import MAX_LEN, STX, Reply, reply
+from workbench import switches
 
 __all__: list[str] = []  # helpers of `measurement` and `parser`
 
 
 def _kernels_on() -> bool:
     """The compiled CRC unless ``WORKBENCH_LMS2XX_KERNELS=0`` (read without importing numba)."""
-    return os.environ.get("WORKBENCH_LMS2XX_KERNELS", "1").strip().lower() not in (
-        "0",
-        "false",
-        "no",
-        "off",
-    )
+    return switches.enabled(switches.LMS2XX)
 
 
 #: [True] once a reply parser loaded the kernels (with WORKBENCH_LMS2XX_KERNELS=0 at that time

@@ -28,11 +28,12 @@ DAF take the numpy reference path (`enabled`).
 from __future__ import annotations
 
 import math
-import os
 import time
 
 import numpy as np
 from numba import njit
+
+from workbench import switches
 
 __all__ = [
     "EIGHT",
@@ -51,12 +52,12 @@ __all__ = [
 ]
 
 #: the environment variable; 0, false, no or off select the numpy reference path
-ENV = "WORKBENCH_FILTERS_KERNELS"
+ENV = switches.FILTERS
 
 
 def enabled() -> bool:
     """True unless ``WORKBENCH_FILTERS_KERNELS`` is ``0`` (or ``false``/``no``/``off``)."""
-    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+    return switches.enabled(ENV)
 
 
 @njit(cache=True, nogil=True)

@@ -8,12 +8,12 @@ more than δ = σ(ρ) + (|v_target| + |v_robot|)·T (eq. 10; T = 0.04 s is the p
 from __future__ import annotations
 
 import dataclasses
-import os
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
+from workbench import switches
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import _Checker, _concat, _decided, _slice
 from workbench.filters.exact import RangeScale, decision_ranges
@@ -162,12 +162,7 @@ def _check_image(ranges: np.ndarray, neighbourhood: int) -> np.ndarray:
 
 def _kernels_on() -> bool:
     """The compiled kernels unless ``WORKBENCH_FILTERS_KERNELS=0`` (read without numba)."""
-    return os.environ.get("WORKBENCH_FILTERS_KERNELS", "1").strip().lower() not in (
-        "0",
-        "false",
-        "no",
-        "off",
-    )
+    return switches.enabled(switches.FILTERS)
 
 
 def neighbour_dmin_reference(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:

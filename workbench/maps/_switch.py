@@ -3,14 +3,14 @@
 
 from __future__ import annotations
 
-import os
+from workbench import switches
 
 __all__ = ["ENV", "kernels_enabled"]
 
 #: the environment variable; 0, false, no or off select the numpy reference path
-ENV = "WORKBENCH_MAPS_KERNELS"
+ENV = switches.MAPS
 
 
 def kernels_enabled() -> bool:
     """True unless ``WORKBENCH_MAPS_KERNELS`` is ``0`` (or ``false``/``no``/``off``)."""
-    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+    return switches.enabled(ENV)

@@ -430,15 +430,20 @@ def test_the_constants_the_kernels_freeze_equal_their_references() -> None:
 
 def test_every_cached_kernel_calls_only_kernels_of_its_own_file() -> None:
     """A cached kernel that calls a kernel of another file keeps the old callee after that file
-    changes (numba#1833): no kernel module imports a dispatcher from another kernel module."""
+    changes (numba#1833): no module with kernels imports from another module with kernels."""
     import ast
 
     root = Path(__file__).resolve().parents[3]
-    for path in sorted([*root.glob("workbench/**/*.py"), *root.glob("drivers/**/*.py")]):
-        text = path.read_text()
-        if "@njit" not in text:
-            continue
-        for node in ast.walk(ast.parse(text)):
+    files = sorted([*root.glob("workbench/**/*.py"), *root.glob("drivers/**/*.py")])
+    kernel_modules = {
+        ".".join(p.relative_to(root).with_suffix("").parts): p
+        for p in files
+        if "@njit" in p.read_text()
+    }
+    assert len(kernel_modules) >= 4
+    for name, path in kernel_modules.items():
+        for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module:
-                if node.module.startswith(("workbench", "drivers")):
-                    assert node.module.endswith("_switch"), f"{path}: imports {node.module}"
+                imported = {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
+                others = (imported & set(kernel_modules)) - {name}
+                assert not others, f"{path}: imports kernels of {sorted(others)}"
