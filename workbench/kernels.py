@@ -16,16 +16,15 @@ __all__ = ["prepare"]
 def prepare(*, maps: bool = True, filters: bool = True) -> float | None:
     """Compile or load the kernels of the maps and of the DAF; the seconds it took, or None when
     both are switched to their numpy references."""
-    from workbench.filters import _kernels as filter_switch
-    from workbench.maps._switch import kernels_enabled
+    from workbench import switches
 
     seconds, any_on = 0.0, False
-    if filters and filter_switch.enabled():
-        from workbench.filters import _stream_kernels
+    if filters and switches.enabled(switches.FILTERS):
+        from workbench.filters import _kernels as filter_kernels
 
-        seconds += filter_switch.compile_all() + _stream_kernels.compile_all()
+        seconds += filter_kernels.compile_all() + filter_kernels.compile_stream()
         any_on = True
-    if maps and kernels_enabled():
+    if maps and switches.enabled(switches.MAPS):
         from workbench.maps import _kernels, _live_kernels
 
         seconds += _kernels.compile_all() + _live_kernels.compile_all()
