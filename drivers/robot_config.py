@@ -1,6 +1,6 @@
 """A robot carrying a turret-mounted LMS (`configs/robot/*.toml`) as plain dataclasses.
 
-The drivers take these; the composition root (`workbench.config.load_robot`) reads the files.
+The drivers take these; the composition root (`workbench.app.config.load_robot`) reads the files.
 `MORCS1` is the paper's robot written out in code: the documented default wherever a driver is
 not given a robot (a test holds it equal to the shipped `configs/robot/morcs1.toml`).
 """

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.manifest import jsonable
+from workbench.io.manifest import jsonable
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent

@@ -22,11 +22,11 @@ import numpy as np
 
 from drivers.acquire import Acquisition, load_plan
 from drivers.lms2xx.timing import beam_layout
-from drivers.sim.lidar import footprint_pattern
+from drivers.sim.beam import footprint_pattern
 from drivers.sim.scene import load_scene
-from drivers.sim.source import SimSource
+from drivers.sim.simulated import SimSource
 from drivers.turret import VirtualTurret
-from workbench.config import CONFIG_DIR
+from workbench.resources import CONFIG_DIR
 
 SENSOR_READINGS_PER_S = 361 * 37.5
 REPO = Path(__file__).resolve().parent.parent
@@ -142,7 +142,7 @@ def bench_command(kind: str, repeats: int = 3) -> dict:
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run"
-            cmd = [sys.executable, "-m", "workbench.cli", "-q", kind, "--out", str(out)]
+            cmd = [sys.executable, "-m", "workbench.app.cli", "-q", kind, "--out", str(out)]
             w0 = time.perf_counter()
             subprocess.run(cmd, check=True, capture_output=True, cwd=REPO)
             wall = time.perf_counter() - w0

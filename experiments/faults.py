@@ -23,7 +23,7 @@ Rows:
   `--fuzz-seconds` (60). Crashes: any exception other than the driver's typed errors, or a
   buffer beyond one frame. CRC-passing mutations are counted (what the CRC lets through).
 
-Every command runs as a subprocess of this interpreter (`python -m workbench.cli`), so the
+Every command runs as a subprocess of this interpreter (`python -m workbench.app.cli`), so the
 campaign measures whatever the tree has. The table is printed and written as JSON.
 """
 
@@ -68,7 +68,7 @@ def _env() -> dict[str, str]:
 
 def _workbench(*argv: str, **kw: Any) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", "-q", *argv],
+        [sys.executable, "-m", "workbench.app.cli", "-q", *argv],
         env=_env(),
         stdout=kw.pop("stdout", subprocess.DEVNULL),
         stderr=kw.pop("stderr", subprocess.PIPE),
@@ -236,7 +236,7 @@ def _complete_or_absent(path: Path) -> bool:
     """A file under a final name is complete (it loads); absent is fine too."""
     if not path.exists():
         return True
-    from workbench.io.formats import load
+    from workbench.io.registry import load
 
     try:
         load(path)
@@ -247,7 +247,7 @@ def _complete_or_absent(path: Path) -> bool:
 
 def _one_run(run_dir: Path) -> bool:
     """A run directory is entirely one run's: every hash in its manifest matches."""
-    from workbench.manifest import file_sha256
+    from workbench.io.manifest import file_sha256
 
     try:
         manifest = json.loads((run_dir / "manifest.json").read_text())
@@ -371,7 +371,7 @@ def bitflips(trials: int, seed: int, work: Path) -> Row:
         row.crashes += _crashed(rc, err)
         got = 0
         if rc == 0:
-            from workbench.io import load_range_log
+            from workbench.rangelog import load_range_log
 
             got = load_range_log(work / f"flip{k}.npz").n_scans
         recovered.append(got)
@@ -492,7 +492,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
     args = p.parse_args(argv)
     from workbench.atomic import write_text_atomic
-    from workbench.outputs import OutputExistsError, check_file
+    from workbench.io.rundirs import OutputExistsError, check_file
 
     try:
         check_file(args.out, force=args.force)

@@ -49,9 +49,9 @@ from experiments.paper_scenes import (
     turret_scene,
 )
 from workbench import filters
-from workbench.config import CONFIG_DIR
 from workbench.geometry import Mount
 from workbench.metrics import format_comparison, reading_metrics
+from workbench.resources import CONFIG_DIR
 from workbench.scan import Label
 
 __all__ = [

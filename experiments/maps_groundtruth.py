@@ -32,9 +32,10 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from workbench.maplayers import MapLayers
+from workbench.maps.config import MapConfig
+from workbench.maps.layers import MapLayers
+from workbench.maps.pipeline import MapPipeline
 from workbench.metrics import map_metrics, map_truth
-from workbench.pipeline import MapConfig, MapPipeline
 from workbench.scan import ScanBlock
 
 HERE = Path(__file__).resolve().parent
@@ -64,7 +65,7 @@ FILTERS: dict[str, list[dict[str, Any]]] = {
 def acquire(out: Path, *, seconds: float | None, seed: int) -> tuple[ScanBlock, Any, Any]:
     """The drive (cached in `out`), the scene and the true poses at each scan's beams."""
     from drivers.acquire import Acquisition
-    from workbench.io import load_range_log, save_range_log
+    from workbench.rangelog import load_range_log, save_range_log
 
     acq = Acquisition.drive(SCENE, speed=SPEED, tilt_deg=TILT_DEG, seconds=seconds, seed=seed)
     tag = f"drive-{seed}-{acq.n_scans}"

@@ -39,7 +39,7 @@ from experiments.paper_fig6 import FIG6_SPEEDS, fig6_rows, paper_gradient_row
 from experiments.paper_filters import MAIN_GAP, dynamic_row, fig4_rows, fig5_rows
 from experiments.paper_rows import N_SEEDS, QUICK_SEEDS, Row
 from experiments.seeds import parse_seeds, seed_list
-from workbench.config import load_robot
+from workbench.app.config import load_robot
 from workbench.filters import threshold
 from workbench.geometry import Mount, ground_ranges, height_error
 
@@ -281,7 +281,7 @@ def run(
     """Measure every row over `seeds` (default `N_SEEDS` from `seed`, `QUICK_SEEDS` with
     `quick`), write paper.md, paper.json, figures/ (of the first seed) and manifest.json to `out`."""
     from workbench.atomic import write_text_atomic
-    from workbench.manifest import Manifest
+    from workbench.io.manifest import Manifest
 
     seeds = list(seeds) if seeds else seed_list(seed, QUICK_SEEDS if quick else N_SEEDS)
     out = Path(out)

@@ -13,7 +13,7 @@ import numpy as np
 
 from experiments.paper_rows import Row, _seed_text, _seeds
 from experiments.seeds import Stat
-from workbench.config import CONFIG_DIR
+from workbench.resources import CONFIG_DIR
 
 __all__ = [
     "FIG6_FILTERS",
@@ -167,9 +167,10 @@ def fig6_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
     example's δ = 8 cm), each mapped twice — the default (metric) map and the paper's map as
     printed (`configs/maps/paper.toml`) — and scored by `workbench.metrics.map_metrics`: objects
     found (any cell / strict), 5 cm discrimination, false cells, RMSE."""
-    from workbench.filters import load_chain
+    from workbench.app.root import build_map
+    from workbench.filters.chainfiles import load_chain
+    from workbench.maps.config import MapConfig, load_map_config
     from workbench.metrics import map_metrics, map_truth
-    from workbench.pipeline import MapConfig, build_map, load_map_config
 
     seeds = _seeds(seeds)
     chain = load_chain(FIG6_FILTERS)

@@ -176,7 +176,7 @@ def render(
     units: str = "cm",
 ) -> tuple[ScanBlock, np.ndarray, np.ndarray]:
     """Measure `scene` with the scans of `template` (its t, pan, tilt, pose, beam timing) through
-    the simulator's beam model (`beam_model`): each beam placed by `drivers.sim.lidar.beam_rays`
+    the simulator's beam model (`beam_model`): each beam placed by `drivers.sim.rays.beam_rays`
     with pan, tilt and pose at its own time, its footprint cast by the simulator's ray caster.
 
     Returns the block (ranges, labels), the obstacle mask (valid readings whose surface is an
@@ -184,7 +184,7 @@ def render(
     surface the reading lies nearer to).
     """
     from drivers.sim.beam import draw_randomness, simulate_readings
-    from drivers.sim.lidar import beam_rays
+    from drivers.sim.rays import beam_rays
 
     times = template.beam_times()
     shape = times.shape

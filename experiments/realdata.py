@@ -38,7 +38,7 @@ from drivers.importers import (
 )
 from workbench.atomic import atomic_path, write_text_atomic
 from workbench.geometry import Mount
-from workbench.manifest import jsonable
+from workbench.io.manifest import jsonable
 from workbench.scan import ScanBlock
 
 HERE = Path(__file__).resolve().parent
@@ -301,7 +301,7 @@ def run(
         plot_removed,
         render_3d_views,
     )
-    from workbench.manifest import Manifest
+    from workbench.io.manifest import Manifest
     from workbench.study.grid import CellFailure, run_grid
 
     out = Path(out)

@@ -13,7 +13,7 @@ import numpy as np
 
 from experiments.realdata import DEFAULT_DATA, NEAR_M
 from workbench.atomic import write_text_atomic
-from workbench.manifest import jsonable
+from workbench.io.manifest import jsonable
 
 # -- acceptance: the real recordings through the command line ------------------------------------
 #: one setting for every airborne sample (not tuned per sample): cells of 2 m (the ISPRS point
@@ -30,7 +30,7 @@ CARMEN_CAVEAT = (
 
 
 def _cli(args: list[str]) -> None:
-    from workbench.cli import main as workbench
+    from workbench.app.cli import main as workbench
 
     code = workbench([str(a) for a in args])
     if code != 0:
@@ -105,9 +105,9 @@ def acceptance(out: Path, *, data_dir: Path = DEFAULT_DATA) -> dict[str, Any]:
     OUT/acceptance.md and OUT/acceptance.json."""
     from drivers.importers import THREEDTK_NO_RETURN_M, threedtk_to_robot
     from workbench.io.cloud_readers import read_cloud
+    from workbench.io.manifest import Manifest
     from workbench.io.mapfile import load_map
     from workbench.io.ply import read_ply
-    from workbench.manifest import Manifest
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -141,7 +141,7 @@ def plot_height_maps(
     blocks: list[ScanBlock], keeps: dict[str, list[np.ndarray]], path: Path, *, cell: float = 0.10
 ) -> Path:
     """Height maps (eq. 7, max per cell) of the merged 3DTK scans, one panel per filter."""
-    from workbench.heightmap import HeightMap
+    from workbench.maps.heightmap import HeightMap
 
     panels = {"no filter": [np.ones(b.ranges.shape, bool) for b in blocks], **keeps}
     clouds = [scan_to_world(b, THREEDTK_MOUNT) for b in blocks]

@@ -1,9 +1,23 @@
 """The import contract of DESIGN.md §1, read from the source (an AST walk, no import).
 
-Core (scan model, geometry, range-log interchange, schema, filters, maps, metrics) imports no
-drivers, no outputs, no files and no composition root, and no open3d/trimesh/matplotlib/serial at
-module level; drivers import only the core from workbench; only drivers import `serial`; nothing
-in core or drivers imports a study; no import cycle among the modules of drivers.
+Every module of `workbench`, `drivers` and `experiments` belongs to one layer, by its dotted
+prefix:
+
+* **core** — the maths and the data model (`scan`, `geometry`, `rangelog`, `schema`, `errors`,
+  `cloud`, `metrics`, `mount`, `filters`, `maps`, `survey`, and the stdlib leaves `messages`,
+  `switches`, `atomic`, `resources`): imports only the core, and no open3d/trimesh/matplotlib/
+  serial at module level;
+* **outputs** — `io`, `viz`, `report`: the core and each other, never drivers or the app;
+* **study** — `study` (the comparison grid): outputs, and the drivers whose drives it simulates;
+* **drivers** — from `workbench`, the core only; the only package that imports `serial`;
+* **app** — `workbench.app`, the composition root: may import everything; nothing outside it
+  (but `experiments`) imports it;
+* **experiments** — runnable studies on top of everything.
+
+An import counts wherever it stands (module level or inside a function); an
+``importlib.import_module("a.b")`` counts as an import of ``a.b``, an f-string
+``f"a.b.{name}"`` as one of every module under ``a.b``. No import cycle between files, whatever
+the layer.
 """
 
 from __future__ import annotations
@@ -14,37 +28,87 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("workbench", "drivers")
+PACKAGES = ("workbench", "drivers", "experiments")
 CORE = ("workbench.scan", "workbench.geometry", "workbench.rangelog", "workbench.schema")
-CORE += ("workbench.atomic", "workbench.resources", "workbench.messages")  # stdlib-only leaves
-CORE += ("workbench.switches",)  # stdlib-only: which path, kernels or numpy
-CORE += ("workbench.filters", "workbench.maps", "workbench.metrics")
-CORE += ("workbench.heightmap", "workbench.terrain")  # old maps modules
-CORE += ("workbench.maplayers", "workbench.cloud")
-OUTSIDE_CORE = ("drivers", "workbench.io", "workbench.viz", "workbench.report", "workbench.cli")
-OUTSIDE_CORE += ("workbench.commands", "workbench.config", "workbench.pipeline")
-STUDY = ("workbench.study", "workbench.compare", "workbench.grid")
+CORE += ("workbench.errors", "workbench.cloud", "workbench.metrics", "workbench.mount")
+CORE += ("workbench.filters", "workbench.maps", "workbench.survey")
+CORE += ("workbench.messages", "workbench.switches", "workbench.atomic", "workbench.resources")
+LAYERS: dict[str, tuple[str, ...]] = {
+    "face": (),  # `workbench` itself (its __init__): the few names a user needs
+    "core": CORE,
+    "outputs": ("workbench.io", "workbench.viz", "workbench.report"),
+    "study": ("workbench.study",),
+    "drivers": ("drivers",),
+    "app": ("workbench.app",),
+    "experiments": ("experiments",),
+}
+#: what each layer may import from the project (the face imports the core only)
+MAY_IMPORT: dict[str, set[str]] = {
+    "face": {"core"},
+    "core": {"face", "core"},
+    "outputs": {"face", "core", "outputs"},
+    "study": {"face", "core", "outputs", "drivers", "study"},  # simulated drives of a study
+    "drivers": {"face", "core", "drivers"},
+    "app": set(LAYERS),
+    "experiments": set(LAYERS),
+}
 HEAVY = ("open3d", "trimesh", "matplotlib", "serial")
+STUDY = ("workbench.study",)
 
 #: arrows that stay by design: the Open3D baselines (SOR, ROR, DESIGN §4) reach Open3D through the
 #: one adapter, imported inside the one function that runs them (`_cloud.open3d_kept`), never at
 #: module level
 ALLOWED: set[tuple[str, str, str]] = {
-    ("core", "workbench/filters/_cloud.py", "workbench.io.o3d"),
+    ("layer", "workbench/filters/_cloud.py", "workbench.io.o3d"),
 }
 
 #: today's wrong arrows as (rule, file, imported module); delete an entry when its fix lands: the
 #: test fails on a violation not listed here AND on an entry that is no longer a violation
-KNOWN_VIOLATIONS: set[tuple[str, str, str]] = set()
+KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
+    ("cycle", "workbench/filters/_daf_stream.py", "workbench.filters.daf"),
+    ("cycle", "workbench/filters/daf.py", "workbench.filters._daf_stream"),
+    ("cycle", "experiments/bench.py", "experiments.bench_filters"),
+    ("cycle", "experiments/bench.py", "experiments.bench_maps"),
+    ("cycle", "experiments/bench_filters.py", "experiments.bench"),
+    ("cycle", "experiments/bench_maps.py", "experiments.bench"),
+    ("cycle", "experiments/realdata.py", "experiments.realdata_acceptance"),
+    ("cycle", "experiments/realdata.py", "experiments.realdata_pictures"),
+    ("cycle", "experiments/realdata_acceptance.py", "experiments.realdata"),
+    ("cycle", "experiments/realdata_pictures.py", "experiments.realdata"),
+}
 
 
 def _under(name: str, prefixes: tuple[str, ...]) -> bool:
     return any(name == p or name.startswith(p + ".") for p in prefixes)
 
 
+def layer_of(name: str) -> str | None:
+    """The layer of module `name`, or None (a module of no layer breaks the contract)."""
+    if name == "workbench":
+        return "face"
+    found = [layer for layer, prefixes in LAYERS.items() if _under(name, prefixes)]
+    return found[0] if len(found) == 1 else None
+
+
 def module_name(path: Path, root: Path = ROOT) -> str:
     parts = list(path.relative_to(root).with_suffix("").parts)
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _import_module_target(call: ast.Call) -> tuple[str, bool] | None:
+    """The module an ``importlib.import_module(...)`` / ``__import__(...)`` call names: (name,
+    exact) for a string constant, (prefix, False) for an f-string that starts with one."""
+    func = call.func
+    called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+    if called not in ("import_module", "__import__") or not call.args:
+        return None
+    arg = call.args[0]
+    if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+        return arg.value, True
+    if isinstance(arg, ast.JoinedStr) and arg.values and isinstance(arg.values[0], ast.Constant):
+        prefix = str(arg.values[0].value).rstrip(".")
+        return (prefix, False) if prefix else None
+    return None
 
 
 def imports(source: str, name: str, is_package: bool, known: set[str]) -> list[tuple]:
@@ -65,6 +129,13 @@ def imports(source: str, name: str, is_package: bool, known: set[str]) -> list[t
                 for a in child.names:
                     sub = f"{base}.{a.name}"
                     found.append((child.lineno, sub if sub in known else base, top))
+            elif isinstance(child, ast.Call) and (target := _import_module_target(child)):
+                mod, exact = target
+                if exact:
+                    found.append((child.lineno, mod, top))
+                else:
+                    under = sorted(k for k in known if k.startswith(mod + "."))
+                    found.extend((child.lineno, k, top) for k in under or [mod])
             typing_only = isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test)
             function = isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda)
             visit(child, top and not (function or typing_only))
@@ -76,19 +147,20 @@ def imports(source: str, name: str, is_package: bool, known: set[str]) -> list[t
 def check(name: str, found: list[tuple[int, str, bool]]) -> dict[str, list[tuple[int, str]]]:
     """The rule each import breaks (rule -> [(line, imported module)]); cycles are separate."""
     broken: dict[str, list[tuple[int, str]]] = {}
-    core, driver = _under(name, CORE), _under(name, ("drivers",))
+    mine = layer_of(name)
     for line, mod, top in found:
         rules = []
-        if core and _under(mod, OUTSIDE_CORE):
-            rules.append("core")
-        if core and top and _under(mod, HEAVY):
+        project = _under(mod, ("workbench", "drivers", "experiments"))
+        theirs = layer_of(mod) if project else None
+        if mine is None:
+            rules.append("no-layer")
+        elif project and theirs is not None and theirs not in MAY_IMPORT[mine]:
+            rules.append("app" if theirs == "app" else "layer")
+        if mine == "core" and top and _under(mod, HEAVY):
             rules.append("core-heavy")
-        if driver and _under(mod, ("workbench",)) and mod != "workbench":
-            if not _under(mod, CORE):
-                rules.append("drivers")
-        if not driver and _under(mod, ("serial",)):
+        if mine != "drivers" and _under(mod, ("serial",)):
             rules.append("serial")
-        if (core or driver) and _under(mod, STUDY):
+        if mine in ("core", "drivers") and _under(mod, STUDY):
             rules.append("study")
         for rule in rules:
             broken.setdefault(rule, []).append((line, mod))
@@ -120,13 +192,14 @@ def scan(root: Path = ROOT) -> set[tuple[str, str, str]]:
     graph: dict[str, set[str]] = {}
     for path in files:
         name, rel = module_name(path, root), path.relative_to(root).as_posix()
+        if layer_of(name) is None:
+            violations.add(("no-layer", rel, name))
         found = imports(path.read_text(), name, path.name == "__init__.py", known)
         for rule, hits in check(name, found).items():
             for line, mod in hits:
                 violations.add((rule, rel, mod))
                 LINES[(rule, rel, mod)] = line
-        if name.startswith("drivers"):
-            graph[name] = {m for _, m, _ in found if m in known and m.startswith("drivers")}
+        graph[name] = {m for _, m, _ in found if m in known and m != name}
     files_of = {module_name(p, root): p.relative_to(root).as_posix() for p in files}
     for a, b in cycles(graph):
         violations.add(("cycle", files_of[a], b))
@@ -134,10 +207,11 @@ def scan(root: Path = ROOT) -> set[tuple[str, str, str]]:
 
 
 LINES: dict[tuple[str, str, str], int] = {}
-#: core: no drivers, outputs, config or root; core-heavy: no open3d/trimesh/matplotlib/serial at
-#: module level in core; drivers: from workbench only core; serial: only drivers import it;
-#: study: no study in core or drivers; cycle: no import cycle among the modules of drivers
-RULES = ("core", "core-heavy", "drivers", "serial", "study", "cycle")
+#: no-layer: every module belongs to a layer; layer: an arrow its layer may not draw; app:
+#: nothing outside the app imports it; core-heavy: no open3d/trimesh/matplotlib/serial at module
+#: level in core; serial: only drivers import it; study: no study in core or drivers; cycle: no
+#: import cycle between files
+RULES = ("no-layer", "layer", "app", "core-heavy", "serial", "study", "cycle")
 FOUND = scan()
 
 
@@ -156,23 +230,34 @@ def test_every_allowed_arrow_still_exists() -> None:
     assert sorted(ALLOWED - FOUND) == []
 
 
+def test_every_module_of_the_tree_has_a_layer() -> None:
+    files = [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")]
+    assert len(files) > 200
+    assert [module_name(p) for p in files if layer_of(module_name(p)) is None] == []
+
+
 @pytest.mark.parametrize(
     ("name", "source", "rule"),
     [
-        ("workbench.filters.daf", "from workbench.config import X", RULES[0]),
-        ("workbench.maps.tiles", "import drivers.sim.scene", RULES[0]),
-        ("workbench.filters.daf", "from ..io import save", RULES[0]),
-        ("workbench.metrics", "import open3d as o3d", RULES[1]),
-        ("workbench.scan", "if True:\n    from matplotlib import pyplot", RULES[1]),
-        ("drivers.recording", "from workbench.io import load_range_log", RULES[2]),
-        ("drivers.sim.lidar", "def f():\n    from workbench import config", RULES[2]),
-        ("workbench.io.ply", "import serial.tools", RULES[3]),
-        ("drivers.acquire", "from workbench.study import grid", RULES[4]),
-        ("workbench.rangelog", "def f():\n    import workbench.compare", RULES[4]),
+        ("workbench.filters.daf", "from workbench.app.config import X", "app"),
+        ("workbench.io.ply", "def f():\n    from workbench.app import rig", "app"),
+        ("drivers.sim.rays", "def f():\n    from workbench.app import config", "app"),
+        ("workbench.maps.tiles", "import drivers.sim.scene", "layer"),
+        ("workbench.filters.daf", "from ..io import save", "layer"),
+        ("workbench.viz.plots", "import drivers.lms2xx", "layer"),
+        ("drivers.recording", "from workbench.io import load_range_log", "layer"),
+        ("workbench.maps.pipeline", "importlib.import_module('workbench.io.las')", "layer"),
+        ("workbench.maps.pipeline", "import_module(f'workbench.io.{n}')", "layer"),
+        ("workbench.metrics", "import open3d as o3d", "core-heavy"),
+        ("workbench.scan", "if True:\n    from matplotlib import pyplot", "core-heavy"),
+        ("workbench.io.ply", "import serial.tools", "serial"),
+        ("drivers.acquire", "from workbench.study import grid", "study"),
+        ("workbench.rangelog", "def f():\n    import workbench.study.compare", "study"),
+        ("workbench.helpers", "import numpy", "no-layer"),
     ],
 )
 def test_each_rule_can_fail(name: str, source: str, rule: str) -> None:
-    known = {"workbench.io", "workbench.config", "workbench.study.grid"}
+    known = {"workbench.io", "workbench.io.las", "workbench.app.config", "workbench.study.grid"}
     found = imports(source, name, False, known)
     assert rule in check(name, found), (name, source, check(name, found))
 
@@ -184,7 +269,8 @@ def test_each_rule_can_fail(name: str, source: str, rule: str) -> None:
         ("workbench.metrics", "from workbench.scan import Label"),
         ("drivers.recording", "from workbench.rangelog import load_range_log"),
         ("drivers.recording", "from workbench.messages import Encoded"),
-        ("workbench.commands.demo", "from workbench.study import compare; import drivers"),
+        ("workbench.app.commands.demo", "from workbench.study import compare; import drivers"),
+        ("experiments.paper", "from workbench.app.root import build_map"),
         ("drivers.lms2xx.client", "import serial"),
         ("workbench.scan", "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n  import open3d"),
     ],
@@ -193,7 +279,17 @@ def test_right_arrows_pass(name: str, source: str) -> None:
     assert check(name, imports(source, name, False, {"workbench.study.compare"})) == {}
 
 
-def test_a_cycle_in_drivers_is_found() -> None:
+def test_a_cycle_is_found_inside_functions_too() -> None:
+    a = imports("def f():\n    import workbench.maps.b", "workbench.maps.a", False, set())
+    b = imports("from workbench.maps import a", "workbench.maps.b", False, {"workbench.maps.a"})
+    graph = {"workbench.maps.a": {m for _, m, _ in a}, "workbench.maps.b": {m for _, m, _ in b}}
+    assert cycles(graph) == {
+        ("workbench.maps.a", "workbench.maps.b"),
+        ("workbench.maps.b", "workbench.maps.a"),
+    }
+
+
+def test_a_cycle_is_found() -> None:
     graph = {"drivers.a": {"drivers.b"}, "drivers.b": {"drivers.c"}, "drivers.c": {"drivers.a"}}
     graph["drivers.d"] = {"drivers.a"}
     assert cycles(graph) == {("drivers.a", "drivers.b"), ("drivers.b", "drivers.c")} | {

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from workbench.errors import WorkbenchError
 from workbench.geometry import Mount, scan_to_world
 from workbench.scan import ScanBlock
 
 __all__ = ["CloudError", "block_to_cloud", "cloud_to_block"]
 
 
-class CloudError(ValueError):
+class CloudError(WorkbenchError, ValueError):
     """A cloud lacks the per-point fields needed to rebuild a range image."""
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.scan import ScanBlock
 
 __all__ = [
@@ -67,11 +68,11 @@ def scan_to_robot(
     rho = np.asarray(ranges, dtype=np.float64)
     if rho.ndim != 2:
         msg = f"scan_to_robot: ranges must be (n_scans, n_beams), got shape {rho.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     lam = np.asarray(angles, dtype=np.float64)
     if lam.shape != (rho.shape[1],):
         msg = f"scan_to_robot: angles must be ({rho.shape[1]},), got shape {lam.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     gh = _per_reading("pan", pan, rho.shape)
     gp = -_per_reading("tilt", tilt, rho.shape)  # the paper's γp is positive looking down
     cl, sl = np.cos(lam)[None, :], np.sin(lam)[None, :]
@@ -94,7 +95,7 @@ def _per_reading(name: str, value: np.ndarray | float, shape: tuple[int, int]) -
     if arr.shape == shape:
         return arr
     msg = f"{name} must be a scalar, ({shape[0]},) or {shape}, got shape {arr.shape}"
-    raise ValueError(msg)
+    raise InputError(msg)
 
 
 def tilt_to_robot_matrix(pan: float, tilt: float, mount: Mount) -> np.ndarray:
@@ -124,7 +125,7 @@ def corrected_roll(pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
             f"eq. (6): |sin(roll)/cos(pitch)| > 1 for pitch={np.ravel(pitch * np.ones_like(ratio))[i]!r}"
             f" rad, roll={np.ravel(roll * np.ones_like(ratio))[i]!r} rad: not a physical inclinometer pair"
         )
-        raise ValueError(msg)
+        raise InputError(msg)
     return np.arcsin(np.clip(ratio, -1.0, 1.0))
 
 
@@ -151,7 +152,7 @@ def _rotation(heading: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> tuple
 def _check_pose(pose: np.ndarray) -> None:
     if pose.shape[-1] != 6:
         msg = f"pose must have 6 components (x, y, z, heading, pitch, roll), got shape {pose.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
 
 
 def pose_matrix(pose: np.ndarray) -> np.ndarray:
@@ -233,7 +234,7 @@ def robot_to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=np.float64)
     if pts.shape[-1] != 3:
         msg = f"robot_to_world: points must be (..., 3), got shape {pts.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     _check_pose(pose)
     # (n_scans, 6) poses apply to every beam of their scan
     lead = pose.shape[:-1]

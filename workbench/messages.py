@@ -1,5 +1,5 @@
 """The one encoded-message type: a message of a recording, an MCAP export or a live view, with its
-channel. Drivers (`drivers.recording`) and outputs (`workbench.io.foxglove`, `workbench.live`)
+channel. Drivers (`drivers.recording`) and outputs (`workbench.io.foxglove`, `workbench.app.live`)
 both make and read it, so it lives in the core, a stdlib-only leaf that imports nothing else.
 """
 

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.scan import LABEL_NAMES, Label
 
 __all__ = [
@@ -52,10 +53,10 @@ def _mask(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     arr = np.asarray(value)
     if arr.shape != shape:
         msg = f"reading_metrics: {name} must have the labels' shape {shape}, got {arr.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if arr.dtype != bool:
         msg = f"reading_metrics: {name} must be bool, got dtype {arr.dtype}"
-        raise ValueError(msg)
+        raise InputError(msg)
     return arr
 
 
@@ -93,7 +94,7 @@ def reading_metrics(
     labels = np.asarray(labels)
     if labels.ndim != 2:
         msg = f"reading_metrics: labels must be (n_scans, n_beams), got shape {labels.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     keep = _mask("keep", keep, labels.shape)
     scored = _mask("valid_mask", valid_mask, labels.shape)
     unknown = np.setdiff1d(np.unique(labels), list(LABEL_NAMES))
@@ -101,7 +102,7 @@ def reading_metrics(
         msg = (
             f"reading_metrics: unknown label value {int(unknown[0])} (known: {sorted(LABEL_NAMES)})"
         )
-        raise ValueError(msg)
+        raise InputError(msg)
     removed = scored & ~keep
     out: dict[str, float | int] = {
         "n_scored": int(scored.sum()),
@@ -160,11 +161,11 @@ def score_readings(
     """
     if block.labels is None:
         msg = "score_readings: the block has no labels (simulated or hand-labelled data needed)"
-        raise ValueError(msg)
+        raise InputError(msg)
     keep = block.keep if keep is None else keep
     if keep is None:
         msg = "score_readings: no decision to score: pass keep or a block with keep"
-        raise ValueError(msg)
+        raise InputError(msg)
     return reading_metrics(
         block.labels, keep, valid_mask=np.isfinite(block.ranges), obstacle_mask=obstacle_mask
     )
@@ -267,7 +268,7 @@ def map_metrics(
     Examples
     --------
     >>> import numpy as np
-    >>> from workbench.maplayers import MapLayers
+    >>> from workbench.maps.layers import MapLayers
     >>> heights = np.zeros((9, 9)); heights[3:6, 3:6] = 0.2  # a 20 cm box
     >>> ids = np.zeros((9, 9), np.int32); ids[3:6, 3:6] = 1
     >>> box = {"id": 1, "name": "box", "kind": "box", "height": 0.2, "obstacle": True,
@@ -285,7 +286,7 @@ def map_metrics(
     """
     from scipy import ndimage
 
-    from workbench.terrain import gradient
+    from workbench.maps.gradient import gradient
 
     observed = np.asarray(layers.layers["hits"]) > 0
     memory_marked = np.asarray(layers.layers["memory"]) >= 1

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from workbench.atomic import atomic_path
+from workbench.errors import WorkbenchError
 from workbench.scan import ScanBlock, ScanBlockError
 
 __all__ = ["RangeLogError", "load_range_log", "save_range_log"]
@@ -25,7 +26,7 @@ OPTIONAL = ("beam_time", "pose", "codes", "labels", "keep")
 FORMAT = "workbench-range-log/1"
 
 
-class RangeLogError(ValueError):
+class RangeLogError(WorkbenchError, ValueError):
     """A range log file is unreadable or malformed; the message names the file and the key."""
 
 

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import WorkbenchError
+
 __all__ = ["LABEL_NAMES", "Label", "ScanBlock", "ScanBlockError", "ScanStream"]
 
 
@@ -30,7 +32,7 @@ class Label:
 LABEL_NAMES = {0: "valid", 1: "mixed", 2: "impulse", 3: "dropout", 4: "garbled"}
 
 
-class ScanBlockError(ValueError):
+class ScanBlockError(WorkbenchError, ValueError):
     """A ScanBlock was built from arrays of the wrong shape, dtype or content."""
 
 

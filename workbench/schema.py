@@ -1,7 +1,7 @@
 """Config schemas: frozen dataclasses validated from parsed TOML tables, with errors that name
 the source, the key and the value received. Pure (stdlib only; no project imports), so the core,
 the filters and the drivers describe their parameters here while the composition root
-(`workbench.config`, the CLI) decides which files to read.
+(`workbench.app.config`, the CLI) decides which files to read.
 
 Any frozen dataclass can be a config section. Field types drive the checks (float, int, str,
 bool, Literal choices, tuples, nested dataclasses, `X | None`, `dict` for free-form tables);
@@ -22,6 +22,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
+from workbench.errors import WorkbenchError
+
 __all__ = [
     "ConfigError",
     "ConfigValueError",
@@ -34,7 +36,7 @@ __all__ = [
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(WorkbenchError, ValueError):
     """A configuration file or table is malformed: names the source, the key and the value."""
 
     def __init__(self, source: str, key: str, message: str) -> None:
@@ -42,7 +44,7 @@ class ConfigError(ValueError):
         super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
 
 
-class ConfigValueError(ValueError):
+class ConfigValueError(WorkbenchError, ValueError):
     """Raised by a config dataclass's `__post_init__` for a cross-field rule; carries the key."""
 
     def __init__(self, key: str, message: str) -> None:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from workbench.errors import WorkbenchError
+
 __all__ = ["AcquisitionError"]
 
 
-class AcquisitionError(RuntimeError):
+class AcquisitionError(WorkbenchError, RuntimeError):
     """An acquisition cannot run as asked (a missing driver, a bad mode, a device failure)."""

@@ -13,6 +13,7 @@ import numpy as np
 from drivers.lms2xx.timing import beam_layout
 from drivers.robot_config import MORCS1, LMSConfig, RobotConfig, TurretConfig
 from drivers.turret import Turret, VirtualTurret
+from workbench.errors import InputError
 from workbench.schema import ConfigValueError, load_config, spec
 
 __all__ = ["SurveyPlan", "SurveyPlanConfig", "load_plan", "plan_from_config", "plan_survey"]
@@ -156,12 +157,12 @@ def plan_survey(
     a0, a1 = (math.radians(a) for a in azimuth_deg)
     if not a0 < a1:
         msg = f"survey: azimuth range must be increasing, got {azimuth_deg!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     fan = math.radians(lms.field_of_view_deg)
     overlap = math.radians(overlap_deg)
     if not 0.0 <= overlap < fan:
         msg = f"survey: overlap_deg must be in [0, {lms.field_of_view_deg}), got {overlap_deg!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     width = a1 - a0
     if width >= 2 * math.pi - 1e-9:
         n_stops = math.ceil(2 * math.pi / (fan - overlap) - 1e-9)
@@ -183,7 +184,7 @@ def plan_survey(
     t_lo, t_hi = (lim.check_target("tilt", math.radians(t)) for t in tilt_deg)
     if not t_lo < t_hi:
         msg = f"survey: tilt range must be increasing, got {tilt_deg!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     tilt_rate = lim.check_speed(
         "tilt", None if tilt_rate_deg_s is None else math.radians(tilt_rate_deg_s)
     )

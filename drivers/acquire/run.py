@@ -24,11 +24,12 @@ from drivers.acquire.errors import AcquisitionError
 from drivers.acquire.plan import SurveyPlan, SurveyPlanConfig, plan_from_config
 from drivers.lms2xx.timing import BeamLayout, beam_layout
 from drivers.robot_config import MORCS1, RobotConfig
-from drivers.sim.lidar import BeamModel
+from drivers.sim.beam import BeamModel
 from drivers.sim.robot import PathConfig, Robot, load_path
 from drivers.sim.scene import Scene, load_scene
-from drivers.sim.source import SimSource, beam_model_for
+from drivers.sim.simulated import SimSource, beam_model_for
 from drivers.turret import Turret, VirtualTurret
+from workbench.errors import InputError
 from workbench.geometry import Mount
 from workbench.resources import CONFIG_DIR
 from workbench.scan import ScanBlock
@@ -178,7 +179,7 @@ class Acquisition:
         duration = bot.duration if seconds is None else float(seconds)
         if duration <= 0:
             msg = f"drive: nothing to do (duration {duration!r} s)"
-            raise ValueError(msg)
+            raise InputError(msg)
         return cls(
             scene,
             kind="drive",
@@ -201,7 +202,7 @@ class Acquisition:
         """A context yielding an iterator of labelled, posed ScanBlocks of `scans_per_block`."""
         if scans_per_block < 1:
             msg = f"scans_per_block must be >= 1, got {scans_per_block!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         for parts in self._truth.values():
             parts.clear()
         if via == "inprocess":
@@ -215,9 +216,7 @@ class Acquisition:
                 # the client's one-scan blocks are joined first: poses and truth per block
                 yield self._attach_all(wiring.rechunk(raw, scans_per_block), sim=True)
         elif "://" in via:
-            from drivers.sources import open_source
-
-            with open_source(via) as raw:
+            with _open_device(via) as raw:
                 cut = wiring.until_done(raw, self.t_end, rebase=True)
                 yield wiring.rechunk(self._attach_all(cut, sim=False), scans_per_block)
         else:
@@ -278,7 +277,7 @@ class Acquisition:
     # -- truth ---------------------------------------------------------------------------------
     def truth(self, name: str = "true_range") -> np.ndarray:
         """(n_scans, n_beams) — a kept diagnostic of the scans streamed so far (`truth_fields`,
-        see `drivers.sim.source.TurnTruth`): true_range (noise-free centre-ray range, NaN for
+        see `drivers.sim.simulated.TurnTruth`): true_range (noise-free centre-ray range, NaN for
         no surface), object_id, fg, bg, fg_object, bg_object, sigma."""
         if name not in self._truth:
             msg = f"truth field {name!r} was not kept (truth_fields={self.truth_fields!r})"
@@ -380,3 +379,19 @@ def drive(
         model=model,
     )
     return acq.run(via, on_block=on_block)
+
+
+def _open_device(url: str) -> Any:
+    """The device behind `url` (``lms://`` or ``lms+socket://``): a drive or survey through a
+    real port. Only device schemes: a ``sim://`` source runs an acquisition itself."""
+    from drivers.urlhandler import split_url
+
+    scheme, target, query = split_url(url)
+    if scheme == "lms":
+        from drivers.urlhandler import lms as handler
+    elif scheme == "lms+socket":
+        from drivers.urlhandler import lms_socket as handler
+    else:
+        msg = f"via {url!r}: an acquisition runs through a device (lms://, lms+socket://)"
+        raise AcquisitionError(msg)
+    return handler.open_url(target, query)

@@ -17,7 +17,7 @@ import numpy as np
 from drivers.acquire.errors import AcquisitionError
 from drivers.lms2xx.timing import BeamLayout
 from drivers.robot_config import LMSConfig
-from drivers.sim.source import SimSource
+from drivers.sim.simulated import SimSource
 from workbench.scan import ScanBlock
 
 __all__ = ["device_values", "inprocess_blocks", "pty_blocks", "rechunk", "until_done"]

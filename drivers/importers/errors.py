@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from workbench.errors import WorkbenchError
+
 __all__ = ["CarmenError", "RecordingImportError", "ThreeDTKError"]
 
 
-class RecordingImportError(ValueError):
+class RecordingImportError(WorkbenchError, ValueError):
     """A foreign recording could not be read; the message names the file and the line."""
 
 

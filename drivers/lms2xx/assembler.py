@@ -19,6 +19,7 @@ from drivers.lms2xx import protocol as P
 from drivers.lms2xx.errors import ProtocolError
 from drivers.lms2xx.screen import PlausibilityScreen
 from drivers.lms2xx.timing import BeamLayout, beam_layout
+from workbench.errors import InputError
 from workbench.scan import ScanBlock
 
 __all__ = ["ClientCounters", "ScanAssembler", "scan_block"]
@@ -90,7 +91,7 @@ class ScanAssembler:
     ) -> None:
         if clock not in ("device", "host"):
             msg = f"clock must be 'device' or 'host', got {clock!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.measuring_mode = measuring_mode
         self.clock = clock
         self.t0 = float(t0)

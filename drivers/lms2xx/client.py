@@ -22,6 +22,7 @@ from drivers.lms2xx.settings import DeviceInfo, Settings
 from drivers.lms2xx.stream import Streaming
 from drivers.lms2xx.transactions import Transactions
 from drivers.lms2xx.transport import SerialTransport
+from workbench.errors import InputError
 
 __all__ = ["PROBE_ORDER", "ClientCounters", "DeviceInfo", "LMS2xx", "ScanAssembler", "scan_block"]
 
@@ -88,13 +89,13 @@ class LMS2xx(Streaming, Probing, Settings, Transactions):
             url = url[len("lms://") :]
         if baud is not None and baud not in P.BAUD_CODES:
             msg = f"baud must be one of 9600, 19200, 38400, 500000, got {baud!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if units not in (None, "cm", "mm"):
             msg = f"units must be 'cm' or 'mm', got {units!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if (fov_deg is None) != (res_deg is None):
             msg = f"give both fov_deg and res_deg, got fov_deg={fov_deg!r} res_deg={res_deg!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if fov_deg is not None:
             P.request_variant(fov_deg, res_deg)  # validates
         self.url = url

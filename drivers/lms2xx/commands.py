@@ -8,6 +8,7 @@ import struct
 
 from drivers.lms2xx.replies import ConfigBlock
 from drivers.lms2xx.telegram import BAUD_CODES, Command, Mode, frame
+from workbench.errors import InputError
 
 __all__ = [
     "request_baud",
@@ -42,7 +43,7 @@ def request_installation_mode(password: str = "SICK_LMS") -> bytes:
     """`20 00 'SICK_LMS'`: installation mode, needed before writing the configuration."""
     if len(password) != 8:
         msg = f"the installation password has 8 characters ('SICK_' + 3 letters of the type), got {password!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     return request_mode(Mode.INSTALLATION, password)
 
 
@@ -65,7 +66,7 @@ def request_baud(baud: int) -> bytes:
     """`20 40/41/42/48`: 38400, 19200, 9600 or 500000 baud (answered at the old rate)."""
     if baud not in BAUD_CODES:
         msg = f"the LMS2xx supports 9600, 19200, 38400 or 500000 baud, got {baud!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     return request_mode(BAUD_CODES[baud])
 
 
@@ -92,7 +93,7 @@ def request_type() -> bytes:
 def _check_variant(fov_deg: float, res_deg: float) -> None:
     if fov_deg not in (100, 180) or res_deg not in (0.25, 0.5, 1.0):
         msg = f"variant must be 100 or 180 deg at 0.25, 0.5 or 1.0 deg, got {fov_deg!r} deg / {res_deg!r} deg"
-        raise ValueError(msg)
+        raise InputError(msg)
 
 
 def request_variant(fov_deg: float, res_deg: float) -> bytes:
@@ -111,5 +112,5 @@ def request_write_config(config: bytes | ConfigBlock) -> bytes:
     raw = config.raw if isinstance(config, ConfigBlock) else bytes(config)
     if len(raw) not in (32, 34):
         msg = f"a configuration block has 32 or 34 bytes, got {len(raw)}"
-        raise ValueError(msg)
+        raise InputError(msg)
     return frame(Command.WRITE_CONFIG, raw)

@@ -13,7 +13,7 @@ turns n·i … n·i + n − 1 and the source is asked for the times ``i * scan_p
 (`beam_layout`), the same float expression as `ScanBlock.beam_times()` on the client's
 ``t = i * scan_period``. The real-time scan index (config C bit 1) carries i mod 256.
 
-Unpaced, a source that declares ``many_turns = True`` (`drivers.source.RangeSource`: the
+Unpaced, a source that declares ``many_turns = True`` (`drivers.rangesource.RangeSource`: the
 simulator, the room, a range log) is asked for `batch_scans` scans per call: the scans the
 stream will send next (the link-skip rule included), their turns in time order, each beam at
 the same time as one call per turn would ask — so the same readings, the same telegrams, the
@@ -36,7 +36,8 @@ import numpy as np
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.faults import FaultInjector
 from drivers.lms2xx.timing import BeamLayout, beam_layout
-from drivers.source import RangeSource
+from drivers.rangesource import RangeSource
+from workbench.errors import InputError
 
 __all__ = ["BITS_PER_BYTE", "DEFAULT_CONFIG", "TYPE_STRING", "DeviceCounters", "LMS291Device"]
 
@@ -115,12 +116,12 @@ class LMS291Device:
     ) -> None:
         if isinstance(batch_scans, bool) or not isinstance(batch_scans, int) or batch_scans < 1:
             msg = f"VirtualLMS291: batch_scans must be an integer >= 1, got {batch_scans!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if power_on_baud not in P.BAUD_CODES:
             msg = f"VirtualLMS291: power_on_baud must be one of {sorted(P.BAUD_CODES)}, got {power_on_baud!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if source is None:
-            from drivers.lms2xx.rangesources import RoomSource
+            from drivers.lms2xx.feeds import RoomSource
 
             source = RoomSource()
         self.source: RangeSource = source
@@ -251,7 +252,7 @@ class LMS291Device:
     def _check_measurement(self, m: Any, n: int) -> None:
         if np.shape(m.ranges) != (n,) or np.shape(m.codes) != (n,):
             msg = f"range source returned ranges {np.shape(m.ranges)} / codes {np.shape(m.codes)} for {n} beams"
-            raise ValueError(msg)
+            raise InputError(msg)
 
     def _measure_turns(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Scan `i`, one source call per mirror turn (the device's own clock)."""

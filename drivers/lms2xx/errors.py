@@ -7,6 +7,8 @@ traceback; `DriverTimeout` is also a `TimeoutError`.
 
 from __future__ import annotations
 
+from workbench.errors import WorkbenchError
+
 __all__ = [
     "ChecksumError",
     "ConnectionLost",
@@ -17,7 +19,7 @@ __all__ = [
 ]
 
 
-class DriverError(OSError):
+class DriverError(WorkbenchError, OSError):
     """Base class of every LMS2xx driver failure."""
 
     def __init__(self, message: str) -> None:

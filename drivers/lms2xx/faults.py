@@ -14,6 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from drivers.lms2xx import protocol as P
+from workbench.errors import InputError
 
 __all__ = ["FaultInjector", "noise"]
 
@@ -58,10 +59,10 @@ class FaultInjector:
         for name, rate in rates.items():
             if not 0.0 <= rate <= 1.0:
                 msg = f"VirtualLMS291: {name} must be within 0 … 1, got {rate!r}"
-                raise ValueError(msg)
+                raise InputError(msg)
         if mismatch not in ("garbage", "silent"):
             msg = f"VirtualLMS291: mismatch must be 'garbage' or 'silent', got {mismatch!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.garble_rate = garble_rate
         self.truncate_rate = truncate_rate
         self.noise_rate = noise_rate

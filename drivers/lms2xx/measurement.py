@@ -15,6 +15,7 @@ import numpy as np
 from drivers.lms2xx import _switch
 from drivers.lms2xx.errors import ProtocolError
 from drivers.lms2xx.telegram import STATUS_OK, Reply, Telegram, reply
+from workbench.errors import InputError
 
 __all__ = [
     "VARIANT_BY_COUNT",
@@ -226,7 +227,7 @@ def encode_measurement(
     n = w.size
     if not 1 <= n <= 0x3FF:
         msg = f"a B0 telegram carries 1 … 1023 values, got {n}"
-        raise ValueError(msg)
+        raise InputError(msg)
     cw = n | (0 if units == "cm" else 1) << 14
     if partial_index is not None:
         cw |= 0x2000 | (partial_index & 0x3) << 11

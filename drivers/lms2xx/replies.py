@@ -13,6 +13,7 @@ from typing import NamedTuple
 from drivers.lms2xx.errors import ProtocolError
 from drivers.lms2xx.measurement import _MASKS
 from drivers.lms2xx.telegram import Reply, Telegram
+from workbench.errors import InputError
 
 __all__ = [
     "B1_DATA_BYTES",
@@ -157,12 +158,12 @@ class ConfigBlock:
         if units is not None:
             if units not in ("cm", "mm"):
                 msg = f"units must be 'cm' or 'mm', got {units!r}"
-                raise ValueError(msg)
+                raise InputError(msg)
             b[6] = 0 if units == "cm" else 1
         if measuring_mode is not None:
             if measuring_mode not in _MASKS:
                 msg = f"unsupported measuring mode 0x{measuring_mode:02X} (supported: {', '.join(f'0x{m:02X}' for m in _MASKS)})"
-                raise ValueError(msg)
+                raise InputError(msg)
             b[5] = measuring_mode
         if realtime_indices is not None:
             b[4] = (b[4] | 0x02) if realtime_indices else (b[4] & ~0x02 & 0xFF)

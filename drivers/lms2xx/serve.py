@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.lms2xx.device import BITS_PER_BYTE, LMS291Device
-from drivers.source import RangeSource
+from drivers.rangesource import RangeSource
 from workbench.atomic import symlink_atomic
 
 __all__ = ["VirtualLMS291"]

@@ -16,6 +16,7 @@ from enum import IntEnum
 import numpy as np
 
 from drivers.lms2xx.errors import ChecksumError, ProtocolError
+from workbench.errors import InputError
 
 __all__ = [
     "ACK",
@@ -193,7 +194,7 @@ def crc16_frames(
     lo, hi = int(lengths.min()), int(lengths.max())
     if lo < 1 or hi > _CRC_ROWS:
         msg = f"crc16_frames: frame lengths must be 1 … {_CRC_ROWS}, got {lo} … {hi}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if lo == hi:  # the stream's telegrams: one gather for all
         return _crc_rows(d, starts, lo)
     out = np.empty(starts.size, dtype=np.uint16)
@@ -230,11 +231,11 @@ def frame(
     """
     if not 0 <= command <= 0xFF or not 0 <= address <= 0xFF:
         msg = f"command and address must be bytes, got command={command!r} address={address!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     body = bytes((command,)) + bytes(data) + (b"" if status is None else bytes((status,)))
     if len(body) > MAX_LEN:
         msg = f"telegram too long: LEN {len(body)} > {MAX_LEN}"
-        raise ValueError(msg)
+        raise InputError(msg)
     head = bytes((STX, address)) + struct.pack("<H", len(body)) + body
     return head + struct.pack("<H", crc16(head))
 

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.errors import InputError
+
 __all__ = ["ROTATION_HZ", "BeamLayout", "beam_layout"]
 
 ROTATION_HZ = 75.0
@@ -49,10 +51,10 @@ def beam_layout(
     """The beam angles and per-beam times of a complete scan (see module docstring)."""
     if fov_deg not in (100.0, 180.0):
         msg = f"field of view must be 100 or 180 deg, got {fov_deg!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if resolution_deg not in (0.25, 0.5, 1.0):
         msg = f"resolution must be 0.25, 0.5 or 1.0 deg, got {resolution_deg!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     n_turns = round(1.0 / resolution_deg)
     n_beams = round(fov_deg / resolution_deg) + 1
     device_deg = (180.0 - fov_deg) / 2 + resolution_deg * np.arange(n_beams)  # LMS 0 … 180°

@@ -3,7 +3,7 @@
 `rangesources` (the built-in room, a range-log player). This module keeps the old import path."""
 
 from drivers.lms2xx.device import DEFAULT_CONFIG, TYPE_STRING, DeviceCounters, LMS291Device
-from drivers.lms2xx.rangesources import LogRangeSource, RoomSource
+from drivers.lms2xx.feeds import LogRangeSource, RoomSource
 from drivers.lms2xx.serve import VirtualLMS291
 
 __all__ = [

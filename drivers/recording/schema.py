@@ -5,6 +5,7 @@ format and metadata names, `Encoded` (one message with its channel) and `Recordi
 from __future__ import annotations
 
 from drivers import ros_frames as RF
+from workbench.errors import WorkbenchError
 from workbench.messages import Encoded
 
 __all__ = [
@@ -90,5 +91,5 @@ _TOPIC_TYPES = {
 }
 
 
-class RecordingError(ValueError):
+class RecordingError(WorkbenchError, ValueError):
     """A recording or bag that cannot be read or written; the message names the file."""

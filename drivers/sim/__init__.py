@@ -2,10 +2,11 @@
 `RangeSource` that feeds the virtual LMS291 (DESIGN §6). Open3D and trimesh are imported when a
 scene is first built."""
 
-from drivers.sim.lidar import BeamModel, Readings, beam_rays, quantise, simulate_readings
+from drivers.sim.beam import BeamModel, Readings, quantise, simulate_readings
+from drivers.sim.rays import beam_rays
 from drivers.sim.robot import OdometryConfig, PathConfig, Robot, load_path
 from drivers.sim.scene import GroundTruth, Hits, Scene, load_scene, scene_from_mapping
-from drivers.sim.source import SimSource, TurnTruth
+from drivers.sim.simulated import SimSource, TurnTruth
 
 __all__ = [
     "BeamModel",

@@ -8,7 +8,7 @@ depths the device returns a value between them, random from scan to scan (mixed 
 1). Three steps, each usable on its own:
 
 1. `footprint_rays(origins, directions, across, normal, model)` — the sub-rays of n beams
-   (from `drivers.sim.lidar.beam_rays`), (k·n, 6) float32, sub-ray-major;
+   (from `drivers.sim.rays.beam_rays`), (k·n, 6) float32, sub-ray-major;
 2. any ray caster's `cast_rays(rays, times, repeat=k)` → `Hits` (`drivers.sim.raycast.Scene`
    is the project's);
 3. `readings_from_hits(hits, model, uniforms, normals)` → `Readings` (ranges, codes, labels
@@ -29,6 +29,7 @@ from typing import Literal, NamedTuple, Protocol
 import numpy as np
 
 from drivers.sim.raycast import Hits
+from workbench.errors import InputError
 from workbench.scan import Label
 from workbench.schema import spec
 
@@ -139,7 +140,7 @@ def quantise(ranges: np.ndarray, units: str) -> np.ndarray:
     if units == "mm":
         return np.rint(ranges * 1000) / 1000
     msg = f"units must be 'cm' or 'mm', got {units!r}"
-    raise ValueError(msg)
+    raise InputError(msg)
 
 
 def footprint_pattern(rings: int) -> tuple[np.ndarray, np.ndarray]:
@@ -224,7 +225,7 @@ def footprint_rays(
     """The sub-rays of each beam's footprint: (k·n, 6) float32, sub-ray-major (rays j·n … j·n +
     n − 1 are sub-ray j of every beam; j = 0 the centre ray), k = len(footprint_pattern(rings)).
 
-    origins, directions, across, normal : (n, 3) — from `drivers.sim.lidar.beam_rays`.
+    origins, directions, across, normal : (n, 3) — from `drivers.sim.rays.beam_rays`.
     """
     n = len(origins)
     offsets, weights = footprint_pattern(model.footprint_rings)
@@ -334,7 +335,7 @@ def readings_from_hits(
     size = np.size(hits.t)
     if size % k:
         msg = f"readings_from_hits: {size} hits are not whole footprints of {k} sub-rays"
-        raise ValueError(msg)
+        raise InputError(msg)
     n = size // k
     uniforms = np.asarray(uniforms, dtype=np.float64)
     normals = np.asarray(normals, dtype=np.float64)
@@ -343,7 +344,7 @@ def readings_from_hits(
             f"readings_from_hits: uniforms must be ({n}, {N_UNIFORMS}) and normals ({n},), got "
             f"{uniforms.shape} and {normals.shape}"
         )
-        raise ValueError(msg)
+        raise InputError(msg)
     t = np.asarray(hits.t).reshape(k, n)
     obj = np.asarray(hits.object_id).reshape(k, n)
     cos = np.asarray(hits.cos_incidence).reshape(k, n)

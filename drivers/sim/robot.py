@@ -16,6 +16,7 @@ from typing import Literal
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.schema import ConfigValueError, load_config, spec
 
 __all__ = ["OdometryConfig", "PathConfig", "Robot", "load_path"]
@@ -97,7 +98,7 @@ class Robot:
         self.speed = float(speed if speed is not None else path.speed_m_s)
         if not (0 < self.speed <= 1.5):
             msg = f"robot speed must be in (0, 1.5] m/s, got {self.speed!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.seed = seed
         self._build_timeline()
         self._build_grid()

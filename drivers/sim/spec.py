@@ -254,7 +254,7 @@ class SceneConfig:
     description: str = ""
     ground: GroundConfig = GroundConfig()
     station: StationConfig = StationConfig()
-    #: overrides of the beam model (drivers.sim.lidar.BeamModel), validated by it
+    #: overrides of the beam model (drivers.sim.rays.BeamModel), validated by it
     lidar: dict = field(default_factory=dict)
     #: ground truth: an object cell is an obstacle when it stands this much above the ground
     obstacle_min_height_m: float = field(default=0.04, metadata=spec(lo=0.0, hi=10.0))

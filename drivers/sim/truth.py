@@ -23,6 +23,7 @@ from drivers.sim.spec import (
     WallSpec,
     rect_corners,
 )
+from workbench.errors import InputError
 
 __all__ = ["GroundTruth", "ground_truth", "objects_truth"]
 
@@ -73,7 +74,7 @@ def ground_truth(
     cell = float(cell)
     if cell <= 0:
         msg = f"ground_truth: cell must be > 0, got {cell!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     n_x, n_y = (int(s) for s in shape)
     thr = scene.config.obstacle_min_height_m if min_height is None else float(min_height)
     xs = origin[0] + (np.arange(n_x) + 0.5) * cell

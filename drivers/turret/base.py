@@ -15,6 +15,7 @@ from typing import Literal
 
 import numpy as np
 
+from workbench.errors import WorkbenchError
 from workbench.schema import ConfigValueError, spec
 
 __all__ = ["MORCS1_TURRET", "Axis", "Turret", "TurretConfig", "TurretError", "TurretLimits"]
@@ -67,7 +68,7 @@ MORCS1_TURRET = TurretConfig(
 )
 
 
-class TurretError(ValueError):
+class TurretError(WorkbenchError, ValueError):
     """A turret command was refused: the message names the axis, the value and the limit."""
 
 

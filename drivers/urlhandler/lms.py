@@ -8,6 +8,7 @@ from collections.abc import Iterator
 
 from drivers.lms2xx.client import LMS2xx
 from drivers.urlhandler._query import query_float
+from workbench.errors import InputError
 from workbench.scan import ScanBlock
 
 __all__ = ["open_url"]
@@ -20,7 +21,7 @@ def open_url(target: str, query: dict[str, str]) -> Iterator[Iterator[ScanBlock]
     unknown = sorted(set(query) - _OPTIONS)
     if unknown:
         msg = f"lms source {target!r}: unknown option {unknown[0]!r} (known: {', '.join(sorted(_OPTIONS))})"
-        raise ValueError(msg)
+        raise InputError(msg)
     baud = int(query["baud"]) if "baud" in query else None
     count = int(query["count"]) if "count" in query else None
     with LMS2xx(

@@ -6,7 +6,7 @@ import contextlib
 from collections.abc import Iterator
 from pathlib import Path
 
-from drivers.sources import SourceError
+from drivers.urlhandler import SourceError
 from workbench.rangelog import load_range_log
 from workbench.scan import ScanBlock
 

@@ -15,8 +15,8 @@ from typing import Any
 
 from drivers import acquire
 from drivers.robot_config import load_robot_config
-from drivers.sim.lidar import BeamModel
-from drivers.sources import SourceError
+from drivers.sim.beam import BeamModel
+from drivers.urlhandler import SourceError
 from drivers.urlhandler._query import parse_value
 from workbench.resources import resolve_shipped
 

@@ -18,7 +18,7 @@ import numpy as np
 from drivers.lms2xx.client import LMS2xx
 from drivers.lms2xx.virtual import VirtualLMS291
 from drivers.recording import Recorder, read_recording
-from drivers.sources import open_source
+from drivers.url import open_source
 
 
 def main() -> None:

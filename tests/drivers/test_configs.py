@@ -7,7 +7,8 @@ import math
 
 from drivers.robot_config import MORCS1, load_robot_config
 from drivers.turret import MORCS1_TURRET, VirtualTurret
-from workbench.config import CONFIG_DIR, load_robot
+from workbench.app.config import load_robot
+from workbench.resources import CONFIG_DIR
 
 
 def test_morcs1_in_code_is_the_shipped_robot_file() -> None:

@@ -14,9 +14,9 @@ import pytest
 
 from tests.conftest import make_block
 from tests.workbench.conftest import synthetic_map
-from workbench.cli import main
-from workbench.io import save_range_log
+from workbench.app.cli import main
 from workbench.io.mapfile import MapFileError, load_map, save_map
+from workbench.rangelog import save_range_log
 
 
 def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -227,7 +227,7 @@ def test_map_npz_with_wrong_cell_or_meta(case, tmp_path, capsys) -> None:
     ],
 )
 def test_a_manifest_that_is_a_list(doc, what, tmp_path, capsys) -> None:
-    from workbench.manifest import load_manifest
+    from workbench.io.manifest import load_manifest
 
     run = tmp_path / "run"
     run.mkdir()
@@ -246,7 +246,7 @@ def test_a_manifest_that_is_a_list(doc, what, tmp_path, capsys) -> None:
 
 
 def test_a_later_command_replaces_a_manifest_that_is_not_an_object(tmp_path) -> None:
-    from workbench.manifest import Manifest
+    from workbench.io.manifest import Manifest
 
     (tmp_path / "manifest.json").write_text("[1, 2]")
     Manifest(tmp_path, "render").write()

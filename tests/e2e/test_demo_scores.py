@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from workbench.cli import main
-from workbench.commands.demo import DRIVE_CHAIN, _chain
-from workbench.manifest import load_manifest
+from workbench.app.cli import main
+from workbench.app.commands.demo import DRIVE_CHAIN, _chain
+from workbench.io.manifest import load_manifest
 from workbench.metrics import format_metrics, score_readings
 
 
@@ -50,7 +50,7 @@ def test_report_and_filter_command_give_the_same_figures(
 
 @pytest.mark.slow
 def test_demo_scores_the_filtered_log_over_readings_with_a_range(demo_run: Path) -> None:
-    from workbench.io import load_range_log
+    from workbench.rangelog import load_range_log
 
     block = load_range_log(demo_run / "drive" / "filtered-daf.npz")
     demo = load_manifest(demo_run)["results"]["filter"]["metrics"]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from experiments import paper
-from workbench.config import load_robot
+from workbench.app.config import load_robot
 from workbench.filters import threshold
 from workbench.geometry import scan_to_robot
 

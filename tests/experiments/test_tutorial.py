@@ -10,7 +10,7 @@ import pytest
 from nbclient import NotebookClient
 
 from tests.conftest import REPO
-from workbench.io.formats import load
+from workbench.io.registry import load
 
 NOTEBOOK = REPO / "experiments" / "tutorial.ipynb"
 

@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 
 from tests.workbench.filters.helpers import STATIC_EDGES, STATIC_SIGMA, static_block
-from workbench.calibrate import (
+from workbench.app.cli import main
+from workbench.filters import get
+from workbench.filters.chainfiles import load_sigma_table, resolve_sigma_file
+from workbench.rangelog import save_range_log
+from workbench.survey.calibrate import (
     beam_spread,
     calibration_warnings,
     detect_quantum,
     estimate_sigma,
     quantisation_floor,
 )
-from workbench.cli import main
-from workbench.commands._filterfiles import load_sigma_table, resolve_sigma_file
-from workbench.filters import get
-from workbench.io import save_range_log
 
 
 @pytest.mark.parametrize(("quantum", "scale"), [(0.0, 1.0), (0.001, 1.0), (0.01, 2.0)])

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.cli import main
-from workbench.cloudmap import map_config_with, map_point_cloud
+from workbench.app.cli import main
+from workbench.app.cloudmap import map_config_with, map_point_cloud
 from workbench.io.cloud_readers import CloudReadError, read_cloud, read_text_cloud, write_e57
 from workbench.io.clouds import CloudFileError, read_pcd, write_las, write_pcd
 from workbench.io.mapfile import load_map

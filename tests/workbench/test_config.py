@@ -9,15 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.config import (
-    CONFIG_DIR,
-    ConfigError,
-    RobotConfig,
-    from_mapping,
-    load_config,
-    load_robot,
-    spec,
-)
+from drivers.robot_config import RobotConfig
+from workbench.app.config import load_robot
+from workbench.resources import CONFIG_DIR
+from workbench.schema import ConfigError, from_mapping, load_config, spec
 
 
 def test_the_paper_robot_loads() -> None:

@@ -1,4 +1,4 @@
-"""`workbench.kernels.prepare`: the kernels compiled or loaded before a timed run, its cost kept
+"""`workbench.app.kernels.prepare`: the kernels compiled or loaded before a timed run, its cost kept
 out of the scans/s and written beside it."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import json
 
 from tests.workbench.maps.synth import drive_log
-from workbench.cli import main
-from workbench.io.rangelog import save_range_log
-from workbench.kernels import prepare
+from workbench.app.cli import main
+from workbench.app.kernels import prepare
+from workbench.rangelog import save_range_log
 
 
 def test_prepare_loads_the_kernels_and_is_nothing_on_the_reference_paths(monkeypatch) -> None:

@@ -21,7 +21,7 @@ import pytest
 import websockets as websockets
 
 from tests.conftest import REPO
-from workbench.live import LiveServerError, parse_live
+from workbench.app.live import LiveServerError, parse_live
 
 
 def _decoder(channel: dict[str, Any]) -> Any:
@@ -87,7 +87,7 @@ def _start(args: list[str]) -> tuple[subprocess.Popen[str], str]:
     """Run a workbench command; return it and the live view's URL from its stderr."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", *args],
+        [sys.executable, "-m", "workbench.app.cli", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -190,7 +190,7 @@ def test_close_waits_for_a_subscribed_client_and_ends_when_it_leaves() -> None:
     import time
 
     from drivers.recording import Encoded
-    from workbench.live import LiveServer
+    from workbench.app.live import LiveServer
 
     server = LiveServer(port=0)
     server.advertise([Encoded("/a", "std_msgs/String", "ros2msg", b"string data", "cdr", b"", 0)])

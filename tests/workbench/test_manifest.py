@@ -1,6 +1,6 @@
 from pathlib import Path
 
-from workbench.manifest import Manifest, file_sha256, load_manifest
+from workbench.io.manifest import Manifest, file_sha256, load_manifest
 
 
 def test_manifest_records_outputs_with_hashes_and_merges_runs(tmp_path: Path) -> None:
@@ -30,7 +30,7 @@ def test_jsonable_gives_standard_json() -> None:
 
     import numpy as np
 
-    from workbench.manifest import jsonable
+    from workbench.io.manifest import jsonable
 
     value = {1: np.float32(0.5), "a": (np.int64(3), float("nan")), "b": np.array([1.0, np.inf])}
     assert jsonable(value) == {"1": 0.5, "a": [3, None], "b": [1.0, None]}

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.manifest import Manifest
+from workbench.io.manifest import Manifest
 
 
 def _strict(text: str):

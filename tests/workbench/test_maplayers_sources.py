@@ -5,11 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.sources import SourceError, open_source
+from drivers.url import open_source
+from drivers.urlhandler import SourceError
 from tests.conftest import make_block
-from workbench.io import save_range_log
 from workbench.io.mapfile import MapFileError, load_map, save_map
-from workbench.maplayers import MapLayers, MapLayersError
+from workbench.maps.layers import MapLayers, MapLayersError
+from workbench.rangelog import save_range_log
 from workbench.scan import ScanBlock
 
 

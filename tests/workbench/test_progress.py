@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from workbench import progress
-from workbench.cli import main
+from workbench.app.cli import main
+from workbench.io import progress
 
 
 class _Terminal(io.StringIO):
@@ -57,7 +57,7 @@ def test_step_says_what_and_how_long(capsys) -> None:
 
 def test_quiet_is_a_global_option(tmp_path, capsys) -> None:
     from tests.conftest import make_block
-    from workbench.io import save_range_log
+    from workbench.rangelog import save_range_log
 
     log = save_range_log(tmp_path / "scans.npz", make_block(4, 31, seed=1, full=True))
     argv = [
@@ -78,8 +78,8 @@ def test_quiet_is_a_global_option(tmp_path, capsys) -> None:
 
 def test_a_command_run_by_a_quiet_command_stays_quiet(tmp_path, capsys, monkeypatch) -> None:
     from tests.conftest import make_block
-    from workbench.commands import export as export_command
-    from workbench.io import save_range_log
+    from workbench.app.commands import export as export_command
+    from workbench.rangelog import save_range_log
 
     log = save_range_log(tmp_path / "scans.npz", make_block(4, 31, seed=1, full=True))
     inner = ["export", str(log), "--out", str(tmp_path / "c.ply")]

@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from workbench.cli import main
-from workbench.config import CONFIG_DIR
+from workbench.app.cli import main
 from workbench.geometry import pose_matrix
 from workbench.io.mapfile import load_map
 from workbench.io.ply import read_ply
-from workbench.registration import pose_from_matrix, register_clouds, transform_points
+from workbench.resources import CONFIG_DIR
+from workbench.survey.registration import pose_from_matrix, register_clouds, transform_points
 
 from ..conftest import SHARED_DATA
 
@@ -61,7 +61,7 @@ def survey(tmp_path_factory):
 
 @pytest.mark.slow
 def test_survey_writes_one_run_per_station_with_the_planned_pose(survey) -> None:
-    from workbench.io import load_range_log
+    from workbench.rangelog import load_range_log
 
     info = json.loads((survey / "stations.json").read_text())["stations"]
     assert [s["run"] for s in info] == ["station-01", "station-02", "station-03"]

@@ -15,11 +15,12 @@ import pytest
 
 from tests.conftest import make_block
 from tests.workbench.conftest import CELL, N_X, N_Y, ORIGIN, synthetic_map
-from workbench.cli import main
-from workbench.io import load_range_log, save_range_log
+from workbench.app.cli import main
+from workbench.app.rig import default_mount
+from workbench.io.manifest import Manifest
 from workbench.io.mapfile import save_map
-from workbench.manifest import Manifest
 from workbench.metrics import reading_metrics
+from workbench.rangelog import load_range_log, save_range_log
 
 PAD = (3, 2)  # the truth grid starts 3 cells before the map in x and 2 in y
 
@@ -101,7 +102,7 @@ def _summary(text: str) -> str:
 def test_the_summary_comes_first_with_the_scorers_numbers(run_dir) -> None:
     from workbench.report import write_report
 
-    text = write_report(run_dir).read_text()
+    text = write_report(run_dir, default_mount=default_mount).read_text()
     order = [
         text.index(k) for k in ('id="summary"', "id=figures", "id=interactive", 'id="details"')
     ]
@@ -129,7 +130,7 @@ def test_the_summary_comes_first_with_the_scorers_numbers(run_dir) -> None:
 def test_the_3d_views_are_self_contained_and_state_their_subsample(run_dir) -> None:
     from workbench.report import write_report
 
-    text = write_report(run_dir, max_points=500).read_text()
+    text = write_report(run_dir, max_points=500, default_mount=default_mount).read_text()
     scripts = re.findall(r"<script[^>]*>", text)
     assert all("src=" not in s for s in scripts)
     assert not re.search(r"<(?:link|img|iframe)[^>]+(?:src|href)=\"https?://", text)
@@ -158,14 +159,14 @@ def test_report_renders_have_the_legends_of_workbench_render(run_dir, tmp_path, 
     assert main([*argv, "--out", str(other)]) == 0
     standalone = [sw for c, sw in seen if c == "keep"]
     seen.clear()
-    write_report(run_dir)
+    write_report(run_dir, default_mount=default_mount)
     in_report = [sw for c, sw in seen if c == "keep"]
     assert standalone and in_report == standalone  # counts of every point, not of a subsample
     # a render `workbench render` wrote into the run is embedded as it is
     mine = run_dir / "render-keep.png"
     assert main([*argv, "--out", str(mine)]) == 0
     seen.clear()
-    text = write_report(run_dir).read_text()
+    text = write_report(run_dir, default_mount=default_mount).read_text()
     assert not [c for c, _ in seen if c == "keep"]
     import base64
 
@@ -179,7 +180,7 @@ def test_report_3d_views_draw_in_headless_chromium_without_console_errors(run_di
         pytest.skip("chromium is not installed (make test-browser installs it)")
     from workbench.report import write_report
 
-    report = write_report(run_dir)
+    report = write_report(run_dir, default_mount=default_mount)
     flags = [
         "--headless",
         "--no-sandbox",

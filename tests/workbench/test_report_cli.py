@@ -16,10 +16,10 @@ import pytest
 
 from tests.conftest import make_block
 from tests.workbench.conftest import synthetic_map
-from workbench.cli import main
-from workbench.io import save_range_log
+from workbench.app.cli import main
+from workbench.io.manifest import Manifest
 from workbench.io.mapfile import save_map
-from workbench.manifest import Manifest
+from workbench.rangelog import save_range_log
 
 
 @pytest.fixture

@@ -11,19 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.cli import main
+from workbench.app.cli import main
+from workbench.app.config import load_robot
+from workbench.app.rig import resolve_mount, resolve_rig
 from workbench.cloud import block_to_cloud
-from workbench.config import CONFIG_DIR, load_robot
 from workbench.geometry import Mount
-from workbench.io import load_range_log, read_ply, save_range_log
-from workbench.rig import (
-    RigError,
-    mount_from_meta,
-    mount_to_meta,
-    resolve_mount,
-    resolve_rig,
-    rig_meta,
-)
+from workbench.io import read_ply
+from workbench.mount import RigError, mount_from_meta, mount_to_meta, rig_meta
+from workbench.rangelog import load_range_log, save_range_log
+from workbench.resources import CONFIG_DIR
 
 from ..conftest import SHARED_DATA, make_block
 
@@ -73,10 +69,10 @@ def test_resolve_rig_override_meta_default(caplog) -> None:
     assert rig.mount == load_robot().mount.to_mount() and rig.origin.startswith("--robot")
     rig = resolve_rig(meta, None, source="a.npz")
     assert rig.mount == ODD and rig.name == "rig-x" and rig.origin == "recording"
-    with caplog.at_level(logging.WARNING, logger="workbench.rig"):
+    with caplog.at_level(logging.WARNING, logger="workbench.app.rig"):
         rig = resolve_rig({}, None, source="b.npz")
     assert rig.mount == load_robot().mount.to_mount()
-    notes = [r.getMessage() for r in caplog.records if r.name == "workbench.rig"]
+    notes = [r.getMessage() for r in caplog.records if r.name == "workbench.app.rig"]
     assert len(notes) == 1 and "b.npz has no mount" in notes[0] and "--robot" in notes[0]
     assert resolve_mount(meta, None) == ODD
     assert resolve_mount({}, ODD) == ODD
@@ -103,7 +99,7 @@ def test_convert_uses_the_logs_mount_and_robot_overrides(tmp_path, caplog) -> No
         _points(tmp_path / "b.ply"), np.column_stack([want[a] for a in "xyz"])
     )
     bare, block2 = _log(tmp_path, None, "bare.npz")
-    with caplog.at_level(logging.WARNING, logger="workbench.rig"):
+    with caplog.at_level(logging.WARNING, logger="workbench.app.rig"):
         assert main(["convert", str(bare), "-o", str(tmp_path / "c.ply")]) == 0
     assert any("bare.npz has no mount" in r.getMessage() for r in caplog.records)
     want = block_to_cloud(block2, load_robot().mount.to_mount())

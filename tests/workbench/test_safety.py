@@ -20,10 +20,10 @@ import pytest
 from tests.conftest import REPO, make_block
 from tests.workbench.maps.synth import drive_log
 from tests.workbench.maps.test_pipeline import BOXES
-from workbench.cli import main
-from workbench.io import save_range_log, write_ply
-from workbench.manifest import file_sha256
-from workbench.outputs import (
+from workbench.app.cli import main
+from workbench.io import write_ply
+from workbench.io.manifest import file_sha256
+from workbench.io.rundirs import (
     MARKER,
     OutputExistsError,
     StagedDir,
@@ -33,6 +33,7 @@ from workbench.outputs import (
     staged_path,
     unstaged_output,
 )
+from workbench.rangelog import save_range_log
 
 
 @pytest.fixture(scope="module")
@@ -220,7 +221,7 @@ def test_demo_refuses_then_force_or_resume(tmp_path, capsys) -> None:
 _STAGE_AND_HANG = textwrap.dedent(
     """
     import sys, time
-    from workbench.outputs import StagedDir
+    from workbench.io.rundirs import StagedDir
     stage = StagedDir(sys.argv[1], command="map", force=True)
     (stage.path / "map.npz").write_bytes(b"half a run")
     print(stage.path, flush=True)
@@ -287,7 +288,7 @@ def test_check_file_names_the_path_and_the_flag(tmp_path) -> None:
 
 def _run_map(log: Path, out: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    argv = [sys.executable, "-m", "workbench.cli", "-q", "map", "-i", str(log), "-o", str(out)]
+    argv = [sys.executable, "-m", "workbench.app.cli", "-q", "map", "-i", str(log), "-o", str(out)]
     return subprocess.Popen(
         [*argv, "--filter", "none", "--force"],
         env=env,

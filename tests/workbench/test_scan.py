@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import make_block
-from workbench.io import RangeLogError, load_range_log, save_range_log
+from workbench.rangelog import RangeLogError, load_range_log, save_range_log
 from workbench.scan import ScanBlock, ScanBlockError
 
 OPTIONAL = ("beam_time", "pose", "codes", "labels", "keep")

@@ -4,9 +4,9 @@ Every filter is one module with a batch function ``fn(block, *, params...) -> ke
 streaming class ``Filter(params).push(block) -> ScanBlock | None`` / ``flush()`` equal to it
 (DESIGN §4). `get(name)` returns the registry entry; `build_chain` / `apply_chain` run an
 ordered list of filters whose decisions are ANDed. Importing this package does not import Open3D
-(only `sor` / `ror` do, when they run). The filters read no files: chain TOMLs and σ tables are
-read at the composition root (`workbench.commands._filterfiles`; `load_chain`,
-`default_motion_chain` and `load_sigma_table` are still importable from here, loaded lazily).
+(only `sor` / `ror` do, when they run). The filters themselves read no files: chain TOMLs and
+σ tables are read by `workbench.filters.chainfiles` (`load_chain`, `default_motion_chain`,
+`load_sigma_table`), as `workbench.maps.config` reads the map TOMLs.
 Threshold ties on quantised ranges follow one rule, `workbench.filters.exact`.
 """
 
@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.filters import cas, daf, median, none, ror, shadow, sor, speckle, temporal_median
 from workbench.filters._registry import FilterSpec, Stream, params_to_dict
 from workbench.filters._stream import _concat, _slice, with_keep
@@ -62,7 +63,7 @@ def get(name: str) -> FilterSpec:
         return REGISTRY[name]
     except (KeyError, TypeError):
         msg = f"unknown filter {name!r}; known filters: {', '.join(REGISTRY)}"
-        raise ValueError(msg) from None
+        raise InputError(msg) from None
 
 
 def _member(entry: Mapping[str, Any], *, source: str, prefix: str) -> tuple[FilterSpec, Any]:
@@ -101,7 +102,7 @@ class FilterChain:
     def __init__(self, members: Sequence[tuple[FilterSpec, Any]], *, mount: Mount | None = None):
         if not members:
             msg = "a filter chain needs at least one filter (use method 'none' to keep everything)"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.mount = mount or Mount()
         self.members = [(spec, spec._params(p)) for spec, p in members]
         self._streams = [spec.stream(p, mount=self.mount) for spec, p in self.members]
@@ -202,20 +203,6 @@ def build_chain(
 #: pedestrians at 1 m/s and the robot's speed from its poses (configs/filters/; read by
 #: `default_motion_chain` at the composition root)
 DEFAULT_MOTION_CHAIN = "daf-pose-sigma-table.toml"
-
-
-#: names that read files, kept importable from here for old imports; they live at the
-#: composition root and are loaded on first use (the filters themselves read no file)
-_AT_THE_ROOT = ("default_motion_chain", "load_chain", "load_sigma_table")
-
-
-def __getattr__(name: str) -> Any:
-    if name in _AT_THE_ROOT:
-        import importlib
-
-        return getattr(importlib.import_module("workbench.commands._filterfiles"), name)
-    msg = f"module {__name__!r} has no attribute {name!r}"
-    raise AttributeError(msg)
 
 
 def apply_chain(

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock, ScanBlockError
 
@@ -140,7 +141,7 @@ class ScanWindowStream:
     ) -> None:
         if lookback < 0 or lookahead < 0:
             msg = f"lookback and lookahead must be >= 0, got {lookback}, {lookahead}"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.decide = decide
         self.lookback, self.lookahead = int(lookback), int(lookahead)
         self.needs = tuple(needs)
@@ -237,7 +238,7 @@ class ChunkStream:
     def __init__(self, decide: Decide, *, window: int, margin: int) -> None:
         if window < 0 or margin < 0:
             msg = f"window and margin must be >= 0, got {window}, {margin}"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.decide = decide
         self.window, self.margin = int(window), int(margin)
         self._check = _Checker()

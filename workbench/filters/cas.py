@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.filters._cloud import scatter_keep, world_points
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ChunkedFilter, chunked_batch
@@ -255,7 +256,7 @@ def cas_fill(height: np.ndarray, *, min_neighbours: int = 5) -> np.ndarray:
     h = np.asarray(height, dtype=np.float64)
     if h.ndim != 2:
         msg = f"height must be a 2-D grid, got shape {h.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     nx, ny = h.shape
     padded = np.full((nx + 2, ny + 2), np.nan)
     padded[1:-1, 1:-1] = h

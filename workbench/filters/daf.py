@@ -14,6 +14,7 @@ from typing import Any, Literal
 import numpy as np
 
 from workbench import switches
+from workbench.errors import InputError
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import _Checker, _concat, _decided, _slice
 from workbench.filters.exact import RangeScale, decision_ranges
@@ -108,13 +109,13 @@ def threshold(
 def _motion(v_target: float, v_robot: float | np.ndarray, period: float, ndim: int):
     if not period > 0:
         msg = f"period must be > 0 seconds, got {period!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     v_robot = np.asarray(v_robot, dtype=np.float64)
     if v_robot.ndim == 0:
         return (abs(float(v_target)) + abs(float(v_robot))) * period
     if v_robot.ndim != 1:
         msg = f"v_robot must be a number or (n_scans,), got shape {v_robot.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     motion = (abs(float(v_target)) + np.abs(v_robot)) * period
     return motion[:, None] if ndim == 2 else motion
 
@@ -153,10 +154,10 @@ def _check_image(ranges: np.ndarray, neighbourhood: int) -> np.ndarray:
     r = np.asarray(ranges, dtype=np.float64)
     if r.ndim != 2:
         msg = f"ranges must be (n_scans, n_beams), got shape {r.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if neighbourhood not in (4, 8):
         msg = f"neighbourhood must be 4 or 8, got {neighbourhood!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     return r
 
 
@@ -224,14 +225,14 @@ def _daf(
     if isinstance(v_robot, str):
         if v_robot != "pose":
             msg = f"v_robot must be m/s, an (n_scans,) array or 'pose', got {v_robot!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if block is None:
             msg = "v_robot='pose' needs a ScanBlock (its t and pose), got a bare range array"
-            raise ValueError(msg)
+            raise InputError(msg)
         v_robot = robot_speed(block.t, block.poses())
     elif np.ndim(v_robot) == 1 and np.shape(v_robot) != (r.shape[0],):
         msg = f"v_robot must have one speed per scan ({r.shape[0]},), got shape {np.shape(v_robot)}"
-        raise ValueError(msg)
+        raise InputError(msg)
     sigma = resolve_sigma(sigma)
     # decided on the integer codes when the block carries them (exact ties), else in metres
     image, scale = decision_ranges(block if block is not None else r)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
 from workbench.filters.exact import decision_ranges
@@ -53,7 +54,7 @@ def median3x3(ranges: np.ndarray) -> np.ndarray:
     r = np.asarray(ranges, dtype=np.float64)
     if r.ndim != 2:
         msg = f"ranges must be (n_scans, n_beams), got shape {r.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     n, b = r.shape
     padded = np.full((n + 2, b + 2), np.nan)
     padded[1:-1, 1:-1] = r

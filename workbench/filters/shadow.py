@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from workbench.errors import InputError
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
 from workbench.filters.exact import decision_ranges
@@ -57,7 +58,7 @@ def shadow_points(
     lam = np.asarray(angles, dtype=np.float64)
     if r.ndim != 2 or lam.shape != (r.shape[1],):
         msg = f"ranges must be (n_scans, n_beams) and angles (n_beams,), got {r.shape} and {lam.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     tan_min = abs(np.tan(np.deg2rad(min_angle_deg)))
     tan_max = -abs(np.tan(np.deg2rad(max_angle_deg)))
     b = r.shape[1]

@@ -2,7 +2,7 @@
 
 The DAF's acceptance threshold starts from the standard deviation of a reading at its range;
 `workbench calibrate` estimates it per band from a static recording and writes a TOML that the
-composition root reads back (`workbench.commands._filterfiles.load_sigma_table`). Pure numpy:
+composition root reads back (`workbench.filters.chainfiles.load_sigma_table`). Pure numpy:
 the filters take a number or a `SigmaTable`, never a file.
 """
 
@@ -73,7 +73,7 @@ class SigmaTable:
 
 #: what the filters' `sigma` parameter is typed as: metres or a table. A string (a file path)
 #: passes the config type check only so that it can be refused with a hint: the filters read no
-#: file — the composition root replaces it by its table (`workbench.commands._filterfiles`).
+#: file — the composition root replaces it by its table (`workbench.filters.chainfiles`).
 SigmaLike = float | SigmaTable | str
 
 
@@ -89,7 +89,7 @@ def sigma_at(rho: np.ndarray | float, sigma: float | SigmaTable | np.ndarray) ->
 def _file_message(path: str | Path, key: str) -> str:
     return (
         f"{key} = {str(path)!r} names a file, and the filters read no files: load it with "
-        "workbench.commands._filterfiles.load_sigma_table (chain files and `workbench filter "
+        "workbench.filters.chainfiles.load_sigma_table (chain files and `workbench filter "
         "--param` do) and pass the SigmaTable"
     )
 

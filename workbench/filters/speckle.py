@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
 from workbench.filters.exact import decision_ranges
@@ -63,7 +64,7 @@ def speckle_filter(
     w = int(filter_window)
     if w < 1 or n_beams < w:
         msg = f"filter_window must be in 1 … n_beams ({n_beams}), got {filter_window!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     n_starts = n_beams - w + 1
     d = scale.length(max_range_difference)
     starts = r[:, :n_starts]
@@ -87,7 +88,7 @@ def speckle_filter(
         ok = count >= w
     else:
         msg = f"filter_type must be 'distance' or 'radius_outlier', got {filter_type!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     # reading p is covered by the windows starting at max(0, p − W + 1) … min(p, n − W)
     c = np.concatenate([np.zeros((r.shape[0], 1), np.int64), np.cumsum(ok, axis=1)], axis=1)
     p = np.arange(n_beams)

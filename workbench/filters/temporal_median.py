@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import ScanWindowStream
 from workbench.filters.exact import decision_ranges
@@ -51,11 +52,11 @@ def temporal_median(ranges: np.ndarray, *, number_of_observations: int = 5) -> n
     r = np.asarray(ranges, dtype=np.float64)
     if r.ndim != 2:
         msg = f"ranges must be (n_scans, n_beams), got shape {r.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     n_obs = int(number_of_observations)
     if n_obs < 1:
         msg = f"number_of_observations must be >= 1, got {number_of_observations!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     b = r.shape[1]
     padded = np.concatenate([np.full((n_obs - 1, b), np.nan), r])
     windows = np.lib.stride_tricks.sliding_window_view(padded, n_obs, axis=0)  # (n, b, n_obs)

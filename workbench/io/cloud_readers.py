@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.errors import WorkbenchError
+
 __all__ = [
     "CLOUD_SUFFIXES",
     "CloudReadError",
@@ -34,7 +36,7 @@ TIME_FIELDS = ("time", "timestamp", "timeStamp", "gps_time", "t")
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "km": 1000.0, "ft": 0.3048, "in": 0.0254}
 
 
-class CloudReadError(ValueError):
+class CloudReadError(WorkbenchError, ValueError):
     """A point cloud file cannot be used: the message names the file and the field."""
 
 

@@ -44,7 +44,7 @@ def classify_points(cloud: dict[str, np.ndarray], layers: Any) -> tuple[np.ndarr
     Parameters
     ----------
     cloud : dict of (n_points,) arrays with x, y (metres, world).
-    layers : `workbench.maplayers.MapLayers` with a `memory` layer.
+    layers : `workbench.maps.layers.MapLayers` with a `memory` layer.
 
     Returns
     -------

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from workbench.errors import WorkbenchError
+
 __all__ = ["FormatError"]
 
 
-class FormatError(ValueError):
+class FormatError(WorkbenchError, ValueError):
     """A file is malformed, or an object cannot be written in a format.
 
     Attributes

@@ -2,7 +2,7 @@
 
 Each entry names a format, its suffixes, the kind of object it stores and the module that
 writes (and reads) it; the machinery — `export`, `load`, `format_for`, `convert` — is in
-`workbench.io.registry` and re-exported here. Registration order matters: among formats sharing
+`workbench.io.registry`. Registration order matters: among formats sharing
 a suffix, the first that stores the object's kind wins (`.png`: height-png; `.npz`: rangelog).
 """
 
@@ -14,33 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.io.registry import (
-    KINDS,
-    Exported,
-    ExportError,
-    Format,
-    convert,
-    export,
-    format_for,
-    formats,
-    kind_of,
-    load,
-    register_format,
-)
-
-__all__ = [
-    "KINDS",
-    "ExportError",
-    "Exported",
-    "Format",
-    "convert",
-    "export",
-    "format_for",
-    "formats",
-    "kind_of",
-    "load",
-    "register_format",
-]
+from workbench.io.exported import Exported, Format
 
 
 def _cloud_prep(
@@ -101,7 +75,7 @@ def _w_las(
 
 
 def _w_rangelog(block: Any, path: Path) -> Exported:
-    from workbench.io.rangelog import save_range_log
+    from workbench.rangelog import save_range_log
 
     save_range_log(path, block)
     return Exported("rangelog", [path], {"scans": block.n_scans, "beams": block.n_beams})
@@ -140,7 +114,7 @@ def _w_png16(layers: Any, path: Path, layer="height", scale=None) -> Exported:
 
 def _l_png16(path: Path) -> Any:
     from workbench.io.rasters import RasterError, read_png16
-    from workbench.maplayers import MapLayers
+    from workbench.maps.layers import MapLayers
 
     layer, info = read_png16(path)
     if "cell_m" not in info:
@@ -257,7 +231,7 @@ def _l_raster(path: Path) -> Any:
 
 
 def _l_rangelog(path: Path) -> Any:
-    from workbench.io.rangelog import load_range_log
+    from workbench.rangelog import load_range_log
 
     return load_range_log(path)
 
@@ -268,11 +242,13 @@ def _l_map(path: Path) -> Any:
     return load_map(path)
 
 
+#: every format, in the order a suffix shared by several is resolved
+TABLE: list[Format] = []
 _CLOUD_OPTS = ("voxel", "normals")
 
 
 def _fmt(name, suffixes, kind, description, writer, loader=None, options=()) -> None:
-    register_format(Format(name, suffixes, kind, description, writer, loader, tuple(options)))
+    TABLE.append(Format(name, suffixes, kind, description, writer, loader, tuple(options)))
 
 
 _fmt(

@@ -3,7 +3,7 @@ cloud (`foxglove.PointCloud`), the height map and the obstacle memory (eq. 7, 13
 and the segmented obstacles (`foxglove.SceneUpdate`), all in the ``map`` frame.
 
 Each function returns `workbench.messages.Encoded` messages (`FoxgloveMessage` is its old name
-here), which a recording (`Recorder.put`), an MCAP export or the live view (`workbench.live`)
+here), which a recording (`Recorder.put`), an MCAP export or the live view (`workbench.app.live`)
 write unchanged.
 """
 

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import WorkbenchError
+
 __all__ = [
     "LOCAL_CRS_WKT",
     "Georef",
@@ -36,7 +38,7 @@ LOCAL_CRS_WKT = (
 )
 
 
-class GeorefError(ValueError):
+class GeorefError(WorkbenchError, ValueError):
     """A CRS or origin that cannot be used; the message says what was received."""
 
 
@@ -155,7 +157,7 @@ def georef_of(layers: Any) -> Georef:
 
 def georeference(layers: Any, georef: Georef) -> Any:
     """A shallow copy of `layers` that carries `georef` (the arrays are shared)."""
-    from workbench.maplayers import MapLayers
+    from workbench.maps.layers import MapLayers
 
     meta = {**layers.meta, "georef": georef.to_meta()}
     meta.pop("crs", None)

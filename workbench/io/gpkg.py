@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from workbench.atomic import atomic_path
+from workbench.errors import WorkbenchError
 
 __all__ = ["GeoPackageError", "multipolygon_wkb", "write_obstacles_gpkg"]
 
@@ -20,7 +21,7 @@ _ENDIAN = b"\x01"  # little-endian WKB
 _MULTIPOLYGON, _POLYGON = 6, 3
 
 
-class GeoPackageError(ValueError):
+class GeoPackageError(WorkbenchError, ValueError):
     """A GeoPackage that cannot be written; names the file."""
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from workbench.atomic import atomic_path
 from workbench.io.errors import FormatError
-from workbench.maplayers import LAYER_DTYPES, MapLayers, MapLayersError
+from workbench.maps.layers import LAYER_DTYPES, MapLayers, MapLayersError
 
 __all__ = ["MapFileError", "load_map", "save_map"]
 

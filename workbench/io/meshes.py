@@ -162,7 +162,7 @@ def surface_mesh(
 
     from workbench.io.cloud_fields import finite_cloud, xyz_of
     from workbench.io.clouds import voxel_downsample
-    from workbench.worker import WorkerError, run_in_worker
+    from workbench.io.worker import WorkerError, run_in_worker
 
     if method not in ("poisson", "ball-pivoting"):
         msg = f"surface_mesh: method must be 'poisson' or 'ball-pivoting', got {method!r}"

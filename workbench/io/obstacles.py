@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from workbench.atomic import write_text_atomic
-from workbench.manifest import jsonable
+from workbench.io.manifest import jsonable
 
 __all__ = [
     "cell_footprint",
@@ -41,7 +41,7 @@ def obstacle_label_grid(layers: Any) -> np.ndarray:
 
     Uses each obstacle's `cells` when it lists (m, n) indices; else matches the connected
     components of memory ≥ 1 to the segmentation's `cell_bbox` and `cells` count
-    (`workbench.terrain.segment_obstacles`); a map without an obstacle list gets the
+    (`workbench.maps.segmentation.segment_obstacles`); a map without an obstacle list gets the
     8-neighbour components in raster order, ids 1, 2, … (`scipy.ndimage.label`).
     """
     grid = np.zeros(layers.shape, np.int32)

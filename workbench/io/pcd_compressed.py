@@ -14,10 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.errors import WorkbenchError
+
 __all__ = ["PCDCompressionError", "decode_binary_compressed", "encode_binary_compressed"]
 
 
-class PCDCompressionError(ValueError):
+class PCDCompressionError(WorkbenchError, ValueError):
     """A binary_compressed PCD body is malformed; the message names the file."""
 
 

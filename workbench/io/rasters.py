@@ -149,7 +149,7 @@ def read_raster(path: str | Path, *, quantum: float = 0.02) -> Any:
     `MapLayers`: band 1 (or the band named "height") becomes the height layer, nodata → NaN."""
     import rasterio
 
-    from workbench.maplayers import LAYER_DTYPES, MapLayers
+    from workbench.maps.layers import LAYER_DTYPES, MapLayers
 
     path = Path(path)
     try:

@@ -11,14 +11,13 @@ own module (ply, pcd, las, rasters, nav2, obstacles, meshes, mapfile, rangelog).
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from workbench.io.errors import FormatError
+from workbench.io.exported import Exported, Format
 
 __all__ = [
     "ExportError",
@@ -40,32 +39,21 @@ class ExportError(FormatError):
     """No format fits, a conversion is impossible, or an option is unknown; says what would work."""
 
 
-@dataclass(frozen=True)
-class Exported:
-    """What an export wrote: the format, the files (main file first) and facts for the manifest."""
-
-    format: str
-    paths: list[Path]
-    info: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Format:
-    """A file format: its name, suffixes, the kind of object it stores, writer and loader.
-
-    writer(obj_of_kind, path, **options) -> Exported; loader(path) -> object (or None).
-    """
-
-    name: str
-    suffixes: tuple[str, ...]
-    kind: str
-    description: str
-    writer: Callable[..., Exported]
-    loader: Callable[[Path], Any] | None = None
-    options: tuple[str, ...] = ()
-
-
 _REGISTRY: dict[str, Format] = {}
+_TABLE_READ = False
+
+
+def _registry() -> dict[str, Format]:
+    """The formats by name: the table of `workbench.io.formats`, read on first use, then any
+    format added with `register_format`."""
+    global _TABLE_READ
+    if not _TABLE_READ:
+        from workbench.io.formats import TABLE
+
+        _TABLE_READ = True
+        for fmt in TABLE:
+            register_format(fmt)
+    return _REGISTRY
 
 
 def register_format(fmt: Format) -> Format:
@@ -78,12 +66,12 @@ def register_format(fmt: Format) -> Format:
 
 def formats() -> dict[str, Format]:
     """Every registered format by name, in registration order."""
-    return dict(_REGISTRY)
+    return dict(_registry())
 
 
 def kind_of(obj: Any) -> str:
     """'cloud', 'block', 'map' or 'mesh'."""
-    from workbench.maplayers import MapLayers
+    from workbench.maps.layers import MapLayers
     from workbench.scan import ScanBlock
 
     if isinstance(obj, ScanBlock):
@@ -112,14 +100,14 @@ def format_for(path: str | Path, obj_kind: str | None = None, fmt: str | None = 
     """The format named `fmt`, else the one for `path`'s suffix that stores `obj_kind` (or that
     `obj_kind` converts to)."""
     if fmt is not None:
-        if fmt not in _REGISTRY:
-            msg = f"unknown format {fmt!r}; known: {', '.join(_REGISTRY)}"
+        if fmt not in _registry():
+            msg = f"unknown format {fmt!r}; known: {', '.join(_registry())}"
             raise ExportError(msg)
         return _REGISTRY[fmt]
     suffix = Path(path).suffix.lower()
-    candidates = [f for f in _REGISTRY.values() if suffix in f.suffixes]
+    candidates = [f for f in _registry().values() if suffix in f.suffixes]
     if not candidates:
-        known = sorted({s for f in _REGISTRY.values() for s in f.suffixes})
+        known = sorted({s for f in _registry().values() for s in f.suffixes})
         msg = f"{path}: no format for suffix {suffix or '(none)'!r}; known suffixes: {' '.join(known)} (or pass a format name)"
         raise ExportError(msg)
     if obj_kind is None:
@@ -154,10 +142,13 @@ def convert(obj: Any, kind: str, **options: Any) -> Any:
         raise ExportError(msg)
     if have == "block" and kind in ("cloud", "mesh"):
         from workbench.cloud import block_to_cloud
-        from workbench.rig import resolve_mount
+        from workbench.mount import resolve_mount
 
         mount = resolve_mount(
-            obj.meta, options.get("mount"), source=str(obj.meta.get("source", "range log"))
+            obj.meta,
+            options.get("mount"),
+            source=str(obj.meta.get("source", "range log")),
+            default=options.get("default_mount"),
         )
         cloud = block_to_cloud(obj, mount)
         return cloud if kind == "cloud" else convert(cloud, "mesh", **options)
@@ -181,6 +172,7 @@ def convert(obj: Any, kind: str, **options: Any) -> Any:
 
 _CONVERT_OPTIONS = {
     "mount",
+    "default_mount",
     "source",
     "layer",
     "method",
@@ -224,7 +216,7 @@ def export(obj: Any, path: str | Path, fmt: str | None = None, **options: Any) -
 
 def _mesh_format(path: Path, fmt: str | None, method: str) -> Format:
     """The mesh format for `path` (or `fmt`) when a surface-mesh `method` is asked for."""
-    mesh_formats = [f for f in _REGISTRY.values() if f.kind == "mesh"]
+    mesh_formats = [f for f in _registry().values() if f.kind == "mesh"]
     known = ", ".join(f"{f.name} ({' '.join(f.suffixes)})" for f in mesh_formats)
     if fmt is not None:
         f = format_for(path, None, fmt)
@@ -287,7 +279,7 @@ def _load_npz(path: Path) -> Any:
 
         return load_map(path)
     if "ranges" in keys:
-        from workbench.io.rangelog import load_range_log
+        from workbench.rangelog import load_range_log
 
         return load_range_log(path)
     msg = f"{path}: neither a range log (key 'ranges') nor a map (key 'layer_height'); keys: {sorted(keys)}"

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError, MissingFileError
+
 __all__ = ["BUNDLE", "RunContents", "export_bundle", "find_run"]
 
 log = logging.getLogger(__name__)
@@ -53,7 +55,7 @@ class RunContents:
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def load_block(self) -> Any:
-        from workbench.io.rangelog import load_range_log
+        from workbench.rangelog import load_range_log
 
         if self.range_log is None:
             return None
@@ -70,9 +72,12 @@ class RunContents:
             self._cache["map"] = load_map(self.map)
         return self._cache["map"]
 
-    def load_cloud(self, mount: Any = None) -> dict[str, np.ndarray] | None:
-        """The run's cloud (cloud.ply, else built from the range log), with the obstacle-map
-        `class` and `obstacle` fields when the run has a map."""
+    def load_cloud(
+        self, mount: Any = None, default_mount: Any = None
+    ) -> dict[str, np.ndarray] | None:
+        """The run's cloud (cloud.ply, else built from the range log with `mount`, else the
+        log's own, else ``default_mount(source)``), with the obstacle-map `class` and `obstacle`
+        fields when the run has a map."""
         if "cloud" in self._cache:
             return self._cache["cloud"]
         cloud = None
@@ -82,10 +87,12 @@ class RunContents:
             cloud = read_ply(self.cloud)
         elif self.range_log is not None:
             from workbench.cloud import block_to_cloud
-            from workbench.rig import resolve_mount
+            from workbench.mount import resolve_mount
 
             block = self.load_block()
-            mount = resolve_mount(block.meta, mount, source=str(self.range_log))
+            mount = resolve_mount(
+                block.meta, mount, source=str(self.range_log), default=default_mount
+            )
             cloud = block_to_cloud(block, mount)
         layers = self.load_map()
         if cloud is not None and layers is not None and "memory" in layers.layers:
@@ -112,23 +119,23 @@ def find_run(run_dir: str | Path) -> RunContents:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         msg = f"{run_dir}: not a run directory"
-        raise FileNotFoundError(msg)
+        raise MissingFileError(msg)
     manifest: dict[str, Any] = {}
     if (run_dir / "manifest.json").exists():
         try:
             manifest = json.loads((run_dir / "manifest.json").read_text())
         except json.JSONDecodeError as err:
             msg = f"{run_dir / 'manifest.json'}: not valid JSON: {err}"
-            raise ValueError(msg) from err
+            raise InputError(msg) from err
         except UnicodeDecodeError as err:
             msg = f"{run_dir / 'manifest.json'}: not UTF-8 text (byte offset {err.start})"
-            raise ValueError(msg) from err
+            raise InputError(msg) from err
         if not isinstance(manifest, dict):
             msg = f"{run_dir / 'manifest.json'}: expected a JSON object, got {type(manifest).__name__}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if not isinstance(manifest.get("outputs", {}), dict):
             msg = f"{run_dir / 'manifest.json'}: key 'outputs' must be an object"
-            raise ValueError(msg)
+            raise InputError(msg)
     run = RunContents(run_dir=run_dir, manifest=manifest)
     outputs = manifest.get("outputs", {})
     by_kind: dict[str, list[Path]] = {}
@@ -164,6 +171,7 @@ def export_bundle(
     out_dir: str | Path | None = None,
     *,
     mount: Any = None,
+    default_mount: Any = None,
     georef: Any = None,
 ) -> list[Any]:
     """Write every format of `BUNDLE` that the run can give into `out_dir` (default
@@ -173,12 +181,12 @@ def export_bundle(
     `georef` (`workbench.io.georef.Georef`) places every GIS output — GeoTIFF, ASCII grid, LAS,
     GeoJSON, GeoPackage — in its CRS (default: the local frame for all); a rotated one skips the
     ASCII grid, which cannot be rotated. LAS times are GPS times from the run's start."""
-    from workbench.io.formats import export
     from workbench.io.georef import georeference
+    from workbench.io.registry import export
 
     run = find_run(run_dir)
     out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "exports"
-    cloud = run.load_cloud(mount)
+    cloud = run.load_cloud(mount, default_mount)
     layers = run.load_map()
     if layers is not None and georef is not None:
         layers = georeference(layers, georef)

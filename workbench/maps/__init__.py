@@ -46,7 +46,6 @@ far apart, a long diagonal drive) is analysed and returned as regions, each a de
 
 Everything here is core: numpy/scipy only, no drivers, no outputs (`config` reads the shipped
 TOML through `workbench.schema`). `pipeline` maps ScanBlocks and opens nothing; opening a source
-by URL is the composition root's (`workbench.pipeline.build_map`). The package imports nothing on
-its own (``import workbench.maps.layers`` stays light); the old paths `workbench.heightmap`,
-`workbench.terrain`, `workbench.pipeline`, `workbench.maplayers` re-export the public names.
+by URL is the composition root's (`workbench.app.root.build_map`). The package imports nothing on
+its own (``import workbench.maps.layers`` stays light).
 """

@@ -9,6 +9,7 @@ from typing import Literal
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.maps import memory as eq13
 from workbench.maps.gradient import TerrainMode, _check_mode, gradient, is_obstacle
 from workbench.maps.heightmap import HeightMap
@@ -176,14 +177,14 @@ def _dense_layers(
     m0, m1, n0, n1 = bounds
     if m1 < m0 or n1 < n0:
         msg = f"HeightMap.to_layers: empty or inverted bounds {(m0 - pad, m1 + pad, n0 - pad, n1 + pad)!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     span = (m1 - m0 + 2 * pad) * (n1 - n0 + 2 * pad)
     if span > max_cells:
         msg = (
             f"HeightMap.to_layers: bounds {(m0 - pad, m1 + pad, n0 - pad, n1 + pad)!r} span "
             f"{span} cells, more than max_cells={max_cells}; ask for a window"
         )
-        raise ValueError(msg)
+        raise InputError(msg)
     grid = height_map.grid
     keys, slots = grid.directory()
     shape = (m1 - m0, n1 - n0)

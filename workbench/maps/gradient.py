@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 from scipy import ndimage
 
+from workbench.errors import InputError
 from workbench.maps.heightmap import quantise
 from workbench.maps.smoothing import _inner_positions, fill_gaps_at, patch_size
 
@@ -26,7 +27,7 @@ TerrainMode = Literal["metric", "paper"]
 def _check_mode(mode: str) -> None:
     if mode not in ("metric", "paper"):
         msg = f"terrain: mode must be 'metric' or 'paper', got {mode!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
 
 
 def gradient(
@@ -51,7 +52,7 @@ def gradient(
     height = np.asarray(height, dtype=np.float64)
     if height.ndim != 2:
         msg = f"gradient: height must be a 2-D (n_x, n_y) array, got shape {height.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     unknown = np.isnan(height)
     if mode == "paper":
         a = np.nan_to_num(quantise(height, quantum), nan=0.0)
@@ -117,7 +118,7 @@ def gradient_at(
         msg = (
             f"gradient_at: patches must be (u, {size}, {size}) for radius {r}, got {patches.shape}"
         )
-        raise ValueError(msg)
+        raise InputError(msg)
     centre = patches[:, r + 1, r + 1][:, None]
     if mode == "paper":
         inner = patches.reshape(patches.shape[0], size * size)[:, _inner_positions(r)]

@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.maps.history import TickHistory
 from workbench.maps.layers import MapLayers
 from workbench.maps.smoothing import SmoothMode, smooth
@@ -59,12 +60,12 @@ def cell_index(
     """
     if not cell > 0:
         msg = f"cell_index: cell must be > 0 m, got {cell!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
         msg = "cell_index: x and y must be finite (drop NaN points first)"
-        raise ValueError(msg)
+        raise InputError(msg)
     m = np.floor((x - origin[0]) / cell).astype(np.int64)
     n = np.floor((y - origin[1]) / cell).astype(np.int64)
     return m, n
@@ -89,7 +90,7 @@ def quantise(z: np.ndarray | float, quantum: float) -> np.ndarray:
     """
     if not quantum > 0:
         msg = f"quantise: quantum must be > 0 m, got {quantum!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     return np.floor(np.asarray(z, dtype=np.float64) / quantum + QUANTISE_EPS)
 
 
@@ -156,19 +157,19 @@ class HeightMap:
     ) -> None:
         if not (isinstance(cell, int | float) and math.isfinite(cell) and cell > 0):
             msg = f"HeightMap: cell must be a finite number > 0 (metres), got {cell!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if not (isinstance(quantum, int | float) and math.isfinite(quantum) and quantum > 0):
             msg = f"HeightMap: quantum must be a finite number > 0 (metres), got {quantum!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if aggregate not in ("max", "mean", "last"):
             msg = f"HeightMap: aggregate must be 'max', 'mean' or 'last', got {aggregate!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if not revisit_gap > 0:
             msg = f"HeightMap: revisit_gap must be > 0 s (inf for never), got {revisit_gap!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if isinstance(min_hits, bool) or not isinstance(min_hits, int) or min_hits < 1:
             msg = f"HeightMap: min_hits must be an integer >= 1, got {min_hits!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.min_hits = min_hits
         self.cell = float(cell)
         self.quantum = float(quantum)
@@ -238,11 +239,11 @@ class HeightMap:
         xyz = np.asarray(xyz, dtype=np.float64)
         if xyz.ndim != 2 or xyz.shape[1] != 3:
             msg = f"HeightMap.add_points: xyz must be (n, 3), got shape {xyz.shape}"
-            raise ValueError(msg)
+            raise InputError(msg)
         t = np.broadcast_to(np.asarray(t, dtype=np.float64), (xyz.shape[0],))
         if ticks is not None and ticks.shape != (xyz.shape[0],):
             msg = f"HeightMap.add_points_ticked: ticks must be ({xyz.shape[0]},), got {ticks.shape}"
-            raise ValueError(msg)
+            raise InputError(msg)
         ok = np.isfinite(xyz).all(axis=1) & np.isfinite(t)
         if not ok.all():
             xyz, t = xyz[ok], t[ok]
@@ -436,13 +437,13 @@ class HeightMap:
         m0, m1, n0, n1 = (int(v) for v in bounds)
         if m1 < m0 or n1 < n0:
             msg = f"HeightMap.to_layers: empty or inverted bounds {bounds!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if (m1 - m0) * (n1 - n0) > max_cells:
             msg = (
                 f"HeightMap.to_layers: bounds {bounds!r} span {(m1 - m0) * (n1 - n0)} cells, "
                 f"more than max_cells={max_cells}; ask for a window"
             )
-            raise ValueError(msg)
+            raise InputError(msg)
         r = radius
         padded = self.grid.dense("height", m0 - r, m1 + r, n0 - r, n1 + r)
         height = padded[r : padded.shape[0] - r, r : padded.shape[1] - r]

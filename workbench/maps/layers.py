@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import WorkbenchError
+
 __all__ = ["LAYER_DTYPES", "MapLayers", "MapLayersError", "map_counts"]
 
 #: every layer, its dtype and meaning (shape (n_x, n_y) for all)
@@ -34,7 +36,7 @@ LAYER_DTYPES: dict[str, Any] = {
 }
 
 
-class MapLayersError(ValueError):
+class MapLayersError(WorkbenchError, ValueError):
     """Layers of inconsistent shape or dtype."""
 
 

@@ -25,6 +25,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.maps.tiles import TileGrid
 
 __all__ = ["FREE", "UNKNOWN", "ObstacleMemory", "reference_cell", "step"]
@@ -70,7 +71,7 @@ def reference_cell(
                 value -= 1
         else:
             msg = f"reference_cell: unknown event {event!r} (obstacle, free or forget)"
-            raise ValueError(msg)
+            raise InputError(msg)
     return value
 
 
@@ -127,13 +128,13 @@ class ObstacleMemory:
             msg = (
                 f"ObstacleMemory: increment and cap must be in 1 … 127, got {increment!r}, {cap!r}"
             )
-            raise ValueError(msg)
+            raise InputError(msg)
         if not forget_period > 0:
             msg = f"ObstacleMemory: forget_period must be > 0 s (inf: never), got {forget_period!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         if forget_window < 1:
             msg = f"ObstacleMemory: forget_window must be >= 1 cell, got {forget_window!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.increment, self.cap = int(increment), int(cap)
         self.forget_period = float(forget_period)
         self.forget_window = int(forget_window)
@@ -155,7 +156,7 @@ class ObstacleMemory:
         obstacle = np.asarray(obstacle, dtype=bool).ravel()
         if keys.shape != obstacle.shape:
             msg = f"ObstacleMemory.observe: {keys.shape[0]} cells but {obstacle.shape} decisions"
-            raise ValueError(msg)
+            raise InputError(msg)
         if keys.size == 0:
             return
         if keys.size > 1 and (keys[1:] < keys[:-1]).any():

@@ -3,7 +3,7 @@
 
 The wiring of the maps: scans in, layers out; the maths lives in the other modules of
 `workbench.maps` (one per equation). It opens no sources and reads no robot files: the composition
-root `workbench.pipeline` adds those (`build_map("npz://…")`, a `RobotConfig` as the mount).
+root `workbench.app.root` adds those (`build_map("npz://…")`, a `RobotConfig` as the mount).
 
 Update rule. Scans are grouped into *ticks* of `terrain.update_period` seconds of data time
 (0.04 s: the paper's 40 ms cycle; 0 = every scan), counted from the first scan. A tick is mapped
@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.geometry import Mount
 from workbench.maps.analysis import analyse
 from workbench.maps.config import (
@@ -179,9 +180,9 @@ class _PassThrough:
 
 def _chain(filters: Any, mount: Mount):
     """A filter chain from a name, a list of {"method": ..., params} tables, or a chain object;
-    None is the default chain of `workbench map` (`workbench.filters.default_motion_chain`)."""
+    None is the default chain of `workbench map` (`workbench.filters.chainfiles.default_motion_chain`)."""
     if filters is None:
-        from workbench.filters import default_motion_chain
+        from workbench.filters.chainfiles import default_motion_chain
 
         filters = default_motion_chain()
     if hasattr(filters, "push") and hasattr(filters, "flush"):
@@ -210,7 +211,7 @@ class MapPipeline:
     config : MapConfig (default: the defaults of `configs/maps/default.toml`).
     filters : a filter name (``"daf"``), a chain ``[{"method": "daf", ...}, ...]`` as for
         `workbench.filters.build_chain`, a chain object with push/flush, or None: the default
-        chain of `workbench map` and `drive` (`workbench.filters.default_motion_chain`, the DAF
+        chain of `workbench map` and `drive` (`workbench.filters.chainfiles.default_motion_chain`, the DAF
         in motion); ``"none"`` maps every reading.
     kernels : map with the compiled kernels (`workbench.maps.stream`, `maps._kernels`) or the
         numpy reference path; None (default): the kernels unless ``WORKBENCH_MAPS_KERNELS=0``.
@@ -363,14 +364,14 @@ class MapPipeline:
                 f"MapPipeline.push: block with {block.n_beams} beams and a different beam layout "
                 f"than the stream's first ({self._angles.size} beams)"
             )
-            raise ValueError(msg)
+            raise InputError(msg)
         t0 = float(block.t[0])
         if t0 <= self._t_last:
             msg = (
                 f"MapPipeline.push: scan time {t0!r} s is not after the previous "
                 f"scan's {self._t_last!r} s"
             )
-            raise ValueError(msg)
+            raise InputError(msg)
         self._t_last = float(block.t[-1])
 
     def _map_compiled(self, info: UpdateInfo, *, final: bool) -> None:
@@ -628,7 +629,7 @@ def build_map(
 ) -> MapLayers:
     """The map of a ScanBlock or an iterable of ScanBlocks: the same result as pushing the scans
     one by one. A URL (``npz://``, ``sim://``, ``replay://``, ``lms://`` …) is opened by the
-    composition root's `workbench.pipeline.build_map`, which then calls this.
+    composition root's `workbench.app.root.build_map`, which then calls this.
 
     `filters` defaults to the chain `workbench map` uses (see `MapPipeline`), so the same log
     gives the same map here and on the command line. `progress(block, info)` is called after
@@ -637,7 +638,7 @@ def build_map(
     if isinstance(source, str | Path):
         raise TypeError(
             f"workbench.maps.pipeline.build_map maps ScanBlocks, not the URL {str(source)!r}: "
-            "use workbench.pipeline.build_map, which opens sources"
+            "use workbench.app.root.build_map, which opens sources"
         )
     pipe = MapPipeline(mount, config, filters)
     blocks = [source] if isinstance(source, ScanBlock) else source

@@ -20,6 +20,8 @@ from typing import Any, Literal
 import numpy as np
 from scipy import ndimage
 
+from workbench.errors import InputError
+
 __all__ = ["KINDS", "segment_obstacles"]
 
 #: obstacle kinds, in list order
@@ -72,10 +74,10 @@ def segment_obstacles(
     heights = np.asarray(heights, dtype=np.float64)
     if memory.ndim != 2 or heights.shape != memory.shape:
         msg = f"segment_obstacles: memory {memory.shape} and heights {heights.shape} must be the same 2-D shape"
-        raise ValueError(msg)
+        raise InputError(msg)
     if connectivity not in (4, 8):
         msg = f"segment_obstacles: connectivity must be 4 or 8, got {connectivity!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     structure = ndimage.generate_binary_structure(2, 1 if connectivity == 4 else 2)
     labels, count = ndimage.label(memory >= min_memory, structure=structure)
     if count == 0:

@@ -13,6 +13,8 @@ from typing import Any, Literal
 import numpy as np
 from scipy import ndimage
 
+from workbench.errors import InputError
+
 __all__ = ["SmoothMode", "fill_gaps", "fill_gaps_at", "gaussian_kernel", "patch_size", "smooth"]
 
 SmoothMode = Literal["normalised", "paper"]
@@ -27,10 +29,10 @@ def gaussian_kernel(radius: int = 1, k: float = 1.0) -> np.ndarray:
     """
     if isinstance(radius, bool) or not isinstance(radius, int | np.integer) or radius < 1:
         msg = f"gaussian_kernel: radius must be an integer >= 1, got {radius!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if not k > 0:
         msg = f"gaussian_kernel: k must be > 0 (smaller k = stronger smoothing), got {k!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     i = np.arange(-radius, radius + 1, dtype=np.float64)
     return np.exp(-k * (i[:, None] ** 2 + i[None, :] ** 2))
 
@@ -70,10 +72,10 @@ def smooth(
     height = np.asarray(height, dtype=np.float64)
     if height.ndim != 2:
         msg = f"smooth: height must be a 2-D (n_x, n_y) array, got shape {height.shape}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if not 0.0 <= min_weight <= 1.0:
         msg = f"smooth: min_weight must be in [0, 1], got {min_weight!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     w = gaussian_kernel(radius, k)
     known = np.isfinite(height)
     values = np.where(known, height, 0.0)
@@ -82,7 +84,7 @@ def smooth(
         return num / w.sum()
     if mode != "normalised":
         msg = f"smooth: mode must be 'normalised' or 'paper', got {mode!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     den = ndimage.correlate(known.astype(np.float64), w, mode="constant", cval=0.0)
     ok = known | (den >= min_weight * w.sum())
     out = np.full(height.shape, np.nan)
@@ -136,7 +138,7 @@ def fill_gaps_at(
         msg = (
             f"fill_gaps_at: patches must be (u, {size}, {size}) for radius {r}, got {patches.shape}"
         )
-        raise ValueError(msg)
+        raise InputError(msg)
     u = patches.shape[0]
     flat = patches.reshape(u, size * size)
     inner = flat[:, _inner_positions(r)]

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.geometry import Mount, corrected_roll
 from workbench.maps import _kernels as kern
 from workbench.maps import _live_kernels as _live
@@ -50,7 +51,7 @@ class TickMapper:
     def __init__(self, height_map: HeightMap, memory: ObstacleMemory, config: Any, mount: Mount):
         if memory.grid.tile != height_map.grid.tile:
             msg = "TickMapper: the memory's tile size must be the height map's"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.height_map = height_map
         self.memory = memory
         self.config = config

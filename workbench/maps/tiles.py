@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
+
 __all__ = ["REGION_MAX_TILES", "REGION_MIN_TILES", "REGION_WASTE", "TileGrid", "partition_tiles"]
 
 #: tile indices are offset by this to pack them into a non-negative int64 key
@@ -118,7 +120,7 @@ class TileGrid:
             or tile & (tile - 1)
         ):
             msg = f"TileGrid: tile must be a power of two in 4 … 1024, got {tile!r}"
-            raise ValueError(msg)
+            raise InputError(msg)
         self.tile = tile
         self.bits = tile.bit_length() - 1
         self.size = tile * tile
@@ -153,7 +155,7 @@ class TileGrid:
                 f"TileGrid: cell ({int(m.ravel()[bad])}, {int(n.ravel()[bad])}) is beyond "
                 f"±{self._limit} cells of the anchor"
             )
-            raise ValueError(msg)
+            raise InputError(msg)
         b = self.bits
         tm = (m >> b) + _TILE_OFFSET
         tn = (n >> b) + _TILE_OFFSET

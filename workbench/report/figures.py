@@ -67,7 +67,7 @@ class _Figures:
 
 def _recorded_renders(run_dir: Path, manifest: dict[str, Any]) -> dict[tuple[str, str], Path]:
     """Renders recorded in the manifest whose file is still the one recorded (sha256)."""
-    from workbench.manifest import file_sha256
+    from workbench.io.manifest import file_sha256
 
     found: dict[tuple[str, str], Path] = {}
     for rel, info in sorted(manifest.get("outputs", {}).items()):

@@ -6,7 +6,9 @@ from __future__ import annotations
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
+from workbench.errors import MissingFileError
 from workbench.report.details import _details
 from workbench.report.figures import _figure_html, _Figures, _recorded_renders, _section_figures
 from workbench.report.formatting import _bytes, _esc
@@ -47,6 +49,7 @@ def write_report(
     size: tuple[int, int] = (960, 720),
     max_points: int = 60_000,
     interactive: bool = True,
+    default_mount: Any = None,
 ) -> Path:
     """Write RUN_DIR/report.html (or `out`) and return its path.
 
@@ -54,22 +57,23 @@ def write_report(
     for the interactive 3D views; every output in the manifests of RUN_DIR and its step folders
     is linked by its path relative to the report. `max_points` bounds the points of the
     interactive cloud (a uniform subsample, its count stated); the PNG renders use every point.
-    Progress goes to stderr (`workbench.progress`). The manifest of RUN_DIR records the report.
+    Progress goes to stderr (`workbench.io.progress`). The manifest of RUN_DIR records the report.
+    `default_mount(source)` gives the mount of a range log that carries none (the app's robot).
     """
     from workbench.atomic import write_text_atomic
-    from workbench.manifest import Manifest
-    from workbench.outputs import final_path
+    from workbench.io.manifest import Manifest
+    from workbench.io.rundirs import final_path
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         msg = f"{run_dir}: not a run directory"
-        raise FileNotFoundError(msg)
+        raise MissingFileError(msg)
     out = Path(out) if out is not None else run_dir / "report.html"
     start = time.monotonic()
     dirs = _section_dirs(run_dir)
     _note(f"report: {len(dirs)} section(s) of {run_dir} …")
     with tempfile.TemporaryDirectory(prefix="report-") as scratch:
-        sections = [_load_section(d, run_dir, k) for k, d in enumerate(dirs)]
+        sections = [_load_section(d, run_dir, k, default_mount) for k, d in enumerate(dirs)]
         for sec in sections:
             renders = _recorded_renders(sec.dir, sec.manifest)
             figs = _Figures(Path(scratch) / sec.anchor, sec.title, renders)

@@ -65,7 +65,7 @@ class _DiskTruth:
 def _truth_for(sec: _Section, by_dir: dict[Path, _Section]) -> Path | None:
     """The ground truth of a map's input: its own run's, or that of the run it was made from
     (found where it is now: in the staging directory of a demo being written)."""
-    from workbench.outputs import staged_path
+    from workbench.io.rundirs import staged_path
 
     if sec.run.ground_truth is not None:
         return sec.run.ground_truth

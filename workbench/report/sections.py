@@ -11,7 +11,7 @@ import numpy as np
 
 
 def _note(text: str) -> None:
-    from workbench.progress import note
+    from workbench.io.progress import note
 
     note(text)
 
@@ -49,7 +49,7 @@ def _section_dirs(run_dir: Path) -> list[Path]:
     return dirs
 
 
-def _load_section(sec_dir: Path, run_dir: Path, k: int) -> _Section:
+def _load_section(sec_dir: Path, run_dir: Path, k: int, default_mount: Any = None) -> _Section:
     from workbench.io.runs import find_run
 
     run = find_run(sec_dir)
@@ -61,14 +61,14 @@ def _load_section(sec_dir: Path, run_dir: Path, k: int) -> _Section:
         manifest=run.manifest,
     )
     sec.filtered_path, sec.filtered = _filtered_log(sec_dir)
-    cloud = run.load_cloud()
+    cloud = run.load_cloud(default_mount=default_mount)
     sec.cloud = _with_keep(cloud, sec.filtered) if cloud is not None else None
     sec.layers = run.load_map()
     return sec
 
 
 def _filtered_log(run_dir: Path) -> tuple[Path | None, Any]:
-    from workbench.io.rangelog import load_range_log
+    from workbench.rangelog import load_range_log
 
     for p in sorted(run_dir.glob("filtered*.npz")):
         try:

@@ -17,7 +17,7 @@ log = logging.getLogger("workbench.report")  # one logger for the package, as be
 def _rel(path: Any, base: Path) -> str:
     """`path` relative to the folder holding the run `base`, both by their final names (a demo
     writes its report while it stages); a URL or a path elsewhere as it is."""
-    from workbench.outputs import final_path
+    from workbench.io.rundirs import final_path
 
     text = str(path)
     if "://" in text:

@@ -106,7 +106,8 @@ def acquire_cell(cell: dict[str, Any]) -> dict[str, Any]:
     """Simulate one drive and store it in ``cell["log_dir"]``: `<id>.npz` (the labelled range
     log) and `<id>-truth.npz` (object id of every reading and whether it is an obstacle)."""
     from drivers.acquire import Acquisition
-    from workbench.io import save_range_log
+    from workbench.mount import rig_meta
+    from workbench.rangelog import save_range_log
 
     out = Path(cell["log_dir"])
     log_path = out / f"{cell['id']}.npz"
@@ -125,6 +126,7 @@ def acquire_cell(cell: dict[str, Any]) -> dict[str, Any]:
     object_id = acq.truth("object_id")
     flags = np.array([False, *(bool(getattr(o, "obstacle", True)) for o in acq.scene.objects)])
     obstacle = (object_id >= 1) & flags[np.clip(object_id, 0, len(flags) - 1).astype(int)]
+    block.meta.update(rig_meta(acq.robot_config))  # the log carries the mount it was made with
     block.meta.update({"compare_cell": {k: v for k, v in cell.items() if k != "log_dir"}})
     save_range_log(log_path, block)
     np.savez_compressed(truth_path, object_id=object_id, obstacle=obstacle)
@@ -162,14 +164,15 @@ def _latency_scans(
 def evaluate_cell(cell: dict[str, Any]) -> dict[str, Any]:
     """One filter setting on one stored drive: reading scores, map scores, throughput, latency."""
     from workbench import filters as registry
-    from workbench.config import load_robot
-    from workbench.io import load_range_log
+    from workbench.maps.config import MapConfig, load_map_config
+    from workbench.maps.pipeline import build_map
     from workbench.metrics import score_readings
-    from workbench.pipeline import MapConfig, build_map, load_map_config
+    from workbench.mount import resolve_mount
+    from workbench.rangelog import load_range_log
 
     block = load_range_log(cell["log"])
     truth = np.load(cell["truth"])
-    mount = load_robot().mount.to_mount()
+    mount = resolve_mount(block.meta, source=str(cell["log"]))
     spec_ = registry.get(cell["method"])
     params = spec_.make_params(cell["params"], source=f"compare cell {cell['label']}")
     start = time.perf_counter()

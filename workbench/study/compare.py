@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.atomic import write_text_atomic
-from workbench.manifest import jsonable
+from workbench.io.manifest import jsonable
 from workbench.study.cells import (
     CELL_KEYS,
     SCORE_KEYS,
@@ -80,7 +80,7 @@ def run_compare(
 ) -> dict[str, Any]:
     """The whole study: simulate the drives, evaluate every filter setting on each, write
     results.csv, results.json, summary.md, cells.md, figures/, report.html, manifest.json."""
-    from workbench.manifest import Manifest
+    from workbench.io.manifest import Manifest
     from workbench.study.grid import CellFailure, run_grid
 
     out = Path(out)

@@ -10,14 +10,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.config import (
-    CONFIG_DIR,
-    ConfigError,
-    ConfigValueError,
-    from_mapping,
-    read_toml,
-    spec,
-)
+from workbench.resources import CONFIG_DIR
+from workbench.schema import ConfigError, ConfigValueError, from_mapping, read_toml, spec
 
 __all__ = [
     "ArtifactLevel",
@@ -176,7 +170,7 @@ def load_compare_config(path: str | Path) -> CompareConfig:
             except ConfigError as err:
                 key = f"target_speeds[{j}]" if speed is not None else f"scenes[{i}]"
                 raise ConfigError(source, key, f"scene {scene!r} refuses it: {err}") from err
-    from drivers.sim.lidar import BeamModel
+    from drivers.sim.beam import BeamModel
 
     known = {f.name for f in dataclasses.fields(BeamModel)}
     for i, level in enumerate(config.artifacts):

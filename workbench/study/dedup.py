@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
+
 __all__ = ["DEDUP_METHODS", "dedup_keep", "duplicate_fraction", "duplicates"]
 
 #: the filters that can run on de-duplicated points
@@ -54,10 +56,10 @@ def dedup_keep(block: Any, method: str, params: Any, *, mount: Any) -> np.ndarra
 
     if method not in DEDUP_METHODS:
         msg = f"dedup_keep: only {', '.join(DEDUP_METHODS)} run on de-duplicated points, not {method!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if getattr(params, "window", 0):
         msg = "dedup_keep: window must be 0 (the whole cloud at once)"
-        raise ValueError(msg)
+        raise InputError(msg)
     points, flat = world_points(block, mount)
     if len(points) == 0:
         return np.zeros(block.ranges.shape, bool)

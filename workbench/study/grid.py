@@ -16,6 +16,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from workbench.errors import InputError, WorkbenchError
+
 __all__ = ["CellError", "CellFailure", "GridError", "cell_seed", "run_grid", "with_seeds"]
 
 log = logging.getLogger(__name__)
@@ -24,7 +26,7 @@ log = logging.getLogger(__name__)
 LOCAL_SCHEDULERS = ("serial", "processes")
 
 
-class GridError(RuntimeError):
+class GridError(WorkbenchError, RuntimeError):
     """A cell of the grid failed; the message names its index and its parameters."""
 
 
@@ -62,7 +64,7 @@ def with_seeds(
     return out
 
 
-class CellError(Exception):
+class CellError(WorkbenchError):
     """A cell's exception as it crosses a process boundary: its type and message as text and
     its traceback (some exceptions cannot be pickled back; this always can)."""
 
@@ -129,10 +131,10 @@ def run_grid(
     cells = [dict(c) for c in cells]
     if on_error not in ("raise", "record"):
         msg = f"run_grid: on_error must be 'raise' or 'record', got {on_error!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if workers < 1:
         msg = f"run_grid: workers must be >= 1, got {workers}"
-        raise ValueError(msg)
+        raise InputError(msg)
     if not cells:
         return []
     record = on_error == "record"
@@ -145,7 +147,7 @@ def run_grid(
         return _run_pool(cells, fn, workers, record, progress)
     if not isinstance(scheduler, str) or not scheduler.strip():
         msg = f"run_grid: scheduler must be None, 'processes', 'serial' or a Dask scheduler address, got {scheduler!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     return _run_dask(cells, fn, scheduler, record, progress)
 
 
@@ -166,7 +168,7 @@ def _checked(result: Any, index: int, cell: dict) -> Any:
 def _bar(items: Sequence, progress: bool, total: int | None = None) -> Any:
     if not progress:
         return items
-    from workbench.progress import bar
+    from workbench.io.progress import bar
 
     return bar(items, total=total, desc="grid", unit="cell", leave=False)
 

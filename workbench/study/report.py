@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.atomic import write_text_atomic
-from workbench.manifest import jsonable
+from workbench.io.manifest import jsonable
 from workbench.study.cells import ARTIFACTS
 from workbench.study.config import CompareConfig
 from workbench.study.tables import PARETO_AXES, _finite, _mean

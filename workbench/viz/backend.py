@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.viz.camera import Camera, bounds
 from workbench.viz.colours import BACKGROUND
 
@@ -70,7 +71,7 @@ def renderer_backend() -> str:
         return choice
     if choice != "auto":
         msg = f"WORKBENCH_RENDERER must be auto, open3d or matplotlib, got {choice!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     return "open3d" if _open3d_can_render() else "matplotlib"
 
 

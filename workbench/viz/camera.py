@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.errors import InputError
+
 __all__ = [
     "DEFAULT_SIZE",
     "VIEWS",
@@ -56,7 +58,7 @@ def camera_for(xyz: np.ndarray, view: str, size: tuple[int, int]) -> Camera:
     """The fixed camera of preset `view` for points `xyz` (n, 3) m."""
     if view not in VIEWS:
         msg = f"view must be one of {', '.join(VIEWS)}, got {view!r}"
-        raise ValueError(msg)
+        raise InputError(msg)
     lo, hi = bounds(xyz)
     centre = (lo + hi) / 2
     half = np.maximum((hi - lo) / 2, 1e-3)

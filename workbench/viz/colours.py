@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
+
 __all__ = [
     "BACKGROUND",
     "CLASS_COLOURS",
@@ -232,7 +234,7 @@ def cloud_colours(
     if color == "keep":
         if "keep" not in cloud:
             msg = "colour 'keep' needs a 'keep' field (run a filter first)"
-            raise ValueError(msg)
+            raise InputError(msg)
         keep = np.asarray(cloud["keep"]) != 0
         if not labelled:
             rgb = np.where(keep[:, None], KEPT, REMOVED)
@@ -262,7 +264,7 @@ def cloud_colours(
     if color == "label":
         if not labelled:
             msg = "colour 'label' needs ground-truth labels (simulated data)"
-            raise ValueError(msg)
+            raise InputError(msg)
         rgb = np.tile(GREY, (n, 1))
         swatches = []
         for code in sorted(set(np.unique(labels).tolist()) - {255}):
@@ -280,7 +282,7 @@ def cloud_colours(
             point_class, _ = classify_points(cloud, layers)
         else:
             msg = "colour 'class' needs a 'class' field or a map (layers=...)"
-            raise ValueError(msg)
+            raise InputError(msg)
         from workbench.io.clouds import POINT_CLASSES
 
         rgb = np.array([CLASS_COLOURS.get(int(c), GREY) for c in range(3)])[
@@ -293,7 +295,7 @@ def cloud_colours(
         highlight = point_class == 2
         return rgb, highlight, Legend("colour: obstacle map class", swatches)
     msg = f"colour must be one of {', '.join(COLOR_MODES)}, got {color!r}"
-    raise ValueError(msg)
+    raise InputError(msg)
 
 
 def hex_rgb(code: str) -> tuple[float, float, float]:

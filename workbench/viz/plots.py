@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from workbench.atomic import atomic_path
+from workbench.errors import InputError
 from workbench.viz.colours import LABEL_COLOURS, UNKNOWN_GREY
 
 __all__ = [
@@ -263,7 +264,7 @@ def obstacle_map_figure(layers: Any, *, title: str | None = None) -> Any:
 
     if "memory" not in layers.layers:
         msg = "plot_obstacle_map: the map has no 'memory' layer"
-        raise ValueError(msg)
+        raise InputError(msg)
     memory = np.asarray(layers.layers["memory"], np.int64)
     cap = max(9, int(memory.max()))
     ramp = colormaps["YlOrRd"](np.linspace(0.25, 1.0, cap))
@@ -346,7 +347,7 @@ def plot_range_time(
     for b in beams:
         if not 0 <= b < block.n_beams:
             msg = f"plot_range_time: beam {b} out of range 0 … {block.n_beams - 1}"
-            raise ValueError(msg)
+            raise InputError(msg)
     t = block.t - block.t[0]
     panels = 2 if keep is not None else 1
     fig = _figure(8.0, 2.4 * len(beams) + 0.6)
@@ -439,7 +440,7 @@ def plot_metric_bars(
     names = list(names) if names else sorted({m for row in metrics.values() for m in row})
     if not methods or not names:
         msg = "plot_metric_bars: nothing to plot (no methods or no metrics)"
-        raise ValueError(msg)
+        raise InputError(msg)
     from matplotlib import colormaps
 
     fig = _figure(max(6.0, 1.1 * len(names) * max(1, len(methods)) ** 0.5 + 2), 3.8)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.errors import InputError
 from workbench.viz.backend import (
     RenderWarning,
     backend_or_warn,
@@ -172,7 +173,7 @@ def render_cloud(
     xyz = xyz_of(cloud)
     if xyz.shape[0] == 0:
         msg = "render_cloud: the cloud has no points"
-        raise ValueError(msg)
+        raise InputError(msg)
     rgb, highlight, legend = cloud_colours(cloud, color, layers=layers)
     ground = legend.scale.ground if legend.scale is not None else None
     lay, frame, segs = frame_view(xyz, view, size, ground=ground)

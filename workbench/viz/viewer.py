@@ -127,24 +127,19 @@ def _box_lines(lo: np.ndarray, hi: np.ndarray) -> Any:
     return lines
 
 
-def _load(path: Path, robot: Path | None) -> tuple[dict[str, np.ndarray] | None, Any]:
-    from workbench.io.formats import convert, kind_of, load
+def _load(path: Path, mount: Any, default_mount: Any) -> tuple[dict[str, np.ndarray] | None, Any]:
+    from workbench.io.registry import convert, kind_of, load
     from workbench.io.runs import find_run
 
-    mount = None
-    if robot is not None:
-        from workbench.config import load_robot
-
-        mount = load_robot(robot).mount.to_mount()
     if path.is_dir():
         run = find_run(path)
-        return run.load_cloud(mount), run.load_map()
+        return run.load_cloud(mount, default_mount), run.load_map()
     obj = load(path)
     kind = kind_of(obj)
     if kind == "map":
         return None, obj
     if kind == "block":
-        return convert(obj, "cloud", mount=mount), None
+        return convert(obj, "cloud", mount=mount, default_mount=default_mount), None
     if kind == "cloud":
         return obj, None
     verts = np.asarray(obj.vertices)
@@ -154,18 +149,20 @@ def _load(path: Path, robot: Path | None) -> tuple[dict[str, np.ndarray] | None,
 def view(
     path: str | Path,
     *,
-    robot: Path | None = None,
+    mount: Any = None,
+    default_mount: Any = None,
     screenshot: str | Path | None = None,
     size: tuple[int, int] = (1280, 900),
 ) -> None:
     """Open the window (blocks until it is closed); with `screenshot`, draw one frame, write it
-    as a PNG there and close (for tests and documentation)."""
+    as a PNG there and close (for tests and documentation). `mount` overrides a range log's
+    own; `default_mount(source)` is asked when the log has none."""
     import open3d as o3d
 
     from workbench.io.o3d import set_points, set_trianglemesh
     from workbench.viz.camera import VIEWS
 
-    cloud, layers = _load(Path(path), robot)
+    cloud, layers = _load(Path(path), mount, default_mount)
     state = ViewerState(cloud, layers)
     vis = o3d.visualization.VisualizerWithKeyCallback()
     vis.create_window(

@@ -9,12 +9,13 @@ import pytest
 
 from drivers.acquire import Acquisition, observed_ground_truth, plan_survey
 from drivers.lms2xx.timing import beam_layout
-from drivers.sim.lidar import beam_rays
-from drivers.sources import SourceError, open_source
+from drivers.sim.rays import beam_rays
 from drivers.turret import TurretError
+from drivers.url import open_source
+from drivers.urlhandler import SourceError
 from workbench.cloud import block_to_cloud
-from workbench.config import CONFIG_DIR
 from workbench.geometry import ground_ranges, scan_to_world
+from workbench.resources import CONFIG_DIR
 from workbench.scan import Label
 
 ROOM = CONFIG_DIR / "scenes" / "room.toml"

@@ -24,11 +24,11 @@ from drivers.importers import (
     save_3dtk_scan,
     threedtk_to_robot,
 )
-from drivers.sources import open_source
+from drivers.url import open_source
 from tests.conftest import SHARED_DATA
-from workbench.cli import main
+from workbench.app.cli import main
 from workbench.geometry import pose_matrix, robot_to_world, scan_to_robot
-from workbench.io import load_range_log
+from workbench.rangelog import load_range_log
 from workbench.scan import ScanBlock
 
 UOS_DIR = SHARED_DATA / "real" / "3dtk-nodding-sick"

@@ -9,9 +9,9 @@ import pytest
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.client import LMS2xx
 from drivers.lms2xx.device import DEFAULT_CONFIG, LMS291Device
-from drivers.lms2xx.rangesources import LogRangeSource, RoomSource
+from drivers.lms2xx.feeds import LogRangeSource, RoomSource
 from drivers.lms2xx.virtual import VirtualLMS291
-from drivers.source import Measurement
+from drivers.rangesource import Measurement
 from tests.conftest import make_block
 
 INDICES = P.ConfigBlock(DEFAULT_CONFIG).with_(realtime_indices=True, units="mm").raw

@@ -15,7 +15,7 @@ from drivers.lms2xx.client import ClientCounters, LMS2xx, ScanAssembler
 from drivers.lms2xx.errors import DriverError, DriverTimeout, RefusedError
 from drivers.lms2xx.timing import beam_layout
 from drivers.lms2xx.virtual import LogRangeSource, RoomSource, VirtualLMS291
-from drivers.sources import open_source
+from drivers.url import open_source
 from tests.conftest import make_block
 from workbench.scan import ScanBlock
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from drivers.lms2xx import _kernels, _switch
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.device import DEFAULT_CONFIG, LMS291Device
-from drivers.lms2xx.rangesources import RoomSource
+from drivers.lms2xx.feeds import RoomSource
 
 
 def _stream(n: int, seed: int) -> list[bytes]:

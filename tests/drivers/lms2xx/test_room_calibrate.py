@@ -11,9 +11,9 @@ import numpy as np
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.assembler import ScanAssembler
 from drivers.lms2xx.device import LMS291Device
-from drivers.lms2xx.rangesources import RoomSource
-from drivers.sim.lidar import BeamModel
-from workbench.cli import main
+from drivers.lms2xx.feeds import RoomSource
+from drivers.sim.beam import BeamModel
+from workbench.app.cli import main
 from workbench.rangelog import save_range_log
 from workbench.scan import ScanBlock
 

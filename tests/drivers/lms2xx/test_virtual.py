@@ -11,8 +11,8 @@ from drivers.lms2xx import protocol as P
 from drivers.lms2xx.device import LMS291Device
 from drivers.lms2xx.timing import beam_layout
 from drivers.lms2xx.virtual import DEFAULT_CONFIG, LogRangeSource, RoomSource, VirtualLMS291
-from drivers.sim.lidar import BeamModel
-from drivers.source import Measurement
+from drivers.rangesource import Measurement
+from drivers.sim.beam import BeamModel
 from tests.conftest import make_block
 
 

@@ -16,7 +16,7 @@ from drivers.lms2xx.client import LMS2xx
 from drivers.lms2xx.timing import beam_layout
 from drivers.lms2xx.virtual import VirtualLMS291
 from drivers.recording import Recorder, RecordingError, import_bag, read_recording
-from drivers.sources import open_source
+from drivers.url import open_source
 from tests.conftest import REPO, make_block
 from workbench.scan import ScanBlock
 
@@ -51,7 +51,7 @@ def test_replay_needs_no_pyserial(tmp_path: Path) -> None:
     live = ScanBlock.concat(record_from_device(tmp_path / "run.mcap", 5))
     code = (
         "import sys; sys.modules['serial'] = None  # any `import serial` now fails\n"
-        "from drivers.sources import open_source\n"
+        "from drivers.url import open_source\n"
         f"with open_source('replay://{tmp_path / 'run.mcap'}') as scans:\n"
         "    blocks = list(scans)\n"
         "print(sum(b.n_scans for b in blocks), float(sum(b.ranges[0, 100] for b in blocks)))\n"
@@ -89,7 +89,7 @@ def test_kill_9_of_a_recorder_then_replay(tmp_path: Path) -> None:
             [
                 sys.executable,
                 "-m",
-                "workbench.cli",
+                "workbench.app.cli",
                 "record",
                 "--port",
                 port,

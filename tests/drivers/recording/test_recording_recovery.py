@@ -227,7 +227,7 @@ def test_not_an_mcap_file_is_an_error_and_an_empty_one_is_empty(tmp_path: Path) 
 
 
 def _record(argv: list[str]) -> None:  # runs in a forked child: `workbench record ...`
-    from workbench.cli import main
+    from workbench.app.cli import main
 
     raise SystemExit(main(argv))
 

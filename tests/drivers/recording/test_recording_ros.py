@@ -13,7 +13,7 @@ import pytest
 from drivers import ros_frames as RF
 from drivers.lms2xx.timing import beam_layout
 from drivers.recording import Recorder, read_recording
-from drivers.sources import open_source
+from drivers.url import open_source
 from tests.conftest import REPO
 from workbench.geometry import Mount, robot_to_world, scan_to_robot
 from workbench.scan import ScanBlock

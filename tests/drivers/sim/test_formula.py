@@ -10,7 +10,7 @@ import pytest
 
 from drivers.sim.formula import MAX_NODES, Formula
 from drivers.sim.scene import load_scene, scene_from_mapping
-from workbench.config import ConfigError, ConfigValueError
+from workbench.schema import ConfigError, ConfigValueError
 
 
 def _write(tmp_path: Path, ground: str) -> Path:

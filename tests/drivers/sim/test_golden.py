@@ -16,7 +16,7 @@ import pytest
 
 from drivers.acquire import Acquisition
 from drivers.sim.scene import load_scene
-from workbench.config import CONFIG_DIR
+from workbench.resources import CONFIG_DIR
 
 SCENES = CONFIG_DIR / "scenes"
 

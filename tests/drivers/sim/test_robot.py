@@ -9,8 +9,9 @@ import pytest
 
 from drivers.sim.robot import OdometryConfig, PathConfig, Robot, load_path
 from drivers.sim.scene import scene_from_mapping
-from workbench.config import CONFIG_DIR, ConfigError
 from workbench.geometry import pose_matrix
+from workbench.resources import CONFIG_DIR
+from workbench.schema import ConfigError
 
 EXACT = OdometryConfig(model="none")
 

@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers.sim.scene import load_scene, scene_from_mapping
-from workbench.config import CONFIG_DIR, ConfigError
+from workbench.resources import CONFIG_DIR
+from workbench.schema import ConfigError
 
 CRATE = '[[objects]]\nkind = "box"\nname = "crate"\ncenter = [1.0, 0.0]\nsize = [0.4, 0.4, 0.1]\n'
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from drivers.turret import TurretError, VirtualTurret
-from workbench.config import load_robot
+from workbench.app.config import load_robot
 
 DEG = math.radians
 

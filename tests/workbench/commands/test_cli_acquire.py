@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.cli import main
-from workbench.io import load_range_log, read_ply
+from workbench.app.cli import main
+from workbench.io import read_ply
+from workbench.rangelog import load_range_log
 from workbench.scan import Label
 
 
@@ -85,7 +86,7 @@ def test_demo_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for step in ("survey", "drive"):
         assert (out / step / "scans.npz").exists() and (out / step / "manifest.json").exists()
     manifest = json.loads((out / "manifest.json").read_text())
-    from workbench.commands.demo import STEPS
+    from workbench.app.commands.demo import STEPS
 
     assert manifest["results"]["steps"] == [s.name for s in STEPS]
     assert manifest["results"]["drive"]["scans"] == 563  # 15 s at 37.5 scans/s

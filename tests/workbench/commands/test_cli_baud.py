@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from drivers.lms2xx.virtual import VirtualLMS291
-from workbench.cli import main
-from workbench.config import load_robot
-from workbench.io import load_range_log
+from workbench.app.cli import main
+from workbench.app.config import load_robot
+from workbench.rangelog import load_range_log
 
 
 @pytest.fixture

@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from tests.conftest import make_block
-from workbench.cli import main
-from workbench.io import load_range_log, read_ply, save_range_log
+from workbench.app.cli import main
+from workbench.io import read_ply
+from workbench.rangelog import load_range_log, save_range_log
 
 
 def test_convert_log_to_ply_open3d_reads_the_finite_points(tmp_path: Path) -> None:
@@ -51,14 +52,14 @@ def test_convert_refuses_unknown_suffix(tmp_path: Path, capsys) -> None:
 
 def test_console_script_help_and_version() -> None:
     out = subprocess.run(
-        [sys.executable, "-m", "workbench.cli", "--help"],
+        [sys.executable, "-m", "workbench.app.cli", "--help"],
         capture_output=True,
         text=True,
         check=True,
     )
     assert "convert" in out.stdout
     ver = subprocess.run(
-        [sys.executable, "-m", "workbench.cli", "--version"],
+        [sys.executable, "-m", "workbench.app.cli", "--version"],
         capture_output=True,
         text=True,
         check=True,
@@ -68,7 +69,7 @@ def test_console_script_help_and_version() -> None:
 
 def test_import_workbench_does_not_import_heavy_libraries() -> None:
     code = (
-        "import sys, workbench, workbench.geometry, workbench.io, workbench.cli; workbench.cli.build_parser(); "
+        "import sys, workbench, workbench.geometry, workbench.io, workbench.app.cli; workbench.app.cli.build_parser(); "
         "print(sorted(m for m in ('open3d','trimesh','matplotlib','serial') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from tests.workbench.filters.helpers import ground_block
-from workbench.cli import main
-from workbench.commands.filter import parse_param
+from workbench.app.cli import main
+from workbench.app.commands.filter import parse_param
 from workbench.filters import get
-from workbench.io import load_range_log, save_range_log
+from workbench.rangelog import load_range_log, save_range_log
 
 
 @pytest.fixture

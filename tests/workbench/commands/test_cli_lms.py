@@ -15,8 +15,8 @@ import pytest
 from drivers.lms2xx.timing import beam_layout
 from drivers.lms2xx.virtual import VirtualLMS291
 from tests.conftest import REPO, make_block
-from workbench.cli import main
-from workbench.io import load_range_log, save_range_log
+from workbench.app.cli import main
+from workbench.rangelog import load_range_log, save_range_log
 
 LAYOUT = beam_layout(180, 0.5)
 
@@ -37,7 +37,7 @@ def test_virtual_lms_prints_its_path_first_and_stops_on_sigterm(
         [
             sys.executable,
             "-m",
-            "workbench.cli",
+            "workbench.app.cli",
             "virtual-lms",
             "--pty",
             "--input",
@@ -69,7 +69,7 @@ def test_virtual_lms_prints_its_path_first_and_stops_on_sigterm(
 def test_virtual_lms_on_tcp(capsys: pytest.CaptureFixture[str]) -> None:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", "virtual-lms", "--tcp", "0", "--garble", "0.2"],
+        [sys.executable, "-m", "workbench.app.cli", "virtual-lms", "--tcp", "0", "--garble", "0.2"],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,

@@ -9,10 +9,10 @@ import pytest
 
 from tests.workbench.maps.synth import drive_log
 from tests.workbench.maps.test_pipeline import BOXES
-from workbench.cli import main
+from workbench.app.cli import main
+from workbench.app.root import build_map
 from workbench.io.mapfile import load_map
-from workbench.io.rangelog import save_range_log
-from workbench.pipeline import build_map
+from workbench.rangelog import save_range_log
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,7 @@ def test_map_writes_layers_obstacles_and_manifest(log_path, tmp_path, capsys, ho
 
 
 def test_map_with_the_paper_config_and_the_daf(log_path, tmp_path, capsys):
-    from workbench.config import CONFIG_DIR
+    from workbench.resources import CONFIG_DIR
 
     out = tmp_path / "paper"
     args = ["map", "-i", str(log_path), "-o", str(out), "--config"]

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.cli import main
-from workbench.config import CONFIG_DIR
+from workbench.app.cli import main
 from workbench.io.mapfile import load_map
+from workbench.resources import CONFIG_DIR
 
 DRIVE = ["drive", "--seconds", "1.5", "--speed", "0.3", "--via", "inprocess", "--seed", "4"]
 
@@ -71,8 +71,8 @@ def test_live_map_equals_the_offline_map_of_the_range_log(
 
 def test_live_map_progress_counts_the_memory(tmp_path: Path) -> None:
     from drivers.acquire import Acquisition
-    from workbench.commands._acquisition import LiveMap
-    from workbench.config import load_robot
+    from workbench.app.commands._acquisition import LiveMap
+    from workbench.app.config import load_robot
 
     acq = Acquisition.drive(CONFIG_DIR / "scenes" / "yard.toml", seconds=1.0, seed=4, speed=0.3)
     live = LiveMap(load_robot(None), filter_name="none")

@@ -19,8 +19,8 @@ from drivers.lms2xx import client
 from drivers.lms2xx.virtual import VirtualLMS291
 from drivers.recording import read_recording
 from tests.conftest import REPO
-from workbench.cli import main
-from workbench.io import load_range_log
+from workbench.app.cli import main
+from workbench.rangelog import load_range_log
 
 
 def _wait_for_scans(path: Path, n: int, proc: subprocess.Popen[bytes] | None = None) -> int:
@@ -40,7 +40,7 @@ def _stream(port: str, out: Path) -> subprocess.Popen[bytes]:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     argv = ["lms", "stream", "--port", port, "--baud", "500000", "--count", "100000"]
     return subprocess.Popen(
-        [sys.executable, "-m", "workbench.cli", "--quiet", *argv, "--out", str(out)],
+        [sys.executable, "-m", "workbench.app.cli", "--quiet", *argv, "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=env,

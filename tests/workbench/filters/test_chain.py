@@ -11,9 +11,6 @@ import pytest
 
 import workbench.filters
 from tests.workbench.filters.helpers import ground_block
-from workbench.commands import _filterfiles
-from workbench.commands._filterfiles import default_motion_chain, load_chain, load_sigma_table
-from workbench.config import CONFIG_DIR, ConfigError
 from workbench.filters import (
     FilterChain,
     apply_chain,
@@ -22,7 +19,10 @@ from workbench.filters import (
     names,
     params_to_dict,
 )
+from workbench.filters.chainfiles import default_motion_chain, load_chain, load_sigma_table
+from workbench.resources import CONFIG_DIR
 from workbench.scan import ScanBlock
+from workbench.schema import ConfigError
 
 
 def test_registry_names_follow_design() -> None:
@@ -169,7 +169,7 @@ def test_the_filters_read_no_files() -> None:
     # importing them imports neither the file loaders nor tomllib's users at the root
     code = (
         "import sys, workbench.filters; "
-        "print('workbench.commands._filterfiles' in sys.modules, 'workbench.commands' in sys.modules)"
+        "print('workbench.filters.chainfiles' in sys.modules, 'workbench.app.commands' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False False"
@@ -180,10 +180,6 @@ def test_the_filters_read_no_files() -> None:
         get("median").params(sigma=path)
 
 
-def test_old_import_paths_still_work() -> None:
-    assert workbench.filters.load_chain is _filterfiles.load_chain
-    assert workbench.filters.load_sigma_table is _filterfiles.load_sigma_table
-    assert workbench.filters.default_motion_chain is default_motion_chain
+def test_the_chain_files_are_read_by_chainfiles_alone() -> None:
+    assert not hasattr(workbench.filters, "load_chain")
     assert default_motion_chain()[0]["method"] == "daf"
-    with pytest.raises(AttributeError, match="has no attribute 'load_chains'"):
-        _ = workbench.filters.load_chains

@@ -12,9 +12,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from tests.conftest import make_block
-from workbench.commands._filterfiles import resolve_sigma_file
-from workbench.config import ConfigError
 from workbench.filters import get
+from workbench.filters.chainfiles import resolve_sigma_file
 from workbench.filters.daf import (
     DafParams,
     DynamicAdaptiveFilter,
@@ -25,6 +24,7 @@ from workbench.filters.daf import (
 )
 from workbench.filters.sigma import SigmaTable
 from workbench.scan import ScanBlock
+from workbench.schema import ConfigError
 
 nan = np.nan
 

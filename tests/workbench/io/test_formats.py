@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from tests.conftest import make_block
-from workbench.io import ExportError, export, formats, load
-from workbench.io.formats import format_for
+from workbench.io import ExportError, export, load
+from workbench.io.registry import formats
+from workbench.io.registry import format_for
 
 
 @pytest.mark.parametrize(

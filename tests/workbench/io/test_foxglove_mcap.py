@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from drivers.recording import read_recording
-from workbench.cli import main
+from workbench.app.cli import main
 from workbench.io.mapfile import load_map
 from workbench.io.obstacles import obstacle_records
 from workbench.io.ply import read_ply
-from workbench.io.rangelog import load_range_log
+from workbench.rangelog import load_range_log
 
 DRIVE = ["drive", "--seconds", "1.0", "--speed", "0.3", "--via", "inprocess", "--seed", "4"]
 ROS_TOPICS = {

@@ -17,11 +17,11 @@ import pytest
 import rasterio as rasterio
 
 from tests.workbench.conftest import synthetic_map
-from workbench.cli import main
+from workbench.app.cli import main
 from workbench.io.georef import gps_time, parse_origin
+from workbench.io.manifest import Manifest
 from workbench.io.mapfile import save_map
 from workbench.io.ply import write_ply
-from workbench.manifest import Manifest
 
 STARTED = 1_700_000_000.0  # 2023-11-14T22:13:20Z: GPS − UTC = 18 s
 

@@ -23,7 +23,7 @@ from workbench.io.o3d import (
 
 IO_ERRORS = [
     ("workbench.io.registry", "ExportError"),
-    ("workbench.io.formats", "ExportError"),
+    ("workbench.io.registry", "ExportError"),
     ("workbench.io.cloud_fields", "CloudFileError"),
     ("workbench.io.clouds", "CloudFileError"),
     ("workbench.io.ply", "PlyError"),
@@ -105,7 +105,7 @@ def test_symlink_atomic_repoints_a_link(tmp_path) -> None:
 
 
 def test_manifest_is_written_by_the_atomic_writer_shareable(tmp_path) -> None:
-    from workbench.manifest import Manifest
+    from workbench.io.manifest import Manifest
 
     path = Manifest(tmp_path / "run", "test").write()
     mask = os.umask(0)
@@ -115,8 +115,8 @@ def test_manifest_is_written_by_the_atomic_writer_shareable(tmp_path) -> None:
 
 
 def test_old_import_paths_keep_working() -> None:
-    from workbench.io import ExportError, export, formats, load, read_ply  # noqa: F401
-    from workbench.io._atomic import atomic_path as old_atomic
+    from workbench.atomic import atomic_path as old_atomic
+    from workbench.io import ExportError, export, load, read_ply  # noqa: F401
     from workbench.io.clouds import (  # noqa: F401
         POINT_CLASSES,
         read_las,
@@ -124,7 +124,6 @@ def test_old_import_paths_keep_working() -> None:
         write_las,
         write_pcd,
     )
-    from workbench.io.formats import convert, format_for, kind_of  # noqa: F401
     from workbench.io.meshes import height_colours, height_range  # noqa: F401
     from workbench.viz import backend, camera, colours, renders
 

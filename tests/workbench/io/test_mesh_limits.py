@@ -9,10 +9,10 @@ import signal
 import numpy as np
 import pytest
 
-from workbench.cli import main
+from workbench.app.cli import main
 from workbench.io import write_ply
 from workbench.io.meshes import MESH_TIMEOUT_S, MeshError, surface_mesh
-from workbench.worker import WorkerCrashed, WorkerTimeout, run_in_worker
+from workbench.io.worker import WorkerCrashed, WorkerTimeout, run_in_worker
 
 
 def _segfault() -> None:

@@ -200,7 +200,7 @@ def test_obstacle_cells_listed_by_the_segmentation_are_used(layers) -> None:
 @pytest.mark.parametrize("connectivity", [4, 8])
 def test_obstacles_from_the_terrain_segmentation_get_their_cells(layers, connectivity) -> None:
     from workbench.io.obstacles import obstacle_label_grid
-    from workbench.terrain import segment_obstacles
+    from workbench.maps.segmentation import segment_obstacles
 
     memory = layers.layers["memory"]
     layers.obstacles = segment_obstacles(

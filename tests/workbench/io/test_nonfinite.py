@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.cli import main
+from workbench.app.cli import main
 from workbench.io import ExportError, export, load, read_ply, write_ply
 from workbench.io.clouds import estimate_normals, read_las, read_pcd, voxel_downsample, write_pcd
 from workbench.io.meshes import surface_mesh

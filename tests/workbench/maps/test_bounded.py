@@ -15,12 +15,12 @@ import pytest
 from tests.workbench.maps.synth import drive_log
 from workbench.io.mapfile import MapFileError, load_map, save_map
 from workbench.io.obstacles import write_obstacles_json
-from workbench.io.rangelog import save_range_log
 from workbench.maps.config import GridConfig, MapConfig
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.memory import ObstacleMemory, reference_cell
 from workbench.maps.pipeline import MapPipeline, build_map
 from workbench.maps.tiles import partition_tiles
+from workbench.rangelog import save_range_log
 from workbench.scan import ScanBlock
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -154,7 +154,7 @@ def test_a_dense_map_file_is_still_format_1_and_a_broken_region_is_named(tmp_pat
 _RSS_CHILD = """
 import sys
 from pathlib import Path
-from workbench.cli import main
+from workbench.app.cli import main
 rc = main(["map", "--input", sys.argv[1], "--out", sys.argv[2], "--filter", "none"])
 status = Path("/proc/self/status").read_text().splitlines()
 print("maxrss_kb", next(line.split()[1] for line in status if line.startswith("VmHWM:")))
@@ -242,7 +242,7 @@ def test_points_outside_the_window_are_dropped_and_counted():
 
 
 def test_map_window_and_range_max_options(tmp_path, capsys):
-    from workbench.cli import main
+    from workbench.app.cli import main
 
     log = save_range_log(tmp_path / "log.npz", drive_log(n_scans=60, boxes=[BOX]))
     out = tmp_path / "run"

@@ -6,11 +6,11 @@ import numpy as np
 
 from tests.workbench.maps.synth import drive_log
 from tests.workbench.maps.test_pipeline import BOXES
-from workbench.cli import main
-from workbench.filters import default_motion_chain
+from workbench.app.cli import main
+from workbench.app.root import build_map
+from workbench.filters.chainfiles import default_motion_chain
 from workbench.io.mapfile import load_map
-from workbench.io.rangelog import save_range_log
-from workbench.pipeline import build_map
+from workbench.rangelog import save_range_log
 
 
 def _log_with_impulses():

@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 
 from tests.workbench.maps.synth import drive_log
-from workbench.config import ConfigError
+from workbench.app.root import build_map
 from workbench.geometry import Mount, scan_to_world
 from workbench.io.mapfile import load_map, save_map
-from workbench.io.rangelog import save_range_log
 from workbench.maps.pipeline import (
     MapConfig,
     MapPipeline,
@@ -20,7 +19,8 @@ from workbench.maps.pipeline import (
     load_map_config,
     map_from_cloud,
 )
-from workbench.pipeline import build_map
+from workbench.rangelog import save_range_log
+from workbench.schema import ConfigError
 
 BOXES = [(1.5, -0.3, 1.8, 0.0, 0.05), (1.5, 0.3, 1.8, 0.6, 0.03), (2.0, -1.0, 2.3, -0.7, 0.2)]
 
@@ -212,7 +212,7 @@ def test_pipeline_errors():
 
 
 def test_map_configs_load_and_reject_bad_keys(tmp_path):
-    from workbench.config import CONFIG_DIR
+    from workbench.resources import CONFIG_DIR
 
     default = load_map_config(CONFIG_DIR / "maps" / "default.toml")
     assert default == MapConfig()
@@ -236,7 +236,7 @@ def test_map_configs_load_and_reject_bad_keys(tmp_path):
 
 
 def test_mount_from_robot_config():
-    from workbench.config import load_robot
+    from workbench.app.config import load_robot
 
     pipe = MapPipeline(load_robot())
     assert pipe.mount == Mount(0.80, 0.025, 0.075)
@@ -246,11 +246,11 @@ def test_mount_from_robot_config():
 
 def test_the_maps_wiring_opens_no_urls_the_root_does(log, tmp_path):
     """`workbench.maps.pipeline.build_map` maps ScanBlocks and names the root for a URL;
-    `workbench.pipeline.build_map` opens the URL and gives the map of the same scans."""
+    `workbench.app.root.build_map` opens the URL and gives the map of the same scans."""
     from workbench.maps import pipeline as wiring
 
     path = save_range_log(tmp_path / "drive.npz", log)
-    with pytest.raises(TypeError, match=r"use workbench\.pipeline\.build_map"):
+    with pytest.raises(TypeError, match=r"use workbench\.app\.root\.build_map"):
         wiring.build_map(f"npz://{path}")
     _same(wiring.build_map(log, filters="none"), build_map(str(path), filters="none"))
 

@@ -109,8 +109,8 @@ def test_edge_band_is_measured_from_the_known_area():
 
 
 def test_the_map_pipeline_default_minimum_is_four_cells():
-    from workbench.config import CONFIG_DIR
     from workbench.maps.config import MapConfig, load_map_config
+    from workbench.resources import CONFIG_DIR
 
     assert MapConfig().obstacles.min_cells == 4
     assert load_map_config(CONFIG_DIR / "maps" / "default.toml").obstacles.min_cells == 4

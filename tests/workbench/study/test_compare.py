@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.cli import main
-from workbench.config import CONFIG_DIR, ConfigError
-from workbench.maplayers import MapLayers
+from workbench.app.cli import main
+from workbench.maps.layers import MapLayers
+from workbench.resources import CONFIG_DIR
+from workbench.schema import ConfigError
 from workbench.study.compare import (
     SCORE_KEYS,
     FilterSweep,
@@ -204,7 +205,7 @@ def test_two_sweeps_of_one_method_need_names(tmp_path: Path) -> None:
 
 
 def _truth_map(scene, origin=(2.0, -2.0), shape=(120, 120), cell=0.03) -> MapLayers:
-    from workbench.terrain import gradient
+    from workbench.maps.gradient import gradient
 
     gt = scene.ground_truth(np.asarray(origin), cell, shape)
     inside = np.isfinite(gt.heights)
@@ -333,13 +334,3 @@ def test_compare_end_to_end_is_reproducible(tmp_path: Path, capsys) -> None:
     assert "Pareto front" in text and "pareto_fronts.png" in text
     assert all((run / link).exists() for link in page.links)
     assert {"results.csv", "cells.md", "timings.csv"} <= set(page.links)
-
-
-def test_the_old_import_paths_re_export_the_study() -> None:
-    import workbench.compare
-    import workbench.grid
-    from workbench.study import grid
-
-    assert workbench.compare.run_compare is run_compare
-    assert workbench.compare.map_metrics is map_metrics
-    assert workbench.grid.run_grid is grid.run_grid and workbench.grid.cell_seed is grid.cell_seed

@@ -3,8 +3,8 @@ a minute with configs/experiments/compare-quick.toml)."""
 
 from __future__ import annotations
 
-from workbench.compare import grid_cells, load_compare_config
-from workbench.config import CONFIG_DIR
+from workbench.resources import CONFIG_DIR
+from workbench.study.compare import grid_cells, load_compare_config
 
 QUICK = CONFIG_DIR / "experiments" / "compare-quick.toml"
 

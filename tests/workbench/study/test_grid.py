@@ -28,7 +28,7 @@ def fails_on_three(cell: dict) -> int:
 
 
 class Unpicklable(ValueError):
-    """Like workbench.config.ConfigError: a constructor that pickle cannot call back."""
+    """Like workbench.app.config.ConfigError: a constructor that pickle cannot call back."""
 
     def __init__(self, source: str, key: str, message: str) -> None:
         super().__init__(f"{source}: {key}: {message}")

@@ -72,7 +72,15 @@ def test_view_window_frames_the_data_not_the_far_impulses(tmp_path) -> None:
         env = dict(os.environ, DISPLAY=display, PYTHONPATH=str(ROOT))
         env.pop("WAYLAND_DISPLAY", None)
         proc = subprocess.run(
-            [sys.executable, "-m", "workbench.cli", "view", str(cloud), "--screenshot", str(shot)],
+            [
+                sys.executable,
+                "-m",
+                "workbench.app.cli",
+                "view",
+                str(cloud),
+                "--screenshot",
+                str(shot),
+            ],
             env=env,
             capture_output=True,
             text=True,

@@ -1,0 +1,111 @@
+"""The `workbench` command: one entry point, one subcommand per module in `workbench.app.commands`.
+
+Each command module defines `register(subparsers)` (argparse only, cheap) and does its heavy
+imports inside the function it runs, so `workbench --help` stays fast. A command appears when
+its module exists: nothing here is a placeholder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import pkgutil
+import sys
+from collections.abc import Sequence
+
+import workbench
+from workbench.app import commands
+from workbench.errors import WorkbenchError
+
+__all__ = ["build_parser", "main"]
+
+REPORT = "the command line, the traceback above and `workbench --version`"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="workbench",
+        description="Point-cloud workbench for a SICK LMS291 on a pan/tilt turret.",
+    )
+    parser.add_argument("--version", action="version", version=f"workbench {workbench.__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="on an error, print the whole chain of causes with their tracebacks",
+    )
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="no progress bars or progress lines on stderr (results and errors still print)",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    if not getattr(args, "run", None):
+        parser.print_help()
+        return 0
+    from workbench.io import progress
+
+    was_quiet = progress.is_quiet()  # a command run by another one (the demo's steps) stays quiet
+    progress.set_quiet(was_quiet or args.quiet)
+    from workbench.io.rundirs import scope
+
+    try:
+        with scope():  # a failing command leaves no staged run directory behind
+            return int(args.run(args) or 0)
+    except WorkbenchError as err:
+        if args.debug:
+            raise
+        print(f"workbench: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        if args.debug or err.filename is None:
+            _bug(err)
+            return 1
+        # the operating system's refusal of one file (missing, a directory, no permission)
+        print(f"workbench: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("workbench: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # anything else is a bug of ours, never bad input
+        _bug(err)
+        return 1
+    finally:
+        progress.set_quiet(was_quiet)
+
+
+def _bug(err: BaseException) -> None:
+    """A failure that is not a `WorkbenchError`: a bug, shown with its traceback."""
+    import traceback
+
+    traceback.print_exception(err)
+    print(
+        f"workbench: internal error ({type(err).__name__}); this is a bug: please report it with"
+        f" {REPORT}",
+        file=sys.stderr,
+    )
+
+
+if __name__ == "__main__":
+    # `python -m workbench.app.cli`: run the imported module's main, so CommandError (raised by the
+    # commands as workbench.app.commands.CommandError) is the class caught there, not a __main__ copy
+    from workbench.app.cli import main as _main
+
+    sys.exit(_main())

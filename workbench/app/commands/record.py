@@ -1,0 +1,173 @@
+"""`workbench record`: an LMS2xx (or any scan source) to an MCAP recording, flushed every second."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+#: pyserial URL schemes and our LMS schemes: these ports are an LMS, everything else a source
+_LMS_SCHEMES = ("socket", "rfc2217", "loop", "lms", "lms+socket", "spy", "alt", "hwgrep")
+
+
+def _is_lms_port(url: str) -> bool:
+    if "://" not in url:
+        return not url.endswith((".npz", ".mcap", ".bag"))
+    return url.split("://", 1)[0] in _LMS_SCHEMES
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "record",
+        help="record an LMS2xx (or a scan source) to MCAP",
+        description="Record scans to an MCAP file with ROS 2 message encoding (opens in Foxglove "
+        "and ros2 bag): LaserScan on /lms/scan, the exact LMS telegrams with their host receive "
+        "time on /lms/telegram, JointState on /turret/joint_states and PoseStamped on /robot/pose "
+        "when the source knows them, /tf and /tf_static (map → odom → base_link → turret_pan → "
+        "turret_tilt → laser) and the turret's URDF on /robot_description; --map adds the live "
+        "map. The file is flushed every second; a recording cut by a "
+        "crash or kill -9 replays up to its last chunk. Stops after --count scans, --duration "
+        "seconds or Ctrl-C.",
+    )
+    p.add_argument(
+        "--port",
+        required=True,
+        metavar="URL",
+        help="an LMS: /dev/ttyUSB0, socket://host:port, lms://...; or a source: sim://scene.toml, npz://log.npz, replay://old.mcap",
+    )
+    p.add_argument(
+        "--out",
+        "-o",
+        type=Path,
+        required=True,
+        help="the new recording (.mcap; an existing one is replaced only with --force)",
+    )
+    p.add_argument("--force", action="store_true", help="replace --out if it exists")
+    stop = p.add_mutually_exclusive_group()
+    stop.add_argument("--count", type=int, default=None, help="stop after N scans")
+    stop.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    from workbench.app.commands._ports import add_baud_option
+
+    add_baud_option(p, switch=True)
+    p.add_argument(
+        "--clock",
+        choices=("device", "host"),
+        default="device",
+        help="LMS scan times: device scan index (default) or host receive time",
+    )
+    p.add_argument(
+        "--map",
+        action="store_true",
+        help="map while recording and write the map channels too (Foxglove schemas: /map/cloud "
+        "PointCloud, /map/height and /map/obstacle_memory Grid, /map/obstacles SceneUpdate), "
+        "updated every --map-every s of data and at the end",
+    )
+    p.add_argument(
+        "--map-every", type=float, default=1.0, help="seconds of data between map updates (1)"
+    )
+    p.add_argument("--map-config", type=Path, default=None, help="map config TOML (--map)")
+    p.add_argument("--filter", default=None, help="filter of the map (--map; default the DAF)")
+    from workbench.app.commands._foxglove import add_live_argument
+
+    add_live_argument(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import contextlib
+    import signal
+    import sys
+    import time
+
+    from drivers.recording import Recorder
+    from workbench.app.commands import CommandError
+    from workbench.app.commands._foxglove import RunPublisher, open_live, robot_description
+    from workbench.app.commands._ports import terminate
+    from workbench.app.config import load_robot
+    from workbench.io import progress
+
+    if args.count is not None and args.count < 1:
+        msg = f"--count {args.count}: at least 1 scan"
+        raise CommandError(msg)
+    if args.duration is not None and args.duration <= 0:
+        msg = f"--duration {args.duration}: must be > 0 seconds"
+        raise CommandError(msg)
+    from workbench.io.rundirs import check_file
+
+    if check_file(args.out, force=args.force).exists():  # --force: the old recording goes
+        args.out.unlink()
+    for sig in (signal.SIGTERM, signal.SIGINT):  # end the recording cleanly, also in the background
+        signal.signal(sig, terminate)
+    deadline = None if args.duration is None else time.monotonic() + args.duration
+    written = 0
+    robot = load_robot(args.robot)
+    ros = {"mount": robot.mount.to_mount(), "robot_description": robot_description(robot)}
+    live_map = None
+    if args.map:
+        from workbench.app.commands._acquisition import LiveMap
+
+        live_map = LiveMap(robot, args.map_config, filter_name=args.filter)
+    with contextlib.ExitStack() as stack:
+        if _is_lms_port(args.port):
+            from drivers.lms2xx.client import LMS2xx
+            from workbench.app.commands._ports import wanted_baud
+
+            lms = stack.enter_context(LMS2xx(args.port, baud=wanted_baud(args)))
+            info = lms.info()
+            meta = {
+                "device": info.as_dict(),
+                "port": args.port,
+                "clock": args.clock,
+                "command": " ".join(sys.argv),
+            }
+            rec = stack.enter_context(Recorder(args.out, metadata=meta, joint_states=False, **ros))
+            scans = lms.stream(args.count, clock=args.clock)
+
+            def write(block: object) -> None:
+                rec.write(block, telegram=lms.last_telegram, measuring_mode=lms.measuring_mode)  # type: ignore[arg-type]
+
+        else:
+            from drivers.url import open_source
+
+            scans = stack.enter_context(open_source(args.port))
+            rec = stack.enter_context(
+                Recorder(
+                    args.out, metadata={"source": args.port, "command": " ".join(sys.argv)}, **ros
+                )
+            )
+
+            def write(block: object) -> None:
+                rec.write(block)  # type: ignore[arg-type]
+
+        live = open_live(args.live, encoder=rec.encoder, maps=args.map, wait=args.live_wait)
+        if live is not None:  # the live view shows what is recorded
+            stack.callback(live.close)
+            rec.listeners.append(live.publish)
+        publisher = RunPublisher(
+            rec.encoder,
+            [rec.put],
+            pipeline=None if live_map is None else live_map.pipe,
+            map_every=args.map_every,
+        )
+        bar = stack.enter_context(progress.bar(total=args.count, unit="scan"))
+        try:
+            for block in scans:
+                write(block)
+                if live_map is not None:
+                    live_map.push(block)
+                    publisher.push(block, scans=False)
+                written += block.n_scans
+                bar.update(block.n_scans)
+                if args.count is not None and written >= args.count:
+                    break
+                if deadline is not None and time.monotonic() >= deadline:
+                    break
+        except KeyboardInterrupt:
+            print("workbench record: interrupted, closing the recording", file=sys.stderr)
+        if live_map is not None and written:
+            publisher.finish()
+        extra = ""
+        if _is_lms_port(args.port):
+            c = lms.counters
+            extra = f"; telegrams: {c.good} good, {c.crc_failures} CRC failures, {c.lost} lost"
+    print(f"{args.out}: {written} scans{extra}")
+    return 0

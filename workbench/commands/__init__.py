@@ -1,1 +1,0 @@
-"""Subcommands of `workbench`: one module each, discovered by `workbench.cli`."""
