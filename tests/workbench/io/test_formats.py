@@ -7,8 +7,7 @@ import pytest
 
 from tests.conftest import make_block
 from workbench.io import ExportError, export, load
-from workbench.io.registry import formats
-from workbench.io.registry import format_for
+from workbench.io.registry import format_for, formats
 
 
 @pytest.mark.parametrize(

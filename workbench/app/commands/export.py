@@ -143,9 +143,8 @@ def _options(args: argparse.Namespace, fmt: Any) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     from workbench.app.commands import CommandError
     from workbench.io import progress
-    from workbench.io.registry import formats
     from workbench.io.manifest import Manifest
-    from workbench.io.registry import export, format_for, load
+    from workbench.io.registry import export, format_for, formats, load
     from workbench.io.rundirs import StagedDir, check_file
     from workbench.io.runs import export_bundle, find_run
 
