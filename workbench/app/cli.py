@@ -23,8 +23,31 @@ __all__ = ["build_parser", "main"]
 REPORT = "the command line, the traceback above and `workbench --version`"
 
 
+class _StoreOnce(argparse._StoreAction):
+    """argparse's ``store`` that refuses a second value: an option given twice is an error, never
+    the last one silently kept (options that take several use ``action="append"``)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):  # type: ignore[no-untyped-def]
+        if option_string is not None:
+            seen = namespace.__dict__.setdefault("_options_given", set())
+            if self.dest in seen:
+                parser.error(f"{option_string}: given more than once (it takes one value)")
+            seen.add(self.dest)
+        super().__call__(parser, namespace, values, option_string)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose plain options take one value once (`_StoreOnce`); its
+    subcommands' parsers are of the same class."""
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        self.register("action", None, _StoreOnce)
+        self.register("action", "store", _StoreOnce)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="workbench",
         description="Point-cloud workbench for a SICK LMS291 on a pan/tilt turret.",
     )

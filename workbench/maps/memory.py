@@ -28,7 +28,7 @@ import numpy as np
 from workbench.errors import InputError
 from workbench.maps.tiles import TileGrid
 
-__all__ = ["FREE", "UNKNOWN", "ObstacleMemory", "reference_cell", "step"]
+__all__ = ["FREE", "UNKNOWN", "ObstacleMemory", "forget", "reference_cell", "step"]
 
 #: memory of a cell never observed
 UNKNOWN = -1
@@ -91,6 +91,22 @@ def step(
     return np.where(obstacle, np.minimum(np.maximum(value, 0) + increment, cap), FREE).astype(
         np.int8
     )
+
+
+def forget(value: np.ndarray, steps: np.ndarray | int) -> np.ndarray:
+    """Eq. (13)'s forgetting element-wise: every obstacle cell (v ≥ 1) loses `steps` (≥ 0, per
+    cell or one for all), down to 0; free and unknown cells are untouched (`reference_cell`'s
+    ``"forget"``, `steps` times). Returns an array of `value`'s dtype.
+
+    >>> forget(np.array([-1, 0, 1, 5, 9], np.int8), 2).tolist()
+    [-1, 0, 0, 3, 7]
+    """
+    value = np.asarray(value)
+    # a value is at most the cap (<= 127): more steps than that all end at 0, so any gap,
+    # however long (a 100-year pause is 3e8 steps), fits the int16 arithmetic
+    steps = np.minimum(np.maximum(np.asarray(steps, np.int64), 0), 127).astype(np.int16)
+    lower = np.maximum(value.astype(np.int16) - steps, 0)
+    return np.where(value >= 1, lower, value).astype(value.dtype)
 
 
 class ObstacleMemory:
@@ -210,11 +226,7 @@ class ObstacleMemory:
             view = self.grid.view("memory", slot)
             a0, a1 = max(m0, tm * t) - tm * t, min(m0 + w, tm * t + t) - tm * t
             b0, b1 = max(n0, tn * t) - tn * t, min(n0 + w, tn * t + t) - tn * t
-            part = view[a0:a1, b0:b1]
-            obst = part >= 1
-            # a value is at most the cap (<= 127): more steps than that all end at 0, so any
-            # gap, however long (a 100-year pause is 3e8 steps), fits the int16 arithmetic
-            part[obst] = np.maximum(part[obst].astype(np.int16) - min(int(steps), 127), 0)
+            view[a0:a1, b0:b1] = forget(view[a0:a1, b0:b1], int(steps))
 
     def values(self, bounds: tuple[int, int, int, int]) -> np.ndarray:
         """(m1 − m0, n1 − n0) int8 memory over cells [m0, m1) × [n0, n1)."""

@@ -89,9 +89,12 @@ def as_mount(mount: Mount | _HasMount | None) -> Mount:
     return to_mount()
 
 
-def _height_map(cfg: MapConfig, *, store_surface: bool = True) -> HeightMap:
+def _height_map(
+    cfg: MapConfig, *, store_surface: bool = True, anchor: tuple[float, float] = (0.0, 0.0)
+) -> HeightMap:
     g = cfg.grid
     return HeightMap(
+        anchor=anchor,
         cell=g.cell,
         quantum=g.quantum,
         aggregate=g.aggregate,
@@ -655,6 +658,7 @@ def map_from_cloud(
     config: MapConfig | None = None,
     *,
     bounds: tuple[int, int, int, int] | None = None,
+    anchor: tuple[float, float] = (0.0, 0.0),
 ) -> MapLayers:
     """The survey path: one map from a full world cloud.
 
@@ -665,9 +669,11 @@ def map_from_cloud(
     ----------
     xyz : (n, 3) float64 — metres, world frame; NaN rows skipped.
     t : (n,) float64 or scalar — seconds (for last_hit and 'last').
+    anchor : (2,) float — world x, y (m) of the corner of cell (0, 0): put it near the data
+        (the grid reaches ±2²⁰ tiles around it; UTM coordinates are beyond that from (0, 0)).
     """
     cfg = config or MapConfig()
-    hm = _height_map(cfg)
+    hm = _height_map(cfg, anchor=anchor)
     hm.add_points(xyz, t)
     layers = _analyse(hm, cfg, None, bounds)
     layers.meta.update({"mode": cfg.mode, "config": cfg.to_dict(), "points": hm.n_points})

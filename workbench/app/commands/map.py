@@ -29,7 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "shows the scans and the map in Foxglove as they are made.",
     )
     p.add_argument(
-        "--input", "-i", required=True, help="range log, recording, source URL or point cloud"
+        "--input",
+        "-i",
+        required=True,
+        action="append",
+        help="range log, recording, source URL or point cloud; point clouds may be given "
+        "several times, as a directory or as a glob ('tiles/*.laz'): they are mapped as one cloud",
     )
     p.add_argument("--out", "-o", type=Path, required=True, help="run directory to write")
     group = p.add_mutually_exclusive_group()
@@ -82,6 +87,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--max-obstacles", type=int, default=20, help="obstacles listed in the summary (20)"
+    )
+    p.add_argument(
+        "--max-memory",
+        type=float,
+        metavar="GIB",
+        help="point clouds: the memory the map may take, GiB (default: 80 %% of the memory "
+        "available); a map that needs more is refused with the cell that fits",
     )
     from workbench.app.commands._foxglove import add_live_argument
 
@@ -162,12 +174,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.maps.config import load_map_config
     from workbench.maps.pipeline import DROP_COUNTS, MapPipeline
 
-    try:
-        config = map_config_with(
-            load_map_config(args.config), cell=args.cell, threshold=args.threshold
-        )
-    except ValueError as err:
-        raise CommandError(str(err)) from err
+    config = load_map_config(args.config)
     grid = {
         key: value
         for key, value in (("window", args.window), ("range_max", args.range_max))
@@ -182,10 +189,17 @@ def run(args: argparse.Namespace) -> int:
                 msg = f"--{key.replace('_', '-')}: must be a number of metres >= 0, got {value!r}"
                 raise CommandError(msg)
         config = dataclasses.replace(config, grid=dataclasses.replace(config.grid, **grid))
+    inputs = list(args.input)
+    if len(inputs) > 1 or any(is_cloud_path(v) or Path(v).is_dir() for v in inputs):
+        stage = StagedDir(args.out, command="map", force=args.force)
+        return _run_cloud(args, config, stage)  # the cell and threshold fit to the cloud
+    args.input = inputs[0]
+    try:
+        config = map_config_with(config, cell=args.cell, threshold=args.threshold)
+    except ValueError as err:
+        raise CommandError(str(err)) from err
     # refused now if --out exists (without --force); written beside it, renamed in at the end
     stage = StagedDir(args.out, command="map", force=args.force)
-    if is_cloud_path(args.input):
-        return _run_cloud(args, config, stage)
     if args.filters is not None:
         from workbench.filters.chainfiles import load_chain
 
@@ -261,14 +275,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_cloud(args: argparse.Namespace, config, stage) -> int:
-    """`map --input CLOUD`: the survey form of the map (`workbench.app.cloudmap`)."""
+    """`map --input CLOUD [--input CLOUD …]`: the survey form of the map of every cloud as one
+    (`workbench.app.cloudfiles`, `workbench.app.cloudmap`)."""
     import time
 
     import numpy as np
 
-    from workbench.app.cloudmap import map_point_cloud
+    from workbench.app.cloudfiles import expand_inputs, read_clouds
+    from workbench.app.cloudmap import cloud_defaults, map_point_cloud
     from workbench.app.commands import CommandError
-    from workbench.io.cloud_readers import read_cloud
+    from workbench.io.cloud_readers import check_points, is_cloud_path
+    from workbench.io.georef import Georef
     from workbench.io.ply import write_ply
 
     if args.filter not in (None, "none") or args.filters is not None:
@@ -277,9 +294,35 @@ def _run_cloud(args: argparse.Namespace, config, stage) -> int:
     if args.robot is not None:
         msg = "a point cloud is already in world coordinates: --robot does not apply"
         raise CommandError(msg)
+    paths = expand_inputs(list(args.input))
+    others = [str(p) for p in paths if not is_cloud_path(p)]
+    if others:
+        msg = f"--input {others[0]}: not a point cloud; several --input are point clouds only"
+        raise CommandError(msg)
+    if args.max_memory is not None and not args.max_memory > 0:
+        msg = f"--max-memory: must be a number of GiB > 0, got {args.max_memory!r}"
+        raise CommandError(msg)
     started = time.perf_counter()
-    fields = read_cloud(args.input)
-    layers = map_point_cloud(fields, config, source=args.input)
+    cloud = read_clouds(paths)
+    fields = cloud.fields
+    source = str(paths[0]) if len(paths) == 1 else f"{len(paths)} clouds ({paths[0].name} …)"
+    for note in cloud.notes:
+        print(f"  {note}")
+    xyz = check_points(fields, source)
+    cell = args.cell
+    if cell is None and args.config is not None:
+        cell = config.grid.cell  # the config's cell, as it says
+    config, chosen = cloud_defaults(
+        xyz[np.isfinite(xyz).all(axis=1)], config, cell=cell, threshold=args.threshold
+    )
+    _print_defaults(chosen)
+    max_bytes = None if args.max_memory is None else int(args.max_memory * (1 << 30))
+    layers = map_point_cloud(fields, config, source=source, max_bytes=max_bytes)
+    if cloud.crs is not None:
+        georef = Georef(crs=cloud.crs)
+        layers.meta["georef"] = georef.to_meta()
+        layers.meta["crs"] = cloud.crs
+    layers.meta["inputs"] = [str(p) for p in paths]
     elapsed = time.perf_counter() - started
     # the cloud beside the map (export/render/report take the run directory)
     keep = {
@@ -290,18 +333,25 @@ def _run_cloud(args: argparse.Namespace, config, stage) -> int:
     for k, v in list(keep.items()):
         if v.dtype == np.bool_ or v.dtype.str.lstrip("<>|=") not in _PLY_OK:
             keep[k] = v.astype(np.float64 if v.dtype.kind == "f" else np.int32)
+    names = " ".join(p.name for p in paths[:4]) + (" …" if len(paths) > 4 else "")
     cloud_path = write_ply(
-        stage.path / "cloud.ply", keep, comments=(f"workbench map --input {Path(args.input).name}",)
+        stage.path / "cloud.ply", keep, comments=(f"workbench map --input {names}",)
     )
     results = {
         "points": layers.meta.get("points"),
         "points_in": layers.meta.get("points_in"),
         "points_not_finite": layers.meta.get("points_not_finite"),
+        "points_per_file": dict(zip((str(p) for p in paths), cloud.points_per_file, strict=True)),
         "fields": sorted(fields),
         "memory": layers.meta.get("memory"),
+        "memory_estimate_bytes": layers.meta.get("memory_estimate_bytes"),
+        "crs": cloud.crs,
+        "cell_from": chosen["cell_from"],
+        "threshold_from": chosen["threshold_from"],
         "seconds": elapsed,
     }
-    inputs = {"cloud": str(args.input)}
+    inputs = {"cloud": str(paths[0])} if len(paths) == 1 else {"clouds": [str(p) for p in paths]}
+    args.input = source
     _write_run(
         args, stage, config, layers, results, inputs, extra=[(cloud_path, "cloud", "cloud (PLY)")]
     )
@@ -312,6 +362,28 @@ def _run_cloud(args: argparse.Namespace, config, stage) -> int:
     )
     _print_obstacles(args, layers)
     return 0
+
+
+def _print_defaults(chosen: dict) -> None:
+    """The cell and the threshold a cloud is mapped at, and where they come from."""
+    import math
+
+    spacing = chosen.get("spacing")
+    known = spacing is not None and math.isfinite(spacing)
+    cell_from = {
+        "spacing": f"from the point spacing {spacing or 0:.3g} m (median nearest neighbour)",
+        "--cell": "--cell",
+        "config": "the config's" + (f" (point spacing {spacing:.3g} m)" if known else ""),
+    }[chosen["cell_from"]]
+    threshold_from = {
+        "scaled": "the config's scaled with the cell",
+        "--threshold": "--threshold",
+        "config": "the config's",
+    }[chosen["threshold_from"]]
+    print(
+        f"  cell {chosen['cell']:g} m ({cell_from}; --cell to change), threshold "
+        f"{chosen['threshold']:g} m ({threshold_from}; --threshold to change)"
+    )
 
 
 _PLY_OK = ("f4", "f8", "i1", "u1", "i2", "u2", "i4", "u4")
