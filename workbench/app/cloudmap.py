@@ -96,13 +96,16 @@ def nice_cell(value: float) -> float:
     return float(f"1e{exp + 2}")  # (not reached)
 
 
-def point_spacing(xyz: np.ndarray, *, sample: int = SPACING_SAMPLE, seed: int = 0) -> float:
-    """The median distance (m) from a point to its nearest other point (scipy cKDTree).
+def point_spacing(
+    xyz: np.ndarray, *, sample: int = SPACING_SAMPLE, seed: int = 0, k: int = 1
+) -> float:
+    """The median distance (m) from a point to its `k`-th nearest other point (scipy cKDTree);
+    k = 1: the point spacing.
 
     xyz : (n, 3) float64 — metres, finite. `sample` points are queried against the whole cloud
     (or a random subset of `SPACING_TREE` points, the distance then scaled by the square root
     of the subset's fraction: a surface's spacing goes as 1/√density); coincident points are
-    skipped. Returns NaN for fewer than two distinct points."""
+    skipped. Returns NaN when there are not k + 1 distinct points."""
     from scipy.spatial import cKDTree
 
     n = xyz.shape[0]
@@ -112,12 +115,14 @@ def point_spacing(xyz: np.ndarray, *, sample: int = SPACING_SAMPLE, seed: int = 
         tree_pts = xyz[rng.choice(n, SPACING_TREE, replace=False)]
         scale = math.sqrt(SPACING_TREE / n)
     m = tree_pts.shape[0]
+    if m < k + 1:
+        return math.nan
     query = tree_pts[rng.choice(m, sample, replace=False)] if m > sample else tree_pts
-    dist, _ = cKDTree(tree_pts).query(query, k=min(m, 8))
+    dist, _ = cKDTree(tree_pts).query(query, k=min(m, k + 8))
     dist = np.asarray(dist).reshape(query.shape[0], -1)
-    positive = np.where(dist > 0, dist, np.inf).min(axis=1)
-    positive = positive[np.isfinite(positive)]
-    return float(np.median(positive)) * scale if positive.size else math.nan
+    dist = np.sort(np.where(dist > 0, dist, np.inf), axis=1)[:, k - 1]  # coincident skipped
+    dist = dist[np.isfinite(dist)]
+    return float(np.median(dist)) * scale if dist.size else math.nan
 
 
 def cloud_defaults(
@@ -127,17 +132,19 @@ def cloud_defaults(
     cell: float | None = None,
     threshold: float | None = None,
 ) -> tuple[MapConfig, dict[str, Any]]:
-    """The config for a cloud: the cell `cell` or, if None, from the point spacing (twice the
-    median nearest-neighbour distance, `nice_cell`, never below the config's cell: a turret
-    cloud keeps its 3 cm, an airborne one gets metres); the threshold `threshold` or, if None,
-    the config's scaled with the cell (the same slope: 4 cm at 3 cm is 2.67 m at 2 m; at most
-    10 m). Returns the config and what was chosen (for the summary line)."""
+    """The config for a cloud: the cell `cell` or, if None, from the point spacing: twice the
+    median distance to the 4th nearest neighbour (`point_spacing(k=4)`: 4 points per cell on
+    a regular grid of the spacing, about 4.7 on a random one, so eq. (12)'s `min_hits` are
+    met), `nice_cell`, never below the config's cell (a turret cloud keeps its 3 cm, an
+    airborne one gets metres); the threshold `threshold` or, if None, the config's scaled with
+    the cell (the same slope: 4 cm at 3 cm is 1.33 m at 1 m; at most 10 m). Returns the config
+    and what was chosen (for the summary line)."""
     info: dict[str, Any] = {"cell_from": "--cell" if cell is not None else "config"}
     if cell is None:
-        spacing = point_spacing(xyz)
-        info["spacing"] = spacing
-        if math.isfinite(spacing):
-            cell = max(config.grid.cell, nice_cell(2 * spacing))
+        info["spacing"] = point_spacing(xyz)
+        fourth = point_spacing(xyz, k=4)
+        if math.isfinite(fourth):
+            cell = max(config.grid.cell, nice_cell(2 * fourth))
             info["cell_from"] = "spacing"
         else:
             cell = config.grid.cell

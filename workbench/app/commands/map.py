@@ -163,6 +163,7 @@ def _first_and_rest(blocks):
 
 
 def run(args: argparse.Namespace) -> int:
+    import glob
     import time
 
     from workbench.app.cloudmap import map_config_with
@@ -190,7 +191,10 @@ def run(args: argparse.Namespace) -> int:
                 raise CommandError(msg)
         config = dataclasses.replace(config, grid=dataclasses.replace(config.grid, **grid))
     inputs = list(args.input)
-    if len(inputs) > 1 or any(is_cloud_path(v) or Path(v).is_dir() for v in inputs):
+    if len(inputs) > 1 or any(
+        is_cloud_path(v) or Path(v).is_dir() or (glob.has_magic(v) and not Path(v).exists())
+        for v in inputs
+    ):
         stage = StagedDir(args.out, command="map", force=args.force)
         return _run_cloud(args, config, stage)  # the cell and threshold fit to the cloud
     args.input = inputs[0]
