@@ -251,14 +251,21 @@ def test_default_cell_from_the_spacing_and_threshold_scaled() -> None:
     xyz = np.column_stack([x, y, np.zeros_like(x)])
     assert point_spacing(xyz) == pytest.approx(0.5)
     cfg, info = cloud_defaults(xyz, MapConfig())
+    # 4 points per cell: √(4π/3.67) × 0.5 m = 0.93 m → 1 m
     assert (cfg.grid.cell, info["cell_from"]) == (1.0, "spacing")
     assert cfg.terrain.threshold == pytest.approx(0.04 / 0.03)
+    rng = np.random.default_rng(2)  # a random cloud of 4 points per m²: 1 m cells, 4 per cell
+    rand = np.column_stack(
+        [rng.uniform(0, 100, 40_000), rng.uniform(0, 100, 40_000), np.zeros(40_000)]
+    )
+    assert cloud_defaults(rand, MapConfig())[0].grid.cell == 1.0
     fine = xyz * 0.01  # 5 mm spacing: a turret cloud keeps the config's 3 cm
     cfg, info = cloud_defaults(fine, MapConfig())
     assert cfg.grid.cell == 0.03 and cfg.terrain.threshold == 0.04
     cfg, info = cloud_defaults(xyz, MapConfig(), cell=0.25, threshold=0.1)
     assert (cfg.grid.cell, cfg.terrain.threshold) == (0.25, 0.1)
     assert (nice_cell(0.021), nice_cell(1.7), nice_cell(0.03)) == (0.025, 2.0, 0.03)
+    assert nice_cell(3.1, nearest=True) == 3.0
 
 
 # -- 5. units from the CRS -----------------------------------------------------------------------

@@ -81,19 +81,18 @@ def map_config_with(
     return config
 
 
-def nice_cell(value: float) -> float:
-    """The smallest of 1, 1.5, 2, 2.5, 3, 4, 5, 6, 8 × 10^k metres that is ≥ `value` (> 0).
+def nice_cell(value: float, *, nearest: bool = False) -> float:
+    """The smallest of 1, 1.5, 2, 2.5, 3, 4, 5, 6, 8 × 10^k metres that is ≥ `value` (> 0), or
+    with `nearest` the one nearest to it (on a log scale).
 
-    >>> nice_cell(0.021), nice_cell(1.7), nice_cell(0.03)
-    (0.025, 2.0, 0.03)
+    >>> nice_cell(0.021), nice_cell(1.7), nice_cell(0.03), nice_cell(3.1, nearest=True)
+    (0.025, 2.0, 0.03, 3.0)
     """
     exp = math.floor(math.log10(value))
-    for k in (exp, exp + 1):
-        for m in _NICE:
-            c = float(f"{m}e{k}")
-            if c >= value * (1 - 1e-9):
-                return c
-    return float(f"1e{exp + 2}")  # (not reached)
+    steps = [float(f"{m}e{k}") for k in (exp - 1, exp, exp + 1) for m in _NICE]
+    if nearest:
+        return min(steps, key=lambda c: abs(math.log(c / value)))
+    return next(c for c in steps if c >= value * (1 - 1e-9))
 
 
 def point_spacing(
@@ -132,19 +131,22 @@ def cloud_defaults(
     cell: float | None = None,
     threshold: float | None = None,
 ) -> tuple[MapConfig, dict[str, Any]]:
-    """The config for a cloud: the cell `cell` or, if None, from the point spacing: twice the
-    median distance to the 4th nearest neighbour (`point_spacing(k=4)`: 4 points per cell on
-    a regular grid of the spacing, about 4.7 on a random one, so eq. (12)'s `min_hits` are
-    met), `nice_cell`, never below the config's cell (a turret cloud keeps its 3 cm, an
-    airborne one gets metres); the threshold `threshold` or, if None, the config's scaled with
-    the cell (the same slope: 4 cm at 3 cm is 1.33 m at 1 m; at most 10 m). Returns the config
-    and what was chosen (for the summary line)."""
+    """The config for a cloud: the cell `cell` or, if None, from the point spacing in x, y (the
+    map's plane): the cell that holds 4 points on average, √(4/ρ) with the density ρ = 3.67 /
+    (π r₄²) from the median distance r₄ to the 4th nearest neighbour (`point_spacing(k=4)`;
+    3.67 makes it the median of a random cloud's), so eq. (12)'s `min_hits` are met; the
+    `nice_cell` nearest to it, never below the config's cell (a turret cloud keeps its 3 cm,
+    an airborne one gets metres). The threshold `threshold` or, if None, the config's scaled
+    with the cell (the same slope: 4 cm at 3 cm is 1.33 m at 1 m; at most 10 m). Returns the
+    config and what was chosen (for the summary line)."""
     info: dict[str, Any] = {"cell_from": "--cell" if cell is not None else "config"}
     if cell is None:
-        info["spacing"] = point_spacing(xyz)
-        fourth = point_spacing(xyz, k=4)
+        plane = np.column_stack([xyz[:, 0], xyz[:, 1], np.zeros(xyz.shape[0])])
+        info["spacing"] = point_spacing(plane)
+        fourth = point_spacing(plane, k=4)
         if math.isfinite(fourth):
-            cell = max(config.grid.cell, nice_cell(2 * fourth))
+            per_4_points = fourth * math.sqrt(4 * math.pi / 3.67)
+            cell = max(config.grid.cell, nice_cell(per_4_points, nearest=True))
             info["cell_from"] = "spacing"
         else:
             cell = config.grid.cell
