@@ -45,20 +45,25 @@ __all__ = [
 log = logging.getLogger("drivers.recording")
 
 
-def read_recording(path: str | Path) -> Iterator[ScanBlock]:
+def read_recording(path: str | Path, *, tilt: float | None = None) -> Iterator[ScanBlock]:
     """Scans from a recording: our MCAP (telegrams re-decoded), a ROS 1 `.bag`, a ROS 2 bag
-    directory or `.db3`, or a range log `.npz` — one-scan blocks (a range log: its scans)."""
+    directory or `.db3`, or a range log `.npz` — one-scan blocks (a range log: its scans).
+    `tilt` (radians): the fixed tilt of a bag without JointState (`import_bag`); only bags."""
     path = Path(path)
     if not path.exists():
         msg = f"{path}: no such recording"
         raise RecordingError(msg)
     suffix = path.suffix.lower()
+    is_bag = path.is_dir() or suffix in (".bag", ".db3")
+    if tilt is not None and not is_bag:
+        msg = f"{path}: a fixed tilt applies to ROS bags only"
+        raise RecordingError(msg)
     if suffix == ".npz":
         yield from load_range_log(path)
     elif suffix == ".mcap":
         yield from _read_mcap(path)
-    elif path.is_dir() or suffix in (".bag", ".db3"):
-        yield from import_bag(path)
+    elif is_bag:
+        yield from import_bag(path, tilt=tilt)
     else:
         msg = f"{path}: not a recording (expected .mcap, .bag, a ROS 2 bag directory, .db3 or .npz)"
         raise RecordingError(msg)

@@ -10,6 +10,7 @@ the opener share (the URL's parts, its error) and imports no handler.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from urllib.parse import parse_qsl, urlsplit
 
 from workbench.errors import WorkbenchError
@@ -27,13 +28,14 @@ def handler_name(scheme: str) -> str:
 
 
 def split_url(url: str) -> tuple[str, str, dict[str, str]]:
-    """`scheme://target?k=v` → (scheme, target, {k: v}); a bare `.npz` path is `npz://`."""
+    """`scheme://target?k=v` → (scheme, target, {k: v}); a bare `.npz` path is `npz://`, a bare
+    recording (`.mcap`, `.bag`, `.db3`, a ROS 2 bag directory) `replay://`."""
     if "://" not in url:
         if url.endswith(".npz"):
             return "npz", url, {}
-        if url.endswith(".mcap"):
-            return "replay", url, {}
-        msg = f"source {url!r}: expected scheme://target (npz://, sim://, lms://, replay://) or a .npz/.mcap path"
+        if url.endswith((".mcap", ".bag", ".db3")) or (Path(url) / "metadata.yaml").is_file():
+            return "replay", url, {}  # a recording: ours, a ROS 1 bag, a ROS 2 bag (or its .db3)
+        msg = f"source {url!r}: expected scheme://target (npz://, sim://, lms://, replay://) or a .npz/.mcap/.bag path or a ROS 2 bag directory"
         raise SourceError(msg)
     parts = urlsplit(url)
     target = (parts.netloc + parts.path) if parts.netloc else parts.path

@@ -192,7 +192,9 @@ def run(args: argparse.Namespace) -> int:
         config = dataclasses.replace(config, grid=dataclasses.replace(config.grid, **grid))
     inputs = list(args.input)
     if len(inputs) > 1 or any(
-        is_cloud_path(v) or Path(v).is_dir() or (glob.has_magic(v) and not Path(v).exists())
+        is_cloud_path(v)
+        or (Path(v).is_dir() and not (Path(v) / "metadata.yaml").is_file())  # (a ROS 2 bag)
+        or ("://" not in v and glob.has_magic(v) and not Path(v).exists())
         for v in inputs
     ):
         stage = StagedDir(args.out, command="map", force=args.force)
