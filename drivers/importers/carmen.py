@@ -38,6 +38,87 @@ CARMEN_MOUNT = Mount(d0=0.0, d1=0.0, d2=0.0)
 SICK_CM_CODE_MIN_M = 81.83
 
 
+#: the PARAM that states the logger's range limit, per laser message
+_LIMIT_PARAMS = {"FLASER": "robot_front_laser_max", "RLASER": "robot_rear_laser_max"}
+#: the no-return cluster: readings within this of its lowest are no return too (jitter)
+_CLUSTER_MARGIN_M = 0.06
+#: … bins of this width, gaps of at most this many empty bins inside the cluster
+_CLUSTER_BIN_M = 0.01
+_CLUSTER_GAP_BINS = 5
+
+
+def no_return_cluster(readings: np.ndarray, n_total: int) -> float | None:
+    """The logger's "no return" value as a threshold (m), or None: the cluster of readings at
+    the top of the range (a spike far above the readings just below it).
+
+    readings : (k,) float — metres, the readings that are not LMS codes. In 1 cm bins over the
+    top metre, the cluster is the fullest bin and its neighbours up and down to the first run of
+    more than 5 empty or background bins (the median count of the top metre, at least 1) — so one
+    reading at 51.25 m above a cluster at 51.14 … 51.24 m does not hide the cluster (the rule of
+    "within 6 cm of the largest" kept 7.9 % of a log's readings as returns). It must hold at
+    least 10 readings and 0.1 % of all (`n_total`), and lie at the top: nothing but the
+    cluster's own jitter above it. Returns the cluster's lowest reading minus 6 cm.
+    """
+    if readings.size == 0:
+        return None
+    top = float(readings.max())
+    window = readings[readings >= top - 1.0]
+    bins = np.minimum(((top - window) / _CLUSTER_BIN_M).astype(np.int64), 100)  # 0: the top
+    counts = np.bincount(bins, minlength=101)
+    background = max(1.0, float(np.median(counts)))
+    peak = int(np.argmax(counts))
+    if counts[peak] < max(10, 0.001 * n_total) or counts[peak] <= 3 * background:
+        return None
+    edges = []
+    for direction in (1, -1):  # down the range from the peak, then up
+        edge, gap, b = peak, 0, peak + direction
+        while 0 <= b < counts.size:
+            if counts[b] > background:
+                edge, gap = b, 0
+            else:
+                gap += 1
+                if gap > _CLUSTER_GAP_BINS:
+                    break
+            b += direction
+        edges.append(edge)
+    lowest, highest = edges
+    in_cluster = window[(bins >= highest) & (bins <= lowest)]
+    if int(counts[:highest].sum()) > max(3, 0.01 * in_cluster.size):
+        return None  # real returns above the spike: not the logger's limit
+    return float(in_cluster.min()) - _CLUSTER_MARGIN_M
+
+
+def spread_ties(t: np.ndarray, *, rate_hz: float | None = None) -> tuple[np.ndarray, int, float]:
+    """Time stamps made strictly increasing: (stamps, how many were moved, the step used, s).
+
+    A stamp not above the previous one (ties and steps back of a log printed with %g: every
+    stamp of a 400-scan log can read 1.13486e+09) joins the run of the stamp before it; the k
+    scans of a run are spread evenly from the run's stamp at the log's rate — the median
+    interval between its increasing stamps divided by the scans they hold, i.e. (last − first)
+    / (n − 1) — but never past the next run's stamp (k scans in the gap). A log whose stamps
+    are all equal has no rate: `rate_hz` (default 75 Hz, the LMS's sweep).
+    """
+    t = np.asarray(t, np.float64).copy()
+    n = t.size
+    if n < 2:
+        return t, 0, 0.0
+    moved = np.concatenate(([False], t[1:] <= np.maximum.accumulate(t)[:-1]))
+    repaired = int(moved.sum())
+    span = float(np.max(t) - t[0])
+    step = span / (n - 1) if span > 0 else 1.0 / (rate_hz or 75.0)
+    if not repaired:
+        return t, 0, step
+    starts = np.flatnonzero(~moved)
+    ends = np.append(starts[1:], n)
+    for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+        k = e - s
+        if k == 1:
+            continue
+        room = (t[e] - t[s]) / k if e < n else step
+        t[s:e] = t[s] + np.arange(k) * min(step, room)
+    return t, repaired, step
+
+
 # -- CARMEN --------------------------------------------------------------------------------------
 def carmen_angles(n_beams: int, resolution_deg: float | None = None) -> np.ndarray:
     """(n_beams,) beam angles λ in radians for a CARMEN laser message.
@@ -192,6 +273,7 @@ def load_carmen_log(
     pose_fields: str = "laser",
     resolution_deg: float | None = None,
     max_range: float | None = None,
+    scan_rate: float | None = None,
 ) -> ScanBlock:
     """The laser scans of a CARMEN log (text, optionally gzip) as a ScanBlock.
 
@@ -212,13 +294,17 @@ def load_carmen_log(
     resolution_deg : beam step; None infers it from the beam count (see `carmen_angles`) or
         takes it from the ROBOTLASER1 line.
     max_range : metres; readings at or above it are no return (NaN). None: readings >= 81.83 m
-        (the LMS's cm-mode codes) and, if the log's largest reading repeats (>= 0.1 % of readings),
-        everything within 6 cm of it (the logger's "no return" value, e.g. 50.00 m) is NaN.
+        (the LMS's cm-mode codes) and those at or above the logger's range limit: the
+        ROBOTLASER1 line's maximum range, else the log's ``PARAM robot_front_laser_max`` (rear:
+        ``robot_rear_laser_max``), else the cluster of readings at the top of the range
+        (`no_return_cluster`: the logger's "no return" value, e.g. 50.00 m, with its jitter).
+    scan_rate : Hz — the rate that spreads scans with equal time stamps when the log's own
+        rate is unknown (every stamp equal); None: 75 Hz (the LMS's sweep). See `spread_ties`.
 
     Returns
     -------
     ScanBlock with `t (n_scans,)` s (the ipc time stamps; ties or steps back from a %g-rounded
-    log are moved 1 µs after the previous scan and counted in `meta['timestamps_repaired']`),
+    log are spread by `spread_ties` and counted in `meta['timestamps_repaired']`),
     `ranges (n_scans, n_beams)` m, `angles` rad, `pan` = `tilt` = 0, `pose (n_scans, 6)`,
     `codes (n_scans, n_beams)` uint16 — the reading in cm as the LMS reports it.
     """
@@ -240,8 +326,14 @@ def load_carmen_log(
     n_beams: int | None = None
     layout: tuple[float, float, float] | None = None  # ROBOTLASER1: start, step, max range
     parse = _parse_robotlaser if message == "ROBOTLASER1" else _parse_flaser
+    limit_param = _LIMIT_PARAMS.get(message)
+    logger_limit: float | None = None
     with _open_text(path) as fh:
         for number, line in enumerate(fh, start=1):
+            if limit_param and line.startswith("PARAM " + limit_param + " "):
+                with contextlib.suppress(IndexError, ValueError):
+                    logger_limit = float(line.split()[2])
+                continue
             if not line.startswith(message):
                 continue
             words = line.split()
@@ -272,29 +364,26 @@ def load_carmen_log(
     codes = np.clip(np.round(raw * 100.0), 0, 65535).astype(np.uint16)
     no_return = (raw <= 0) | (raw >= SICK_CM_CODE_MIN_M - 1e-9)
     threshold: float | None = max_range
+    threshold_from = "max_range" if threshold is not None else None
     if threshold is None and layout is not None and layout[2] > 0:
-        threshold = layout[2]  # ROBOTLASER1 states its maximum range
+        threshold, threshold_from = layout[2], "ROBOTLASER1 max range"
+    if threshold is None and logger_limit is not None and logger_limit > 0:
+        threshold, threshold_from = logger_limit, f"PARAM {limit_param}"
     if threshold is None:
-        rest = raw[~no_return]
-        if rest.size:
-            top = float(rest.max())
-            near = int((rest >= top - 0.06).sum())
-            if near >= max(10, 0.001 * raw.size):
-                threshold = top - 0.06
+        threshold = no_return_cluster(raw[~no_return], raw.size)
+        threshold_from = "the readings' top cluster" if threshold is not None else None
     if threshold is not None:
         no_return |= raw >= threshold
     ranges = np.where(no_return, np.nan, raw)
-    t = np.array(times)
-    repaired = 0
-    for i in range(1, t.size):
-        if t[i] <= t[i - 1]:
-            t[i] = t[i - 1] + 1e-6
-            repaired += 1
+    t, repaired, step = spread_ties(np.array(times), rate_hz=scan_rate)
     if repaired:
         log.warning(
-            "%s: %d time stamps did not increase; moved 1 µs after the previous scan",
+            "%s: %d time stamps did not increase (a %%g-rounded log?); spread at most %.4g s apart "
+            "(%s)",
             path,
             repaired,
+            step,
+            "the log's rate" if np.ptp(times) > 0 else f"{1 / step:g} Hz, the log has no rate",
         )
     pose = np.zeros((t.size, 6))
     p3 = np.array(poses)
@@ -312,6 +401,8 @@ def load_carmen_log(
         "resolution_deg": float(np.degrees(angles[1] - angles[0])),
         "angles_assumed": resolution_deg is None and layout is None,
         "no_return_threshold_m": threshold if threshold is not None else SICK_CM_CODE_MIN_M,
+        "no_return_threshold_from": threshold_from or "the LMS's cm-mode codes",
+        "timestamp_step_s": step if repaired else None,
         "n_no_return": int(no_return.sum()),
         "timestamps_repaired": repaired,
         "mount": {"d0": 0.0, "d1": 0.0, "d2": 0.0},
