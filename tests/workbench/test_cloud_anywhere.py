@@ -99,6 +99,18 @@ def test_utm_las_maps_with_defaults_and_keeps_its_crs(tmp_path, utm_las, capsys)
         assert src.crs.to_epsg() == 32633
         left, top = src.bounds.left, src.bounds.top
     assert abs(left - x0) < 1e-6 and abs(top - y1) < 1e-6
+    # the obstacles as GeoJSON (RFC 7946: WGS 84): where EPSG:32633 puts the building
+    from pyproj import Transformer
+
+    assert main(["export", str(run), "--out", str(tmp_path / "o.geojson")]) == 0
+    features = json.loads((tmp_path / "o.geojson").read_text())["features"]
+    lon, lat = Transformer.from_crs("EPSG:32633", "EPSG:4326", always_xy=True).transform(
+        E0 + 100, N0 + 100
+    )
+    ring = np.array(
+        max(features, key=lambda f: f["properties"]["cells"])["geometry"]["coordinates"][0]
+    )
+    assert abs(ring[:, 0].mean() - lon) < 2e-4 and abs(ring[:, 1].mean() - lat) < 2e-4
 
 
 @pytest.mark.parametrize(("cell", "size"), [(0.03, 0.01), (0.5, 0.2)])

@@ -95,6 +95,23 @@ def _georef(args: argparse.Namespace) -> Any:
         raise CommandError(str(err)) from err
 
 
+def _run_georef(path: Path) -> Any:
+    """The CRS a run's map carries (a cloud that came with one: `map --input` of a LAS with a
+    CRS), so every export of the run (the cloud's LAS too) is in it without --crs; or None."""
+    from workbench.errors import WorkbenchError
+    from workbench.io.georef import georef_of
+    from workbench.io.runs import find_run
+
+    try:
+        layers = find_run(path).load_map()
+    except WorkbenchError:
+        return None  # the export itself says what is wrong with the run
+    if layers is None:
+        return None
+    georef = georef_of(layers)
+    return None if georef.is_local else georef
+
+
 MCAP_DESCRIPTION = (
     "a run as one MCAP for Foxglove: scans, /tf, URDF, cloud, height map, memory, obstacles"
 )
@@ -168,6 +185,8 @@ def run(args: argparse.Namespace) -> int:
         mount = load_robot(args.robot).mount.to_mount()
     out = args.out
     georef = _georef(args)
+    if georef is None and args.input.is_dir():
+        georef = _run_georef(args.input)
     stage = None
     wants_mcap = args.fmt == "mcap" or (args.fmt is None and out.suffix.lower() == ".mcap")
 
