@@ -265,7 +265,7 @@ def test_default_cell_from_the_spacing_and_threshold_scaled() -> None:
     cfg, info = cloud_defaults(xyz, MapConfig())
     # 4 points per cell: √(4π/3.67) × 0.5 m = 0.93 m → 1 m
     assert (cfg.grid.cell, info["cell_from"]) == (1.0, "spacing")
-    assert cfg.terrain.threshold == pytest.approx(0.04 / 0.03)
+    assert cfg.terrain.threshold == pytest.approx(0.5)  # the step of a 26.6° slope
     rng = np.random.default_rng(2)  # a random cloud of 4 points per m²: 1 m cells, 4 per cell
     rand = np.column_stack(
         [rng.uniform(0, 100, 40_000), rng.uniform(0, 100, 40_000), np.zeros(40_000)]

@@ -36,6 +36,7 @@ from workbench.maps.tiles import TileGrid
 
 __all__ = [
     "BYTES_PER_CELL",
+    "THRESHOLD_SLOPE",
     "MapMemoryError",
     "check_memory",
     "cloud_defaults",
@@ -49,6 +50,10 @@ __all__ = [
 #: bytes per cell of a tile the map touches, at the peak of the analysis: the tile pools
 #: (height, hits, last_hit, surface: 28) and the dense analysis of a region (~120)
 BYTES_PER_CELL = 148
+#: the default threshold of a coarse cell: the step of this slope (tan 26.6°) over one cell.
+#: On the ISPRS samples at their default cells (2.5, 3, 3 m) it gives point F1 0.58 / 0.42 /
+#: 0.64 against 0.55 / 0.39 / 0.64 for the paper's slope (4 cm over 3 cm: 1.33)
+THRESHOLD_SLOPE = 0.5
 #: cell sizes the defaults and the hints pick from (× 10^k metres)
 _NICE = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 #: points whose nearest neighbour is measured for the spacing
@@ -136,9 +141,10 @@ def cloud_defaults(
     (π r₄²) from the median distance r₄ to the 4th nearest neighbour (`point_spacing(k=4)`;
     3.67 makes it the median of a random cloud's), so eq. (12)'s `min_hits` are met; the
     `nice_cell` nearest to it, never below the config's cell (a turret cloud keeps its 3 cm,
-    an airborne one gets metres). The threshold `threshold` or, if None, the config's scaled
-    with the cell (the same slope: 4 cm at 3 cm is 1.33 m at 1 m; at most 10 m). Returns the
-    config and what was chosen (for the summary line)."""
+    an airborne one gets metres). The threshold `threshold` or, if None, scaled with the cell:
+    the step of a slope of `THRESHOLD_SLOPE` over one cell, never below the config's (4 cm up
+    to 8 cm cells, 1.25 m at 2.5 m; at most 10 m). Returns the config and what was chosen (for
+    the summary line)."""
     info: dict[str, Any] = {"cell_from": "--cell" if cell is not None else "config"}
     if cell is None:
         plane = np.column_stack([xyz[:, 0], xyz[:, 1], np.zeros(xyz.shape[0])])
@@ -153,8 +159,8 @@ def cloud_defaults(
     info["threshold_from"] = "--threshold" if threshold is not None else "config"
     if threshold is None:
         threshold = config.terrain.threshold
-        if cell != config.grid.cell:
-            threshold = min(threshold * cell / config.grid.cell, 10.0)
+        if THRESHOLD_SLOPE * cell > threshold:
+            threshold = min(THRESHOLD_SLOPE * cell, 10.0)
             info["threshold_from"] = "scaled"
     out = map_config_with(config, cell=cell, threshold=threshold)
     info.update(cell=out.grid.cell, threshold=out.terrain.threshold)

@@ -382,7 +382,7 @@ def _print_defaults(chosen: dict) -> None:
         "config": "the config's" + (f" (point spacing {spacing:.3g} m)" if known else ""),
     }[chosen["cell_from"]]
     threshold_from = {
-        "scaled": "the config's scaled with the cell",
+        "scaled": "a 26.6° slope over the cell",
         "--threshold": "--threshold",
         "config": "the config's",
     }[chosen["threshold_from"]]
