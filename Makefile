@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 APT_PACKAGES := libusb-1.0-0 libgomp1 libvulkan1 mesa-vulkan-drivers xvfb
 
-.PHONY: help test lint format sysdeps install test-browser clean bench paper demo faults
+.PHONY: help test lint format sysdeps install test-browser clean bench paper demo faults docs
 
 help:
 	@echo "make test    run the test suite"
@@ -16,6 +16,7 @@ help:
 	@echo "make bench   throughput table (medians, x sensor rate, x Open3D SOR) -> bench.json"
 	@echo "make faults  fault campaign: garbling, kill -9, bit flips, fuzzer -> runs/faults/faults.json"
 	@echo "make paper   the paper's results beside ours (table + figures in runs/paper)"
+	@echo "make docs    the manual and the API reference (MkDocs, --strict) -> site/"
 
 sysdeps:
 	@missing=""; for p in $(APT_PACKAGES); do \
@@ -60,6 +61,9 @@ paper: install
 		$(BIN)/python -m experiments.realdata --acceptance --out runs/paper/realdata; \
 	else echo "make paper: ../shared/data/real absent, real-data acceptance skipped"; fi
 
+docs: install
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d site
+
 lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
@@ -73,4 +77,4 @@ test-browser: install
 	$(BIN)/python -m pytest tests -k chromium -rs
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache
+	rm -rf $(VENV) build site *.egg-info .pytest_cache

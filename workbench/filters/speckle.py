@@ -54,6 +54,8 @@ def speckle_filter(
     max_range_difference : metres — range difference (distance) or planar distance (radius).
     filter_window : W, beams per window.
 
+    Notes
+    -----
     Range tests keep their ties (a difference or distance equal to `max_range_difference`
     passes; a reading equal to `max_range` is filtered like any other) and a block with
     ``codes`` and ``meta["units"]`` is decided on its integer codes (`workbench.filters.exact`).

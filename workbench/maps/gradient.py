@@ -1,4 +1,4 @@
-"""Eq. (12): g[m][n] = max |A[m][n] − A[m+i][n+j]|, i, j ∈ {−1, 0, 1} — the largest 3×3 height
+"""Eq. (12): ``g[m][n] = max |A[m][n] − A[m+i][n+j]|``, i, j ∈ {−1, 0, 1} — the largest 3×3 height
 step — and the obstacle test g > threshold that eq. (13) counts.
 
 Two modes (DESIGN §5): ``metric`` (default) takes g on metric heights, gaps filled by eq. (11),

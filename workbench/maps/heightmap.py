@@ -1,4 +1,4 @@
-"""The height map of eq. (7): m = ⌊x/cell⌋, n = ⌊y/cell⌋, A[m][n] = ⌊z/quantum⌋, grown in tiles.
+"""The height map of eq. (7): m = ⌊x/cell⌋, n = ⌊y/cell⌋, ``A[m][n]`` = ⌊z/quantum⌋, grown in tiles.
 
 Cells are world-anchored and floor-indexed (m = ⌊(x − x_anchor)/cell⌋, never C truncation), kept
 in square tiles (`workbench.maps.tiles`) created on first use, so the map grows in every direction
@@ -421,7 +421,7 @@ class HeightMap:
             cells (nothing beyond it can be filled). Smoothing looks one radius beyond `bounds`, so
             a window has the same values as the whole map at the same cells.
         radius, k, mode, min_weight : eq. (11), see `smooth`. In ``mode="paper"`` the quantised
-            heights (unknown = 0) are smoothed, as A[m][n] in the paper.
+            heights (unknown = 0) are smoothed, as ``A[m][n]`` in the paper.
         max_cells : refuse (ValueError) to build a dense array larger than this.
 
         The gradient and obstacle-memory layers are added by `workbench.maps.analysis.analyse`.
