@@ -1,0 +1,98 @@
+"""The README and the manual keep working: the README's Python example runs, its links and its
+picture exist, it stays a five-minute read, and the MkDocs site (docs/, mkdocs.yml) builds with
+``--strict``, where a broken link or an unresolved API reference fails the build."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "NO_MKDOCS_2_WARNING": "1"}
+
+
+def _python_blocks(text: str) -> list[str]:
+    return re.findall(r"^```python\n(.*?)^```$", text, flags=re.M | re.S)
+
+
+def _mkdocs_build(config: Path, site: Path) -> subprocess.CompletedProcess[str]:
+    cmd = [sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(config), "-d", str(site)]
+    return subprocess.run(cmd, cwd=config.parent, env=ENV, capture_output=True, text=True)
+
+
+def test_readme_is_short() -> None:
+    assert len(README.read_text().splitlines()) <= 250
+
+
+def test_readme_links_and_picture_exist() -> None:
+    text = README.read_text()
+    targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)
+    local = [t for t in targets if "://" not in t]
+    assert "docs/img/yard-survey.png" in local
+    missing = [t for t in local if not (ROOT / t).exists()]
+    assert not missing, f"README.md links to files that do not exist: {missing}"
+    png = (ROOT / "docs/img/yard-survey.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(png) < 200_000  # committed small
+
+
+@pytest.mark.slow
+def test_readme_python_example_runs() -> None:
+    blocks = _python_blocks(README.read_text())
+    assert len(blocks) == 1, "the README has one Python example"
+    example = blocks[0]
+    assert len(example.strip().splitlines()) <= 6
+    done = subprocess.run(
+        [sys.executable, "-c", example], cwd=ROOT, env=ENV, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    first, *rest = done.stdout.splitlines()
+    n_obstacles = int(re.fullmatch(r"\(\d+, \d+\) cells, (\d+) obstacles", first).group(1))
+    assert n_obstacles >= 2 and len(rest) == n_obstacles
+    # the 3 s drive between the yard's side walls sees both walls as the edge of the map
+    assert sum(line.startswith("boundary ") for line in rest) >= 2
+
+
+@pytest.mark.slow
+def test_the_manual_builds_strict(tmp_path: Path) -> None:
+    done = _mkdocs_build(ROOT / "mkdocs.yml", tmp_path / "site")
+    assert done.returncode == 0, done.stderr[-5000:]
+    # the API pages are generated from the docstrings, modules of each package included
+    maps = (tmp_path / "site/api/maps/index.html").read_text()
+    assert 'id="workbench.maps.heightmap.cell_index"' in maps
+    core = (tmp_path / "site/api/core/index.html").read_text()
+    assert 'id="workbench.geometry.scan_to_robot"' in core
+    assert 'id="workbench.maps' not in core  # the subpackages have their own pages
+    assert (tmp_path / "site/img/yard-survey.png").exists()
+
+
+def _tiny_site(tmp_path: Path, page: str) -> Path:
+    """A one-page copy of our configuration (same validation, same handler options)."""
+    config = (ROOT / "mkdocs.yml").read_text()
+    config = config.split("\nnav:\n")[0].replace("paths: [.]", f"paths: [{ROOT}]")
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs/index.md").write_text(page)
+    (tmp_path / "mkdocs.yml").write_text(config)
+    return tmp_path / "mkdocs.yml"
+
+
+@pytest.mark.parametrize(
+    ("page", "complaint"),
+    [
+        ("# A\n\nSee [the maps](maps.md).\n", "maps.md"),
+        ("# A\n\nSee [the top](#no-such-heading).\n", "no-such-heading"),
+        ("# A\n\n::: workbench.no_such_module\n", "no_such_module"),
+        ("# A\n\nSee [the scan][workbench.scan.NoSuchClass].\n", "NoSuchClass"),
+    ],
+    ids=["missing-page", "missing-anchor", "missing-module", "missing-reference"],
+)
+def test_the_strict_build_fails_on_a_broken_link(tmp_path: Path, page: str, complaint: str) -> None:
+    done = _mkdocs_build(_tiny_site(tmp_path, page), tmp_path / "site")
+    assert done.returncode != 0
+    assert complaint in done.stderr
