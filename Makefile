@@ -48,6 +48,7 @@ test: install
 
 bench: install
 	$(BIN)/python -m experiments.bench --out bench.json
+	PYTHONPATH=. $(BIN)/python docs/bench_snippet.py bench.json docs/generated/bench.md
 
 faults: install
 	$(BIN)/python -m experiments.faults --out runs/faults/faults.json --force

@@ -1,6 +1,10 @@
 site_name: Turret workbench
 site_description: Point-cloud research workbench for a SICK LMS291 on a pan/tilt turret
 docs_dir: docs
+# included by pages (snippets), or tools: not pages of their own
+exclude_docs: |
+  generated/
+  *.py
 strict: true
 validation:
   omitted_files: warn
@@ -21,6 +25,7 @@ markdown_extensions:
       permalink: true
   - pymdownx.superfences
   - pymdownx.snippets:
+      base_path: [docs]
       check_paths: true
 
 plugins:
