@@ -48,7 +48,7 @@ test: install
 
 bench: install
 	$(BIN)/python -m experiments.bench --out bench.json
-	PYTHONPATH=. $(BIN)/python docs/bench_snippet.py bench.json docs/generated/bench.md
+	PYTHONPATH=. $(BIN)/python docs/snippets.py bench bench.json docs/generated/bench.md
 
 faults: install
 	$(BIN)/python -m experiments.faults --out runs/faults/faults.json --force
@@ -58,6 +58,7 @@ demo: install
 
 paper: install
 	$(BIN)/python -m experiments.paper --out runs/paper
+	PYTHONPATH=. $(BIN)/python docs/snippets.py paper runs/paper docs/generated/paper.md
 	@if [ -d ../shared/data/real ]; then \
 		$(BIN)/python -m experiments.realdata --acceptance --out runs/paper/realdata; \
 	else echo "make paper: ../shared/data/real absent, real-data acceptance skipped"; fi

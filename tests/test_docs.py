@@ -96,3 +96,53 @@ def test_the_strict_build_fails_on_a_broken_link(tmp_path: Path, page: str, comp
     done = _mkdocs_build(_tiny_site(tmp_path, page), tmp_path / "site")
     assert done.returncode != 0
     assert complaint in done.stderr
+
+
+def _snippets():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_snippets", ROOT / "docs/snippets.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_bench_snippet_names_its_day_commit_and_machine() -> None:
+    row = {
+        "name": "daf batch",
+        "value": 2.5e6,
+        "unit": "readings/s",
+        "x_sensor": 184.7,
+        "x_sor": 6.41,
+        "repeats": 5,
+        "note": "a | note",
+    }
+    document = {
+        "date": "2026-12-25T10:00:00+00:00",
+        "seconds": 12.5,
+        "quick": True,
+        "git": {"commit": "0123456789abcdef", "dirty": True},
+        "machine": {"cpu": "AMD EPYC", "cores": 2, "load_average": [1.0, 2.0, 3.0]},
+        "reference": {"note": "Open3D SOR on 1,000 points"},
+        "rows": [row],
+    }
+    text = _snippets().bench_snippet(document)
+    first = text.splitlines()[0]
+    assert first.startswith("Measured 2026-12-25T10:00:00+00:00 at commit `0123456 (dirty tree)`")
+    assert "`--quick` smoke run" in first
+    assert "AMD EPYC (2 cores, load average 1.0 / 2.0 / 3.0 at the start)" in first
+    assert "| daf batch" in text and "2.5 M" in text and "185×" in text and "a / note" in text
+    assert text.rstrip().endswith("The Open3D SOR reference: Open3D SOR on 1,000 points.")
+
+
+def test_the_paper_snippet_keeps_the_table_and_drops_the_title(tmp_path: Path) -> None:
+    table = "| quantity | paper | ours | n |\n|---|---|---|---|\n| eq. (10) | 8 cm | 8.00 cm | exact |\n"
+    (tmp_path / "paper.md").write_text("# The paper's results\n\n`python -m …` (3 s).\n\n" + table)
+    (tmp_path / "paper.json").write_text('{"quick": false, "seeds": [0, 1], "seconds": 3.2}')
+    (tmp_path / "manifest.json").write_text('{"started": 1798156800.0}')
+    text = _snippets().paper_snippet(tmp_path)
+    head, rest = text.split("\n\n", 1)
+    assert head.startswith("Measured 2026-12-25T00:00:00+00:00 at commit `")
+    assert "seeds 0, 1, in 3 s" in head
+    assert rest == table
+    assert "# The paper" not in text
