@@ -4,6 +4,7 @@ picture exist, it stays a five-minute read, and the MkDocs site (docs/, mkdocs.y
 
 from __future__ import annotations
 
+import importlib
 import os
 import re
 import subprocess
@@ -19,6 +20,31 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT), "NO_MKDOCS_2_WARNING": "1"}
 
 def _python_blocks(text: str) -> list[str]:
     return re.findall(r"^```python\n(.*?)^```$", text, flags=re.M | re.S)
+
+
+#: dotted names in backticks that are not Python objects (with where they are defined)
+NOT_PYTHON = {"workbench.clock"}  # an MCAP metadata record: drivers.recording.schema.CLOCK_METADATA
+DOTTED = re.compile(r"`((?:workbench|drivers|experiments)(?:\.[A-Za-z_][A-Za-z0-9_]*)+)")
+
+
+def _resolves(name: str) -> bool:
+    """`name` is a module, or an attribute path from the longest importable module prefix."""
+    parts = name.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ModuleNotFoundError:
+            continue
+        for attr in parts[i:]:
+            if hasattr(obj, attr):
+                obj = getattr(obj, attr)
+                continue
+            try:  # a submodule the package does not import itself
+                obj = importlib.import_module(f"{obj.__name__}.{attr}")
+            except (ModuleNotFoundError, AttributeError):
+                return False
+        return True
+    return False
 
 
 def _mkdocs_build(config: Path, site: Path) -> subprocess.CompletedProcess[str]:
@@ -40,6 +66,24 @@ def test_readme_links_and_picture_exist() -> None:
     png = (ROOT / "docs/img/yard-survey.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(png) < 200_000  # committed small
+
+
+def test_every_name_the_docs_cite_exists() -> None:
+    # a module renamed or a function moved must take the manual along (no shims to hide it)
+    pages = [README, *sorted((ROOT / "docs").rglob("*.md"))]
+    cited = {(m.group(1), p.name) for p in pages for m in DOTTED.finditer(p.read_text())}
+    assert len(cited) > 100
+    missing = sorted(
+        (name, page) for name, page in cited if name not in NOT_PYTHON and not _resolves(name)
+    )
+    assert not missing, f"names in the docs that do not exist: {missing}"
+
+
+def test_the_name_check_finds_a_missing_name() -> None:
+    assert _resolves("workbench.maps.heightmap.cell_index")
+    assert _resolves("drivers.sim.beam.BeamModel")
+    assert not _resolves("workbench.maps.heightmap.no_such_function")
+    assert not _resolves("workbench.no_such_module")
 
 
 @pytest.mark.slow
