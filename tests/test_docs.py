@@ -97,8 +97,10 @@ def test_readme_python_example_runs() -> None:
     )
     assert done.returncode == 0, done.stderr[-3000:]
     first, *rest = done.stdout.splitlines()
+    # the README says what it prints (the maps are bit-identical run to run)
+    assert f"It prints `{first}`" in README.read_text()
     n_obstacles = int(re.fullmatch(r"\(\d+, \d+\) cells, (\d+) obstacles", first).group(1))
-    assert n_obstacles >= 2 and len(rest) == n_obstacles
+    assert len(rest) == n_obstacles
     # the 3 s drive between the yard's side walls sees both walls as the edge of the map
     assert sum(line.startswith("boundary ") for line in rest) >= 2
 
