@@ -28,7 +28,7 @@ values, or the count word, the real-time indices or the status byte.
 
 It is a screen, not a proof: flips of the low bits (changes smaller than the tolerance,
 max(`abs_tol_m`, `rel_tol` · range)) pass, as do flips at a depth edge where the references
-disagree. The measured rates are in the README (LMS291 driver section).
+disagree. The measured rates are in docs/lms291.md.
 """
 
 from __future__ import annotations

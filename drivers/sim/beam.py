@@ -64,7 +64,7 @@ N_UNIFORMS = 8
 
 @dataclass(frozen=True)
 class BeamModel:
-    """Every knob of the beam model, with its default (README: the noise model).
+    """Every knob of the beam model, with its default (docs/simulator.md: the beam model).
 
     Footprint: `aperture_m` exit diameter, `divergence_deg` full cone angle (SICK LMS2xx: a
     beam of roughly 1 cm at the window growing by ~4.4 mrad ≈ 0.25°: 5.4 cm at 10 m), scaled

@@ -75,8 +75,8 @@ __all__ = [
 
 
 def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene TOML file (format: README "Simulator, scenes, turret and
-    acquisition"). Errors name the file, the object and the key."""
+    """Read and validate a scene TOML file (format: docs/simulator.md,
+    "Scene files"). Errors name the file, the object and the key."""
     path = Path(path)
     return scene_from_mapping(read_toml(path), source=str(path), base_dir=path.parent)
 

@@ -157,7 +157,7 @@ def test_scan_to_world_applies_the_robot_pose(mount: Mount) -> None:
     np.testing.assert_allclose(moved, expected, atol=1e-12)
 
 
-#: Δρ, Δλ, Δγp for which eq. (4) gives the paper's ≤ 2.2 cm at tilt −45° (documented in README)
+#: Δρ, Δλ, Δγp for which eq. (4) gives the paper's ≤ 2.2 cm at tilt −45° (documented in docs/formats.md)
 D_RANGE, D_ANGLE, D_TILT = 0.03, np.deg2rad(0.01), np.deg2rad(0.01)
 
 

@@ -102,7 +102,7 @@ class FilterSweep:
 
 @dataclass(frozen=True)
 class CompareConfig:
-    """`configs/experiments/compare.toml` (every key documented in README "Comparative study")."""
+    """`configs/experiments/compare.toml` (every key documented in docs/study.md)."""
 
     scenes: tuple[str, ...]
     filters: tuple[FilterSweep, ...]

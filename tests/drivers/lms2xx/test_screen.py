@@ -174,8 +174,8 @@ def test_no_false_rejection_on_clean_simulator_data_and_what_the_fuzz_finds() ->
     """The room of the virtual LMS291 and a drive through the yard (no impulse noise): no scan
     refused, no reading flagged. With 1 % impulses the screen flags some of them (a false echo
     that happens to sit a bit flip away from its surface), a valid reading never. Over mutated
-    telegrams it catches most of the harmful corruptions the CRC lets through (the README has
-    the full run)."""
+    telegrams it catches most of the harmful corruptions the CRC lets through (docs/lms291.md
+    has the full run)."""
     room, room_labels = clean_frames(120)
     r = false_rejections(room, room_labels)
     assert r["scans rejected"] == 0 and r["readings flagged"] == 0

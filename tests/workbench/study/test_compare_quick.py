@@ -1,4 +1,4 @@
-"""The shipped quick study: a valid config of a small grid (README: `workbench compare` in under
+"""The shipped quick study: a valid config of a small grid (docs/study.md: `workbench compare` in under
 a minute with configs/experiments/compare-quick.toml)."""
 
 from __future__ import annotations

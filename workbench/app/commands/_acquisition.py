@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-#: what a run directory holds (README: "Simulator, scenes, turret and acquisition")
+#: what a run directory holds (docs/simulator.md)
 OUTPUTS = {
     "scans.npz": "range log: ranges, codes, labels (0 valid, 1 mixed, 2 impulse, 3 dropout), "
     "per-beam times, turret encoder angles, odometry poses",
