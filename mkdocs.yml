@@ -12,6 +12,9 @@ validation:
   unrecognized_links: warn
   anchors: warn
 
+hooks:
+  - docs/hooks.py
+
 theme:
   name: material
   features:

@@ -112,6 +112,8 @@ def test_the_manual_builds_strict(tmp_path: Path) -> None:
     # the API pages are generated from the docstrings, modules of each package included
     maps = (tmp_path / "site/api/maps/index.html").read_text()
     assert 'id="workbench.maps.heightmap.cell_index"' in maps
+    # docs/hooks.py: a docstring's reStructuredText table stays a table (preformatted)
+    assert "<code>=========  ====" in maps and "\nequation   what " in maps
     core = (tmp_path / "site/api/core/index.html").read_text()
     assert 'id="workbench.geometry.scan_to_robot"' in core
     assert 'id="workbench.maps' not in core  # the subpackages have their own pages
@@ -122,6 +124,7 @@ def _tiny_site(tmp_path: Path, page: str) -> Path:
     """A one-page copy of our configuration (same validation, same handler options)."""
     config = (ROOT / "mkdocs.yml").read_text()
     config = config.split("\nnav:\n")[0].replace("paths: [.]", f"paths: [{ROOT}]")
+    config = config.replace("- docs/hooks.py", f"- {ROOT}/docs/hooks.py")
     (tmp_path / "docs").mkdir()
     (tmp_path / "docs/index.md").write_text(page)
     (tmp_path / "mkdocs.yml").write_text(config)
@@ -144,13 +147,26 @@ def test_the_strict_build_fails_on_a_broken_link(tmp_path: Path, page: str, comp
     assert complaint in done.stderr
 
 
-def _snippets():
+def _load(name: str):
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("docs_snippets", ROOT / "docs/snippets.py")
+    spec = importlib.util.spec_from_file_location(f"docs_{name}", ROOT / f"docs/{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _snippets():
+    return _load("snippets")
+
+
+def test_rst_tables_are_fenced_and_prose_is_not() -> None:
+    fence = _load("hooks").fence_rst_tables
+    table = ["==  ==", "x   y", "==  ==", "1   2", "==  =="]
+    assert fence(["a", *table, "b"]) == ["a", "", "```text", *table, "```", "", "b"]
+    # a lone rule (a setext heading, or a table cut short) is left to Markdown
+    assert fence(["Title", "=====", "text"]) == ["Title", "=====", "text"]
+    assert fence(["==  ==", "x   y", "==  =="]) == ["==  ==", "x   y", "==  =="]
 
 
 def test_the_bench_snippet_names_its_day_commit_and_machine() -> None:
