@@ -25,14 +25,14 @@ eq. (13)   obstacle memory +2 / 0, cap 9, forgetting   `maps.memory` (`reference
                                                        in `maps.config`
 =========  ==========================================  =======================================
 
-Fast paths and the references they are tested against (tests/workbench/maps/test_fast_paths.py and the
+Fast paths and the references they are tested against (tests/maps/test_fast_paths.py and the
 module's own tests): `fill_gaps_at` ↔ `smooth`; `gradient_at` ↔ `gradient` on the dense map;
 `ObstacleMemory.observe_keys` (closed form) ↔ `memory.reference_cell`; `TickHistory.replay` ↔
 `TickHistory.at`; the `max` aggregate's `_running_max` ↔ a rank form; `deskew._pose_apply` ↔
 `geometry.robot_to_world`.
 
 Compiled kernels (numba) live in `maps/_kernels.py`, each listed there with the numpy reference
-it replaces and held to it by tests/workbench/maps/test_kernels.py: `deskew_points` ↔
+it replaces and held to it by tests/maps/test_kernels.py: `deskew_points` ↔
 `deskew.deskewed_points`; `map_scans` (eq. 7, 12, 13 tick by tick) ↔ `HeightMap.add_points_ticked`
 + `TickHistory.replay` + `gradient_at` + `ObstacleMemory.observe_keys`; `dense_terrain` ↔ the
 scipy lines of `analysis.analyse`. `maps.stream.TickMapper` feeds them from ring buffers behind

@@ -1,6 +1,6 @@
 """Compiled kernels (numba) for the map pipeline's hot paths, each beside the numpy reference it
 replaces (DESIGN §1): the references stay the definitions, oracle tests hold the two together
-(tests/workbench/maps/test_kernels.py).
+(tests/maps/test_kernels.py).
 
 ==========================  ===============================================  =====================
 kernel                      what it replaces (the reference)                 agreement
