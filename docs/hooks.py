@@ -15,18 +15,23 @@ BORDER = re.compile(r"^\s*=+(?: +=+)+\s*$")
 
 
 def fence_rst_tables(lines: list[str]) -> list[str]:
-    """Wrap each simple table (top border, header rule, bottom border) in a ``text`` fence.
+    """Wrap each simple table in a ``text`` fence: from a border line to the border that is
+    followed by a blank line or the end (with or without a header rule between).
 
-    >>> fence_rst_tables(["a", "==  ==", "x   y", "==  ==", "1   2", "==  ==", "b"])
-    ['a', '', '```text', '==  ==', 'x   y', '==  ==', '1   2', '==  ==', '```', '', 'b']
+    >>> fence_rst_tables(["a", "==  ==", "x   y", "==  ==", "1   2", "==  ==", "", "b"])
+    ['a', '', '```text', '==  ==', 'x   y', '==  ==', '1   2', '==  ==', '```', '', '', 'b']
     """
     out: list[str] = []
     i = 0
     while i < len(lines):
         if BORDER.match(lines[i]):
-            borders = [j for j in range(i, len(lines)) if BORDER.match(lines[j])][:3]
-            if len(borders) == 3:
-                end = borders[2]
+            ends = [
+                j
+                for j in range(i + 1, len(lines))
+                if BORDER.match(lines[j]) and (j + 1 == len(lines) or not lines[j + 1].strip())
+            ]
+            if ends:
+                end = ends[0]
                 out += ["", "```text", *lines[i : end + 1], "```", ""]
                 i = end + 1
                 continue

@@ -47,6 +47,28 @@ def _resolves(name: str) -> bool:
     return False
 
 
+def _docstring_tables() -> list[tuple[str, str]]:
+    """(API page, first border line) of every public module whose docstring holds a table."""
+    import ast
+
+    found = []
+    for path in sorted([*ROOT.glob("workbench/**/*.py"), *ROOT.glob("drivers/**/*.py")]):
+        rel = path.relative_to(ROOT)
+        if any(part.startswith("_") and part != "__init__.py" for part in rel.parts):
+            continue
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        borders = [line for line in doc.splitlines() if re.fullmatch(r"=+(?: +=+)+", line)]
+        if len(borders) < 2:
+            continue
+        package = rel.parts[:2]
+        if package[0] == "workbench":
+            page = "core" if package[1].endswith(".py") else package[1]
+        else:
+            page = "drivers" if package[1].endswith(".py") else f"drivers-{package[1]}"
+        found.append((page, borders[0]))
+    return found
+
+
 def _mkdocs_build(config: Path, site: Path) -> subprocess.CompletedProcess[str]:
     cmd = [sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(config), "-d", str(site)]
     return subprocess.run(cmd, cwd=config.parent, env=ENV, capture_output=True, text=True)
@@ -113,7 +135,11 @@ def test_the_manual_builds_strict(tmp_path: Path) -> None:
     maps = (tmp_path / "site/api/maps/index.html").read_text()
     assert 'id="workbench.maps.heightmap.cell_index"' in maps
     # docs/hooks.py: a docstring's reStructuredText table stays a table (preformatted)
-    assert "<code>=========  ====" in maps and "\nequation   what " in maps
+    tables = _docstring_tables()
+    assert tables, "no public module docstring with a reStructuredText table left to check"
+    for page, border in tables:
+        html = (tmp_path / f"site/api/{page}/index.html").read_text()
+        assert f"<code>{border}" in html or f"\n{border}\n" in html, (page, border)
     core = (tmp_path / "site/api/core/index.html").read_text()
     assert 'id="workbench.geometry.scan_to_robot"' in core
     assert 'id="workbench.maps' not in core  # the subpackages have their own pages
@@ -163,10 +189,13 @@ def _snippets():
 def test_rst_tables_are_fenced_and_prose_is_not() -> None:
     fence = _load("hooks").fence_rst_tables
     table = ["==  ==", "x   y", "==  ==", "1   2", "==  =="]
-    assert fence(["a", *table, "b"]) == ["a", "", "```text", *table, "```", "", "b"]
-    # a lone rule (a setext heading, or a table cut short) is left to Markdown
+    assert fence(["a", *table, "", "b"]) == ["a", "", "```text", *table, "```", "", "", "b"]
+    assert fence(["a", *table]) == ["a", "", "```text", *table, "```", ""]
+    headerless = ["==  ==", "x   y", "1   2", "==  =="]
+    assert fence([*headerless, ""]) == ["", "```text", *headerless, "```", "", ""]
+    # a lone rule (a setext heading) or a table never closed is left to Markdown
     assert fence(["Title", "=====", "text"]) == ["Title", "=====", "text"]
-    assert fence(["==  ==", "x   y", "==  =="]) == ["==  ==", "x   y", "==  =="]
+    assert fence(["==  ==", "x   y", "==  ==", "z"]) == ["==  ==", "x   y", "==  ==", "z"]
 
 
 def test_the_bench_snippet_names_its_day_commit_and_machine() -> None:
