@@ -101,6 +101,26 @@ def test_every_name_the_docs_cite_exists() -> None:
     assert not missing, f"names in the docs that do not exist: {missing}"
 
 
+#: repository paths the docs cite that are not in a checkout (with why)
+NOT_IN_CHECKOUT = {"workbench/configs"}  # where configs/ goes in a wheel (setup.py)
+CITED_PATH = re.compile(
+    r"(?<![\w./-])((?:workbench|drivers|experiments|tests|configs|docs)/[\w./-]*\w)(?![\w*<])"
+)
+
+
+def test_every_file_the_docs_cite_exists() -> None:
+    # a module, test or config renamed must take the manual along
+    pages = [README, *sorted((ROOT / "docs").rglob("*.md"))]
+    cited = {(m.group(1), p.name) for p in pages for m in CITED_PATH.finditer(p.read_text())}
+    assert len(cited) > 100
+    missing = sorted(
+        (path, page)
+        for path, page in cited
+        if path not in NOT_IN_CHECKOUT and not (ROOT / path).exists()
+    )
+    assert not missing, f"files the docs cite that do not exist: {missing}"
+
+
 def test_the_name_check_finds_a_missing_name() -> None:
     assert _resolves("workbench.maps.heightmap.cell_index")
     assert _resolves("drivers.sim.beam.BeamModel")
