@@ -18,7 +18,7 @@ import numpy as np
 
 from experiments.bench import measure, survey_block
 from workbench import filters
-from workbench.filters import _kernels
+from workbench.filters import _daf_kernels
 from workbench.filters.daf import DynamicAdaptiveFilter, daf, daf_reference
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
@@ -65,7 +65,7 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
 
     # the compiled kernels: first call (compile, or load from numba's cache), not in any rate
-    compile_s = _kernels.compile_all()
+    compile_s = _daf_kernels.compile_all()
     rows.append(
         _row(
             "daf kernels: compile / load",

@@ -272,7 +272,7 @@ def measure_interleaved(
 
 def compile_seconds() -> tuple[float, float]:
     """(cold, cached) seconds of the `compile_all` of the maps' kernels, offline and live, and of
-    the streaming DAF's (`maps._kernels`, `maps._live_kernels`, `filters._stream_kernels`) in
+    the streaming DAF's (`maps._kernels`, `maps._live_kernels`, `filters._daf_kernels`) in
     fresh processes: first with an empty numba cache directory (compiling), then with the cache
     it wrote (loading)."""
     import os
@@ -281,8 +281,8 @@ def compile_seconds() -> tuple[float, float]:
 
     code = (
         "from workbench.maps import _kernels as k, _live_kernels as lk; "
-        "from workbench.filters import _stream_kernels as sk; "
-        "print(k.compile_all() + lk.compile_all() + sk.compile_all())"
+        "from workbench.filters import _daf_kernels as dk; "
+        "print(k.compile_all() + lk.compile_all() + dk.compile_all())"
     )
     out = []
     with tempfile.TemporaryDirectory() as cache:

@@ -65,8 +65,6 @@ ALLOWED: set[tuple[str, str, str]] = {
 #: today's wrong arrows as (rule, file, imported module); delete an entry when its fix lands: the
 #: test fails on a violation not listed here AND on an entry that is no longer a violation
 KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
-    ("cycle", "workbench/filters/_daf_stream.py", "workbench.filters.daf"),
-    ("cycle", "workbench/filters/daf.py", "workbench.filters._daf_stream"),
     ("cycle", "experiments/bench.py", "experiments.bench_filters"),
     ("cycle", "experiments/bench.py", "experiments.bench_maps"),
     ("cycle", "experiments/bench_filters.py", "experiments.bench"),

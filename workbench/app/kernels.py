@@ -20,9 +20,9 @@ def prepare(*, maps: bool = True, filters: bool = True) -> float | None:
 
     seconds, any_on = 0.0, False
     if filters and switches.enabled(switches.FILTERS):
-        from workbench.filters import _kernels as filter_kernels
+        from workbench.filters import _daf_kernels
 
-        seconds += filter_kernels.compile_all() + filter_kernels.compile_stream()
+        seconds += _daf_kernels.compile_all()
         any_on = True
     if maps and switches.enabled(switches.MAPS):
         from workbench.maps import _kernels, _live_kernels

@@ -7,7 +7,7 @@ Two interchangeable forms with the same `push(block) -> keep` / `flush() -> keep
 - `ReferenceWindow` — the definition, in numpy: `daf.daf_reference` on each scan's window (a
   ScanBlock of up to three scans, with their codes when every scan of the window carries codes
   that are its readings, in the same units).
-- `KernelWindow` — the compiled form (`workbench.filters._stream_kernels.daf_push`): one kernel
+- `KernelWindow` — the compiled form (`workbench.filters._daf_kernels.daf_push`): one kernel
   call per push on preallocated ring buffers of the last scans; held to the reference by the
   oracle tests (tests/workbench/filters/test_stream_kernels.py).
 
@@ -20,15 +20,18 @@ move a speed by an ulp: below any threshold's tolerance).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from workbench.filters.exact import CODE_TOLERANCE, RANGE_TOLERANCE, UNITS_PER_METRE
-from workbench.filters.sigma import SigmaTable
+from workbench.filters.exact import UNITS_PER_METRE
 from workbench.scan import ScanBlock
 
 __all__ = ["KernelWindow", "ReferenceWindow"]
+
+#: a units name -> its scale index in `exact.SCALES` (0: metres)
+_SCALE_OF = {name: i + 1 for i, name in enumerate(UNITS_PER_METRE)}
 
 
 def _units(block: ScanBlock) -> str | None:
@@ -40,11 +43,12 @@ def _units(block: ScanBlock) -> str | None:
 
 
 class ReferenceWindow:
-    """The numpy reference: the last scans as one-scan blocks, each decided by `daf_reference`
-    on its window once the next scan (or the end of the stream) is known."""
+    """The numpy reference: the last scans as one-scan blocks, each decided by `decide` (the
+    DAF's numpy reference with the filter's parameters) on its window once the next scan (or the
+    end of the stream) is known."""
 
-    def __init__(self, params: Any) -> None:
-        self.params = params
+    def __init__(self, decide: Callable[[ScanBlock], np.ndarray]) -> None:
+        self.decide = decide
         self._rows: list[ScanBlock] = []  # the undecided scan and the one before it
 
     def _row(self, block: ScanBlock, q: int) -> ScanBlock:
@@ -61,8 +65,6 @@ class ReferenceWindow:
         )
 
     def _decide(self, rows: list[ScanBlock], i: int) -> np.ndarray:
-        from workbench.filters.daf import daf_reference
-
         window = rows[max(0, i - 1) : i + 2]
         units = {r.meta.get("units") for r in window}
         coded = len(units) == 1 and None not in units
@@ -76,15 +78,7 @@ class ReferenceWindow:
             codes=np.concatenate([r.codes for r in window]) if coded else None,
             meta={"units": units.pop()} if coded else {},
         )
-        p = self.params
-        keep = daf_reference(
-            block,
-            sigma=p.sigma,
-            v_target=p.v_target,
-            v_robot=p.v_robot,
-            period=p.period,
-            neighbourhood=p.neighbourhood,
-        )
+        keep = self.decide(block)
         return keep[i - max(0, i - 1)]
 
     def push(self, block: ScanBlock) -> np.ndarray:
@@ -106,43 +100,20 @@ class ReferenceWindow:
         return self._decide(rows, len(rows) - 1)[None]
 
 
-#: the units a ring row may be in: 0 metres, then `UNITS_PER_METRE` in order
-_UNIT_INDEX = {name: i + 1 for i, name in enumerate(UNITS_PER_METRE)}
-_PERS = np.array([1.0, *UNITS_PER_METRE.values()])
 _NO_CODES = np.zeros((0, 0), np.uint16)
 _NO_POSE = np.zeros((0, 6))
 
 
 class KernelWindow:
-    """The compiled form: ring buffers of the last `RING` scans and one `daf_push` per push."""
+    """The compiled form: ring buffers of the last `RING` scans and one `daf_push` per push, on
+    the parameters as one `_daf_kernels.Rule` (`daf.kernel_rule`)."""
 
-    def __init__(self, params: Any) -> None:
-        from workbench.filters import _stream_kernels as sk
+    def __init__(self, rule: Any) -> None:
+        from workbench.filters import _daf_kernels
 
-        self._kernel = sk.daf_push
-        self._ring_size = sk.RING
-        p = params
-        self.flags = (sk.EIGHT if p.neighbourhood == 8 else 0) | (
-            sk.POSE if p.v_robot == "pose" else 0
-        )
-        self._final = sk.FINAL
-        self.use_pose = p.v_robot == "pose"
-        v_target = abs(float(p.v_target))
-        period = float(p.period)
-        # eq. (10)'s motion term and σ in each units' image (`exact.RangeScale.length`, `le`)
-        motion = 0.0 if self.use_pose else (v_target + abs(float(p.v_robot))) * period
-        motions = [motion, *(motion * per for per in _PERS[1:])]
-        self.par = np.array([v_target, period, *_PERS, *motions])
-        table = p.sigma if isinstance(p.sigma, SigmaTable) else None
-        sigmas = table.sigma if table is not None else (float(p.sigma),)
-        inner = [*table.edges[1:-1], np.inf] if table is not None else [np.inf]
-        self.table = np.array(
-            [
-                [s + RANGE_TOLERANCE for s in sigmas],
-                *([s * per + CODE_TOLERANCE for s in sigmas] for per in _PERS[1:]),
-                inner,
-            ]
-        )
+        self._kernel = _daf_kernels.daf_push
+        self._ring_size = _daf_kernels.RING
+        self.rule = rule
         self.st = np.zeros(2, np.int64)  # the kernel's: scans seen, scans decided
         self._seen = 0
         self._beams = -1
@@ -160,17 +131,13 @@ class KernelWindow:
             self._rings(beams)
         keep = np.empty((k if self._seen else k - 1, beams), np.bool_)
         self._seen += k
-        unit = 0
-        codes = _NO_CODES
-        if block.codes is not None and block.meta:
-            unit = _UNIT_INDEX.get(block.meta.get("units"), 0)
-            if unit:
-                codes = block.codes
-        pose = block.pose if self.use_pose and block.pose is not None else _NO_POSE
+        unit = _SCALE_OF.get(_units(block), 0)
+        codes = block.codes if unit else _NO_CODES
+        pose = block.pose if self.rule.pose and block.pose is not None else _NO_POSE
         # any memory layout: numba compiles one per layout (the blocks' arrays are C-contiguous)
         self._kernel(
-            self.ring, self.scan, self.st, ranges, codes, unit, block.t, pose, self.flags,
-            self.par, self.table, keep,
+            self.ring, self.scan, self.st, ranges, codes, unit, block.t, pose, False, self.rule,
+            keep,
         )  # fmt: skip
         return keep
 
@@ -181,7 +148,7 @@ class KernelWindow:
         if keep.shape[0]:
             self._kernel(
                 self.ring, self.scan, st, np.empty((0, n_beams)), _NO_CODES, 0, np.empty(0),
-                _NO_POSE, self.flags | self._final, self.par, self.table, keep,
+                _NO_POSE, True, self.rule, keep,
             )  # fmt: skip
         st[:] = 0
         self._seen = 0

@@ -15,9 +15,10 @@ import numpy as np
 
 from workbench import switches
 from workbench.errors import InputError
+from workbench.filters._daf_stream import KernelWindow, ReferenceWindow
 from workbench.filters._registry import FilterSpec
 from workbench.filters._stream import _Checker, _concat, _decided, _slice
-from workbench.filters.exact import RangeScale, decision_ranges
+from workbench.filters.exact import CODE_TOLERANCE, SCALES, RangeScale, decision_ranges
 from workbench.filters.sigma import SigmaTable, resolve_sigma
 from workbench.scan import ScanBlock
 from workbench.schema import ConfigValueError, spec
@@ -128,7 +129,7 @@ _PAIRS_8 = (*_PAIRS_4, ((_HEAD, _HEAD), (_TAIL, _TAIL)), ((_HEAD, _TAIL), (_TAIL
 
 def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
     """Eq. (9): Δρ_min, the smallest |ρ(neighbour) − ρ(i, j)| over the valid direct neighbours
-    (the compiled kernel `workbench.filters._kernels.neighbour_dmin`, bit for bit the numpy
+    (the compiled kernel `workbench.filters._daf_kernels.neighbour_dmin`, bit for bit the numpy
     `neighbour_dmin_reference`; ``WORKBENCH_FILTERS_KERNELS=0`` takes the reference).
 
     Parameters
@@ -144,9 +145,9 @@ def neighbour_dmin(ranges: np.ndarray, *, neighbourhood: int = 4) -> np.ndarray:
     """
     r = _check_image(ranges, neighbourhood)
     if _kernels_on():
-        from workbench.filters import _kernels
+        from workbench.filters import _daf_kernels
 
-        return _kernels.neighbour_dmin(np.ascontiguousarray(r), neighbourhood == 8)
+        return _daf_kernels.neighbour_dmin(np.ascontiguousarray(r), neighbourhood == 8)
     return neighbour_dmin_reference(r, neighbourhood=neighbourhood)
 
 
@@ -233,40 +234,73 @@ def _daf(
     elif np.ndim(v_robot) == 1 and np.shape(v_robot) != (r.shape[0],):
         msg = f"v_robot must have one speed per scan ({r.shape[0]},), got shape {np.shape(v_robot)}"
         raise InputError(msg)
-    sigma = resolve_sigma(sigma)
     # decided on the integer codes when the block carries them (exact ties), else in metres
     image, scale = decision_ranges(block if block is not None else r)
     motion = scale.length(_motion(v_target, v_robot, period, 2))
-    if not isinstance(sigma, SigmaTable) and kernels:
-        return _keep(image, motion, scale, scale.length(sigma), neighbourhood)
     if kernels:
-        dmin = neighbour_dmin(image, neighbourhood=neighbourhood)
-    else:
-        dmin = neighbour_dmin_reference(image, neighbourhood=neighbourhood)
+        image = _check_image(image, neighbourhood)
+        rule = kernel_rule(
+            sigma, v_target=v_target, v_robot=0.0, period=period, neighbourhood=neighbourhood
+        )
+        return _keep(image, r, motion, SCALES.index(scale), rule)
+    sigma = resolve_sigma(sigma)
+    dmin = neighbour_dmin_reference(image, neighbourhood=neighbourhood)
     return _decide(dmin, scale, motion, sigma, r)
 
 
-def _keep(
-    image: np.ndarray, motion: Any, scale: RangeScale, limit: float, neighbourhood: int
-) -> np.ndarray:
-    """``scale.le(Δρ_min − motion, limit)`` in one compiled pass (`_kernels.daf_keep`): the same
-    float64 subtraction and comparison per reading as the numpy path, so the same decisions."""
-    from workbench.filters import _kernels
+_NO_EDGES = np.zeros(0)
 
-    if not (
-        isinstance(image, np.ndarray)
-        and image.ndim == 2
-        and image.dtype == np.float64
-        and image.flags.c_contiguous
-        and neighbourhood in (4, 8)
-    ):
-        image = np.ascontiguousarray(_check_image(image, neighbourhood))
+
+def kernel_rule(
+    sigma: float | SigmaTable,
+    *,
+    v_target: float,
+    v_robot: float | str,
+    period: float,
+    neighbourhood: int,
+) -> Any:
+    """Eq. (9)–(10) as the compiled kernels read them: a `_daf_kernels.Rule` with σ (a number:
+    one band) and a constant v_robot's motion term in every scale of `exact.SCALES`, each σ as
+    the bound of the tie rule (`RangeScale.bound`). ``v_robot = "pose"``: the kernel computes
+    the speed."""
+    from workbench.filters import _daf_kernels
+
+    sigma = resolve_sigma(sigma)
+    table = sigma if isinstance(sigma, SigmaTable) else None
+    values = table.values if table is not None else np.array([sigma])
+    pose = isinstance(v_robot, str)
+    motion = _motion(v_target, 0.0 if pose else v_robot, period, 0)
+    return _daf_kernels.Rule(
+        eight=neighbourhood == 8,
+        pose=pose,
+        v_target=abs(float(v_target)),
+        period=float(period),
+        per_metre=np.array([sc.per_metre for sc in SCALES]),
+        motion=np.array([float(sc.length(motion)) for sc in SCALES]),
+        bounds=np.array([sc.bound(sc.length(values)) for sc in SCALES]),
+        inner=table.inner if table is not None else _NO_EDGES,
+        code_tolerance=CODE_TOLERANCE,
+    )
+
+
+def _keep(image: np.ndarray, metres: np.ndarray, motion: Any, u: int, rule: Any) -> np.ndarray:
+    """Eq. (9)–(10) in one compiled pass (`_daf_kernels.daf_keep`) on `image` in scale `u`: the
+    same float64 differences, subtraction and comparison per reading as the numpy path, so the
+    same decisions."""
+    from workbench.filters import _daf_kernels
+
+    def contiguous(a: np.ndarray) -> np.ndarray:
+        if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous:
+            return a
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    image = contiguous(image)
+    metres = image if metres is image or rule.inner.size == 0 else contiguous(metres)
     # one motion per scan, or one for all (the kernel reads motion[0] then)
     rows = np.asarray(motion, dtype=np.float64).reshape(-1)
     if rows.size not in (1, image.shape[0]):
         rows = np.ascontiguousarray(np.broadcast_to(rows, image.shape[:1]))
-    bound = float(np.asarray(limit) + scale.tolerance)  # as `RangeScale.le` adds it
-    return _kernels.daf_keep(image, rows, bound, neighbourhood == 8)
+    return _daf_kernels.daf_keep(image, metres, rows, u, rule)
 
 
 def daf_reference(
@@ -335,11 +369,19 @@ class DynamicAdaptiveFilter:
     emits_input_scans = True
 
     def __init__(self, params: DafParams | None = None, **overrides: Any) -> None:
-        from workbench.filters._daf_stream import KernelWindow, ReferenceWindow
-
         params = params or DafParams()
-        self.params = dataclasses.replace(params, **overrides) if overrides else params
-        self._window = KernelWindow(self.params) if _kernels_on() else ReferenceWindow(self.params)
+        self.params = p = dataclasses.replace(params, **overrides) if overrides else params
+        if _kernels_on():
+            rule = kernel_rule(
+                p.sigma,
+                v_target=p.v_target,
+                v_robot=p.v_robot,
+                period=p.period,
+                neighbourhood=p.neighbourhood,
+            )
+            self._window: KernelWindow | ReferenceWindow = KernelWindow(rule)
+        else:
+            self._window = ReferenceWindow(lambda block: _daf_block(block, p, kernels=False))
         self._check = _Checker()
         self._held: ScanBlock | None = None  # the scan waiting for its next scan
 
@@ -375,15 +417,11 @@ class DynamicAdaptiveFilter:
 
 def daf_block(block: ScanBlock, params: DafParams) -> np.ndarray:
     """`daf` on a block with its parameters in a `DafParams`."""
-    p = params
-    return daf(
-        block,
-        sigma=p.sigma,
-        v_target=p.v_target,
-        v_robot=p.v_robot,
-        period=p.period,
-        neighbourhood=p.neighbourhood,
-    )
+    return _daf_block(block, params, kernels=_kernels_on())
+
+
+def _daf_block(block: ScanBlock, p: DafParams, *, kernels: bool) -> np.ndarray:
+    return _daf(block, p.sigma, p.v_target, p.v_robot, p.period, p.neighbourhood, kernels=kernels)
 
 
 SPEC = FilterSpec(

@@ -32,6 +32,7 @@ __all__ = [
     "CODE_TOLERANCE",
     "METRES",
     "RANGE_TOLERANCE",
+    "SCALES",
     "UNITS_PER_METRE",
     "RangeScale",
     "decision_ranges",
@@ -66,13 +67,18 @@ class RangeScale:
         """A length (threshold, σ) in metres in the scale's units."""
         return metres * self.per_metre if self.quantised else metres
 
+    def bound(self, limit: np.ndarray | float) -> np.ndarray:
+        """What a value is compared with for ``≤ limit`` / ``> limit`` under the tie rule: ``value
+        ≤ limit`` is ``value <= bound(limit)`` (the compiled kernels compare with it)."""
+        return np.asarray(limit) + self.tolerance
+
     def le(self, value: np.ndarray, limit: np.ndarray | float) -> np.ndarray:
         """value ≤ limit, a tie included (both in the scale's units)."""
-        return np.asarray(value) <= np.asarray(limit) + self.tolerance
+        return np.asarray(value) <= self.bound(limit)
 
     def gt(self, value: np.ndarray, limit: np.ndarray | float) -> np.ndarray:
         """value > limit, a tie excluded."""
-        return np.asarray(value) > np.asarray(limit) + self.tolerance
+        return np.asarray(value) > self.bound(limit)
 
     def lt(self, value: np.ndarray, limit: np.ndarray | float) -> np.ndarray:
         """value < limit, a tie excluded."""
@@ -85,6 +91,9 @@ class RangeScale:
 
 #: decisions in metres with `RANGE_TOLERANCE` (bare arrays, blocks without codes or units)
 METRES = RangeScale()
+#: every scale a block may be decided in: metres, then each of `UNITS_PER_METRE` in order (the
+#: index is the scale's number in the DAF's kernels, `workbench.filters._daf_kernels.Rule`)
+SCALES = (METRES, *(RangeScale(per_metre=p, quantised=True) for p in UNITS_PER_METRE.values()))
 
 
 def _codes_image(block: ScanBlock, per_metre: float) -> np.ndarray | None:

@@ -58,17 +58,32 @@ class SigmaTable:
             )
         if not all(np.isfinite(sigma)) or min(sigma) < 0:
             raise ConfigValueError("sigma", f"must be finite and >= 0, got {list(sigma)}")
+        # the arrays every user of the table reads (the numpy σ(ρ), the DAF's kernels), made once
+        values, inner = np.array(sigma), np.array(edges[1:-1])
+        values.flags.writeable = inner.flags.writeable = False
+        object.__setattr__(self, "_values", values)
+        object.__setattr__(self, "_inner", inner)
 
     @property
     def n_bands(self) -> int:
         return len(self.sigma)
 
+    @property
+    def values(self) -> np.ndarray:
+        """(n_bands,) float64 — σ per band, metres (read-only)."""
+        return self._values
+
+    @property
+    def inner(self) -> np.ndarray:
+        """(n_bands − 1,) float64 — the inner band edges, metres (read-only): the band of ρ is
+        the number of inner edges ≤ ρ."""
+        return self._inner
+
     def __call__(self, rho: np.ndarray | float) -> np.ndarray:
         """σ at range `rho` (any shape, metres); NaN ranges get the first band's σ."""
         rho = np.asarray(rho, dtype=np.float64)
-        inner = np.asarray(self.edges[1:-1])
-        band = np.searchsorted(inner, np.nan_to_num(rho, nan=0.0), side="right")
-        return np.asarray(self.sigma)[band]
+        band = np.searchsorted(self._inner, np.nan_to_num(rho, nan=0.0), side="right")
+        return self._values[band]
 
 
 #: what the filters' `sigma` parameter is typed as: metres or a table. A string (a file path)

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from tests.conftest import make_block
-from workbench.filters import _kernels
+from workbench.filters import _daf_kernels
 from workbench.filters.daf import (
     DynamicAdaptiveFilter,
     daf,
@@ -129,8 +129,8 @@ def test_streaming_with_and_without_kernels(monkeypatch: pytest.MonkeyPatch) -> 
         return np.concatenate([o.keep for o in outs if o is not None])
 
     fast = stream()
-    monkeypatch.setenv(_kernels.ENV, "0")
-    assert not _kernels.enabled()
+    monkeypatch.setenv(_daf_kernels.ENV, "0")
+    assert not _daf_kernels.enabled()
     np.testing.assert_array_equal(fast, stream())
     np.testing.assert_array_equal(fast, daf_reference(block, sigma=0.01, v_target=0.5))
 
@@ -145,4 +145,4 @@ def test_non_contiguous_input_and_errors() -> None:
 
 
 def test_compile_all_reports_its_time() -> None:
-    assert _kernels.compile_all() >= 0.0
+    assert _daf_kernels.compile_all() >= 0.0

@@ -1,4 +1,4 @@
-"""The streaming DAF's compiled push (`_stream_kernels.daf_push`) against its numpy reference
+"""The streaming DAF's compiled push (`_daf_kernels.daf_push`) against its numpy reference
 (`_daf_stream.ReferenceWindow`: `daf_reference` on each scan's window): every decision the
 same, on scans with deliberate ties (cm and mm codes, in metres), NaN, runs of NaN, time gaps,
 mixed units and codes that are not the readings, pushed 1, 7 or all scans at a time."""
@@ -10,7 +10,7 @@ import itertools
 import numpy as np
 import pytest
 
-from workbench.filters import _kernels, _stream_kernels
+from workbench.filters import _daf_kernels
 from workbench.filters.daf import DafParams, DynamicAdaptiveFilter, daf_reference, robot_speed
 from workbench.filters.sigma import SigmaTable
 from workbench.scan import ScanBlock
@@ -72,7 +72,7 @@ def _scans(kind: str, n: int, beams: int, gen: np.random.Generator, t0: float) -
 
 
 def _stream(blocks: list[ScanBlock], params: dict, *, kernels: bool, mp) -> ScanBlock:
-    mp.setenv(_kernels.ENV, "1" if kernels else "0")
+    mp.setenv(_daf_kernels.ENV, "1" if kernels else "0")
     f = DynamicAdaptiveFilter(DafParams(**params))
     outs = [f.push(b) for b in blocks]
     outs.append(f.flush())
@@ -164,16 +164,16 @@ def test_ties_are_kept_in_the_kernel(monkeypatch) -> None:
 def test_the_ring_is_reused_and_restarts(monkeypatch) -> None:
     gen = np.random.default_rng(3)
     block = _scans("cm", 20, 11, gen, 0.0)
-    monkeypatch.setenv(_kernels.ENV, "1")
+    monkeypatch.setenv(_daf_kernels.ENV, "1")
     f = DynamicAdaptiveFilter(sigma=0.01, v_robot="pose")
     first = [f.push(s) for s in block]
-    units = f._window.scan[:, _stream_kernels.S_UNITS]
-    assert units.tolist() == [1] * _stream_kernels.RING  # on the cm codes
+    units = f._window.scan[:, _daf_kernels.S_UNITS]
+    assert units.tolist() == [1] * _daf_kernels.RING  # on the cm codes
     first.append(f.flush())
     ring = f._window.ring
     again = [f.push(s) for s in block] + [f.flush()]
     assert f._window.ring is ring  # preallocated once
-    assert ring.shape == (2, _stream_kernels.RING, 11)
+    assert ring.shape == (2, _daf_kernels.RING, 11)
     for a, b in itertools.zip_longest(first, again):
         assert (a is None) == (b is None)
         if a is not None:
@@ -195,9 +195,9 @@ def test_the_speed_is_robot_speed_bit_for_bit() -> None:
         want = robot_speed(t, pose)
         tp = np.column_stack([np.zeros(n), t, pose[:, :3]])  # units, t, x, y, z
         for i in range(n):
-            got = _stream_kernels._speed(tp, i - 1, i, i + 1 if i + 1 < n else -1)
+            got = _daf_kernels._speed(tp, i - 1, i, i + 1 if i + 1 < n else -1)
             assert np.float64(got).view(np.uint64) == want[i].view(np.uint64), (t, i)
 
 
 def test_compile_all_reports_its_time() -> None:
-    assert _stream_kernels.compile_all() >= 0.0
+    assert _daf_kernels.compile_all() >= 0.0

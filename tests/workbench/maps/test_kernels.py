@@ -417,15 +417,12 @@ def test_the_constants_the_kernels_freeze_equal_their_references() -> None:
     """numba freezes a kernel's globals into its on-disk cache and notices changes only in the
     kernel's own file (numba#1833): the kernels write the constants they read themselves, and
     this holds each equal to the module the numpy reference reads it from."""
-    from workbench.filters import _kernels as fk
-    from workbench.filters import exact
     from workbench.maps import heightmap, tiles
 
     assert kern._TILE_OFFSET == tiles._TILE_OFFSET
     assert kern._TILE_BITS_AXIS == tiles._TILE_BITS_AXIS
     assert kern._MEAN_SCALE == heightmap._MEAN_SCALE
     assert kern._QUANTISE_EPS == heightmap.QUANTISE_EPS
-    assert fk._CODE_TOLERANCE == exact.CODE_TOLERANCE
 
 
 def test_every_cached_kernel_calls_only_kernels_of_its_own_file() -> None:
