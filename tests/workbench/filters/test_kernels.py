@@ -98,11 +98,55 @@ def test_decisions_on_codes_are_the_reference(units: str, neighbourhood: int) ->
         {"sigma": 0.01, "v_target": 0.25, "period": 0.04},
         {"sigma": 0.01, "v_robot": np.linspace(0.0, 0.5, 40)},
         {"sigma": SigmaTable(edges=(0.0, 2.1, 10.0), sigma=(0.01, 0.02))},
+        {
+            "sigma": SigmaTable(edges=(0.0, 2.01, 2.02, 10.0), sigma=(0.02, 0.0, 0.01)),
+            "v_target": 0.125,
+            "v_robot": np.linspace(0.0, 0.25, 40),
+        },
     ):
         got = daf(block, neighbourhood=neighbourhood, **params)
         want = daf_reference(block, neighbourhood=neighbourhood, **params)
         np.testing.assert_array_equal(got, want)
         assert 0 < got.sum() < got.size  # the thresholds cut through these images
+
+
+@given(
+    arrays(
+        np.float64,
+        st.tuples(st.integers(1, 6), st.integers(1, 6)),
+        elements=st.one_of(st.just(np.nan), st.sampled_from([1.23, 1.24, 1.25, 1.3, 2.0, 4.0])),
+    ),
+    st.sampled_from([0.0, 0.25, 1.0]),
+    st.sampled_from([4, 8]),
+)
+@settings(max_examples=150, deadline=None)
+def test_a_sigma_table_with_velocity_is_the_reference(r, v_target, neighbourhood) -> None:
+    """Ranges on the band edges and Δρ at the bounds: the band lookup and the ties agree."""
+    table = SigmaTable(edges=(0.0, 1.24, 1.3, 4.0, 81.92), sigma=(0.01, 0.0, 0.05, 0.02))
+    params = {"sigma": table, "v_target": v_target, "v_robot": 0.25, "period": 0.04}
+    np.testing.assert_array_equal(
+        daf(r, neighbourhood=neighbourhood, **params),
+        daf_reference(r, neighbourhood=neighbourhood, **params),
+    )
+
+
+def test_a_sigma_table_is_decided_by_the_kernel_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The default chain's σ(ρ) table and velocity term take the compiled pass, as a static δ
+    does (issue 25 item 2): the numpy Δρ_min and eq. (10) are not called."""
+    from workbench.filters import daf as daf_module
+
+    block = _code_block(12, "cm", seed=4)
+    table = SigmaTable(edges=(0.0, 2.0, 4.0, 8.0, 81.92), sigma=(0.01, 0.012, 0.015, 0.025))
+    want = daf_reference(block, sigma=table, v_target=1.0, v_robot=0.25)
+    want_metres = daf_reference(block.ranges, sigma=table, v_robot=0.25)
+
+    def refused(*args, **kwargs):
+        raise AssertionError("the numpy reference ran on the compiled path")
+
+    monkeypatch.setattr(daf_module, "_decide", refused)
+    monkeypatch.setattr(daf_module, "neighbour_dmin_reference", refused)
+    np.testing.assert_array_equal(daf(block, sigma=table, v_target=1.0, v_robot=0.25), want)
+    np.testing.assert_array_equal(daf(block.ranges, sigma=table, v_robot=0.25), want_metres)
 
 
 def test_ties_in_metres_are_kept_by_both() -> None:
