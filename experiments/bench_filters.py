@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments.bench import measure, survey_block
+from experiments.benchtools import measure, survey_block
 from workbench import filters
 from workbench.filters import _daf_kernels
 from workbench.filters.daf import DynamicAdaptiveFilter, daf, daf_reference

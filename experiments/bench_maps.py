@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from drivers.lms2xx.timing import beam_layout
-from experiments.bench import measure
+from experiments.benchtools import measure
 from workbench.geometry import Mount, ground_ranges
 from workbench.maps.config import MapConfig, TerrainConfig
 from workbench.maps.heightmap import HeightMap

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments.realdata import DEFAULT_DATA, NEAR_M
+from experiments.realdata_recordings import DEFAULT_DATA, NEAR_M
 from workbench.atomic import write_text_atomic
 from workbench.io.manifest import jsonable
 

@@ -12,7 +12,7 @@ import numpy as np
 from drivers.importers import (
     THREEDTK_MOUNT,
 )
-from experiments.realdata import (
+from experiments.realdata_recordings import (
     CEILING_CUT_M,
     EDGE_JUMP_M,
     depth_edges,

@@ -64,16 +64,7 @@ ALLOWED: set[tuple[str, str, str]] = {
 
 #: today's wrong arrows as (rule, file, imported module); delete an entry when its fix lands: the
 #: test fails on a violation not listed here AND on an entry that is no longer a violation
-KNOWN_VIOLATIONS: set[tuple[str, str, str]] = {
-    ("cycle", "experiments/bench.py", "experiments.bench_filters"),
-    ("cycle", "experiments/bench.py", "experiments.bench_maps"),
-    ("cycle", "experiments/bench_filters.py", "experiments.bench"),
-    ("cycle", "experiments/bench_maps.py", "experiments.bench"),
-    ("cycle", "experiments/realdata.py", "experiments.realdata_acceptance"),
-    ("cycle", "experiments/realdata.py", "experiments.realdata_pictures"),
-    ("cycle", "experiments/realdata_acceptance.py", "experiments.realdata"),
-    ("cycle", "experiments/realdata_pictures.py", "experiments.realdata"),
-}
+KNOWN_VIOLATIONS: set[tuple[str, str, str]] = set()
 
 
 def _under(name: str, prefixes: tuple[str, ...]) -> bool:

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments import bench
+from experiments import bench, benchtools
 
 from ..conftest import REPO
 
@@ -93,7 +93,7 @@ def test_only_filters_modules(bench_dir: Path) -> None:
 
 
 def test_survey_block_is_deterministic_and_labelled() -> None:
-    a, b = bench.survey_block(20, seed=3), bench.survey_block(20, seed=3)
+    a, b = benchtools.survey_block(20, seed=3), benchtools.survey_block(20, seed=3)
     np.testing.assert_array_equal(a.ranges, b.ranges)
     assert a.ranges.shape == (20, 361)
     assert set(np.unique(a.labels)) == {0, 2, 3}

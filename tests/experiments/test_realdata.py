@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.importers import load_3dtk_scan, save_3dtk_scan
-from experiments import realdata, realdata_pictures
+from drivers.importers import THREEDTK_MOUNT, load_3dtk_scan, save_3dtk_scan
+from experiments import realdata, realdata_pictures, realdata_recordings
 from workbench.scan import ScanBlock
 
 from ..conftest import SHARED_DATA
@@ -21,7 +21,7 @@ def test_depth_edges_known_answer() -> None:
     ranges = np.array(
         [[1.0, 1.0, 1.1, 3.0, 3.0, nan, 3.0, 1.0], [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]]
     )
-    edge = realdata.depth_edges(ranges, 0.3)
+    edge = realdata_recordings.depth_edges(ranges, 0.3)
     np.testing.assert_array_equal(edge, [[0, 0, 1, 1, 0, 0, 1, 1], [0, 0, 0, 0, 0, 0, 0, 0]])
 
 
@@ -42,7 +42,9 @@ def test_depth_edges_equal_a_slow_loop(jump: float) -> None:
     gen = np.random.default_rng(11)
     ranges = np.cumsum(gen.normal(0, 0.3, (12, 40)), axis=1) + 10
     ranges[gen.random(ranges.shape) < 0.1] = np.nan
-    np.testing.assert_array_equal(realdata.depth_edges(ranges, jump), _slow_edges(ranges, jump))
+    np.testing.assert_array_equal(
+        realdata_recordings.depth_edges(ranges, jump), _slow_edges(ranges, jump)
+    )
 
 
 def test_rejection_stats_known_answer() -> None:
@@ -99,11 +101,11 @@ def test_run_end_to_end_on_small_recordings(tmp_path: Path) -> None:
     from workbench import filters
 
     block = load_3dtk_scan(data / "3dtk-nodding-sick" / "scan000.3d")
-    keep = filters.get("daf").batch(block, None, mount=realdata.THREEDTK_MOUNT)
+    keep = filters.get("daf").batch(block, None, mount=THREEDTK_MOUNT)
     first = results[0]
     assert first["rejected"] == int((np.isfinite(block.ranges) & ~keep).sum())
-    np.testing.assert_array_equal(realdata.unpack_keep(first), keep)
-    assert first["edges"] == int(realdata.depth_edges(block.ranges).sum()) > 0
+    np.testing.assert_array_equal(realdata_recordings.unpack_keep(first), keep)
+    assert first["edges"] == int(realdata_recordings.depth_edges(block.ranges).sum()) > 0
     # the tables and pictures
     csv_lines = (out / "results.csv").read_text().splitlines()
     assert csv_lines[0].startswith("dataset,variant,scans,beams,valid,rejected")
@@ -145,7 +147,7 @@ def test_no_recordings_is_an_error(tmp_path: Path) -> None:
     not (SHARED_DATA / "real" / "3dtk-nodding-sick").is_dir(), reason="shared data absent"
 )
 def test_daf_rejections_concentrate_at_depth_edges_on_the_3dtk_scan() -> None:
-    desc = realdata.datasets(SHARED_DATA / "real", quick=True)[0]
+    desc = realdata_recordings.datasets(SHARED_DATA / "real", quick=True)[0]
     assert desc["dataset"] == "3dtk/scan000"
     res = realdata.run_cell({**desc, "variant": "daf", "chain": [{"method": "daf"}]})
     assert res["valid"] == 81360 - 1481  # every LMS special code is NaN, nothing else
@@ -165,7 +167,7 @@ def test_3d_views_render_the_scan_by_height_and_by_decision(tmp_path: Path, monk
         return Path(path)
 
     monkeypatch.setattr(renders, "render_cloud", fake_render)
-    desc = realdata.datasets(data)[0]
+    desc = realdata_recordings.datasets(data)[0]
     results = [
         realdata.run_cell({**desc, "variant": v, "chain": c})
         for v, c in (
