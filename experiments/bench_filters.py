@@ -28,7 +28,7 @@ REPO = HERE.parent
 
 __all__ = ["bench", "main"]
 
-#: the baselines as compared in experiments/filters_paper.py (speckle over the full range)
+#: the baselines as compared in experiments/filter_scores.py (speckle over the full range)
 BASELINE_PARAMS: dict[str, dict[str, Any]] = {
     "cas": {},
     "median": {},

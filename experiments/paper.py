@@ -2,12 +2,12 @@
 table "quantity | paper | ours | how measured", and the figures (Fig. 4, 5, 6 and eq. 4).
 
 Eq. (10)'s worked example and eq. (4)'s 2.2 cm bound are computed with the library's own
-functions; Fig. 4 and 5 on the filter study's labelled scenes (`experiments/filters_paper.py`);
+functions; Fig. 4 and 5 on the filter study's labelled scenes (`experiments/filter_scores.py`);
 Fig. 6 by driving the simulator's yard at −45° at 0.20 and 0.35 m/s through the DAF and the map
 pipeline (eq. 7, 11–13) and scoring the map against the scene's ground truth; the 0.9 % garbling
 through the driver's parser (`experiments/bench_driver.py`); the 732-byte telegram with the
 driver's encoder. The rows: `experiments.paper_rows`; the filter figures:
-`experiments.paper_filters`; Fig. 6: `experiments.paper_fig6`.
+`experiments.paper_fig4_fig5`; Fig. 6: `experiments.paper_fig6`.
 
     python -m experiments.paper [--quick] [--out runs/paper] [--seed 0 | --seeds 0-9]   (make paper)
 
@@ -34,9 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from experiments.filters_paper import GAPS
+from experiments.filter_scores import GAPS
+from experiments.paper_fig4_fig5 import MAIN_GAP, dynamic_row, fig4_rows, fig5_rows
 from experiments.paper_fig6 import FIG6_SPEEDS, fig6_rows, paper_gradient_row
-from experiments.paper_filters import MAIN_GAP, dynamic_row, fig4_rows, fig5_rows
 from experiments.paper_rows import N_SEEDS, QUICK_SEEDS, Row
 from experiments.seeds import parse_seeds, seed_list
 from workbench.app.config import load_robot

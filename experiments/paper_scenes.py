@@ -1,4 +1,4 @@
-"""The labelled scenes of the paper's filter study (`experiments.filters_paper`), ray cast and
+"""The labelled scenes of the paper's filter study (`experiments.filter_scores`), ray cast and
 measured by the simulator: boxes, a walking cylinder, the LMS291 beam model with mixed pixels at
 depth edges, and the three scenes of Fig. 4, Fig. 5 and the dynamic pedestrian."""
 
@@ -110,7 +110,7 @@ class Scene:
                 "ground": {"kind": "plane", "extent": extent},
                 "objects": [o.spec() for o in self.objects],
             },
-            source="experiments/filters_paper.py",
+            source="experiments/filter_scores.py",
         )
 
     def cast(
@@ -225,7 +225,7 @@ def _template(n_scans: int, *, pan=0.0, tilt=0.0, pose=None, period: float = PER
         tilt=np.broadcast_to(np.asarray(tilt, float), (n_scans,)).copy(),
         beam_time=layout.beam_time,
         pose=pose,
-        meta={"sensor": "synthetic LMS291 (experiments/filters_paper.py)"},
+        meta={"sensor": "synthetic LMS291 (experiments/filter_scores.py)"},
     )
 
 

@@ -4,7 +4,7 @@ One job per module:
 
 - the telegrams, pure (`protocol` re-exports them all): `telegram` the codes, CRC and framing;
   `commands` the requests; `replies` the replies; `measurement` the B0 values; `parser` the
-  incremental parser; `_switch` the compiled kernels (`_kernels`) or numpy;
+  incremental parser; `_kernels` their compiled hot path (``WORKBENCH_LMS2XX_KERNELS=0``: numpy);
 - `assembler` B0 telegrams → one-scan `ScanBlock`s (shared by the client and the replay of a
   recording); `timing.beam_layout` when each beam is measured (75 Hz mirror, 0.5° interlace);
 - the client: `transport` the pyserial port and its timeouts; `client.LMS2xx` over any pyserial

@@ -16,8 +16,9 @@ kernel            its reference (`drivers.lms2xx.protocol`)
 The loop is the reference loop itself, branch-free; the frame walk is only a guess at where
 the frames are (`TelegramParser._scan` decides, and computes any other CRC itself). Compiled
 on first use and cached on disk (``cache=True``). ``WORKBENCH_LMS2XX_KERNELS=0`` makes the
-parser use the numpy `crc16_frames`, and — when set before the first reply parser of the
-process loads the kernels (`_switch._warm_kernels`) — the decoder its tables.
+parser use the numpy `crc16_frames`, the decoder its tables and the screen its numpy reference:
+each call reads the switch (`workbench.switches`). A reply parser loads the kernels when it is
+made (`warm`), so that a compile never falls inside a transaction's timeout.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from numba import njit
 
 from workbench import switches
 
-__all__ = ["ENV", "decode_words", "enabled", "frame_crcs", "screen_values"]
+__all__ = ["ENV", "decode_words", "enabled", "frame_crcs", "screen_values", "warm"]
 
 #: the environment variable; 0, false, no or off select the numpy path
 ENV = switches.LMS2XX
@@ -179,3 +180,10 @@ def screen_values(
             out[i] = False
         return False
     return True
+
+
+def warm() -> None:
+    """Load the parser's kernels from numba's cache (or compile them) now: a reply parser calls
+    it when it is made, not when the first stream arrives."""
+    frame_crcs(np.zeros(8, np.uint8), 0x02, 812)
+    decode_words(np.zeros(4, np.uint8), 1, 0x1FFF, 100.0)

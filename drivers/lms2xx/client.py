@@ -17,12 +17,12 @@ from collections.abc import Callable, Sequence
 
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.assembler import ClientCounters, ScanAssembler, scan_block
+from drivers.lms2xx.errors import SettingError
 from drivers.lms2xx.probe import PROBE_ORDER, Probing
 from drivers.lms2xx.settings import DeviceInfo, Settings
 from drivers.lms2xx.stream import Streaming
 from drivers.lms2xx.transactions import Transactions
 from drivers.lms2xx.transport import SerialTransport
-from workbench.errors import InputError
 
 __all__ = ["PROBE_ORDER", "ClientCounters", "DeviceInfo", "LMS2xx", "ScanAssembler", "scan_block"]
 
@@ -47,7 +47,9 @@ class LMS2xx(Streaming, Probing, Settings, Transactions):
         Make sure the B0 telegrams carry the scan and telegram indices (config C bit 1; one
         EEPROM write the first time); None leaves the configuration alone.
     timeout : float
-        Seconds to wait for the answer to a query (ACK and reply); retried `retries` times.
+        Seconds to wait for the answer to a query (ACK and reply).
+    retries : int
+        Tries of a query (>= 1; a smaller value raises `SettingError`).
     mode_timeout, config_timeout : float
         For mode, baud and variant changes (3 s) and configuration writes (15 s); never retried
         blindly: after a timeout the client queries the state to learn whether it took effect.
@@ -89,13 +91,16 @@ class LMS2xx(Streaming, Probing, Settings, Transactions):
             url = url[len("lms://") :]
         if baud is not None and baud not in P.BAUD_CODES:
             msg = f"baud must be one of 9600, 19200, 38400, 500000, got {baud!r}"
-            raise InputError(msg)
+            raise SettingError(msg)
         if units not in (None, "cm", "mm"):
             msg = f"units must be 'cm' or 'mm', got {units!r}"
-            raise InputError(msg)
+            raise SettingError(msg)
         if (fov_deg is None) != (res_deg is None):
             msg = f"give both fov_deg and res_deg, got fov_deg={fov_deg!r} res_deg={res_deg!r}"
-            raise InputError(msg)
+            raise SettingError(msg)
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 1:
+            msg = f"retries must be an integer >= 1 (the tries of a query), got {retries!r}"
+            raise SettingError(msg)
         if fov_deg is not None:
             P.request_variant(fov_deg, res_deg)  # validates
         self.url = url
@@ -107,7 +112,7 @@ class LMS2xx(Streaming, Probing, Settings, Transactions):
         self.timeout = timeout
         self.mode_timeout = mode_timeout
         self.config_timeout = config_timeout
-        self.retries = max(1, retries)
+        self.retries = retries
         self.reconnect = reconnect
         self.reconnect_timeout = reconnect_timeout
         self.scan_index_origin = scan_index_origin

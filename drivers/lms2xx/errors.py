@@ -2,12 +2,13 @@
 and what to check (baud, cable, RS-422 adapter).
 
 `DriverError` derives from `OSError` (a device I/O failure), so the CLI reports it without a
-traceback; `DriverTimeout` is also a `TimeoutError`.
+traceback; `DriverTimeout` is also a `TimeoutError`. `SettingError`: a setting refused before
+anything is sent.
 """
 
 from __future__ import annotations
 
-from workbench.errors import WorkbenchError
+from workbench.errors import InputError, WorkbenchError
 
 __all__ = [
     "ChecksumError",
@@ -16,7 +17,14 @@ __all__ = [
     "DriverTimeout",
     "ProtocolError",
     "RefusedError",
+    "SettingError",
 ]
+
+
+class SettingError(InputError):
+    """A client setting the driver refuses (baud, units, variant, retries), before any byte is
+    sent; the message names the setting and the value. A `WorkbenchError` (and a ValueError),
+    not a `DriverError`: nothing went wrong on the line."""
 
 
 class DriverError(WorkbenchError, OSError):

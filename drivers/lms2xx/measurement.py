@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.lms2xx import _switch
 from drivers.lms2xx.errors import ProtocolError
 from drivers.lms2xx.telegram import STATUS_OK, Reply, Telegram, reply
+from workbench import switches
 from workbench.errors import InputError
 
 __all__ = [
@@ -158,8 +158,10 @@ def decode_measurement(tel: Telegram, *, measuring_mode: int = 0) -> Measurement
         raise ProtocolError(msg)
     units = _UNITS_BY_BITS[unit_bits]
     mask = distance_mask(measuring_mode)
-    if _switch._WARM:  # the compiled decoder (`_kernels.decode_words`), else the tables
-        ranges, values, codes, flags = _switch._kernels_mod().decode_words(
+    if switches.enabled(switches.LMS2XX):  # the compiled decoder, else the tables
+        from drivers.lms2xx import _kernels
+
+        ranges, values, codes, flags = _kernels.decode_words(
             np.frombuffer(data, np.uint8), n, mask, _SCALE[units]
         )
     else:

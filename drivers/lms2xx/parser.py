@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.lms2xx._switch import _kernels_on, _warm_kernels
 from drivers.lms2xx.telegram import (
     ACK,
     MAX_LEN,
@@ -21,6 +20,7 @@ from drivers.lms2xx.telegram import (
     crc16,
     crc16_frames,
 )
+from workbench import switches
 
 __all__ = ["ParserCounters", "TelegramParser"]
 
@@ -76,8 +76,10 @@ class TelegramParser:
         self.counters = ParserCounters()
         self._buf = bytearray()
         self._synced = True
-        if replies is not False:
-            _warm_kernels()  # not in the middle of a transaction's timeout
+        if replies is not False and switches.enabled(switches.LMS2XX):
+            from drivers.lms2xx import _kernels
+
+            _kernels.warm()  # not in the middle of a transaction's timeout
 
     @property
     def buffered(self) -> int:
@@ -153,7 +155,7 @@ class TelegramParser:
         `crc16_frames` — as {start: crc}. Only a guess at where frames are: `_scan` decides,
         and computes any other CRC itself."""
         buf = self._buf
-        if _kernels_on():
+        if switches.enabled(switches.LMS2XX):
             from drivers.lms2xx import _kernels
 
             starts, crcs = _kernels.frame_crcs(np.frombuffer(buf, np.uint8), STX, MAX_LEN)

@@ -14,7 +14,8 @@ One job per module (reference `lms2xx-protocol.md` §1–3):
                 `encode_measurement` back to words and telegrams
 `parser`        `TelegramParser`: bytes in any chunking → telegrams and ACK/NAK events,
                 resynchronising after garbage
-`_switch`       the compiled kernels (`_kernels`) or their numpy references
+`_kernels`      the compiled CRC, decoder and screen (numba); ``WORKBENCH_LMS2XX_KERNELS=0``
+                selects their numpy references, read on every call (`workbench.switches`)
 ==============  ===============================================================================
 
 Examples
@@ -26,10 +27,6 @@ Examples
 
 from __future__ import annotations
 
-from drivers.lms2xx._switch import _WARM as _WARM
-from drivers.lms2xx._switch import _kernels_mod as _kernels_mod
-from drivers.lms2xx._switch import _kernels_on as _kernels_on
-from drivers.lms2xx._switch import _warm_kernels as _warm_kernels
 from drivers.lms2xx.commands import (
     request_baud,
     request_continuous,

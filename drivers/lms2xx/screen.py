@@ -37,8 +37,8 @@ from collections import deque
 
 import numpy as np
 
-from drivers.lms2xx import _switch
 from drivers.lms2xx import protocol as P
+from workbench import switches
 
 __all__ = ["PlausibilityScreen", "documented_codes", "flip_masks"]
 
@@ -215,15 +215,17 @@ class PlausibilityScreen:
 
     def _values(self, values: np.ndarray, units: str) -> np.ndarray:
         """(n,) bool: the readings a bit flip away from their surface (`_values_reference`;
-        the compiled `_kernels.screen_values` once the LMS kernels are loaded)."""
-        if not _switch._WARM:
+        the compiled `_kernels.screen_values` unless ``WORKBENCH_LMS2XX_KERNELS=0``)."""
+        if not switches.enabled(switches.LMS2XX):
             return self._values_reference(values, units)
+        from drivers.lms2xx import _kernels
+
         mask = P.distance_mask(self.measuring_mode)
         scale = _SCALE[units]
         prev = self._prev_values
         prev = prev.astype(np.int64) if prev is not None else np.empty(0, np.int64)
         out = np.zeros(values.size, np.bool_)
-        _switch._kernels_mod().screen_values(
+        _kernels.screen_values(
             values.astype(np.int64),
             prev,
             mask - 8,

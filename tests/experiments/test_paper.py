@@ -86,7 +86,7 @@ def test_markdown_escapes_pipes_and_has_one_line_per_row() -> None:
 
 
 def test_filter_rows_report_mean_and_sd_over_the_seeds(monkeypatch: pytest.MonkeyPatch) -> None:
-    from experiments import filters_paper
+    from experiments import filter_scores
 
     # a known answer per (seed, gap): mixed removed 0.97 / 0.99 at the 3 m gap, lower when shallow
     def fake(seed, *, quick, gap, baselines):
@@ -100,7 +100,7 @@ def test_filter_rows_report_mean_and_sd_over_the_seeds(monkeypatch: pytest.Monke
         }
         return {"figures": figures, "scans": 40}
 
-    monkeypatch.setattr(filters_paper, "fig4_static_mixed", fake)
+    monkeypatch.setattr(filter_scores, "fig4_static_mixed", fake)
     rows = {r.key: r for r in paper.fig4_rows([3, 4], quick=True)}
     main = rows["fig4_mixed_removed"]
     assert main.value == pytest.approx(0.98) and main.n == 2

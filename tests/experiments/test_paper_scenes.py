@@ -1,4 +1,4 @@
-"""The synthetic scenes of experiments/filters_paper.py: ray-caster known answers, and the
+"""The synthetic scenes of experiments/filter_scores.py: ray-caster known answers, and the
 paper's Fig. 4 claim on the seeded static scene."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from experiments.filters_paper import Box, Scene, Walker, fig4_static_mixed, static_scene
+from experiments.filter_scores import Box, Scene, Walker, fig4_static_mixed, static_scene
 from workbench.filters.daf import daf
 from workbench.scan import Label
 
@@ -44,7 +44,7 @@ def test_static_scene_has_mixed_pixels_along_2_degrees_only() -> None:
 
 def test_fig4_daf_removes_about_98_percent_of_the_mixed_pixels() -> None:
     # PAPER §4, Fig. 4: static, δ = 1 cm, "removes 98 %"; the seeded scene of
-    # experiments/filters_paper.py. With the paper's tie rule (Δρ_min = δ is kept) this seed
+    # experiments/filter_scores.py. With the paper's tie rule (Δρ_min = δ is kept) this seed
     # gives 97.4 % (98.5 % with the float rule that also drops exact 1 cm differences).
     block, _, _ = static_scene(0, n_scans=400)
     keep = daf(block.ranges, sigma=0.01)

@@ -12,11 +12,12 @@ import pytest
 
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.client import ClientCounters, LMS2xx, ScanAssembler
-from drivers.lms2xx.errors import DriverError, DriverTimeout, RefusedError
+from drivers.lms2xx.errors import DriverError, DriverTimeout, RefusedError, SettingError
 from drivers.lms2xx.timing import beam_layout
 from drivers.lms2xx.virtual import LogRangeSource, RoomSource, VirtualLMS291
 from drivers.url import open_source
 from tests.conftest import make_block
+from workbench.errors import WorkbenchError
 from workbench.scan import ScanBlock
 
 LAYOUT = beam_layout(180, 0.5)
@@ -209,6 +210,18 @@ def test_open_errors_name_the_port(tmp_path: Path) -> None:
         LMS2xx("loop://", baud=115200)
     with pytest.raises(DriverError, match=r"not connected"):
         next(LMS2xx("loop://").stream(1))
+
+
+@pytest.mark.parametrize("retries", [0, -2, 1.5, True])
+def test_retries_below_one_are_refused_not_clamped(retries: object) -> None:
+    """A query is tried at least once: 0 tries is a mistake to report, not to correct."""
+    with pytest.raises(
+        SettingError,
+        match=rf"retries must be an integer >= 1 \(the tries of a query\), got {retries!r}",
+    ) as err:
+        LMS2xx("loop://", retries=retries)
+    assert isinstance(err.value, WorkbenchError) and not isinstance(err.value, DriverError)
+    assert LMS2xx("loop://", retries=1).retries == 1
 
 
 def test_reset_reboots_to_9600_and_the_client_follows(device: VirtualLMS291) -> None:

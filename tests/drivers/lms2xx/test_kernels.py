@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.lms2xx import _kernels, _switch
+from drivers.lms2xx import _kernels
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.device import DEFAULT_CONFIG, LMS291Device
 from drivers.lms2xx.feeds import RoomSource
@@ -90,10 +90,8 @@ def test_decoding_is_the_arithmetic(
 ) -> None:
     """Every 16-bit word (in telegrams of 400 values) decodes as the masked value / scale,
     through the compiled decoder and through the tables."""
-    P.TelegramParser()  # loads the kernels
-    assert P._WARM
-    if not compiled:
-        monkeypatch.setattr(_switch, "_WARM", [])  # the flag `decode_measurement` reads
+    # the switch `decode_measurement` reads on every call
+    monkeypatch.setenv(_kernels.ENV, "1" if compiled else "0")
     mask = P.distance_mask(mode)
     scale = {"cm": 100.0, "mm": 1000.0}[units]
     for words in np.array_split(np.arange(0x10000, dtype=np.uint16), 164):
@@ -123,3 +121,24 @@ def test_decoding_is_the_arithmetic(
 def m_data(words: np.ndarray, units: str) -> bytes:
     """The data bytes (count word and values) of a B0 telegram of `words`."""
     return P.parse_frame(P.encode_measurement(words, units=units)).data
+
+
+def test_the_decoder_is_chosen_per_call_by_the_switch(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No hidden state: after a reply parser loaded the kernels, ``WORKBENCH_LMS2XX_KERNELS=0``
+    still selects the tables on the next call, and ``=1`` the compiled decoder."""
+    from drivers.lms2xx import measurement
+
+    P.TelegramParser()  # loads the kernels
+    tel = P.parse_frame(P.encode_measurement(np.arange(1, 362, dtype=np.uint16), units="cm"))
+    want = P.decode_measurement(tel).ranges
+
+    def refused(*args, **kwargs):
+        raise AssertionError("the other decoder ran")
+
+    monkeypatch.setenv(_kernels.ENV, "0")
+    monkeypatch.setattr(_kernels, "decode_words", refused)
+    np.testing.assert_array_equal(P.decode_measurement(tel).ranges, want)
+    monkeypatch.undo()
+    monkeypatch.setenv(_kernels.ENV, "1")
+    monkeypatch.setattr(measurement, "decode_words", refused)
+    np.testing.assert_array_equal(P.decode_measurement(tel).ranges, want)

@@ -193,13 +193,16 @@ def test_no_false_rejection_on_clean_simulator_data_and_what_the_fuzz_finds() ->
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_the_compiled_screen_finds_the_suspects_the_reference_finds(seed: int) -> None:
+def test_the_compiled_screen_finds_the_suspects_the_reference_finds(
+    seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """`_kernels.screen_values` against `_values_reference` (numpy) on surfaces with noise,
     flipped bits (single and CRC-pair), codes, depth edges, random scans, a previous scan
     present, absent or of another length, scans of 0–3 beams and every tolerance setting: the
     same suspects, beam for beam, through `_values` with the kernels loaded and without."""
-    from drivers.lms2xx import _switch
+    from workbench import switches
 
+    monkeypatch.setenv(switches.LMS2XX, "1")  # `_values` takes the compiled screen
     gen = np.random.default_rng(seed)
     mask = P.distance_mask(0)
     masks = screen_flip_masks(mask.bit_length())
@@ -232,11 +235,7 @@ def test_the_compiled_screen_finds_the_suspects_the_reference_finds(seed: int) -
             screen._prev_values = np.zeros(max(n - 1, 0), np.uint16)
         units = "cm" if trial % 2 or kind == 5 else "mm"
         want = screen._values_reference(values, units)
-        try:
-            _switch._WARM.append(True)
-            got = screen._values(values, units)
-        finally:
-            _switch._WARM.pop()
+        got = screen._values(values, units)
         np.testing.assert_array_equal(got, want, err_msg=f"trial {trial}")
         found += int(want.sum())
     assert found > 0  # the flip stage was reached and agreed, not only the quick exits

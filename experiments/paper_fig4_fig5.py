@@ -1,6 +1,6 @@
 """The paper's filter figures in `experiments.paper`: Fig. 4 (mixed pixels, static), Fig. 5
 (impulses, the turret panning) and the dynamic scene (a pedestrian), over seeds, on the labelled
-scenes of `experiments.filters_paper`."""
+scenes of `experiments.filter_scores`."""
 
 from __future__ import annotations
 
@@ -10,21 +10,21 @@ from typing import Any
 
 import numpy as np
 
-from experiments.filters_paper import GAPS
+from experiments.filter_scores import GAPS
 from experiments.paper_rows import Row, _seed_text, _seeds, _stat_row, _verdict
 from experiments.seeds import Stat
 
 __all__ = ["MAIN_GAP", "dynamic_row", "fig4_rows", "fig5_rows"]
 
 
-#: Fig. 4's main rows: the background 3 m behind the edge (the scene of filters_paper)
+#: Fig. 4's main rows: the background 3 m behind the edge (the scene of filter_scores)
 MAIN_GAP = 3.0
 
 
 def fig4_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None = None) -> list[Row]:
     """Fig. 4: static scene, mixed pixels along λ = 2°, the DAF with δ = 1 cm, over `seeds`; the
     main rows with the background 3 m behind the edge, one row per depth gap of `GAPS`."""
-    from experiments import filters_paper as fp
+    from experiments import filter_scores as fp
 
     seeds = _seeds(seeds)
     by_gap: dict[float, list[dict[str, Any]]] = {}
@@ -39,7 +39,7 @@ def fig4_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
     stat["lambda"] = Stat.of(f["lambda_2deg_removed"] for f in main_figs)
     n_mixed = Stat.of(f["n_mixed"] for f in main_figs)
     how = (
-        f"`experiments/filters_paper.py` Fig. 4 scene: scanner level and still, a box edge in the "
+        f"`experiments/filter_scores.py` Fig. 4 scene: scanner level and still, a box edge in the "
         f"λ = 2° direction 3 m ahead, the back wall {MAIN_GAP:g} m behind it, σ = 1 cm, {scans} "
         f"scans, {_seed_text(seeds)}; labels from the beam model's footprint"
     )
@@ -102,7 +102,7 @@ def fig4_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
 
 def fig5_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None = None) -> list[Row]:
     """Fig. 5: the turret panning at 16°/s, the DAF with δ = 3 cm, over `seeds`."""
-    from experiments import filters_paper as fp
+    from experiments import filter_scores as fp
 
     seeds = _seeds(seeds)
     figs, scans = [], 0
@@ -114,7 +114,7 @@ def fig5_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
     lost = Stat.of(f["valid_lost"] for f in figs)
     inner = Stat.of(f["valid_lost_within_60deg"] for f in figs)
     how = (
-        f"`experiments/filters_paper.py` Fig. 5 scene: turret panning at 16°/s at tilt −30° over "
+        f"`experiments/filter_scores.py` Fig. 5 scene: turret panning at 16°/s at tilt −30° over "
         f"boxes of 5–40 cm and a wall, {scans} scans, {_seed_text(seeds)}"
     )
     rows = [
@@ -167,7 +167,7 @@ def fig5_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
 
 def dynamic_row(seeds: int | Sequence[int], *, quick: bool) -> Row:
     """The dynamic scene: the velocity term of eq. (10) keeps a walking pedestrian (over seeds)."""
-    from experiments import filters_paper as fp
+    from experiments import filter_scores as fp
 
     seeds = _seeds(seeds)
     figs, scans = [], 0
@@ -185,7 +185,7 @@ def dynamic_row(seeds: int | Sequence[int], *, quick: bool) -> Row:
         f"{st['pedestrian_lost_with_velocity'].pct(2)} (σ = 1 cm); "
         f"{st['pedestrian_lost_sigma3_without'].pct()} → "
         f"{st['pedestrian_lost_sigma3_worked_example'].pct(2)} (σ = 3 cm, δ = 8 cm)",
-        f"`experiments/filters_paper.py` dynamic scene: pedestrian at 1 m/s, robot at 0.25 m/s, "
+        f"`experiments/filter_scores.py` dynamic scene: pedestrian at 1 m/s, robot at 0.25 m/s, "
         f"{scans} scans, {_seed_text(seeds)}; valid readings on the pedestrian removed",
         st["pedestrian_lost_with_velocity"].mean,
         {

@@ -1,4 +1,4 @@
-"""The paper's filter results (PAPER §4) reproduced on synthetic, labelled range images.
+"""Every filter scored on labelled synthetic range images: the paper's filter results (PAPER §4).
 
 Three seeded scenes (ground plane, boxes, a walking cylinder) measured by the project's
 simulator: its ray caster (`drivers.sim.raycast`, Open3D, pedestrians at each ray's own time)
@@ -17,7 +17,7 @@ depth edge gives a mixed pixel, "a random value between" the near and the far su
 Every filter of the registry is scored on the same data (`workbench.metrics`). If the project's
 simulator (`drivers/sim`) provides a source, `simulated_variant()` scores the DAF on it too.
 
-    python -m experiments.filters_paper [--quick] [--seed N | --seeds 0-9] [--json out.json]
+    python -m experiments.filter_scores [--quick] [--seed N | --seeds 0-9] [--json out.json]
 
 Fig. 4 also runs with the background 0.5, 1 and 3 m behind the edge (`GAPS`; `--seeds` runs
 every gap): the mixed pixels of a shallow edge lie close to both surfaces, so more of them have a
