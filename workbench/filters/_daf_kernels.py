@@ -176,13 +176,18 @@ def _decide_row(dmin, motion: float, bounds, inner, metres, out) -> None:
     for b in range(1, nb):
         lo = min(lo, bounds[b])
         hi = max(hi, bounds[b])
+    # a branch-free pass on the smallest bound (as fast as one σ), then the band lookup only
+    # where a row has readings between the smallest and the largest bound
+    unsure = False
     for j in range(m):
         e = dmin[j] - motion
-        if e <= lo:
-            out[j] = True
-        elif not e <= hi:  # NaN too
-            out[j] = False
-        else:
+        out[j] = e <= lo  # NaN: False
+        unsure |= (e > lo) & (e <= hi)
+    if not unsure:
+        return
+    for j in range(m):
+        e = dmin[j] - motion
+        if e > lo and e <= hi:
             r = metres[j]
             band = 0
             while band < nb - 1 and inner[band] <= r:
