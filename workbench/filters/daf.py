@@ -295,7 +295,8 @@ def _keep(image: np.ndarray, metres: np.ndarray, motion: Any, u: int, rule: Any)
         return np.ascontiguousarray(a, dtype=np.float64)
 
     image = contiguous(image)
-    metres = image if metres is image or rule.inner.size == 0 else contiguous(metres)
+    # the metres are read for the σ band lookup only (one band: the image stands in, no copy)
+    metres = contiguous(metres) if rule.inner.size and metres is not image else image
     # one motion per scan, or one for all (the kernel reads motion[0] then)
     rows = np.asarray(motion, dtype=np.float64).reshape(-1)
     if rows.size not in (1, image.shape[0]):
