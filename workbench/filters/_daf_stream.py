@@ -25,13 +25,16 @@ from typing import Any
 
 import numpy as np
 
-from workbench.filters.exact import UNITS_PER_METRE
+from workbench.filters.exact import SCALES, UNITS_PER_METRE, RangeScale
 from workbench.scan import ScanBlock
 
 __all__ = ["KernelWindow", "ReferenceWindow"]
 
-#: a units name -> its scale index in `exact.SCALES` (0: metres)
-_SCALE_OF = {name: i + 1 for i, name in enumerate(UNITS_PER_METRE)}
+#: a units name -> the index of its scale in `exact.SCALES` (the kernels' scale index; 0: metres)
+_SCALE_OF = {
+    name: SCALES.index(RangeScale(per_metre=per, quantised=True))
+    for name, per in UNITS_PER_METRE.items()
+}
 
 
 def _units(block: ScanBlock) -> str | None:
