@@ -272,7 +272,7 @@ def measure_interleaved(
 
 def compile_seconds() -> tuple[float, float]:
     """(cold, cached) seconds of the `compile_all` of the maps' kernels, offline and live, and of
-    the streaming DAF's (`maps._kernels`, `maps._live_kernels`, `filters._stream_kernels`) in
+    the streaming DAF's (`maps._kernels.compile_all`, `filters._stream_kernels`) in
     fresh processes: first with an empty numba cache directory (compiling), then with the cache
     it wrote (loading)."""
     import os
@@ -280,9 +280,9 @@ def compile_seconds() -> tuple[float, float]:
     import tempfile
 
     code = (
-        "from workbench.maps import _kernels as k, _live_kernels as lk; "
+        "from workbench.maps import _kernels as k; "
         "from workbench.filters import _stream_kernels as sk; "
-        "print(k.compile_all() + lk.compile_all() + sk.compile_all())"
+        "print(k.compile_all() + sk.compile_all())"
     )
     out = []
     with tempfile.TemporaryDirectory() as cache:

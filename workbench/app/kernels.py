@@ -25,8 +25,8 @@ def prepare(*, maps: bool = True, filters: bool = True) -> float | None:
         seconds += filter_kernels.compile_all() + filter_kernels.compile_stream()
         any_on = True
     if maps and switches.enabled(switches.MAPS):
-        from workbench.maps import _kernels, _live_kernels
+        from workbench.maps import _kernels
 
-        seconds += _kernels.compile_all() + _live_kernels.compile_all()
+        seconds += _kernels.compile_all()
         any_on = True
     return seconds if any_on else None

@@ -56,8 +56,9 @@ def analyse(
     region holds the values the whole map has at its cells (every layer looks beyond its box
     into the map). A map that fits in one box is one region: `height_map.bounds()`.
     `kernels` : compute the smoothed and gradient layers with the compiled
-    `_kernels.dense_terrain` (one pass, each smoothing only where it is read; the same numbers)
-    or with scipy.ndimage (the reference); None: the kernels unless ``WORKBENCH_MAPS_KERNELS=0``.
+    `_kernels.dense.dense_terrain` (one pass, each smoothing only where it is read; the same
+    numbers) or with scipy.ndimage (False: the numpy oracle); None: the kernels unless
+    ``WORKBENCH_MAPS_KERNELS=0``.
     """
     _check_mode(mode)
     kwargs = {
@@ -83,10 +84,10 @@ def analyse(
     if bounds is None:
         extents = None
         if kernels:
-            from workbench.maps import _kernels
+            from workbench.maps._kernels import dense
 
             grid = height_map.grid
-            extents = _kernels.tile_extents(grid.data["hits"], *grid.directory(), grid.bits)
+            extents = dense.tile_extents(grid.data["hits"], *grid.directory(), grid.bits)
         regions = height_map.regions(extents=extents) or [(0, 0, 0, 0)]
         parts = [analyse(height_map, b, **kwargs) for b in regions]  # type: ignore[arg-type]
         first_id = 0
@@ -172,7 +173,7 @@ def _dense_layers(
     """height, height_smoothed, hits, last_hit, unknown, gradient (and the memory) over `bounds`
     with the compiled `dense_terrain` and `dense_field`, read straight from the tiles (what
     `to_layers`, the reference lines of `analyse` and `ObstacleMemory.values` give)."""
-    from workbench.maps import _kernels
+    from workbench.maps._kernels import dense
 
     m0, m1, n0, n1 = bounds
     if m1 < m0 or n1 < n0:
@@ -198,20 +199,23 @@ def _dense_layers(
     }
     weights = gaussian_kernel(radius, k)
     total = weights.sum()
-    _kernels.dense_terrain(
-        grid.data["height"], grid.data["hits"], keys, slots, grid.bits, m0, n0, min_hits,
-        radius, pad, np.ascontiguousarray(weights.ravel()), min_weight * total, total,
-        1 if mode == "paper" else 0, height_map.quantum, min_hits > 1 and mode != "paper",
+    params = dense.DenseParams(
+        int(min_hits), int(radius), int(pad), np.ascontiguousarray(weights.ravel(), np.float64),
+        float(min_weight * total), float(total), 1 if mode == "paper" else 0,
+        float(height_map.quantum), bool(min_hits > 1 and mode != "paper"),
+    )  # fmt: skip
+    dense.dense_terrain(
+        grid.data["height"], grid.data["hits"], keys, slots, grid.bits, m0, n0, params,
         layers["height"], layers["hits"], layers["unknown"], layers["height_smoothed"],
         layers["gradient"],
     )  # fmt: skip
-    _kernels.dense_field(grid.data["last_hit"], np.nan, keys, slots, grid.bits, m0, n0,
+    dense.dense_field(grid.data["last_hit"], np.nan, keys, slots, grid.bits, m0, n0,
                          layers["last_hit"])  # fmt: skip
     if memory is not None:
         mem = memory.grid
         layers["memory"] = np.empty(shape, np.int8)
         mem_keys, mem_slots = mem.directory()
-        _kernels.dense_field(mem.data["memory"], eq13.UNKNOWN, mem_keys, mem_slots, mem.bits,
+        dense.dense_field(mem.data["memory"], eq13.UNKNOWN, mem_keys, mem_slots, mem.bits,
                              m0, n0, layers["memory"])  # fmt: skip
     return layers
 

@@ -373,7 +373,7 @@ class HeightMap:
         `kwargs` its limits): one region, `bounds()`, for any map that fits in one box; several
         for patches far apart or a long diagonal drive. Largest first (most hit tiles; ties in
         tile order). `extents`: `tile_extents()` when the caller has it (the compiled
-        `_kernels.tile_extents`)."""
+        `_kernels.dense.tile_extents`)."""
         ext = self.tile_extents() if extents is None else extents
         if ext.shape[0] == 0:
             return []

@@ -213,9 +213,10 @@ class MapPipeline:
         `workbench.filters.build_chain`, a chain object with push/flush, or None: the default
         chain of `workbench map` and `drive` (`workbench.filters.chainfiles.default_motion_chain`, the DAF
         in motion); ``"none"`` maps every reading.
-    kernels : map with the compiled kernels (`workbench.maps.stream`, `maps._kernels`) or the
-        numpy reference path; None (default): the kernels unless ``WORKBENCH_MAPS_KERNELS=0``.
-        Both give the same obstacle cells and memory (heights within 1e-12 m; oracle tests).
+    kernels : None (default) or True: the compiled path (`workbench.maps.compiled` on
+        `maps._kernels`), the map engine, unless ``WORKBENCH_MAPS_KERNELS=0``; False: the numpy
+        oracle the kernels are tested against (slower; the same obstacle cells and memory,
+        heights within 1e-12 m). Both apply every option (`grid.window`, `grid.range_max` …).
 
     The pipeline honours the chain's delay (the DAF holds one scan) and adds none of its own
     when the chain already holds a scan; with ``none`` it holds one scan to deskew the newest
@@ -233,8 +234,8 @@ class MapPipeline:
         self.mount = as_mount(mount)
         self.config = config or MapConfig()
         self.chain = _chain(filters, self.mount)
-        if kernels is None:  # a --window is applied by the reference path only
-            kernels = _kernels_enabled() and not self.config.grid.window
+        if kernels is None:
+            kernels = _kernels_enabled()
         self.kernels = bool(kernels)
         self.height_map = _height_map(self.config, store_surface=not self.kernels)
         t = self.config.terrain
@@ -271,7 +272,7 @@ class MapPipeline:
         self._t_last = -math.inf
         self._mapper = None
         if self.kernels:
-            from workbench.maps.stream import TickMapper
+            from workbench.maps.compiled import TickMapper
 
             self._mapper = TickMapper(self.height_map, self.memory, self.config, self.mount)
 
@@ -379,11 +380,15 @@ class MapPipeline:
         far, mapper.dropped_range = mapper.dropped_range, 0
         info.dropped_range += far
         self.stats.dropped_range += far
-        beyond = int(mapper.counts[4])  # points beyond the grid's reach, dropped by the kernel
+        # points beyond the grid's reach and outside the window, dropped by the kernel
+        beyond, outside = int(mapper.counts[4]), int(mapper.counts[5])
         scans, (points, ticks, observed, obstacles) = mapper.map(final=final)
         beyond = int(mapper.counts[4]) - beyond
+        outside = int(mapper.counts[5]) - outside
         info.dropped_reach += beyond
         self.stats.dropped_reach += beyond
+        info.dropped_window += outside
+        self.stats.dropped_window += outside
         if scans:
             self.height_map.n_points += points
             for target in (info, self.stats):
@@ -396,6 +401,7 @@ class MapPipeline:
                     target.t_data = float(mapper.clock[2])
         info.held = mapper.held
 
+    # -- the numpy oracle (kernels=False): the definition the compiled path is held to --------
     def _record(self, block: ScanBlock) -> None:
         period = self.config.terrain.update_period
         if period > 0:
@@ -417,7 +423,6 @@ class MapPipeline:
             self._kpose, self._ktick = self._kpose[cut:], self._ktick[cut:]
             self._k0 = keep_from
 
-    # -- mapping -------------------------------------------------------------------------------
     def _map(self, info: UpdateInfo, *, final: bool) -> None:
         n_filtered = sum(b.n_scans for b in self._filtered)
         if n_filtered == 0:

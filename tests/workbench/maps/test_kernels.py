@@ -1,5 +1,5 @@
-"""Oracles for the compiled kernels (workbench/maps/_kernels.py): each against the numpy
-reference it replaced, with the tolerance its docstring states and no decision changed."""
+"""Oracles for the compiled kernels (workbench/maps/_kernels/): each against the numpy oracle
+it replaces, with the tolerance its docstring states and no decision changed."""
 
 from __future__ import annotations
 
@@ -16,12 +16,14 @@ from experiments.bench_maps import drive_block
 from tests.workbench.maps.synth import drive_log
 from workbench.geometry import Mount
 from workbench.maps import _kernels as kern
+from workbench.maps._kernels import dense, deskew, ticks
+from workbench.maps._switch import kernels_enabled
 from workbench.maps.analysis import analyse
 from workbench.maps.config import GridConfig, MapConfig, SmoothingConfig, TerrainConfig
 from workbench.maps.deskew import deskewed_points
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.memory import ObstacleMemory
-from workbench.maps.pipeline import MapPipeline, build_map
+from workbench.maps.pipeline import DROP_COUNTS, MapPipeline, build_map
 from workbench.scan import ScanBlock
 
 BOXES = [(1.2, -0.4, 1.5, -0.1, 0.05), (1.8, 0.2, 2.1, 0.5, 0.2), (2.4, -0.3, 2.7, 0.0, 0.03)]
@@ -51,16 +53,17 @@ def _moving(block: ScanBlock, seed: int = 0) -> ScanBlock:
 
 
 def _kernel_points(block: ScanBlock, mount: Mount, a: int, b: int, n_rows: int) -> np.ndarray:
-    kin = np.zeros((block.n_scans, len(kern.KIN_FIELDS)))
+    kin = np.zeros((block.n_scans, len(deskew.KIN_FIELDS)))
     kin[:, 0], kin[:, 1], kin[:, 2] = block.t, block.pan, block.tilt
     kin[:, 3:9] = block.poses()
     bt = block.beam_time if block.beam_time is not None else np.zeros(block.n_beams)
     order = np.argsort(bt, kind="stable")
     out = np.empty((block.n_scans * block.n_beams, 4))
     row_ptr = np.empty(block.n_scans + 1, np.int64)
-    k = kern.deskew_points(
-        block.ranges, kin, a, b, n_rows, bool(np.any(bt)), np.cos(block.angles),
-        np.sin(block.angles), bt, order, np.array([mount.d0, mount.d1, mount.d2]), out, row_ptr,
+    params = deskew.DeskewParams(bool(np.any(bt)), mount.d0, mount.d1, mount.d2)
+    k = deskew.deskew_points(
+        block.ranges, kin, a, b, n_rows, np.cos(block.angles), np.sin(block.angles), bt, order,
+        params, out, row_ptr,
     )  # fmt: skip
     # back to (scan, beam) order for the comparison
     rows = np.repeat(np.arange(a, b), np.diff(row_ptr[: b - a + 1]))
@@ -171,6 +174,8 @@ CONFIGS = {
         terrain=TerrainConfig(update_period=0.2, forget_period=0.5, forget_window=60)
     ),
     "small-tiles-range-max": MapConfig(grid=GridConfig(tile=8, range_max=3.0)),
+    "window": MapConfig(grid=GridConfig(window=1.6)),
+    "window-paper-range-max": MapConfig(mode="paper", grid=GridConfig(window=2.0, range_max=2.5)),
 }
 
 
@@ -185,7 +190,8 @@ def test_compiled_pipeline_equals_the_numpy_pipeline(log, name):
     got = pipe.finish()
     _assert_same_map(got, want)
     assert (want.layers["memory"] >= 1).any()  # the boxes and the walker are obstacles
-    for key in ("scans_mapped", "ticks", "points", "cells_observed", "obstacle_cells"):
+    for key in ("scans_mapped", "ticks", "points", "cells_observed", "obstacle_cells",
+                *DROP_COUNTS):  # fmt: skip
         assert getattr(pipe.stats, key) == getattr(want_pipe.stats, key), key
     assert pipe.stats.t_data == want_pipe.stats.t_data
     assert pipe.memory.forgettings == want_pipe.memory.forgettings
@@ -321,7 +327,12 @@ def test_dense_kernel_is_bit_identical_to_the_reference_analysis(mode, min_hits,
 
 
 def test_tile_lookup_equals_searchsorted():
-    find = njit(lambda keys, slots, key: kern._find(keys, slots, key))
+    # each kernel module has its own copy (numba's cache rule)
+    _assert_find_is_searchsorted(njit(lambda keys, slots, key: ticks._find(keys, slots, key)))
+    _assert_find_is_searchsorted(njit(lambda keys, slots, key: dense._find(keys, slots, key)))
+
+
+def _assert_find_is_searchsorted(find) -> None:
     gen = np.random.default_rng(0)
     for n in (0, 1, 2, 3, 7, 8, 9, 144, 1000):
         keys = np.sort(gen.choice(5000, n, replace=False)).astype(np.int64)
@@ -339,11 +350,11 @@ def test_tile_extents_kernel_equals_the_height_maps(log):
         grid = pipe.height_map.grid
         grid.index(grid.keys([500], [-500]), create=True)  # a tile without hits
         want = pipe.height_map.tile_extents()
-        got = kern.tile_extents(grid.data["hits"], *grid.directory(), grid.bits)
+        got = dense.tile_extents(grid.data["hits"], *grid.directory(), grid.bits)
         assert got.dtype == want.dtype and np.array_equal(got, want)
         assert pipe.height_map.regions(extents=got) == pipe.height_map.regions()
     empty = HeightMap().grid
-    assert kern.tile_extents(empty.data["hits"], *empty.directory(), empty.bits).shape == (0, 6)
+    assert dense.tile_extents(empty.data["hits"], *empty.directory(), empty.bits).shape == (0, 6)
 
 
 def _digest(layers) -> str:
@@ -401,11 +412,11 @@ def test_dense_kernel_refuses_huge_windows_as_the_reference():
 
 def test_the_switch_selects_the_reference_path(monkeypatch, log):
     monkeypatch.setenv("WORKBENCH_MAPS_KERNELS", "0")
-    assert not kern.enabled() and not MapPipeline().kernels
+    assert not kernels_enabled() and not MapPipeline().kernels
     assert "surface" in MapPipeline().height_map.grid.data  # the reference's stored field
     monkeypatch.setenv("WORKBENCH_MAPS_KERNELS", "1")
     pipe = MapPipeline()
-    assert kern.enabled() and pipe.kernels and "surface" not in pipe.height_map.grid.data
+    assert kernels_enabled() and pipe.kernels and "surface" not in pipe.height_map.grid.data
 
 
 def test_compile_all_reports_seconds():
@@ -421,10 +432,11 @@ def test_the_constants_the_kernels_freeze_equal_their_references() -> None:
     from workbench.filters import exact
     from workbench.maps import heightmap, tiles
 
-    assert kern._TILE_OFFSET == tiles._TILE_OFFSET
-    assert kern._TILE_BITS_AXIS == tiles._TILE_BITS_AXIS
-    assert kern._MEAN_SCALE == heightmap._MEAN_SCALE
-    assert kern._QUANTISE_EPS == heightmap.QUANTISE_EPS
+    for module in (ticks, dense):
+        assert module._TILE_OFFSET == tiles._TILE_OFFSET
+        assert module._TILE_BITS_AXIS == tiles._TILE_BITS_AXIS
+        assert module._QUANTISE_EPS == heightmap.QUANTISE_EPS
+    assert ticks._MEAN_SCALE == heightmap._MEAN_SCALE
     assert fk._CODE_TOLERANCE == exact.CODE_TOLERANCE
 
 

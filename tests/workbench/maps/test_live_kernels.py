@@ -1,4 +1,4 @@
-"""The live map path's bookkeeping kernels (`workbench.maps._live_kernels`) against their numpy
+"""The live map path's bookkeeping kernels (`workbench.maps._kernels.live`) against their numpy
 references in `TickMapper`: the ring buffers' rows bit for bit, the drop counts the same."""
 
 from __future__ import annotations
@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from workbench.geometry import Mount
-from workbench.maps import _live_kernels
+from workbench.maps import _kernels
+from workbench.maps.compiled import LIVE_SCANS, TickMapper
 from workbench.maps.config import GridConfig, MapConfig, TerrainConfig
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.memory import ObstacleMemory
-from workbench.maps.stream import LIVE_SCANS, TickMapper
 from workbench.scan import ScanBlock
 
 
@@ -76,4 +76,4 @@ def test_a_non_physical_inclinometer_pair_is_refused() -> None:
 
 
 def test_compile_all_reports_its_time() -> None:
-    assert _live_kernels.compile_all() >= 0.0
+    assert _kernels.compile_all() >= 0.0

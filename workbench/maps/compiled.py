@@ -1,11 +1,14 @@
-"""The compiled path of the map pipeline: scans in, map updates out, without per-push machinery.
+"""The compiled path of the map pipeline — *the* map engine behind `MapPipeline`: scans in,
+map updates out, without per-push machinery.
 
 `TickMapper` keeps the scans it has not mapped yet in preallocated ring buffers (kinematics
-rows of `_kernels.KIN_FIELDS`, filtered ranges with NaN where a reading is not mapped), takes one
-decision per push (which ticks are now complete) and maps them with one call of
-`_kernels.map_scans` per run of finished ticks (live: one per tick). The update rule is
-`workbench.maps.pipeline`'s (ticks of data time, each mapped once its scans are filtered and the
-next scan's pose is known), so the map does not depend on how the stream was cut into blocks.
+rows of `_kernels.deskew.KIN_FIELDS`, filtered ranges with NaN where a reading is not mapped),
+takes one decision per push (which ticks are now complete) and maps them with one call of
+`_kernels.deskew.deskew_points` and `_kernels.ticks.map_scans` per run of finished ticks (live:
+one per tick). The update rule is `workbench.maps.pipeline`'s (ticks of data time, each mapped
+once its scans are filtered and the next scan's pose is known), so the map does not depend on
+how the stream was cut into blocks. The numpy oracle it is tested against is
+`MapPipeline(kernels=False)`. Not a way in: build maps with `workbench.maps.MapPipeline`.
 Pure numpy + numba.
 """
 
@@ -18,8 +21,9 @@ import numpy as np
 
 from workbench.errors import InputError
 from workbench.geometry import Mount, corrected_roll
-from workbench.maps import _kernels as kern
-from workbench.maps import _live_kernels as _live
+from workbench.maps._kernels import deskew as _deskew
+from workbench.maps._kernels import live as _live
+from workbench.maps._kernels import ticks as _ticks
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.memory import ObstacleMemory
 from workbench.maps.smoothing import gaussian_kernel
@@ -27,7 +31,7 @@ from workbench.scan import ScanBlock
 
 __all__ = ["TickMapper"]
 
-#: pushes of up to this many scans take the live kernels (`_live_kernels`), larger ones numpy
+#: pushes of up to this many scans take the live kernels (`_kernels.live`), larger ones numpy
 LIVE_SCANS = 4
 
 #: scans per kernel call when many ticks are ready at once: bounds the scratch buffers (fresh
@@ -58,35 +62,32 @@ class TickMapper:
         grid, terrain, smoothing = config.grid, config.terrain, config.smoothing
         self.period = float(terrain.update_period)
         weights = gaussian_kernel(smoothing.radius, smoothing.k)
-        self.weights = np.ascontiguousarray(weights.ravel())
-        fp = np.zeros(kern.FP_SIZE)
-        fp[kern.FP_AX], fp[kern.FP_AY] = height_map.anchor
-        fp[kern.FP_CELL], fp[kern.FP_QUANTUM] = height_map.cell, height_map.quantum
-        fp[kern.FP_GAP] = height_map.revisit_gap
-        fp[kern.FP_THRESHOLD] = terrain.threshold
-        fp[kern.FP_LEAST] = smoothing.min_weight * weights.ravel().sum()
-        fp[kern.FP_D0], fp[kern.FP_D1], fp[kern.FP_D2] = mount.d0, mount.d1, mount.d2
-        fp[kern.FP_FORGET_PERIOD] = memory.forget_period
-        ip = np.zeros(kern.IP_SIZE, np.int64)
-        ip[kern.IP_BITS] = height_map.grid.bits
-        ip[kern.IP_AGGREGATE] = kern.AGGREGATES[height_map.aggregate]
-        ip[kern.IP_MIN_HITS] = height_map.min_hits
-        ip[kern.IP_MODE] = 1 if config.mode == "paper" else 0
-        ip[kern.IP_INCREMENT], ip[kern.IP_CAP] = memory.increment, memory.cap
-        ip[kern.IP_RADIUS] = smoothing.radius
-        ip[kern.IP_FORGET_WINDOW] = memory.forget_window
-        self.fp, self.ip = fp, ip
+        ax, ay = height_map.anchor
+        self.params = _ticks.params_of(
+            ax=ax, ay=ay, cell=height_map.cell, quantum=height_map.quantum,
+            gap=height_map.revisit_gap, threshold=terrain.threshold,
+            least=smoothing.min_weight * weights.ravel().sum(),
+            forget_period=memory.forget_period, window=grid.window or math.inf,
+            bits=height_map.grid.bits, aggregate=_ticks.AGGREGATES[height_map.aggregate],
+            min_hits=height_map.min_hits, mode=1 if config.mode == "paper" else 0,
+            increment=memory.increment, cap=memory.cap, radius=smoothing.radius,
+            forget_window=memory.forget_window, weights=weights.ravel(),
+        )  # fmt: skip
+        self.deskew_params = _deskew.DeskewParams(
+            False, float(mount.d0), float(mount.d1), float(mount.d2)
+        )
         self.range_max = grid.range_max or math.inf
         self.dropped_range = 0  # readings with an echo beyond range_max (the chain kept them)
         # the stream: counts, beam layout, ring buffers
         self.k0 = self.n_in = self.n_filtered = self.n_mapped = 0
         self.t_first: float | None = None
         self.angles: np.ndarray | None = None
-        self.kin = np.empty((0, len(kern.KIN_FIELDS)))
+        self.kin = np.empty((0, len(_deskew.KIN_FIELDS)))
         self.ranges = np.empty((0, 0))
         self.clock = np.array([math.nan, 0.0, math.nan])
-        # points, ticks, cells observed, obstacle observations, points beyond the grid's reach
-        self.counts = np.zeros(5, np.int64)
+        # points, ticks, cells observed, obstacle observations, points beyond the grid's reach,
+        # points outside the window (`_ticks.Scratch.counts`)
+        self.counts = np.zeros(6, np.int64)
         self._missing = np.empty(64, np.int64)
         self._pts = np.empty((0, 4))
         self._touched = np.empty((0, 3), np.int64)
@@ -105,8 +106,8 @@ class TickMapper:
         self.deskew = bt is not None and bool(np.any(bt))
         self.beam_time = np.zeros(beams) if bt is None else np.ascontiguousarray(bt, np.float64)
         self.order = np.argsort(self.beam_time, kind="stable").astype(np.int64)
-        self.ip[kern.IP_DESKEW] = int(self.deskew)
-        self.kin = np.empty((_ROWS, len(kern.KIN_FIELDS)))
+        self.deskew_params = self.deskew_params._replace(deskew=self.deskew)
+        self.kin = np.empty((_ROWS, len(_deskew.KIN_FIELDS)))
         self.ranges = np.empty((_ROWS, beams))
 
     def _room(self, n: int) -> None:
@@ -163,7 +164,7 @@ class TickMapper:
         self.n_in += n
 
     def _record_reference(self, block: ScanBlock) -> None:
-        """`record` in numpy (the definition `_live_kernels.record_scans` is held to)."""
+        """`record` in numpy (the oracle `_kernels.live.record_scans` is held to)."""
         n = block.n_scans
         i = self.n_in - self.k0
         pose = block.pose
@@ -198,7 +199,7 @@ class TickMapper:
         self.n_filtered += n
 
     def _store_reference(self, out: ScanBlock) -> None:
-        """`store` in numpy (the definition `_live_kernels.store_scans` is held to)."""
+        """`store` in numpy (the oracle `_kernels.live.store_scans` is held to)."""
         a = self.n_filtered - self.k0
         n = out.n_scans
         dst = self.ranges[a : a + n]
@@ -288,24 +289,28 @@ class TickMapper:
                 or self._mark.size * 8 < data["height"].size  # tiles made elsewhere, too
             ):
                 self._scratch(b - a)
-            hm_keys, hm_slots = hm.grid.directory()
-            mem_keys, mem_slots = mem.grid.directory()
             mean = hm.aggregate == "mean"
-            status = kern.map_scans(
-                self.ranges, self.kin, a, b, n_rows, self.cos_l, self.sin_l, self.beam_time,
-                self.order, data["height"], data["hits"], data["last_hit"],
+            grid = _ticks.HeightPools(
+                data["height"], data["hits"], data["last_hit"],
                 data["zsum"] if mean else _NO_I64, data["vcount"] if mean else _NO_I32,
-                hm_keys, hm_slots, mem.grid.data["memory"], mem_keys, mem_slots, self.fp,
-                self.ip, self.weights, self.clock, self._pts, self._row_ptr, self._touched,
-                self._mark, self._missing, self.counts,
+                *hm.grid.directory(),
             )  # fmt: skip
+            memory = _ticks.MemoryPools(mem.grid.data["memory"], *mem.grid.directory())
+            work = _ticks.Scratch(self.clock, self._touched, self._mark, self._missing, self.counts)
+            k = _deskew.deskew_points(
+                self.ranges, self.kin, a, b, n_rows, self.cos_l, self.sin_l, self.beam_time,
+                self.order, self.deskew_params, self._pts, self._row_ptr,
+            )  # fmt: skip
+            status = _ticks.map_scans(
+                self._pts, self._row_ptr, k, self.kin, a, b, grid, memory, self.params, work
+            )
             if status == 0:
                 break
             if status > 0:  # new ground: create the tiles, then map again
                 cells = self._missing[:status] << (2 * hm.grid.bits)
                 hm.grid.index(cells, create=True)
                 mem.grid.index(cells, create=True)
-            else:  # -2 (points beyond the grid's reach are dropped and counted in counts[4])
+            else:  # -2: a larger `missing`
                 self._missing = np.empty(4 * self._missing.size, np.int64)
         t0 = float(self.clock[0])
         if t0 == t0:  # started

@@ -1,9 +1,9 @@
-"""Compiled (numba) bookkeeping of the live map path (`workbench.maps.stream.TickMapper` fed a
-scan or two per push): the ring-buffer writes that numpy does with temporaries and a Python
+"""Compiled (numba) bookkeeping of the live map path (`workbench.maps.compiled.TickMapper` fed
+a scan or two per push): the ring-buffer writes that numpy does with temporaries and a Python
 call per field, in one kernel call each.
 
 ===============  ==========================================================  ==============
-kernel           what it replaces (the reference, `maps.stream`)             agreement
+kernel           the numpy oracle (`maps.compiled`)                          agreement
 ===============  ==========================================================  ==============
 `record_scans`   `TickMapper._record_reference`: the kinematics rows          bit for bit
                  (t, pan, tilt, pose, tick) of the pushed scans
@@ -11,19 +11,18 @@ kernel           what it replaces (the reference, `maps.stream`)             agr
                  where not mapped (no echo, dropped, beyond range_max)
 ===============  ==========================================================  ==============
 
-Compiled on first use and cached on disk (``cache=True``); oracle tests in
-tests/workbench/maps/test_live_kernels.py.
+Compiled on first use and cached on disk (``cache=True``; `maps._kernels.compile_all` warms them);
+oracle tests in tests/workbench/maps/test_live_kernels.py.
 """
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from numba import njit
 
-__all__ = ["compile_all", "record_scans", "store_scans"]
+__all__ = ["record_scans", "store_scans"]
 
 
 @njit(cache=True, nogil=True)
@@ -72,15 +71,3 @@ def store_scans(dst, a, ranges, keep, range_max) -> int:
             else:
                 out[j] = r  # NaN (no echo) stays NaN
     return far
-
-
-def compile_all() -> float:
-    """Compile (or load from the cache) every kernel; returns the seconds it took."""
-    start = time.perf_counter()
-    kin = np.zeros((2, 10))
-    record_scans(kin, 0, np.zeros(1), np.zeros(1), np.zeros(1), np.zeros((1, 6)), 0.0, 0.04, 0)
-    dst = np.zeros((2, 3))
-    ranges = np.array([[1.0, np.nan, 50.0]])
-    store_scans(dst, 0, ranges, np.ones((1, 3), np.bool_), 30.0)
-    store_scans(dst, 0, ranges, np.zeros((0, 0), np.bool_), np.inf)
-    return time.perf_counter() - start
