@@ -27,9 +27,7 @@ import numpy as np
 from drivers.lms2xx.timing import beam_layout
 from experiments.bench import measure
 from workbench.geometry import Mount, ground_ranges
-from workbench.maps.config import MapConfig, TerrainConfig
-from workbench.maps.heightmap import HeightMap
-from workbench.maps.pipeline import MapPipeline
+from workbench.maps import HeightMap, MapConfig, MapPipeline, TerrainConfig
 from workbench.scan import ScanBlock
 
 HERE = Path(__file__).resolve().parent

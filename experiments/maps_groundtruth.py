@@ -32,9 +32,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from workbench.maps.config import MapConfig
-from workbench.maps.layers import MapLayers
-from workbench.maps.pipeline import MapPipeline
+from workbench.maps import MapConfig, MapLayers, MapPipeline
 from workbench.metrics import map_metrics, map_truth
 from workbench.scan import ScanBlock
 

@@ -167,9 +167,8 @@ def fig6_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
     example's δ = 8 cm), each mapped twice — the default (metric) map and the paper's map as
     printed (`configs/maps/paper.toml`) — and scored by `workbench.metrics.map_metrics`: objects
     found (any cell / strict), 5 cm discrimination, false cells, RMSE."""
-    from workbench.app.root import build_map
     from workbench.filters.chainfiles import load_chain
-    from workbench.maps.config import MapConfig, load_map_config
+    from workbench.maps import MapConfig, build_map, load_map_config
     from workbench.metrics import map_metrics, map_truth
 
     seeds = _seeds(seeds)

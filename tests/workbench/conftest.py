@@ -8,7 +8,7 @@ import pytest
 from tests.conftest import make_block
 from workbench.cloud import block_to_cloud
 from workbench.geometry import Mount
-from workbench.maps.layers import MapLayers
+from workbench.maps import MapLayers
 
 N_X, N_Y = 40, 27  # non-square, so a transposed raster cannot pass
 ORIGIN = (1.23, -0.57)

@@ -16,8 +16,7 @@ from workbench.io.cloud_readers import CloudReadError, read_cloud, read_text_clo
 from workbench.io.clouds import CloudFileError, read_pcd, write_las, write_pcd
 from workbench.io.mapfile import load_map
 from workbench.io.ply import write_ply
-from workbench.maps.config import MapConfig
-from workbench.maps.pipeline import map_from_cloud
+from workbench.maps import MapConfig, map_from_cloud
 
 from ..conftest import SHARED_DATA
 
@@ -283,7 +282,7 @@ def test_score_airborne_known_answer() -> None:
     """Four cells of 1 m: two hold non-ground points; the map calls one of them and one ground
     cell an obstacle → point and cell precision/recall of 1/2."""
     from experiments.realdata_acceptance import score_airborne
-    from workbench.maps.layers import MapLayers
+    from workbench.maps import MapLayers
 
     x = np.array([0.5, 0.5, 1.5, 1.5, 0.5, 1.5])
     y = np.array([0.5, 0.5, 0.5, 0.5, 1.5, 1.5])

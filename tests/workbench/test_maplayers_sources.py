@@ -9,7 +9,7 @@ from drivers.url import open_source
 from drivers.urlhandler import SourceError
 from tests.conftest import make_block
 from workbench.io.mapfile import MapFileError, load_map, save_map
-from workbench.maps.layers import MapLayers, MapLayersError
+from workbench.maps import MapLayers, MapLayersError
 from workbench.rangelog import save_range_log
 from workbench.scan import ScanBlock
 

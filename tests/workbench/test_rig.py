@@ -110,7 +110,7 @@ def test_convert_uses_the_logs_mount_and_robot_overrides(tmp_path, caplog) -> No
 
 def test_map_and_filter_use_the_logs_mount(tmp_path) -> None:
     from workbench.io.mapfile import load_map
-    from workbench.maps.pipeline import MapPipeline
+    from workbench.maps import MapPipeline
 
     log, block = _log(tmp_path, ODD)
     assert main(["map", "--input", str(log), "--out", str(tmp_path / "m"), "-f", "none"]) == 0

@@ -30,14 +30,7 @@ import numpy as np
 from workbench.errors import InputError
 from workbench.geometry import Mount
 from workbench.maps.analysis import analyse
-from workbench.maps.config import (
-    GridConfig,
-    MapConfig,
-    ObstacleConfig,
-    SmoothingConfig,
-    TerrainConfig,
-    load_map_config,
-)
+from workbench.maps.config import MapConfig
 from workbench.maps.deskew import deskewed_points
 from workbench.maps.gradient import gradient_at, is_obstacle
 from workbench.maps.heightmap import HeightMap
@@ -56,20 +49,7 @@ if TYPE_CHECKING:
         def mount(self) -> Any: ...
 
 
-__all__ = [
-    "GridConfig",
-    "MapConfig",
-    "MapPipeline",
-    "ObstacleConfig",
-    "SmoothingConfig",
-    "TerrainConfig",
-    "UpdateInfo",
-    "as_mount",
-    "build_map",
-    "deskewed_points",
-    "load_map_config",
-    "map_from_cloud",
-]
+__all__ = ["DROP_COUNTS", "MapPipeline", "UpdateInfo", "as_mount", "build_map", "map_from_cloud"]
 
 log = logging.getLogger(__name__)
 
@@ -642,7 +622,7 @@ def build_map(
     """
     if isinstance(source, str | Path):
         raise TypeError(
-            f"workbench.maps.pipeline.build_map maps ScanBlocks, not the URL {str(source)!r}: "
+            f"workbench.maps.build_map maps ScanBlocks, not the URL {str(source)!r}: "
             "use workbench.app.root.build_map, which opens sources"
         )
     pipe = MapPipeline(mount, config, filters)

@@ -15,10 +15,9 @@ import pytest
 from tests.workbench.maps.synth import drive_log
 from workbench.io.mapfile import MapFileError, load_map, save_map
 from workbench.io.obstacles import write_obstacles_json
-from workbench.maps.config import GridConfig, MapConfig
+from workbench.maps import GridConfig, MapConfig, MapPipeline, build_map
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.memory import ObstacleMemory, reference_cell
-from workbench.maps.pipeline import MapPipeline, build_map
 from workbench.maps.tiles import partition_tiles
 from workbench.rangelog import save_range_log
 from workbench.scan import ScanBlock

@@ -15,15 +15,22 @@ from numba import njit
 from experiments.bench_maps import drive_block
 from tests.workbench.maps.synth import drive_log
 from workbench.geometry import Mount
+from workbench.maps import (
+    DROP_COUNTS,
+    GridConfig,
+    MapConfig,
+    MapPipeline,
+    SmoothingConfig,
+    TerrainConfig,
+    build_map,
+)
 from workbench.maps import _kernels as kern
 from workbench.maps._kernels import dense, deskew, ticks
 from workbench.maps._switch import kernels_enabled
 from workbench.maps.analysis import analyse
-from workbench.maps.config import GridConfig, MapConfig, SmoothingConfig, TerrainConfig
 from workbench.maps.deskew import deskewed_points
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.memory import ObstacleMemory
-from workbench.maps.pipeline import DROP_COUNTS, MapPipeline, build_map
 from workbench.scan import ScanBlock
 
 BOXES = [(1.2, -0.4, 1.5, -0.1, 0.05), (1.8, 0.2, 2.1, 0.5, 0.2), (2.4, -0.3, 2.7, 0.0, 0.03)]

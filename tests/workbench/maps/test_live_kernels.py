@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from workbench.geometry import Mount
-from workbench.maps import _kernels
+from workbench.maps import GridConfig, MapConfig, TerrainConfig, _kernels
 from workbench.maps.compiled import LIVE_SCANS, TickMapper
-from workbench.maps.config import GridConfig, MapConfig, TerrainConfig
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.memory import ObstacleMemory
 from workbench.scan import ScanBlock

@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from tests.workbench.maps.synth import drive_log
-from workbench.app.root import build_map
+from workbench.app import root
 from workbench.geometry import Mount, scan_to_world
 from workbench.io.mapfile import load_map, save_map
-from workbench.maps.pipeline import (
+from workbench.maps import (
     MapConfig,
     MapPipeline,
     TerrainConfig,
+    build_map,
     deskewed_points,
     load_map_config,
     map_from_cloud,
@@ -63,7 +64,7 @@ def test_streaming_equals_offline_through_the_daf_and_a_range_log(log, tmp_path)
     path = save_range_log(tmp_path / "drive.npz", log)
     chain = [{"method": "daf", "sigma": 0.02, "v_target": 1.0, "v_robot": 0.25}]
     offline = build_map(log, filters=chain)
-    streaming = build_map(f"npz://{path}", filters=chain)
+    streaming = root.build_map(f"npz://{path}", filters=chain)
     _same(offline, streaming)
     plain = build_map(log, filters="none")
     assert plain.layers["hits"].sum() >= offline.layers["hits"].sum()
@@ -245,14 +246,15 @@ def test_mount_from_robot_config():
 
 
 def test_the_maps_wiring_opens_no_urls_the_root_does(log, tmp_path):
-    """`workbench.maps.pipeline.build_map` maps ScanBlocks and names the root for a URL;
-    `workbench.app.root.build_map` opens the URL and gives the map of the same scans."""
-    from workbench.maps import pipeline as wiring
-
+    """`workbench.maps.build_map` maps ScanBlocks and names the root for a URL;
+    `workbench.app.root.build_map` opens the URL (or a log file) and gives the map of the same
+    scans, and names `workbench.maps.build_map` for ScanBlocks: one way per input."""
     path = save_range_log(tmp_path / "drive.npz", log)
     with pytest.raises(TypeError, match=r"use workbench\.app\.root\.build_map"):
-        wiring.build_map(f"npz://{path}")
-    _same(wiring.build_map(log, filters="none"), build_map(str(path), filters="none"))
+        build_map(f"npz://{path}")
+    with pytest.raises(TypeError, match=r"map ScanBlocks with workbench\.maps\.build_map"):
+        root.build_map(log)
+    _same(build_map(log, filters="none"), root.build_map(str(path), filters="none"))
 
 
 def test_memory_forgets_on_the_data_clock_through_the_pipeline():

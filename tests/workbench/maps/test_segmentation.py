@@ -109,7 +109,7 @@ def test_edge_band_is_measured_from_the_known_area():
 
 
 def test_the_map_pipeline_default_minimum_is_four_cells():
-    from workbench.maps.config import MapConfig, load_map_config
+    from workbench.maps import MapConfig, load_map_config
     from workbench.resources import CONFIG_DIR
 
     assert MapConfig().obstacles.min_cells == 4

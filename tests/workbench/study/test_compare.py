@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from workbench.app.cli import main
-from workbench.maps.layers import MapLayers
+from workbench.maps import MapLayers
 from workbench.resources import CONFIG_DIR
 from workbench.schema import ConfigError
 from workbench.study.compare import (

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tests.workbench.conftest import scene_cloud
-from workbench.maps.layers import MapLayers
+from workbench.maps import MapLayers
 from workbench.viz import colours
 from workbench.viz.camera import camera_for, project
 

@@ -111,8 +111,9 @@ def add_map_arguments(p: argparse.ArgumentParser) -> None:
 
 
 class LiveMap:
-    """The map of an acquisition built while it runs: `push` every block as it arrives, `write`
-    DIR/map.npz and DIR/obstacles.json at the end (the writers of `workbench map`, so
+    """The command-line side of a live map (a `workbench.maps.MapPipeline`, which builds it): the
+    map config and chain from the flags, `push` every block as it arrives, the progress bar's
+    counts, and DIR/map.npz and DIR/obstacles.json at the end (the writers of `workbench map`, so
     `workbench map --input DIR/scans.npz` with the same filter gives the same layers).
 
     Parameters
@@ -135,8 +136,7 @@ class LiveMap:
         filters_path: Path | None = None,
     ) -> None:
         from workbench.app.commands import CommandError
-        from workbench.maps.config import load_map_config
-        from workbench.maps.pipeline import MapPipeline
+        from workbench.maps import MapPipeline, load_map_config
 
         self.robot = robot
         self.config_path = config
@@ -201,8 +201,7 @@ class LiveMap:
         and return the summary (also put in ``manifest.results["map"]``)."""
         from workbench.io.mapfile import save_map
         from workbench.io.obstacles import write_obstacles_json
-        from workbench.maps.layers import map_counts
-        from workbench.maps.pipeline import DROP_COUNTS
+        from workbench.maps import DROP_COUNTS, map_counts
 
         start = time.perf_counter()
         layers = self.pipe.finish()

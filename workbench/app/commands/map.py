@@ -159,8 +159,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.io import progress
     from workbench.io.cloud_readers import is_cloud_path
     from workbench.io.rundirs import StagedDir
-    from workbench.maps.config import load_map_config
-    from workbench.maps.pipeline import DROP_COUNTS, MapPipeline
+    from workbench.maps import DROP_COUNTS, MapPipeline, load_map_config
 
     try:
         config = map_config_with(
@@ -321,7 +320,7 @@ def _write_run(args, stage, config, layers, results, inputs, extra=()) -> None:
     from workbench.io.manifest import Manifest
     from workbench.io.mapfile import save_map
     from workbench.io.obstacles import write_obstacles_json
-    from workbench.maps.layers import map_counts
+    from workbench.maps import map_counts
 
     out = stage.path
     layers.meta.setdefault("input", str(args.input))

@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.io.mapfile import save_map
     from workbench.io.obstacles import write_obstacles_json
     from workbench.io.ply import write_ply
-    from workbench.maps.config import load_map_config
+    from workbench.maps import load_map_config
     from workbench.survey.registration import (
         RegistrationError,
         pose_from_matrix,
