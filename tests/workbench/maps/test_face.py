@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -44,3 +45,13 @@ def test_importing_a_light_module_imports_no_pipeline_and_no_numba() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout
     assert out.strip() == "['workbench.maps', 'workbench.maps.layers']"
+
+
+def test_every_module_of_the_maps_is_at_most_700_lines() -> None:
+    root = Path(maps.__file__).parent
+    long = {
+        p.relative_to(root).as_posix(): n
+        for p in root.rglob("*.py")
+        if (n := len(p.read_text().splitlines())) > 700
+    }
+    assert long == {}
