@@ -1,5 +1,6 @@
-"""The switch between the compiled kernels and the numpy reference path of the maps
-(``WORKBENCH_MAPS_KERNELS=0`` selects the reference); light: reading it imports no numba."""
+"""The switch between the compiled path of the maps (the engine) and the numpy oracle its kernels
+are tested against (``WORKBENCH_MAPS_KERNELS=0`` selects the oracle); light: reading it imports
+no numba."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from workbench import switches
 
 __all__ = ["ENV", "kernels_enabled"]
 
-#: the environment variable; 0, false, no or off select the numpy reference path
+#: the environment variable; 0, false, no or off select the numpy oracle
 ENV = switches.MAPS
 
 
