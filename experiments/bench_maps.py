@@ -27,9 +27,7 @@ import numpy as np
 from drivers.lms2xx.timing import beam_layout
 from experiments.benchtools import measure
 from workbench.geometry import Mount, ground_ranges
-from workbench.maps.config import MapConfig, TerrainConfig
-from workbench.maps.heightmap import HeightMap
-from workbench.maps.pipeline import MapPipeline
+from workbench.maps import HeightMap, MapConfig, MapPipeline, TerrainConfig
 from workbench.scan import ScanBlock
 
 HERE = Path(__file__).resolve().parent
@@ -272,7 +270,7 @@ def measure_interleaved(
 
 def compile_seconds() -> tuple[float, float]:
     """(cold, cached) seconds of the `compile_all` of the maps' kernels, offline and live, and of
-    the streaming DAF's (`maps._kernels`, `maps._live_kernels`, `filters._daf_kernels`) in
+    the DAF's (`maps._kernels.compile_all`, `filters._daf_kernels.compile_all`) in
     fresh processes: first with an empty numba cache directory (compiling), then with the cache
     it wrote (loading)."""
     import os
@@ -280,9 +278,9 @@ def compile_seconds() -> tuple[float, float]:
     import tempfile
 
     code = (
-        "from workbench.maps import _kernels as k, _live_kernels as lk; "
+        "from workbench.maps import _kernels as k; "
         "from workbench.filters import _daf_kernels as dk; "
-        "print(k.compile_all() + lk.compile_all() + dk.compile_all())"
+        "print(k.compile_all() + dk.compile_all())"
     )
     out = []
     with tempfile.TemporaryDirectory() as cache:
