@@ -159,6 +159,13 @@ class RosEncoder:
             self.encode(TOPIC_ROBOT_DESCRIPTION, {"data": self.robot_description}, now_ns),
         ]
 
+    def tf_at_rest(self, log_ns: int) -> Encoded:
+        """One /tf at `log_ns` with the robot at the origin and the turret at pan = tilt = 0:
+        joins /tf_static's ``map`` → ``odom`` and ``turret_tilt`` → ``laser`` into one tree in a
+        file without scans (a map-only export)."""
+        frames = [RF.odom_transform(None), *RF.turret_transforms(0.0, 0.0, self.mount)]
+        return self.encode(TOPIC_TF, RF.tf_message(frames, _stamp_ns(log_ns)), log_ns)
+
     def set_origin(self, block: ScanBlock, host: float | None) -> int:
         """Fix the clock origin from the first scan (see the class docstring); returns it."""
         if self.origin_ns is None:

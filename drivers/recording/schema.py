@@ -12,6 +12,7 @@ __all__ = [
     "CLOCK_METADATA",
     "FORMAT",
     "FORMAT_V1",
+    "LATCHED_TOPICS",
     "MSGDEFS",
     "TOPIC_JOINTS",
     "TOPIC_POSE",
@@ -22,6 +23,7 @@ __all__ = [
     "TOPIC_TF_STATIC",
     "Encoded",
     "RecordingError",
+    "offered_qos_profiles",
 ]
 
 TOPIC_SCAN = "/lms/scan"
@@ -89,6 +91,29 @@ _TOPIC_TYPES = {
     TOPIC_TF_STATIC: "tf2_msgs/msg/TFMessage",
     TOPIC_ROBOT_DESCRIPTION: "std_msgs/msg/String",
 }
+
+
+#: topics published once and kept for late subscribers (transient local), as tf2's static
+#: broadcaster and robot_state_publisher offer them
+LATCHED_TOPICS = frozenset({TOPIC_TF_STATIC, TOPIC_ROBOT_DESCRIPTION})
+
+#: rosbag2's "infinite" duration (deadline, lifespan, lease)
+_INFINITE = "    sec: 2147483647\n    nsec: 4294967295\n"
+
+
+def offered_qos_profiles(topic: str) -> str:
+    """The ``offered_qos_profiles`` channel metadata of `topic` as rosbag2 writes it (YAML, the
+    integer enums of rmw: reliability 1 reliable; durability 1 transient local, 2 volatile;
+    history 1 keep last): latched topics (`LATCHED_TOPICS`) depth 1 transient local, the rest
+    depth 10 volatile, all reliable. ``ros2 bag play`` republishes with it, so a late joiner
+    still gets /tf_static and the URDF."""
+    latched = topic in LATCHED_TOPICS
+    return (
+        f"- history: 1\n  depth: {1 if latched else 10}\n  reliability: 1\n"
+        f"  durability: {1 if latched else 2}\n"
+        f"  deadline:\n{_INFINITE}  lifespan:\n{_INFINITE}  liveliness: 1\n"
+        f"  liveliness_lease_duration:\n{_INFINITE}  avoid_ros_namespace_conventions: false\n"
+    )
 
 
 class RecordingError(WorkbenchError, ValueError):

@@ -23,6 +23,7 @@ from drivers.recording.schema import (
     MSGDEFS,
     TOPIC_SCAN,
     RecordingError,
+    offered_qos_profiles,
 )
 from workbench.geometry import Mount
 from workbench.scan import ScanBlock
@@ -193,7 +194,10 @@ class Recorder:
                     m.schema_name, m.schema_encoding, m.schema
                 )
             self._channels[m.topic] = self._writer.register_channel(
-                m.topic, m.message_encoding, self._schemas[key]
+                m.topic,
+                m.message_encoding,
+                self._schemas[key],
+                metadata={"offered_qos_profiles": offered_qos_profiles(m.topic)},
             )
             if m.schema_encoding == "ros2msg" and m.schema_name in MSGDEFS:
                 self._announce(m.topic, m.schema_name, self._channels[m.topic], self._schemas[key])

@@ -1,5 +1,5 @@
 """Wiring for Foxglove: a run exported to MCAP, and the publisher behind `record --map` and
-`--live` (scans → the recording's ROS channels; a live map → the Foxglove map channels).
+`--live` (scans → the recording's ROS channels; a live map → the ROS 2 map channels).
 
 The ROS messages come from `drivers.recording.RosEncoder`, the map products from
 `workbench.io.foxglove`; a sink is any callable taking a list of encoded messages
@@ -124,6 +124,7 @@ class RunPublisher:
         self.map_every = map_every
         self.updates = 0
         self._cloud: list[dict[str, Any]] = []
+        self._scans = 0
         self._last_map_t = -math.inf
         self._t = -math.inf
 
@@ -152,7 +153,10 @@ class RunPublisher:
             return
         from workbench.cloud import block_to_cloud
 
-        self._cloud.append(block_to_cloud(block, self.mount))
+        cloud = block_to_cloud(block, self.mount)
+        cloud["scan"] = cloud["scan"] + self._scans  # the global scan index, as exports carry
+        self._scans += block.n_scans
+        self._cloud.append(cloud)
         self._t = float(block.t[-1])
         if self._t - self._last_map_t >= self.map_every:
             self.publish_map(self.pipeline.layers())
@@ -189,8 +193,8 @@ class RunPublisher:
 
 def export_run_mcap(run_dir: Path, out: Path, *, robot: Any = None) -> tuple[Path, dict[str, Any]]:
     """A run directory as one MCAP: its scans as a recording (LaserScan, JointState, pose, /tf,
-    /tf_static, the URDF; stamps = the run's start + scan time) and its products on the Foxglove
-    channels of `workbench.io.foxglove` (the cloud, height map, obstacle memory and obstacles at
+    /tf_static, the URDF; stamps = the run's start + scan time) and its products on the ROS 2
+    map channels of `workbench.io.foxglove` (the cloud, height map, obstacle memory and obstacles at
     the last scan's time). Written beside `out` and renamed into place (atomic)."""
     import time
 
@@ -230,7 +234,9 @@ def export_run_mcap(run_dir: Path, out: Path, *, robot: Any = None) -> tuple[Pat
                 for k in range(block.n_scans):
                     rec.write(block.scans(slice(k, k + 1)))
             log_ns = origin_ns + round(t_last * 1e9)
-            products = []
+            products = (
+                [] if block is not None and block.n_scans else [rec.encoder.tf_at_rest(log_ns)]
+            )
             if cloud is not None:
                 finite = np.isfinite(np.asarray(cloud["x"], np.float64))
                 if finite.any():
