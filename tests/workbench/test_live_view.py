@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import asyncio
-import base64
 import json
 import os
 import struct
@@ -15,7 +14,6 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-import mcap_protobuf  # noqa: F401  (the Foxglove channels are protobuf)
 import numpy as np
 import pytest
 import websockets as websockets
@@ -26,14 +24,13 @@ from workbench.app.live import LiveServerError, parse_live
 
 def _decoder(channel: dict[str, Any]) -> Any:
     from mcap.records import Schema
-    from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
     from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
-    text = channel["schema"]
-    data = base64.b64decode(text) if channel["schemaEncoding"] == "protobuf" else text.encode()
+    # every channel is ROS 2 (CDR, ros2msg schemas), what a ROS 2 profile viewer expects
+    assert (channel["encoding"], channel["schemaEncoding"]) == ("cdr", "ros2msg"), channel
+    data = channel["schema"].encode()
     schema = Schema(id=1, name=channel["schemaName"], encoding=channel["schemaEncoding"], data=data)
-    factory = Ros2Decoders() if channel["encoding"] == "cdr" else ProtobufDecoders()
-    return factory.decoder_for(channel["encoding"], schema)
+    return Ros2Decoders().decoder_for(channel["encoding"], schema)
 
 
 async def _collect(url: str, until: Any, *, seconds: float = 120.0) -> dict[str, list[Any]]:
@@ -145,9 +142,10 @@ def test_live_view_sends_scans_and_map_updates(tmp_path: Path, command: list[str
     from workbench.io.mapfile import load_map
 
     layers = load_map(out / "map.npz")
-    assert final.column_count == layers.shape[0]
-    rows = np.frombuffer(final.data, "<f4").reshape(-1, final.column_count)
-    np.testing.assert_array_equal(rows.T, layers.layers["height"].astype(np.float32))
+    from tests.workbench.io.test_foxglove_mcap import height_grid
+
+    want = layers.layers["height"].astype(np.float32).astype(np.float64)
+    np.testing.assert_array_equal(height_grid(final, layers), want)
     assert got["/map/obstacles"] and got["/map/cloud"]
 
 

@@ -1,5 +1,5 @@
-"""A run as MCAP for Foxglove: `workbench export RUN --out run.mcap` and `workbench record --map`,
-read back channel by channel with the mcap readers (ROS 2 CDR and protobuf decoders)."""
+"""A run as MCAP for Foxglove and ROS 2: `workbench export RUN --out run.mcap` and `workbench
+record --map`, read back channel by channel with the mcap library's ROS 2 (CDR) decoder."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
-import mcap_protobuf  # noqa: F401  (the Foxglove channels are protobuf)
 import numpy as np
 import pytest
 
@@ -27,33 +26,52 @@ ROS_TOPICS = {
     "/tf_static": "tf2_msgs/msg/TFMessage",
     "/robot_description": "std_msgs/msg/String",
 }
-FOXGLOVE_TOPICS = {
-    "/map/cloud": "foxglove.PointCloud",
-    "/map/height": "foxglove.Grid",
-    "/map/obstacle_memory": "foxglove.Grid",
-    "/map/obstacles": "foxglove.SceneUpdate",
+MAP_TOPICS = {
+    "/map/cloud": "sensor_msgs/msg/PointCloud2",
+    "/map/height": "sensor_msgs/msg/PointCloud2",
+    "/map/obstacle_memory": "nav_msgs/msg/OccupancyGrid",
+    "/map/obstacles": "visualization_msgs/msg/MarkerArray",
 }
 
 
 def read_channels(path: Path) -> dict[str, list[tuple[str, int, object]]]:
     """{topic: [(schema name, log time, decoded message)]}, every message of the file."""
     from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
     from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
     out: dict[str, list[tuple[str, int, object]]] = defaultdict(list)
     with open(path, "rb") as fh:
-        reader = make_reader(fh, decoder_factories=[Ros2Decoders(), ProtobufDecoders()])
+        reader = make_reader(fh, decoder_factories=[Ros2Decoders()])
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             out[channel.topic].append((schema.name, message.log_time, decoded))
     return dict(out)
 
 
-def grid_values(grid: object) -> np.ndarray:
-    """A decoded foxglove.Grid of one float32 field → (n_x, n_y), the MapLayers layout."""
-    assert grid.cell_stride == 4 and grid.row_stride == 4 * grid.column_count
-    rows = np.frombuffer(grid.data, "<f4").reshape(-1, grid.column_count)
-    return rows.T
+def points(cloud: object) -> dict[str, np.ndarray]:
+    """A decoded sensor_msgs/PointCloud2 → {field: (n,) values}, by its PointFields."""
+    kinds = {2: "u1", 6: "<u4", 7: "<f4", 8: "<f8"}
+    dtype = np.dtype(
+        {
+            "names": [f.name for f in cloud.fields],
+            "formats": [kinds[f.datatype] for f in cloud.fields],
+            "offsets": [f.offset for f in cloud.fields],
+            "itemsize": cloud.point_step,
+        }
+    )
+    assert not cloud.is_bigendian and cloud.height == 1
+    packed = np.frombuffer(bytes(cloud.data), dtype)
+    assert len(packed) == cloud.width
+    return {name: packed[name].astype(np.float64) for name in dtype.names}
+
+
+def height_grid(cloud: object, layers: object) -> np.ndarray:
+    """The /map/height cell centres back on the grid of `layers` (NaN where no point)."""
+    p = points(cloud)
+    m = np.floor((p["x"] - layers.origin[0]) / layers.cell).astype(int)
+    n = np.floor((p["y"] - layers.origin[1]) / layers.cell).astype(int)
+    out = np.full(layers.shape, np.nan)
+    out[m, n] = p["z"]
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +85,7 @@ def test_export_run_mcap_has_every_channel(drive_run: Path, tmp_path: Path) -> N
     out = tmp_path / "run.mcap"
     assert main(["export", str(drive_run), "--out", str(out)]) == 0
     channels = read_channels(out)
-    assert {t: msgs[0][0] for t, msgs in channels.items()} == {**ROS_TOPICS, **FOXGLOVE_TOPICS}
+    assert {t: msgs[0][0] for t, msgs in channels.items()} == {**ROS_TOPICS, **MAP_TOPICS}
 
     block = load_range_log(drive_run / "scans.npz")
     manifest = json.loads((drive_run / "manifest.json").read_text())
@@ -82,34 +100,38 @@ def test_export_run_mcap_has_every_channel(drive_run: Path, tmp_path: Path) -> N
     layers = load_map(drive_run / "map.npz")
     ((_, _, height),) = channels["/map/height"]
     ((_, _, memory),) = channels["/map/obstacle_memory"]
-    assert height.frame_id == "map" and height.column_count == layers.shape[0]
-    assert (height.pose.position.x, height.pose.position.y) == tuple(layers.origin)
-    assert height.cell_size.x == pytest.approx(layers.cell)
-    want = layers.layers["height"].astype(np.float32)
-    np.testing.assert_array_equal(grid_values(height), want)
-    mem = layers.layers["memory"].astype(np.float32)
-    np.testing.assert_array_equal(grid_values(memory), np.where(mem < 0, np.nan, mem))
+    assert height.header.frame_id == "map" == memory.header.frame_id
+    want = layers.layers["height"].astype(np.float32).astype(np.float64)
+    np.testing.assert_array_equal(height_grid(height, layers), want)
+    info = memory.info
+    assert (info.width, info.height) == layers.shape
+    assert (info.origin.position.x, info.origin.position.y) == tuple(layers.origin)
+    assert info.resolution == pytest.approx(layers.cell)
+    occupancy = np.asarray(memory.data, np.int8).reshape(info.height, info.width).T
+    mem = layers.layers["memory"]
+    np.testing.assert_array_equal(occupancy < 0, mem < 0)
+    np.testing.assert_array_equal(occupancy > 0, mem > 0)  # Nav2: occupied where memory >= 1
 
     ((_, _, scene),) = channels["/map/obstacles"]
     records = obstacle_records(layers)
     assert len(records) >= 1
-    assert [e.id for e in scene.entities] == [f"obstacle/{r['id']}" for r in records]
-    for entity, rec in zip(scene.entities, records, strict=True):
-        (cube,) = entity.cubes
+    delete_all, *cubes = scene.markers
+    assert delete_all.action == 3
+    assert [m.id for m in cubes] == [r["id"] for r in records]
+    for cube, rec in zip(cubes, records, strict=True):
+        assert cube.type == 1 and cube.header.frame_id == "map"
         x0, y0, x1, y1 = rec["bbox"]
         assert cube.pose.position.x == pytest.approx((x0 + x1) / 2)
-        assert cube.size.y == pytest.approx(y1 - y0)
-        assert cube.pose.position.z + cube.size.z / 2 == pytest.approx(rec["max_height"])
+        assert cube.scale.y == pytest.approx(y1 - y0)
+        assert cube.pose.position.z + cube.scale.z / 2 == pytest.approx(rec["max_height"])
 
     ((_, _, cloud),) = channels["/map/cloud"]
     ply = read_ply(drive_run / "cloud.ply")
-    n = len(cloud.data) // cloud.point_stride
     finite = np.isfinite(ply["x"])
-    assert n == int(finite.sum()) > 1000
-    fields = {f.name: f.offset for f in cloud.fields}
-    raw = np.frombuffer(cloud.data, np.uint8).reshape(n, cloud.point_stride)
-    x = raw[:, fields["x"] : fields["x"] + 4].copy().view("<f4")[:, 0] + cloud.pose.position.x
-    np.testing.assert_allclose(x, ply["x"][finite], atol=1e-4)
+    got = points(cloud)
+    assert cloud.width == int(finite.sum()) > 1000
+    np.testing.assert_allclose(got["x"], ply["x"][finite], atol=1e-4)
+    np.testing.assert_array_equal(got["scan"], ply["scan"][finite])
 
     # and the file is a recording: it replays into the run's scans
     back = list(read_recording(out))
@@ -126,7 +148,7 @@ def test_record_with_map_writes_the_map_channels(tmp_path: Path) -> None:
     url = "sim://configs/scenes/yard.toml?seconds=2&seed=3"
     assert main(["record", "--port", url, "--count", "60", "--map", "--out", str(out)]) == 0
     channels = read_channels(out)
-    assert {t: msgs[0][0] for t, msgs in channels.items()} == {**ROS_TOPICS, **FOXGLOVE_TOPICS}
+    assert {t: msgs[0][0] for t, msgs in channels.items()} == {**ROS_TOPICS, **MAP_TOPICS}
     assert len(channels["/lms/scan"]) == 60
     heights = [m for _, _, m in channels["/map/height"]]
     assert len(heights) >= 2  # updated while recording (every second of data) and at the end
