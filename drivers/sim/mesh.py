@@ -84,7 +84,7 @@ def read_mesh(
     path: Path, *, source: str, key: str = "ground.mesh"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (m, 3) float64 and faces (k, 3) int64 of a mesh file trimesh reads (`.ply`,
-    `.obj`, `.stl`, `.glb`, `.gltf`, `.off`); anything else is a ConfigError naming `source`."""
+    `.obj`, `.stl`, `.glb`, `.gltf`, `.off`; glTF's +Y up turned to the scene's Z up); anything else is a ConfigError naming `source`."""
     import trimesh
 
     if path.suffix.lower() not in MESH_SUFFIXES:
@@ -98,6 +98,8 @@ def read_mesh(
     except Exception as err:  # trimesh's parsers raise anything (IndexError, KeyError, ...)
         raise ConfigError(source, key, f"cannot read {str(path)!r}: {err}") from err
     verts = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), float).reshape(-1, 3)
+    if path.suffix.lower() in (".glb", ".gltf"):
+        verts = np.column_stack([verts[:, 0], -verts[:, 2], verts[:, 1]])  # glTF +Y up → Z up
     faces = np.asarray(getattr(mesh, "faces", np.empty((0, 3))), np.int64).reshape(-1, 3)
     if len(faces) == 0 or not np.isfinite(verts).all():
         raise ConfigError(

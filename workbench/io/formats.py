@@ -203,6 +203,10 @@ def _l_mesh(path: Path) -> Any:
     loaded = trimesh.load(str(path), process=False)
     if isinstance(loaded, trimesh.Scene):
         loaded = loaded.to_geometry()
+    if path.suffix.lower() in (".glb", ".gltf"):
+        from workbench.io.meshes import Z_UP_TO_GLTF
+
+        loaded.apply_transform(Z_UP_TO_GLTF.T)  # glTF's +Y up back to the map frame's Z up
     return loaded
 
 

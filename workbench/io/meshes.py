@@ -1,6 +1,8 @@
 """Meshes: a terrain mesh from the height map (eq. 7, 11) with per-vertex height, slope and
 obstacle memory (eq. 13), and a surface mesh from a survey cloud (Open3D Poisson with density
-trimming, or ball pivoting); written with trimesh as PLY, OBJ, STL or GLB.
+trimming, or ball pivoting); written with trimesh as PLY, OBJ, STL or GLB. PLY, OBJ and STL keep
+the map frame (x, y, z; Z up); GLB is +Y up as glTF 2.0 requires (`Z_UP_TO_GLTF`: map z is glTF
++y, map y is glTF −z), so every glTF viewer stands the terrain on its ground.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from workbench.viz.colours import height_colours, height_range
 
 __all__ = [
     "MESH_FORMATS",
+    "Z_UP_TO_GLTF",
     "MeshError",
     "height_colours",
     "height_range",
@@ -26,6 +29,12 @@ __all__ = [
 ]
 
 MESH_FORMATS = ("ply", "obj", "stl", "glb")
+
+#: the map frame (x forward, y left, z up: REP 103) → glTF's (+y up, +z toward the viewer,
+#: right-handed): a −90° rotation about x, (x, y, z) → (x, z, −y)
+Z_UP_TO_GLTF = np.array(
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
 
 #: seconds a Poisson or ball-pivoting reconstruction may take before it is stopped (`export
 #: --timeout`); it runs in a worker process, so a hang or a crash inside Open3D is an error
@@ -299,8 +308,9 @@ def _trim_poisson(
 
 
 def write_mesh(path: str | Path, mesh: Any, *, fmt: str | None = None) -> Path:
-    """Write a trimesh mesh as PLY (binary, with vertex attributes and colours), OBJ, STL or GLB
-    (vertex attributes as glTF `_NAME` attributes). Atomic."""
+    """Write a trimesh mesh as PLY (binary, with vertex attributes and colours), OBJ, STL (all
+    three in the mesh's own frame, Z up) or GLB (rotated to glTF's +Y up by `Z_UP_TO_GLTF`;
+    vertex attributes as glTF `_NAME` attributes). Atomic."""
     path = Path(path)
     fmt = (fmt or path.suffix.lstrip(".")).lower()
     if fmt not in MESH_FORMATS:
@@ -311,6 +321,7 @@ def write_mesh(path: str | Path, mesh: Any, *, fmt: str | None = None) -> Path:
     elif fmt == "glb":
         # glTF readers agree on float attributes; small integer layers (memory) become float32
         mesh = mesh.copy()
+        mesh.apply_transform(Z_UP_TO_GLTF)
         for name, values in list(mesh.vertex_attributes.items()):
             mesh.vertex_attributes[name] = np.asarray(values).astype(np.float32)
         data = mesh.export(file_type="glb", include_normals=True)

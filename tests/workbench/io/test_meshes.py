@@ -7,7 +7,14 @@ import pytest
 import trimesh
 
 from workbench.io import export, load
-from workbench.io.meshes import MeshError, slope_deg, surface_mesh, terrain_mesh, write_mesh
+from workbench.io.meshes import (
+    Z_UP_TO_GLTF,
+    MeshError,
+    slope_deg,
+    surface_mesh,
+    terrain_mesh,
+    write_mesh,
+)
 
 
 def _expected_vertices(layers) -> int:
@@ -53,10 +60,14 @@ def test_terrain_mesh_files_read_by_trimesh(tmp_path, layers, fmt) -> None:
     if isinstance(back, trimesh.Scene):
         back = back.to_geometry()
     assert len(back.faces) == len(mesh.faces)
-    np.testing.assert_allclose(back.bounds, mesh.bounds, atol=1e-6)
+    want = mesh.copy()
+    if fmt == "glb":  # glTF is +Y up: map z is glTF y, map y is glTF -z
+        want.apply_transform(Z_UP_TO_GLTF)
+        np.testing.assert_allclose(want.vertices[:, 1], mesh.vertices[:, 2])
+    np.testing.assert_allclose(back.bounds, want.bounds, atol=1e-6)
     if fmt in ("ply", "obj", "glb"):
         assert len(back.vertices) == len(mesh.vertices)
-        np.testing.assert_allclose(back.vertices, mesh.vertices, atol=1e-6)
+        np.testing.assert_allclose(back.vertices, want.vertices, atol=1e-6)
     if fmt == "ply":
         raw = back.metadata["_ply_raw"]["vertex"]["data"]
         np.testing.assert_array_equal(raw["memory"], mesh.vertex_attributes["memory"])
