@@ -153,7 +153,8 @@ def cell_footprint(
     -------
     polygons : list of polygons, each a list of closed rings (first = exterior, counter-clockwise;
         then holes, clockwise) of (x, y) in metres. Cells touching only at a corner are separate
-        polygons.
+        polygons; every ring is simple (OGC/GEOS valid: a hole touching its outline at a corner
+        is an interior ring that meets the exterior at that point).
     """
     cells = np.asarray(cells, np.int64).reshape(-1, 2)
     if cells.size == 0:
@@ -194,7 +195,7 @@ def cell_footprint(
             if here == start:
                 break
             ring.append(here)
-        rings.append(_drop_collinear(ring))
+        rings.extend(_drop_collinear(r) for r in _split_at_repeats(ring))
     exteriors = [r for r in rings if _signed_area(r) > 0]
     holes = [r for r in rings if _signed_area(r) < 0]
     polygons: list[list[list[tuple[int, int]]]] = [[r] for r in exteriors]
@@ -210,6 +211,19 @@ def cell_footprint(
         [[(x0 + a * cell, y0 + b * cell) for a, b in [*ring, ring[0]]] for ring in poly]
         for poly in polygons
     ]
+
+
+def _split_at_repeats(ring: list[tuple[int, int]]) -> list[list[tuple[int, int]]]:
+    """`ring` cut into simple rings where it passes a vertex twice: at a corner where a hole
+    touches the outline, the left turn above carries the outline into the hole; the pieces are
+    the exterior and the hole (OGC allows them to touch at that point)."""
+    seen: dict[tuple[int, int], int] = {}
+    for j, v in enumerate(ring):
+        if v in seen:
+            i = seen[v]
+            return _split_at_repeats(ring[i:j]) + _split_at_repeats(ring[:i] + ring[j:])
+        seen[v] = j
+    return [ring]
 
 
 def _drop_collinear(ring: list[tuple[int, int]]) -> list[tuple[int, int]]:
