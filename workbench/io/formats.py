@@ -275,9 +275,9 @@ _fmt(
 )
 _fmt(
     "las",
-    (".las",),
+    (".las", ".laz"),
     "cloud",
-    "LAS 1.4 point format 6, fields as extra bytes",
+    "LAS 1.4 point format 6/7 (.laz: LAZ), fields as extra bytes with units",
     _w_las,
     _l_las,
     (*_CLOUD_OPTS, "scale", "georef", "time_origin"),

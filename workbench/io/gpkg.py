@@ -1,6 +1,7 @@
 """The obstacles of a map as a GeoPackage (OGC GPKG, written with pyogrio/GDAL): one
 MultiPolygon feature per obstacle, its cell outline, in the map's CRS (`workbench.io.georef`;
-the local engineering frame without one) with the obstacle record as attributes.
+the local engineering frame without one: `georef.LOCAL_CRS_WKT`, which GDAL reads as an
+engineering CRS) with the obstacle record as attributes; GeoPackage 1.3.
 """
 
 from __future__ import annotations
@@ -15,8 +16,10 @@ import numpy as np
 from workbench.atomic import atomic_path
 from workbench.errors import WorkbenchError
 
-__all__ = ["GeoPackageError", "multipolygon_wkb", "write_obstacles_gpkg"]
+__all__ = ["GPKG_VERSION", "GeoPackageError", "multipolygon_wkb", "write_obstacles_gpkg"]
 
+#: the GeoPackage version written (application_id GPKG, user_version 10300)
+GPKG_VERSION = "1.3"
 _ENDIAN = b"\x01"  # little-endian WKB
 _MULTIPOLYGON, _POLYGON = 6, 3
 
@@ -88,6 +91,8 @@ def write_obstacles_gpkg(path: str | Path, layers: Any, *, layer: str = "obstacl
                 driver="GPKG",
                 geometry_type="MultiPolygon",
                 crs=georef.crs if georef.crs else georef.wkt(),
+                # 1.3, not GDAL 3.12's default 1.4: GDAL 3.6 and the OGC validator of 1.3 read it
+                dataset_options={"VERSION": GPKG_VERSION},
             )
         except Exception as err:  # GDAL's errors come as several pyogrio types
             msg = f"{path}: the GeoPackage cannot be written: {err}"

@@ -1,8 +1,11 @@
-"""LAS 1.4 point clouds for survey tools (point format 6, or 7 with colours), with laspy.
+"""LAS 1.4 point clouds for survey tools (point format 6, or 7 with colours), with laspy; a
+``.laz`` path is LAZ-compressed (lazrs).
 
-Every per-point field the LAS standard has no dimension for is an extra-bytes dimension. Points
-with a non-finite x, y or z are dropped before laspy sees them (they would make the offset NaN
-and every point unreadable); the count is returned by `write_las` and logged.
+Fields named after a LAS standard dimension (intensity, classification, return_number, ...) go
+into it; every other per-point field is an extra-bytes dimension whose description gives its
+unit (`EXTRA_DESCRIPTIONS`). Every point is a single return (return 1 of 1). Points with a
+non-finite x, y or z are dropped before laspy sees them (they would make the offset NaN and every
+point unreadable); the count is returned by `write_las` and logged.
 """
 
 from __future__ import annotations
@@ -15,7 +18,14 @@ import numpy as np
 from workbench.atomic import atomic_path
 from workbench.io.cloud_fields import CloudFileError, check_cloud, finite_cloud
 
-__all__ = ["LAS_CLASSIFICATION", "LAS_REMOVED", "las_fields", "read_las", "write_las"]
+__all__ = [
+    "EXTRA_DESCRIPTIONS",
+    "LAS_CLASSIFICATION",
+    "LAS_REMOVED",
+    "las_fields",
+    "read_las",
+    "write_las",
+]
 
 #: ASPRS LAS classification codes used for the `class` field (64 = first user-definable code)
 LAS_CLASSIFICATION = {0: 1, 1: 2, 2: 64}
@@ -23,7 +33,39 @@ LAS_CLASSIFICATION = {0: 1, 1: 2, 2: 64}
 LAS_REMOVED = 7
 _COLOUR = ("red", "green", "blue")
 
-_LAS_STANDARD = {"x", "y", "z", "time", "red", "green", "blue", "intensity"}
+#: the standard dimensions of point formats 6/7 a cloud field of the same name is written to
+_LAS_STANDARD = frozenset(
+    {
+        "intensity",
+        "return_number",
+        "number_of_returns",
+        "synthetic",
+        "key_point",
+        "withheld",
+        "overlap",
+        "scanner_channel",
+        "scan_direction_flag",
+        "edge_of_flight_line",
+        "classification",
+        "user_data",
+        "scan_angle",
+        "point_source_id",
+    }
+)
+#: the extra-bytes descriptions (LAS: at most 32 characters) of the workbench's cloud fields,
+#: with their units; tilt keeps the workbench's sign, the opposite of REP 103's pitch
+EXTRA_DESCRIPTIONS = {
+    "range": "range (m)",
+    "angle": "beam angle in scan plane (rad)",
+    "pan": "turret pan, REP 103 yaw (rad)",
+    "tilt": "tilt (rad) <0 down, = -REP103",
+    "beam": "beam index in the scan",
+    "scan": "scan index in the run",
+    "label": "ground-truth label code",
+    "keep": "filter: 1 kept, 0 removed",
+    "class": "map class 0 unk 1 ground 2 obst",
+    "obstacle": "obstacle id (0 none)",
+}
 
 
 def write_las(
@@ -34,18 +76,22 @@ def write_las(
     georef: Any = None,
     time_origin: float | None = None,
 ) -> Path:
-    """Write LAS 1.4 (point format 6, or 7 with colours) with laspy.
+    """Write LAS 1.4 (point format 6, or 7 with colours) with laspy; LAZ (lazrs) when `path`
+    ends in ``.laz``.
 
     Points with a NaN or inf coordinate are dropped first (logged). Coordinates are stored as
     integers of `scale` metres (0.1 mm) from an offset at the finite points' floor metre, placed
     by `georef` (`workbench.io.georef.Georef`: x, y → E, N of its CRS); the CRS (or the local
     engineering frame) is an OGC WKT VLR with the global-encoding WKT bit set. `time` becomes
     gps_time: with `time_origin` (Unix seconds of time 0, e.g. the run's start) adjusted standard
-    GPS time (global encoding bit 0), else seconds as they are (GPS week time); `class` the
-    ASPRS classification (unknown → 1, ground → 2,
-    obstacle → 64); a point the filter removed (`keep` = 0) is
-    classification 7 (noise) with the withheld flag; the beam angle is also the scan angle.
-    Every other field is an extra-bytes dimension with its own dtype, so nothing is lost.
+    GPS time (global encoding bit 0), else seconds as they are (GPS week time). Every point is
+    return 1 of 1 unless the cloud has return_number / number_of_returns. A `classification`
+    field (a cloud read from LAS) is written as it is and `class` as an extra dimension; else
+    `class` is the ASPRS classification (unknown → 1, ground → 2, obstacle → 64); a point the
+    filter removed (`keep` = 0) is classification 7 (noise) with the withheld flag; the beam
+    angle is also the scan angle. Colours of 0–255 are scaled to 16 bits (× 257), 16-bit ones
+    kept. Every other field is an extra-bytes dimension with its own dtype and a description
+    with its unit (`EXTRA_DESCRIPTIONS`), so nothing is lost.
     """
     import laspy
 
@@ -64,16 +110,24 @@ def write_las(
     xyz[:, 0], xyz[:, 1] = georef.to_crs(xyz[:, 0], xyz[:, 1])
     header.offsets = np.floor(xyz.min(axis=0)) if n else np.zeros(3)
     header.scales = np.full(3, scale)
+    own_class = "classification" in cloud  # the cloud's LAS classes win over the map's
     extra = []
     for name, values in cloud.items():
-        if name in _LAS_STANDARD:
+        if name in {"x", "y", "z", "time", *_COLOUR} or name in _LAS_STANDARD:
+            continue
+        if name == "class" and not own_class:
             continue
         arr = np.asarray(values)
         if arr.dtype == np.bool_:
             arr = arr.astype(np.uint8)
         extra.append((name, arr))
     header.add_extra_dims(
-        [laspy.ExtraBytesParams(name=name, type=arr.dtype, description=name) for name, arr in extra]
+        [
+            laspy.ExtraBytesParams(
+                name=name, type=arr.dtype, description=EXTRA_DESCRIPTIONS.get(name, name)[:32]
+            )
+            for name, arr in extra
+        ]
     )
     las = laspy.LasData(header)
     las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
@@ -83,10 +137,12 @@ def write_las(
             seconds = gps_time(time_origin + seconds, adjusted=True)
             las.header.global_encoding.gps_time_type = laspy.header.GpsTimeType.STANDARD
         las.gps_time = seconds
+    las.return_number = np.ones(n, np.uint8)  # LAS 1.4: returns count from 1; 0 is invalid
+    las.number_of_returns = np.ones(n, np.uint8)
     if "intensity" in cloud:  # a standard LAS dimension (uint16), not an extra one
         las.intensity = np.clip(np.round(np.asarray(cloud["intensity"], np.float64)), 0, 65535)
     classification = np.ones(n, np.uint8)
-    if "class" in cloud:
+    if "class" in cloud and not own_class:
         table = np.zeros(256, np.uint8)
         for ours, asprs in LAS_CLASSIFICATION.items():
             table[ours] = asprs
@@ -100,18 +156,26 @@ def write_las(
         las.scan_angle = np.round(
             np.rad2deg(np.asarray(cloud["angle"], np.float64)) / 0.006
         ).astype(np.int16)
+    for name in sorted(_LAS_STANDARD & set(cloud) - {"intensity"}):
+        las[name] = np.asarray(cloud[name])  # the cloud's own (read from a LAS) win
     if colour:
-        for c in _COLOUR:  # LAS colours are 16-bit
-            setattr(las, c, np.asarray(cloud[c], np.uint16) * 257)
+        rgb = np.stack([np.asarray(cloud[c]) for c in _COLOUR])
+        wide = rgb.dtype.itemsize > 1 and rgb.size and int(rgb.max()) > 255
+        for k, c in enumerate(_COLOUR):  # LAS colours are 16-bit
+            setattr(las, c, rgb[k].astype(np.uint16) * (1 if wide else 257))
     for name, arr in extra:
         las[name] = arr
     with atomic_path(path) as tmp:
-        las.write(str(tmp))
+        if path.suffix.lower() == ".laz":
+            las.write(str(tmp), do_compress=True, laz_backend=laspy.LazBackend.Lazrs)
+        else:
+            las.write(str(tmp), do_compress=False)
     return path
 
 
 def read_las(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a LAS/LAZ file into {field: array}: x y z, time (gps_time) and every extra dimension."""
+    """Read a LAS/LAZ file into {field: array}: x y z, time (gps_time), intensity,
+    classification, return_number, number_of_returns, colours and every extra dimension."""
     import laspy
 
     path = Path(path)
@@ -120,13 +184,14 @@ def read_las(path: str | Path) -> dict[str, np.ndarray]:
     except (OSError, laspy.errors.LaspyException) as err:
         msg = f"{path}: not a readable LAS file: {err}"
         raise CloudFileError(msg, path=path) from err
-    return las_fields(las)
+    return las_fields(las, ("intensity", "classification", "return_number", "number_of_returns"))
 
 
 def las_fields(las: Any, standard: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
     """{field: array} of a read `laspy.LasData`: x y z (scaled, float64), time (gps_time), the
-    `standard` point-format dimensions present (e.g. intensity), 8-bit colours and every
-    extra-bytes dimension."""
+    `standard` point-format dimensions present (e.g. intensity), 8-bit colours (16-bit values
+    shifted down; files that store 8-bit values in the 16-bit fields, all ≤ 255, kept as they
+    are) and every extra-bytes dimension."""
     out = {
         "x": np.asarray(las.x, np.float64),
         "y": np.asarray(las.y, np.float64),
@@ -139,8 +204,10 @@ def las_fields(las: Any, standard: tuple[str, ...] = ()) -> dict[str, np.ndarray
         if name in dims:
             out[name] = np.asarray(las[name])
     if {"red", "green", "blue"} <= dims:
-        for c in _COLOUR:
-            out[c] = (np.asarray(las[c]) // 257).astype(np.uint8)
+        rgb = np.stack([np.asarray(las[c], np.uint16) for c in _COLOUR])
+        shift = 8 if rgb.size and int(rgb.max()) > 255 else 0
+        for k, c in enumerate(_COLOUR):
+            out[c] = (rgb[k] >> shift).astype(np.uint8)
     for name in las.point_format.extra_dimension_names:
         out[name] = np.asarray(las[name])
     return out

@@ -291,23 +291,28 @@ def obstacle_footprints(layers: Any) -> list[tuple[dict[str, Any], list[Any]]]:
 def write_obstacles_geojson(path: str | Path, layers: Any) -> Path:
     """One GeoJSON Feature per obstacle: its cell outline as a (Multi)Polygon (RFC 7946).
 
-    A georeferenced map (`workbench.io.georef`) gets WGS 84 longitude/latitude (via pyproj), as
-    RFC 7946 requires, and no `crs` member. A map in the local frame keeps its metres (GDAL reads
-    them at the same coordinates as the GeoTIFF's local frame), which a foreign member
-    `workbench_frame` says.
+    The map must be georeferenced (`workbench.io.georef`): GeoJSON is WGS 84 longitude/latitude
+    (RFC 7946 allows nothing else; pyproj converts), with no `crs` member. A map in its local
+    frame is a `FormatError` pointing to --crs or the GeoPackage, which carries the local frame
+    (local metres in a GeoJSON are read as degrees: the map lands in the Gulf of Guinea).
     """
+    from workbench.io.errors import FormatError
     from workbench.io.georef import georef_of
 
     georef = georef_of(layers)
+    if georef.is_local:
+        msg = (
+            f"{path}: GeoJSON is WGS 84 longitude/latitude (RFC 7946) and this map is in its local "
+            "frame; give --crs EPSG:N (and --origin E,N[,HEADING]) to place it on the Earth, or "
+            "write a GeoPackage (.gpkg), which keeps the local frame"
+        )
+        raise FormatError(msg, path=path, field="crs")
 
     def project(polygon: list[list[tuple[float, float]]]) -> list[list[tuple[float, float]]]:
         out = []
         for ring in polygon:
             xy = np.asarray(ring, np.float64).reshape(-1, 2)
-            if georef.is_local:
-                a, b = georef.to_crs(xy[:, 0], xy[:, 1])
-            else:
-                a, b = georef.to_lonlat(xy[:, 0], xy[:, 1])
+            a, b = georef.to_lonlat(xy[:, 0], xy[:, 1])
             out.append(list(zip(np.ravel(a).tolist(), np.ravel(b).tolist(), strict=True)))
         return out
 
@@ -324,8 +329,6 @@ def write_obstacles_geojson(path: str | Path, layers: Any) -> Path:
             {"type": "Feature", "id": rec["id"], "geometry": geometry, "properties": rec}
         )
     doc: dict[str, Any] = {"type": "FeatureCollection", "features": features}
-    if georef.is_local:
-        doc["workbench_frame"] = "local map frame (x east, y north, metres), not WGS 84"
     return write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
 

@@ -63,6 +63,15 @@ class RunContents:
             self._cache["block"] = load_range_log(self.range_log)
         return self._cache["block"]
 
+    def time_origin(self) -> float | None:
+        """Unix seconds of scan time 0 (the run's start minus its first scan time), None when
+        the run has no wall-clock start: what makes LAS times adjusted standard GPS time."""
+        started = self.manifest.get("started")
+        if started is None:
+            return None
+        t0 = float(self.load_block().t[0]) if self.range_log is not None else 0.0
+        return float(started) - t0
+
     def load_map(self) -> Any:
         from workbench.io.mapfile import load_map
 
@@ -181,7 +190,7 @@ def export_bundle(
     `georef` (`workbench.io.georef.Georef`) places every GIS output — GeoTIFF, ASCII grid, LAS,
     GeoJSON, GeoPackage — in its CRS (default: the local frame for all); a rotated one skips the
     ASCII grid, which cannot be rotated. LAS times are GPS times from the run's start."""
-    from workbench.io.georef import georeference
+    from workbench.io.georef import georef_of, georeference
     from workbench.io.registry import export
 
     run = find_run(run_dir)
@@ -190,24 +199,20 @@ def export_bundle(
     layers = run.load_map()
     if layers is not None and georef is not None:
         layers = georeference(layers, georef)
-    started = run.manifest.get("started")
-    t0 = 0.0
-    if started is not None and run.range_log is not None:
-        t0 = float(run.load_block().t[0])
+    time_origin = run.time_origin()
     done = []
     for name, fmt, options in BUNDLE:
         source = cloud if fmt in ("ply", "pcd", "las") else layers
         if source is None:
             log.info("export bundle: no %s for %s", "cloud" if source is cloud else "map", name)
             continue
+        if fmt == "geojson" and georef_of(source).is_local:
+            log.info("export bundle: %s skipped: GeoJSON needs a CRS (--crs)", name)
+            continue
         if fmt == "asc" and georef is not None and georef.rotated:
             log.warning("export bundle: %s skipped: an ASCII grid cannot be rotated", name)
             continue
         if fmt == "las":
-            options = {
-                **options,
-                "georef": georef,
-                "time_origin": None if started is None else float(started) - t0,
-            }
+            options = {**options, "georef": georef, "time_origin": time_origin}
         done.append(export(source, out_dir / name, fmt=fmt, **options))
     return done

@@ -137,23 +137,27 @@ def test_every_geo_export_overlays_the_geotiff(
         inside = grid[int(r0) : int(r1), int(c0) : int(c1)]
         assert int((inside >= 1).sum()) == int(cells)  # exactly the obstacle's cells
 
-    # GeoJSON (RFC 7946): WGS 84 lon/lat with a CRS, map metres without; no crs member
-    doc = json.loads((out / "obstacles.geojson").read_text())
-    assert "crs" not in doc
-    to_crs = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True) if crs else None
-    for feature in doc["features"]:
-        coords = feature["geometry"]["coordinates"]
-        if feature["geometry"]["type"] == "Polygon":
-            coords = [coords]
-        for polygon, want_polygon in zip(coords, gpkg_rings[feature["id"]], strict=True):
-            for ring, want_ring in zip(polygon, want_polygon, strict=True):
-                ring = np.asarray(ring, np.float64)
-                if to_crs is not None:
+    # GeoJSON (RFC 7946): WGS 84 lon/lat with a CRS, none without; no crs member
+    if not crs:  # local metres would be read as degrees: the bundle writes none
+        assert not (out / "obstacles.geojson").exists()
+    else:
+        doc = json.loads((out / "obstacles.geojson").read_text())
+        assert "crs" not in doc
+        to_crs = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+        for feature in doc["features"]:
+            coords = feature["geometry"]["coordinates"]
+            if feature["geometry"]["type"] == "Polygon":
+                coords = [coords]
+            for polygon, want_polygon in zip(coords, gpkg_rings[feature["id"]], strict=True):
+                for ring, want_ring in zip(polygon, want_polygon, strict=True):
+                    ring = np.asarray(ring, np.float64)
                     assert -180 <= ring[:, 0].min() and ring[:, 1].max() <= 90
                     ring = np.column_stack(to_crs.transform(ring[:, 0], ring[:, 1]))
-                np.testing.assert_allclose(ring, want_ring, atol=1e-3)  # a mm: far within a cell
-    read = pyogrio.read_info(out / "obstacles.geojson")  # GDAL reads it as WGS 84
-    assert pyproj.CRS.from_user_input(read["crs"]).to_epsg() == 4326
+                    np.testing.assert_allclose(
+                        ring, want_ring, atol=1e-3
+                    )  # a mm: far within a cell
+        read = pyogrio.read_info(out / "obstacles.geojson")  # GDAL reads it as WGS 84
+        assert pyproj.CRS.from_user_input(read["crs"]).to_epsg() == 4326
 
     # LAS 1.4: the WKT bit and VLR, adjusted standard GPS time, and every point in its own cell
     las = laspy.read(out / "cloud.las")

@@ -221,9 +221,11 @@ def run(args: argparse.Namespace) -> int:
             if obj is None:
                 msg = f"{args.input}: the run has no input for format {fmt.name} (a {fmt.kind})"
                 raise CommandError(msg)
+            run_time_origin = run_dir.time_origin() if fmt.name == "las" else None
         else:
             obj = load(args.input)
             fmt = format_for(out, "mesh" if args.method else _kind(obj, args), args.fmt)
+            run_time_origin = None
         if fmt.kind == "mesh" and args.method is not None and hasattr(obj, "layers"):
             msg = "--method builds a surface mesh from a cloud; INPUT is a map (drop --method for the terrain mesh)"
             raise CommandError(msg)
@@ -231,6 +233,8 @@ def run(args: argparse.Namespace) -> int:
         opts["default_mount"] = default_mount
         if mount is not None:
             opts["mount"] = mount
+        if run_time_origin is not None:  # the bundle's time base: adjusted standard GPS time
+            opts["time_origin"] = run_time_origin
         if georef is not None:
             from workbench.io.georef import georeference
 
