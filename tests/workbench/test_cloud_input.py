@@ -132,7 +132,7 @@ def test_cloud_run_goes_through_export_render_report(tmp_path, files) -> None:
     run = tmp_path / "run"
     assert main(["map", "--input", str(files["pcd-binary_compressed"]), "--out", str(run)]) == 0
     assert main(["export", str(run), "--format", "all", "--out", str(run / "exports")]) == 0
-    for name in ("height.tif", "nav2/obstacles.yaml", "cloud.las", "obstacles.geojson"):
+    for name in ("height.tif", "nav2/obstacles.yaml", "cloud.las", "obstacles.gpkg"):
         assert (run / "exports" / name).stat().st_size > 0
     assert main(["render", str(run), "--out", str(run / "r.png"), "--color", "class"]) == 0
     assert (run / "r.png").stat().st_size > 0

@@ -72,8 +72,9 @@ def test_export_bundle_then_report_links_every_output(run_dir, capsys) -> None:
         "exports/cloud.pcd",
         "exports/height.tif",
         "exports/terrain.glb",
-        "exports/obstacles.geojson",
+        "exports/obstacles.gpkg",
     } <= exported
+    assert "exports/obstacles.geojson" not in exported  # no GeoJSON without --crs
     assert manifest["outputs"]["exports/height16.png"]["scale_m"] == 0.001
 
     assert main(["report", str(run_dir)]) == 0

@@ -183,12 +183,21 @@ def test_obstacle_json_and_geojson(tmp_path, layers) -> None:
     assert records[0]["memory"] == 9 and records[1]["area_m2"] == pytest.approx(40 * CELL**2)
     doc = json.loads(export(layers, tmp_path / "obstacles.json").paths[0].read_text())
     assert doc["origin"] == list(ORIGIN) and len(doc["obstacles"]) == 3
-    geo = json.loads(export(layers, tmp_path / "obstacles.geojson").paths[0].read_text())
+    from workbench.io.georef import Georef, georeference
+
+    utm = georeference(layers, Georef("EPSG:32633", 500000.0, 4649776.0))
+    geo = json.loads(export(utm, tmp_path / "obstacles.geojson").paths[0].read_text())
     kinds = [f["geometry"]["type"] for f in geo["features"]]
     assert kinds == ["Polygon", "Polygon", "MultiPolygon"]
     ring_poly = geo["features"][1]["geometry"]["coordinates"]
     assert len(ring_poly) == 2  # exterior + the hole of free cells
-    assert _area(ring_poly[0]) + _area(ring_poly[1]) == pytest.approx(40 * CELL**2)
+    # WGS 84 degrees (RFC 7946), back to metres with the map frame's own transform
+    import pyproj
+
+    to_utm = pyproj.Transformer.from_crs("EPSG:4326", "EPSG:32633", always_xy=True)
+    rings = [np.column_stack(to_utm.transform(*np.asarray(r).T)) for r in ring_poly]
+    rings = [r - rings[0][0] for r in rings]  # near 0 for the shoelace sum's precision
+    assert _area(rings[0]) + _area(rings[1]) == pytest.approx(40 * CELL**2, rel=1e-3)  # 1e-9 deg
 
 
 def test_obstacle_cells_listed_by_the_segmentation_are_used(layers) -> None:
