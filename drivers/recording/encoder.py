@@ -103,7 +103,11 @@ class RosEncoder:
 
     Stamps are epoch times: `origin_ns` + the scan's device time; unless given, the origin is
     fixed by the first scan (its host receive time, else the wall clock, minus its device time);
-    a source whose times are epoch times already (the client's host clock) gets origin 0.
+    a source whose times are epoch times already (the client's host clock) gets origin 0. With
+    telegrams, the origin follows the least-delayed telegram so far (the smallest receive time
+    minus device time): a first telegram that arrived backlogged cannot stamp the recording in
+    the future, every header stamp is at or before its receive time, and the stamps never go
+    back (receive times do not). `Recorder` writes a clock record whenever the origin moves.
     """
 
     def __init__(
@@ -125,6 +129,7 @@ class RosEncoder:
         self._encoders: dict[str, Any] = {}
         self._serialize = serialize_dynamic
         self._seq = 0
+        self._host_anchored = False  # the origin came from a receive time: it may move back
 
     def encode(self, topic: str, message: dict[str, Any], log_ns: int, seq: int = 0) -> Encoded:
         """One message of one of the recording's topics, CDR-encoded."""
@@ -167,7 +172,8 @@ class RosEncoder:
         return self.encode(TOPIC_TF, RF.tf_message(frames, _stamp_ns(log_ns)), log_ns)
 
     def set_origin(self, block: ScanBlock, host: float | None) -> int:
-        """Fix the clock origin from the first scan (see the class docstring); returns it."""
+        """Fix the clock origin from the first scan, or move it back to a less-delayed telegram
+        (see the class docstring); returns it."""
         if self.origin_ns is None:
             t0 = float(block.t[0])
             if block.meta.get("clock") == "host" or t0 > 1e8:
@@ -175,6 +181,10 @@ class RosEncoder:
             else:
                 wall = host if host is not None else time.time()
                 self.origin_ns = round(wall * 1e9) - round(t0 * 1e9)
+                self._host_anchored = host is not None
+        elif self._host_anchored and host is not None:
+            # the least-delayed telegram anchors the clock (receive time - device time)
+            self.origin_ns = min(self.origin_ns, round(host * 1e9) - round(float(block.t[0]) * 1e9))
         return self.origin_ns
 
     def scans(

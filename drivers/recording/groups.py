@@ -129,6 +129,9 @@ class _GroupReader:
                     self.format = record.metadata.get("format", FORMAT_V1)
                     meta.update({k: v for k, v in record.metadata.items() if k != "format"})
                 elif record.name == CLOCK_METADATA:
+                    if group:  # stamped with the previous origin (the writer closed its chunk)
+                        yield from close()
+                        group = {}
                     self.origin_ns = int(record.metadata.get("origin_ns", 0))
                 elif record.name == _CHANNEL_METADATA:
                     self._announced(record.metadata)

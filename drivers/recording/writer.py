@@ -95,7 +95,7 @@ class Recorder:
             frame_id=frame_id,
             origin_ns=origin_ns,
         )
-        self._clock_written = False
+        self._clock_written: int | None = None  # the origin of the last clock record
         self.listeners = list(listeners or [])
         self.flush_interval = flush_interval
         # chunks are closed here, between message groups (`_group_done`), never by the writer
@@ -220,11 +220,14 @@ class Recorder:
             if self._closed:
                 msg = f"{self.path}: the recorder is closed"
                 raise RecordingError(msg)
-            if not self._clock_written and self.encoder.origin_ns is not None:
-                # before the chunk of the first scan: a reader meets it first
-                origin = str(self.encoder.origin_ns)
-                self._writer.add_metadata(CLOCK_METADATA, {"origin_ns": origin})
-                self._clock_written = True
+            origin = self.encoder.origin_ns
+            if origin is not None and origin != self._clock_written:
+                # before the chunk of the scans it stamps: a reader meets it first (the chunk
+                # in progress, stamped with the previous origin, goes out before it)
+                if self._clock_written is not None and self._dirty:
+                    self._flush_locked()
+                self._writer.add_metadata(CLOCK_METADATA, {"origin_ns": str(origin)})
+                self._clock_written = origin
             for m in messages:
                 self._put(m)
                 if m.topic == TOPIC_SCAN:
