@@ -15,11 +15,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="write clouds, maps, obstacle maps and meshes for other tools",
         description="Export INPUT (a range log .npz, a cloud .ply/.pcd/.las, a map .npz or a run "
         "directory) as FMT: clouds ply pcd las; range log rangelog; maps map geotiff asc png16 "
-        "height-png obstacles-png nav2 nav2-raw nav2-scale obstacles-json geojson; meshes mesh-ply "
-        "obj stl glb (terrain mesh from a map, surface mesh from a cloud); a run directory also "
-        "mcap (--out run.mcap: its scans, /tf, URDF, cloud, height map, obstacle memory and "
-        "obstacles for Foxglove). The format defaults to the suffix of --out. '--format all' "
-        "writes the whole bundle (run.mcap included) into the folder --out. "
+        "height-png obstacles-png nav2 nav2-raw nav2-scale obstacles-json geojson (WGS 84: needs "
+        "--crs) gpkg; meshes mesh-ply obj stl (Z up) glb (+Y up, as glTF) (terrain mesh from a "
+        "map, surface mesh from a cloud); a run directory also mcap (--out run.mcap, ROS 2 "
+        "messages for rosbags, ros2 bag and Foxglove: its scans, /tf, URDF, cloud, height map, "
+        "obstacle memory and obstacles). The format defaults to the suffix of --out (.las or "
+        ".laz for LAS). '--format all' writes the whole bundle (run.mcap included; GeoJSON only "
+        "with --crs) into the folder --out. "
         "manifest.json beside the output lists every file with its hash.",
     )
     p.add_argument("input", type=Path, nargs="?", help="range log, cloud, map or run directory")
@@ -96,7 +98,8 @@ def _georef(args: argparse.Namespace) -> Any:
 
 
 MCAP_DESCRIPTION = (
-    "a run as one MCAP for Foxglove: scans, /tf, URDF, cloud, height map, memory, obstacles"
+    "a run as one MCAP of ROS 2 messages (rosbags, ros2 bag, Foxglove): scans, /tf, URDF, "
+    "cloud, height map, memory, obstacles"
 )
 
 
