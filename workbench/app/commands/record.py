@@ -57,9 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--map",
         action="store_true",
-        help="map while recording and write the map channels too (Foxglove schemas: /map/cloud "
-        "PointCloud, /map/height and /map/obstacle_memory Grid, /map/obstacles SceneUpdate), "
-        "updated every --map-every s of data and at the end",
+        help="map while recording and write the map channels too (ROS 2 messages: /map/cloud "
+        "and /map/height PointCloud2, /map/obstacle_memory OccupancyGrid, /map/obstacles "
+        "MarkerArray), updated every --map-every s of data and at the end",
     )
     p.add_argument(
         "--map-every", type=float, default=1.0, help="seconds of data between map updates (1)"
