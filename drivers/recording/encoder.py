@@ -130,6 +130,8 @@ class RosEncoder:
         self._serialize = serialize_dynamic
         self._seq = 0
         self._host_anchored = False  # the origin came from a receive time: it may move back
+        #: the log time (receive time, else stamp) of the last scan encoded, epoch ns
+        self.last_log_ns = 0
 
     def encode(self, topic: str, message: dict[str, Any], log_ns: int, seq: int = 0) -> Encoded:
         """One message of one of the recording's topics, CDR-encoded."""
@@ -235,6 +237,7 @@ class RosEncoder:
                 "intensities": [],
             }
             out.append(self.encode(TOPIC_SCAN, scan, log_ns, seq))
+            self.last_log_ns = max(self.last_log_ns, log_ns)
             pan, tilt = float(block.pan[k]), float(block.tilt[k])
             if self.joint_states:
                 joints = {

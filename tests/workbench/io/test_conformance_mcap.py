@@ -4,6 +4,7 @@ holds, and a file with the ``ros2`` profile carries only ROS 2 channels (CDR, ro
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
 from pathlib import Path
 
@@ -48,3 +49,32 @@ def test_mcap_ros2_profile_holds_only_ros2_channels(mcaps: dict[str, Path], name
         assert (channel.message_encoding, schema.encoding) == ("cdr", "ros2msg"), channel.topic
         assert "/msg/" in schema.name
         assert "offered_qos_profiles" in channel.metadata
+
+
+def _log_times_in_file_order(path: Path) -> list[int]:
+    with open(path, "rb") as fh:
+        return [
+            r.log_time
+            for r in StreamReader(fh, skip_magic=False).records
+            if type(r).__name__ == "Message"
+        ]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_mcap_log_times_never_go_back(mcaps: dict[str, Path], name: str) -> None:
+    times = _log_times_in_file_order(mcaps[name])
+    assert times and all(a <= b for a, b in itertools.pairwise(times))
+
+
+def test_mcap_log_times_of_record_map_through_the_pty_never_go_back(tmp_path: Path) -> None:
+    from drivers.lms2xx.virtual import VirtualLMS291
+    from workbench.app.cli import main
+
+    out = tmp_path / "pty.mcap"
+    with VirtualLMS291(paced=False, seed=5) as dev:
+        port = dev.serve_pty()
+        argv = ["record", "--port", port, "--baud", "500000", "--count", "80", "--map"]
+        assert main([*argv, "--map-every", "0.5", "--out", str(out)]) == 0
+    times = _log_times_in_file_order(out)
+    back = [(k, a, b) for k, (a, b) in enumerate(itertools.pairwise(times)) if b < a]
+    assert not back, back[:3]

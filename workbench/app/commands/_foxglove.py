@@ -179,7 +179,10 @@ class RunPublisher:
             self._cloud = []
         if layers.layers["height"].size:
             messages.extend(map_messages(layers, log_ns))
-        self._send(messages)
+        # stamped with the data time, logged no earlier than the last scan (its receive time):
+        # log times in a recording never go back
+        floor = int(getattr(self.encoder, "last_log_ns", 0))
+        self._send([m._replace(log_ns=max(m.log_ns, floor)) for m in messages])
         self._last_map_t = self._t
         self.updates += 1
 
