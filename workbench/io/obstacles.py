@@ -153,7 +153,8 @@ def cell_footprint(
     -------
     polygons : list of polygons, each a list of closed rings (first = exterior, counter-clockwise;
         then holes, clockwise) of (x, y) in metres. Cells touching only at a corner are separate
-        polygons.
+        polygons; every ring is simple (OGC/GEOS valid: a hole touching its outline at a corner
+        is an interior ring that meets the exterior at that point).
     """
     cells = np.asarray(cells, np.int64).reshape(-1, 2)
     if cells.size == 0:
@@ -194,7 +195,7 @@ def cell_footprint(
             if here == start:
                 break
             ring.append(here)
-        rings.append(_drop_collinear(ring))
+        rings.extend(_drop_collinear(r) for r in _split_at_repeats(ring))
     exteriors = [r for r in rings if _signed_area(r) > 0]
     holes = [r for r in rings if _signed_area(r) < 0]
     polygons: list[list[list[tuple[int, int]]]] = [[r] for r in exteriors]
@@ -210,6 +211,19 @@ def cell_footprint(
         [[(x0 + a * cell, y0 + b * cell) for a, b in [*ring, ring[0]]] for ring in poly]
         for poly in polygons
     ]
+
+
+def _split_at_repeats(ring: list[tuple[int, int]]) -> list[list[tuple[int, int]]]:
+    """`ring` cut into simple rings where it passes a vertex twice: at a corner where a hole
+    touches the outline, the left turn above carries the outline into the hole; the pieces are
+    the exterior and the hole (OGC allows them to touch at that point)."""
+    seen: dict[tuple[int, int], int] = {}
+    for j, v in enumerate(ring):
+        if v in seen:
+            i = seen[v]
+            return _split_at_repeats(ring[i:j]) + _split_at_repeats(ring[:i] + ring[j:])
+        seen[v] = j
+    return [ring]
 
 
 def _drop_collinear(ring: list[tuple[int, int]]) -> list[tuple[int, int]]:
@@ -277,23 +291,28 @@ def obstacle_footprints(layers: Any) -> list[tuple[dict[str, Any], list[Any]]]:
 def write_obstacles_geojson(path: str | Path, layers: Any) -> Path:
     """One GeoJSON Feature per obstacle: its cell outline as a (Multi)Polygon (RFC 7946).
 
-    A georeferenced map (`workbench.io.georef`) gets WGS 84 longitude/latitude (via pyproj), as
-    RFC 7946 requires, and no `crs` member. A map in the local frame keeps its metres (GDAL reads
-    them at the same coordinates as the GeoTIFF's local frame), which a foreign member
-    `workbench_frame` says.
+    The map must be georeferenced (`workbench.io.georef`): GeoJSON is WGS 84 longitude/latitude
+    (RFC 7946 allows nothing else; pyproj converts), with no `crs` member. A map in its local
+    frame is a `FormatError` pointing to --crs or the GeoPackage, which carries the local frame
+    (local metres in a GeoJSON are read as degrees: the map lands in the Gulf of Guinea).
     """
+    from workbench.io.errors import FormatError
     from workbench.io.georef import georef_of
 
     georef = georef_of(layers)
+    if georef.is_local:
+        msg = (
+            f"{path}: GeoJSON is WGS 84 longitude/latitude (RFC 7946) and this map is in its local "
+            "frame; give --crs EPSG:N (and --origin E,N[,HEADING]) to place it on the Earth, or "
+            "write a GeoPackage (.gpkg), which keeps the local frame"
+        )
+        raise FormatError(msg, path=path, field="crs")
 
     def project(polygon: list[list[tuple[float, float]]]) -> list[list[tuple[float, float]]]:
         out = []
         for ring in polygon:
             xy = np.asarray(ring, np.float64).reshape(-1, 2)
-            if georef.is_local:
-                a, b = georef.to_crs(xy[:, 0], xy[:, 1])
-            else:
-                a, b = georef.to_lonlat(xy[:, 0], xy[:, 1])
+            a, b = georef.to_lonlat(xy[:, 0], xy[:, 1])
             out.append(list(zip(np.ravel(a).tolist(), np.ravel(b).tolist(), strict=True)))
         return out
 
@@ -310,8 +329,6 @@ def write_obstacles_geojson(path: str | Path, layers: Any) -> Path:
             {"type": "Feature", "id": rec["id"], "geometry": geometry, "properties": rec}
         )
     doc: dict[str, Any] = {"type": "FeatureCollection", "features": features}
-    if georef.is_local:
-        doc["workbench_frame"] = "local map frame (x east, y north, metres), not WGS 84"
     return write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
 
