@@ -325,7 +325,7 @@ def worker(kind: str, seeds: list[Path], work: Path, cases: int, seed: int, star
             read(path)
         except BaseException as err:  # PanicException of lazrs is a BaseException
             outcome, text = _classify(err, path)
-            detail = text if outcome != "traceback" else traceback.format_exc(limit=-3)
+            detail = text if outcome != "traceback" else f"{text} | " + traceback.format_exc(limit=-4)
         else:
             outcome, detail = "result", ""
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

@@ -8,8 +8,6 @@ file, then rename), so an interrupted save never clobbers an existing log.
 from __future__ import annotations
 
 import json
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +15,7 @@ import numpy as np
 
 from workbench.atomic import atomic_path
 from workbench.errors import WorkbenchError
+from workbench.npzfile import open_npz, read_array
 from workbench.scan import ScanBlock, ScanBlockError
 
 __all__ = ["RangeLogError", "load_range_log", "save_range_log"]
@@ -52,14 +51,7 @@ def save_range_log(path: str | Path, block: ScanBlock, *, compress: bool = True)
 def load_range_log(path: str | Path) -> ScanBlock:
     """Read a range log written by `save_range_log` (or by anyone following DESIGN.md §3)."""
     path = Path(path)
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except FileNotFoundError as err:
-        msg = f"{path}: no such range log"
-        raise RangeLogError(msg) from err
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        msg = f"{path}: not a range log (.npz): {err or type(err).__name__}"
-        raise RangeLogError(msg) from err
+    npz = open_npz(path, RangeLogError, "range log")
     with npz:
         keys = set(npz.files)
         for k in REQUIRED:
@@ -70,14 +62,12 @@ def load_range_log(path: str | Path) -> ScanBlock:
         if unknown:
             msg = f"{path}: unknown key {unknown[0]!r} (known: {', '.join(REQUIRED + OPTIONAL)}, meta)"
             raise RangeLogError(msg)
-        try:
-            fields: dict[str, Any] = {k: npz[k] for k in keys if k != "meta"}
-        except (ValueError, EOFError, zipfile.BadZipFile, zlib.error, OSError) as err:
-            msg = f"{path}: corrupt array data: {err}"
-            raise RangeLogError(msg) from err
+        fields: dict[str, Any] = {
+            k: read_array(path, npz, k, RangeLogError) for k in sorted(keys) if k != "meta"
+        }
         meta: dict[str, Any] = {}
         if "meta" in keys:
-            raw = npz["meta"]
+            raw = read_array(path, npz, "meta", RangeLogError)
             if raw.dtype.kind != "U" or raw.ndim != 0:
                 msg = f"{path}: key 'meta' must be a JSON string, got dtype {raw.dtype} shape {raw.shape}"
                 raise RangeLogError(msg)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -109,15 +110,19 @@ def point_times(fields: dict[str, np.ndarray]) -> tuple[str, np.ndarray] | None:
 
 # -- PLY -----------------------------------------------------------------------------------------
 def _read_ply(path: Path) -> dict[str, np.ndarray]:
-    from workbench.io.ply import PlyError, read_ply
+    from workbench.io.ply import PlyUnsupported, read_ply
 
     try:
         return read_ply(path)
-    except PlyError:
-        pass  # big-endian, list properties in the vertex element, faces: Open3D reads them
+    except PlyUnsupported as unsupported:  # big-endian, list properties: Open3D reads them
+        why = unsupported
     import open3d as o3d
 
-    pcd = o3d.t.io.read_point_cloud(str(path))
+    try:
+        pcd = o3d.t.io.read_point_cloud(str(path))
+    except RuntimeError as err:  # Open3D's own message is a C++ signature in colour codes
+        msg = f"{path}: Open3D cannot read this PLY either ({why}): {str(err)[-200:].strip()}"
+        raise CloudReadError(msg) from err
     if "positions" not in pcd.point:
         msg = f"{path}: PLY with no vertex x y z"
         raise CloudReadError(msg)
@@ -142,17 +147,12 @@ def _read_ply(path: Path) -> dict[str, np.ndarray]:
 # -- LAS / LAZ -----------------------------------------------------------------------------------
 def _read_las(path: Path) -> dict[str, np.ndarray]:
     """x y z (scaled, float64), time (gps_time), intensity, classification, returns, colours and
-    every extra-bytes dimension; LAZ through laspy's lazrs backend."""
-    import laspy
+    every extra-bytes dimension; LAZ through laspy's lazrs backend. The header is checked
+    against the file size first and a LAZ is decoded in a worker process
+    (`workbench.io.lasguard`)."""
+    from workbench.io.lasguard import read_las_fields
 
-    from workbench.io.las import las_fields
-
-    try:
-        las = laspy.read(str(path))
-    except (OSError, laspy.errors.LaspyException) as err:
-        msg = f"{path}: not a readable LAS/LAZ file: {err}"
-        raise CloudReadError(msg) from err
-    return las_fields(las, ("intensity", "classification", "return_number", "number_of_returns"))
+    return read_las_fields(path)
 
 
 # -- E57 -----------------------------------------------------------------------------------------
@@ -183,36 +183,12 @@ def read_e57(path: str | Path) -> dict[str, np.ndarray]:
         raise CloudReadError(msg) from err
     parts: list[dict[str, np.ndarray]] = []
     try:
-        for index in range(e57.scan_count):
-            header = e57.get_header(index)
-            raw = e57.read_scan_raw(index, ignore_unsupported_fields=True)
-            if "cartesianX" in raw:
-                xyz = np.column_stack([raw["cartesianX"], raw["cartesianY"], raw["cartesianZ"]])
-                invalid = raw.get("cartesianInvalidState")
-            elif "sphericalRange" in raw:
-                r, az, el = (
-                    raw["sphericalRange"],
-                    raw["sphericalAzimuth"],
-                    raw["sphericalElevation"],
-                )
-                xyz = np.column_stack(
-                    [r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)]
-                )
-                invalid = raw.get("sphericalInvalidState")
-            else:
-                msg = f"{path}: scan {index} has neither cartesianX/Y/Z nor spherical fields"
-                raise CloudReadError(msg)
-            xyz = np.asarray(xyz, np.float64)
-            keep = np.ones(xyz.shape[0], bool) if invalid is None else np.asarray(invalid) == 0
-            if header.has_pose():
-                rot = np.asarray(header.rotation_matrix, np.float64)
-                xyz = xyz @ rot.T + np.asarray(header.translation, np.float64)
-            part = {"x": xyz[keep, 0], "y": xyz[keep, 1], "z": xyz[keep, 2]}
-            for src, dst in _E57_NAMES.items():
-                if src in raw:
-                    part[dst] = np.asarray(raw[src])[keep]
-            part["station"] = np.full(int(keep.sum()), index, np.int32)
-            parts.append(part)
+        parts = _e57_scans(path, e57)
+    except CloudReadError:
+        raise
+    except Exception as err:  # libE57's E57Exception, pye57's KeyError/ValueError on odd fields
+        msg = f"{path}: E57 scan data cannot be read: {err}"
+        raise CloudReadError(msg) from err
     finally:
         e57.close()
     if not parts:
@@ -220,6 +196,50 @@ def read_e57(path: str | Path) -> dict[str, np.ndarray]:
         raise CloudReadError(msg)
     common = [k for k in parts[0] if all(k in p for p in parts)]
     return {k: np.concatenate([p[k] for p in parts]) for k in common}
+
+
+def _e57_scans(path: Path, e57: Any) -> list[dict[str, np.ndarray]]:
+    """Every scan of an open E57 file, each one's point count checked against the file size
+    before pye57 allocates its buffers."""
+    parts: list[dict[str, np.ndarray]] = []
+    size = path.stat().st_size
+    for index in range(e57.scan_count):
+        header = e57.get_header(index)
+        if header.point_count > 8 * size:  # fewer than one bit a point
+            msg = (
+                f"{path}: E57 scan {index} says {header.point_count} points, "
+                f"more than a {size}-byte file can hold"
+            )
+            raise CloudReadError(msg)
+        raw = e57.read_scan_raw(index, ignore_unsupported_fields=True)
+        if "cartesianX" in raw:
+            xyz = np.column_stack([raw["cartesianX"], raw["cartesianY"], raw["cartesianZ"]])
+            invalid = raw.get("cartesianInvalidState")
+        elif "sphericalRange" in raw:
+            r, az, el = (
+                raw["sphericalRange"],
+                raw["sphericalAzimuth"],
+                raw["sphericalElevation"],
+            )
+            xyz = np.column_stack(
+                [r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)]
+            )
+            invalid = raw.get("sphericalInvalidState")
+        else:
+            msg = f"{path}: scan {index} has neither cartesianX/Y/Z nor spherical fields"
+            raise CloudReadError(msg)
+        xyz = np.asarray(xyz, np.float64)
+        keep = np.ones(xyz.shape[0], bool) if invalid is None else np.asarray(invalid) == 0
+        if header.has_pose():
+            rot = np.asarray(header.rotation_matrix, np.float64)
+            xyz = xyz @ rot.T + np.asarray(header.translation, np.float64)
+        part = {"x": xyz[keep, 0], "y": xyz[keep, 1], "z": xyz[keep, 2]}
+        for src, dst in _E57_NAMES.items():
+            if src in raw:
+                part[dst] = np.asarray(raw[src])[keep]
+        part["station"] = np.full(int(keep.sum()), index, np.int32)
+        parts.append(part)
+    return parts
 
 
 def write_e57(path: str | Path, cloud: dict[str, np.ndarray], *, name: str = "workbench") -> Path:

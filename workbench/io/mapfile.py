@@ -10,8 +10,6 @@ other region i = 1, 2, … under ``region<i>_layer_<name>``, ``region<i>_origin`
 from __future__ import annotations
 
 import json
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +18,7 @@ import numpy as np
 from workbench.atomic import atomic_path
 from workbench.io.errors import FormatError
 from workbench.maps.layers import LAYER_DTYPES, MapLayers, MapLayersError
+from workbench.npzfile import open_npz, read_array
 
 __all__ = ["MapFileError", "load_map", "save_map"]
 
@@ -53,24 +52,12 @@ def save_map(path: str | Path, layers: MapLayers) -> Path:
 
 def load_map(path: str | Path) -> MapLayers:
     path = Path(path)
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except FileNotFoundError as err:
-        msg = f"{path}: no such map file"
-        raise MapFileError(msg, path=path) from err
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        msg = f"{path}: not a map file (.npz): {err or type(err).__name__}"
-        raise MapFileError(msg, path=path) from err
-    with npz:
+    with open_npz(path, MapFileError, "map file") as npz:
         return _read_map(path, npz)
 
 
 def _array(path: Path, npz: Any, key: str) -> np.ndarray:
-    try:
-        return npz[key]
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
-        msg = f"{path}: key {key!r}: corrupt array data: {err}"
-        raise MapFileError(msg, path=path, field=key) from err
+    return read_array(path, npz, key, MapFileError)
 
 
 def _number(path: Path, npz: Any, key: str) -> float:

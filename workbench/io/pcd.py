@@ -170,6 +170,14 @@ def _pcd_codes(path: Path, names: list[str], types: list[str], sizes: list[str])
     return codes
 
 
+def _header_int(path: Path, key: str, word: str, *, low: int = 0) -> int:
+    """A count of the PCD header (POINTS, WIDTH, HEIGHT, COUNT): digits only, >= `low`."""
+    if not word.isdigit() or int(word) < low:
+        msg = f"{path}: PCD header {key} must be a whole number >= {low}, got {word!r}"
+        raise CloudFileError(msg, path=path, field=key)
+    return int(word)
+
+
 def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
     """Read a PCD v0.5–0.7 file (DATA ascii, binary or binary_compressed) into {field: array}.
 
@@ -191,39 +199,76 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
             continue
         key, *values = line.split()
         header[key.upper()] = values
+        if len(header) > 64:
+            msg = f"{path}: byte offset {pos}: no DATA line within the first 64 header keys"
+            raise CloudFileError(msg, path=path, field="DATA", offset=pos)
         if key.upper() == "DATA":
             break
     for key in ("FIELDS", "SIZE", "TYPE", "POINTS", "DATA"):
-        if key not in header:
+        if key not in header or not header[key]:
             msg = f"{path}: PCD header lacks {key}"
-            raise CloudFileError(msg, path=path)
+            raise CloudFileError(msg, path=path, field=key)
     names = header["FIELDS"]
-    counts = [int(c) for c in header.get("COUNT", ["1"] * len(names))]
+    counts = [_header_int(path, "COUNT", c, low=1) for c in header.get("COUNT", ["1"] * len(names))]
+    if len(counts) != len(names):
+        msg = f"{path}: PCD header has {len(names)} FIELDS and {len(counts)} COUNT"
+        raise CloudFileError(msg, path=path, field="COUNT")
     codes = _pcd_codes(path, names, header["TYPE"], header["SIZE"])
-    n = int(header["POINTS"][0])
+    n = _header_int(path, "POINTS", header["POINTS"][0])
+    if "WIDTH" in header and "HEIGHT" in header:
+        width = _header_int(path, "WIDTH", (header["WIDTH"] or [""])[0])
+        height = _header_int(path, "HEIGHT", (header["HEIGHT"] or [""])[0])
+        if width * height != n:
+            msg = f"{path}: PCD header: WIDTH {width} x HEIGHT {height} = {width * height}, POINTS {n}"
+            raise CloudFileError(msg, path=path, field="POINTS")
     encoding = header["DATA"][0].lower()
-    dtype = np.dtype(
-        [
-            (name, "<" + code) if count == 1 else (name, "<" + code, (count,))
-            for name, code, count in zip(names, codes, counts, strict=True)
-        ]
+    try:
+        dtype = np.dtype(
+            [
+                (name, "<" + code) if count == 1 else (name, "<" + code, (count,))
+                for name, code, count in zip(names, codes, counts, strict=True)
+            ]
+        )
+    except (ValueError, TypeError) as err:  # a field named twice, a COUNT beyond numpy's limits
+        msg = f"{path}: PCD header FIELDS/COUNT do not make a record: {err}"
+        raise CloudFileError(msg, path=path, field="FIELDS") from err
+    body = len(raw) - pos
+    # the fewest bytes POINTS points can take (ascii: one character a value; LZF inflates at
+    # most ~100 times): a count the file cannot hold is refused before anything is allocated
+    least = {"binary": n * dtype.itemsize, "ascii": n * sum(counts)}.get(
+        encoding, n * dtype.itemsize // 100
     )
+    if least > body:
+        msg = (
+            f"{path}: PCD header says POINTS {n} ({dtype.itemsize} bytes each), "
+            f"the {encoding} DATA section has {body} bytes"
+        )
+        raise CloudFileError(msg, path=path, field="POINTS", offset=pos)
     if encoding == "binary":
-        if len(raw) - pos < n * dtype.itemsize:
-            msg = f"{path}: truncated: {n} points need {n * dtype.itemsize} bytes, have {len(raw) - pos}"
+        if body < n * dtype.itemsize:
+            msg = f"{path}: truncated: {n} points need {n * dtype.itemsize} bytes, have {body}"
             raise CloudFileError(msg, path=path, field="DATA", offset=pos)
         table = np.frombuffer(raw, dtype=dtype, count=n, offset=pos)
     elif encoding == "ascii":
-        rows = raw[pos:].decode("ascii").split()
+        try:
+            rows = raw[pos:].decode("ascii").split()
+        except UnicodeDecodeError as err:
+            msg = f"{path}: byte offset {pos + err.start}: not ASCII in an ascii PCD DATA section"
+            raise CloudFileError(msg, path=path, field="DATA", offset=pos + err.start) from err
         width = sum(counts)
         if len(rows) < n * width:
             msg = f"{path}: truncated: {n} points need {n * width} values, have {len(rows)}"
-            raise CloudFileError(msg, path=path)
-        values = np.array(rows[: n * width], dtype=np.float64).reshape(n, width)
+            raise CloudFileError(msg, path=path, field="DATA", offset=pos)
+        try:
+            values = np.array(rows[: n * width], dtype=np.float64).reshape(n, width)
+        except ValueError as err:
+            msg = f"{path}: a value of the ascii DATA section is not a number: {err}"
+            raise CloudFileError(msg, path=path, field="DATA", offset=pos) from err
         table = np.empty(n, dtype=dtype)
         col = 0
         for name, count in zip(names, counts, strict=True):
-            table[name] = values[:, col] if count == 1 else values[:, col : col + count]
+            with np.errstate(invalid="ignore", over="ignore"):
+                table[name] = values[:, col] if count == 1 else values[:, col : col + count]
             col += count
     elif encoding == "binary_compressed":
         from workbench.io.pcd_compressed import PCDCompressionError, decode_binary_compressed

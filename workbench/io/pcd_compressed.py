@@ -51,6 +51,12 @@ def decode_binary_compressed(
     if len(body) < compressed:
         msg = f"{path}: binary_compressed PCD: truncated: {compressed} compressed bytes, have {len(body)}"
         raise PCDCompressionError(msg)
+    if uncompressed > 128 * max(compressed, 1):  # LZF expands at most ~100 times
+        msg = (
+            f"{path}: binary_compressed PCD: {compressed} compressed bytes cannot hold "
+            f"{uncompressed} bytes (LZF inflates at most ~100 times)"
+        )
+        raise PCDCompressionError(msg)
     table = np.empty(n_points, dtype=dtype)
     if need == 0:
         return table

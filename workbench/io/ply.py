@@ -14,7 +14,7 @@ import numpy as np
 from workbench.atomic import atomic_path
 from workbench.io.errors import FormatError
 
-__all__ = ["PlyError", "read_ply", "write_ply"]
+__all__ = ["PlyError", "PlyUnsupported", "read_ply", "write_ply"]
 
 _PLY_TYPES = {
     "f4": "float",
@@ -48,6 +48,11 @@ _NP_TYPES = {
 
 class PlyError(FormatError):
     """A PLY file is malformed or lacks a field; the message names the file."""
+
+
+class PlyUnsupported(PlyError):
+    """A well-formed PLY that `read_ply` does not read (big endian, list properties in the
+    vertex element): `read_cloud` hands it to Open3D."""
 
 
 def write_ply(
@@ -140,9 +145,15 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
         msg = f"{path}: the first element must be 'vertex'"
         raise PlyError(msg, path=path)
     _, n, props = elements[0]
+    if n * max(len(props), 1) > len(data) - body_start:  # >= 1 byte a value in every format
+        msg = (
+            f"{path}: element vertex {n} with {len(props)} properties cannot fit in the "
+            f"{len(data) - body_start} bytes after the header"
+        )
+        raise PlyError(msg, path=path, field="vertex", offset=body_start)
     if any(code is None for _, code in props):
         msg = f"{path}: list properties in the vertex element are not supported"
-        raise PlyError(msg, path=path)
+        raise PlyUnsupported(msg, path=path)
     if fmt == "binary_little_endian":
         dtype = np.dtype([(name, "<" + code) for name, code in props])
         need = n * dtype.itemsize
@@ -171,4 +182,4 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
             raise PlyError(msg, path=path, field="vertex", offset=body_start) from err
         return {name: values[:, k].astype(code) for k, (name, code) in enumerate(props)}
     msg = f"{path}: unsupported PLY format {fmt!r} (binary_little_endian or ascii)"
-    raise PlyError(msg, path=path)
+    raise (PlyUnsupported if fmt == "binary_big_endian" else PlyError)(msg, path=path)

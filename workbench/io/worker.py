@@ -46,6 +46,16 @@ def _main(conn: Any, fn: Callable[..., Any], kwargs: dict[str, Any]) -> None:
         conn.close()
 
 
+_PRELOADED: set[str] = set()
+
+
+def _preload(ctx: Any, modules: tuple[str, ...]) -> None:
+    """Ask the forkserver to import `modules` (effective when it has not started yet)."""
+    if not set(modules) <= _PRELOADED:
+        _PRELOADED.update(modules)
+        ctx.set_forkserver_preload(sorted(_PRELOADED))
+
+
 def _signal_name(code: int | None) -> str:
     if code is None or code >= 0:
         return f"exit status {code}"
@@ -56,15 +66,25 @@ def _signal_name(code: int | None) -> str:
 
 
 def run_in_worker(
-    fn: Callable[..., Any], kwargs: dict[str, Any], *, timeout: float | None, what: str
+    fn: Callable[..., Any],
+    kwargs: dict[str, Any],
+    *,
+    timeout: float | None,
+    what: str,
+    context: str = "spawn",
+    preload: tuple[str, ...] = (),
 ) -> Any:
     """``fn(**kwargs)`` in a spawned process; its result, or its exception raised again here.
 
     `timeout` in seconds (None or <= 0: no limit, still isolated). Raises `WorkerTimeout` when
     the limit passes (the worker is killed) and `WorkerCrashed` when the worker dies; `what`
     names the work in their messages. `fn` must be importable (a module-level function).
+    `context` "forkserver" forks each worker from one clean server process (no threads of
+    ours), which imports `preload` once: ~20 ms a call instead of an interpreter's start.
     """
-    ctx = multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context(context)
+    if context == "forkserver" and preload:
+        _preload(ctx, preload)
     receive, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_main, args=(send, fn, kwargs), daemon=True)
     proc.start()
