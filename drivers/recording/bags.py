@@ -24,7 +24,28 @@ __all__ = [
 log = logging.getLogger("drivers.recording")
 
 
+#: what rosbags, sqlite3 and the CDR/ROS 1 deserialisers raise on a damaged bag (rosbags'
+#: ReaderError and AnyReaderError are Exceptions; a damaged ROS 1 index trips an AssertionError)
+_BAG_FAILURES = (Exception,)
+
+
 def import_bag(path: str | Path, *, scan_topic: str | None = None) -> Iterator[ScanBlock]:
+    """LaserScan messages of a ROS 1 or ROS 2 bag as one-scan blocks (see `_import_bag`); every
+    failure of rosbags or of a damaged message is one `RecordingError` naming the file."""
+    path = Path(path)
+    n = 0
+    try:
+        for block in _import_bag(path, scan_topic=scan_topic):
+            n += 1
+            yield block
+    except RecordingError:
+        raise
+    except _BAG_FAILURES as err:
+        msg = f"{path}: not a readable ROS bag (after {n} scans): {type(err).__name__}: {err}"
+        raise RecordingError(msg) from err
+
+
+def _import_bag(path: Path, *, scan_topic: str | None = None) -> Iterator[ScanBlock]:
     """LaserScan messages of a ROS 1 or ROS 2 bag as one-scan blocks; pan/tilt from JointState
     (joints named like 'pan'/'yaw' and 'tilt'/'pitch'/'nod'), interpolated at each scan's stamp.
     The tilt joint is read in the REP 103 sign (right-handed about +y: positive looks down) and
@@ -57,7 +78,8 @@ def import_bag(path: str | Path, *, scan_topic: str | None = None) -> Iterator[S
         joints = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/JointState"]
         jt: list[float] = []
         jp: list[tuple[float, float]] = []
-        for conn, _, raw in reader.messages(connections=joints):
+        # (rosbags reads every connection when given none: no JointState, no joint messages)
+        for conn, _, raw in reader.messages(connections=joints) if joints else ():
             js = reader.deserialize(raw, conn.msgtype)
             jt.append(_seconds(js.header.stamp))
             pan, position = _pan_tilt(list(js.name), list(js.position))

@@ -129,7 +129,14 @@ class _GroupReader:
                     self.format = record.metadata.get("format", FORMAT_V1)
                     meta.update({k: v for k, v in record.metadata.items() if k != "format"})
                 elif record.name == CLOCK_METADATA:
-                    self.origin_ns = int(record.metadata.get("origin_ns", 0))
+                    try:
+                        self.origin_ns = int(record.metadata.get("origin_ns", 0))
+                    except ValueError:
+                        log.warning(
+                            "%s: the clock origin %r is not a number; 0 used",
+                            self.path,
+                            record.metadata.get("origin_ns"),
+                        )
                 elif record.name == _CHANNEL_METADATA:
                     self._announced(record.metadata)
             elif isinstance(record, Message):
@@ -143,8 +150,8 @@ class _GroupReader:
                     suspect, gap = gap, False
                 group_seq = record.sequence
                 ch = self._channel(record.channel_id)
-                dec = None if ch is None else self._decoder(ch)
-                try:
+                try:  # a damaged schema fails in the decoder factory, a damaged message here
+                    dec = None if ch is None else self._decoder(ch)
                     if dec is None:
                         msg = f"channel {record.channel_id} is not defined"
                         raise RecordingError(msg)

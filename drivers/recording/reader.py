@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import math
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -80,11 +81,22 @@ def _read_mcap(path: Path) -> Iterator[ScanBlock]:
     meta: dict[str, Any] = {"source": str(path)}
     state: dict[str, Any] = {"last_t": -math.inf, "n": 0, "format": FORMAT_V1, "origin_ns": 0}
     reader = _GroupReader(path, factory)
-    for group in reader.groups(meta, only=_SCAN_TOPICS):
-        state["format"], state["origin_ns"] = reader.format, reader.origin_ns
-        block = _group_to_block(group, parser, meta, state)
-        if block is not None:
-            yield block
+    try:
+        for group in reader.groups(meta, only=_SCAN_TOPICS):
+            state["format"], state["origin_ns"] = reader.format, reader.origin_ns
+            try:
+                block = _group_to_block(group, parser, meta, state)
+            except _DAMAGED_MESSAGE as err:  # a message decoded from a damaged schema lacks fields
+                reader.dropped += 1
+                log.debug("%s: a message group does not make a scan: %s", path, err)
+                continue
+            if block is not None:
+                yield block
+    except RecordingError:
+        raise
+    except _DAMAGED_RECORD as err:  # the mcap library's parse of a damaged record
+        msg = f"{path}: a damaged MCAP record stops the replay after {state['n']} scans: {type(err).__name__}: {err}"
+        raise RecordingError(msg) from err
     if reader.lost or reader.cut is not None or reader.dropped:
         parts = []
         if reader.lost:
@@ -103,6 +115,11 @@ def _read_mcap(path: Path) -> Iterator[ScanBlock]:
             parts.append(f"{reader.dropped} incomplete message group(s) dropped")
         log.warning("%s: %s; replayed %d scans", path, "; ".join(parts), state["n"])
 
+
+#: what a message decoded against a damaged schema raises in `_group_to_block`
+_DAMAGED_MESSAGE = (AttributeError, TypeError, ValueError, KeyError, IndexError, OverflowError)
+#: what the mcap library raises on a record it cannot parse (beyond `_mcap_records`' skipping)
+_DAMAGED_RECORD = (*_DAMAGED_MESSAGE, EOFError, OSError, struct.error, UnicodeDecodeError)
 
 _SCAN_TOPICS = frozenset((TOPIC_SCAN, TOPIC_TELEGRAM, TOPIC_JOINTS, TOPIC_POSE))
 
