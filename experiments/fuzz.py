@@ -243,11 +243,23 @@ def _reader(kind: str) -> Callable[[Path], Any]:
 _NUMBER = __import__("re").compile(rb"(?<![0-9.])[0-9]{1,9}(?![0-9.])")
 
 
+_ASSIGNMENT = __import__("re").compile(rb"(?m)^[A-Za-z_][A-Za-z0-9_.]* *= *(.+)$")
+_VALUES = (b'["a", 1]', b"{}", b"{ a = 1 }", b'"x"', b"1e400", b"-1", b"true", b"[]", b"nan", b"0")
+
+
 def mutate(data: bytes, gen: np.random.Generator) -> tuple[str, bytes]:
     """One mutation of `data`: a truncation, 1-8 flipped bytes, an inflated or negative number
     in the text part of the header, or an inflated binary count (u32/u64 at a random offset)."""
-    kind = int(gen.integers(0, 5))
+    kind = int(gen.integers(0, 6))
     n = len(data)
+    if kind == 5:  # a TOML value of another type (a list where a string goes: a dict key)
+        values = list(_ASSIGNMENT.finditer(data))
+        if values:
+            m = values[int(gen.integers(0, len(values)))]
+            new = _VALUES[int(gen.integers(0, len(_VALUES)))]
+            label = f"value@{m.start(1)}={new.decode()}"
+            return label, data[: m.start(1)] + new + data[m.end(1) :]
+        kind = 1
     if n == 0 or kind == 0:
         cut = int(gen.integers(0, max(n, 1)))
         return f"truncate@{cut}", data[:cut]
@@ -325,7 +337,9 @@ def worker(kind: str, seeds: list[Path], work: Path, cases: int, seed: int, star
             read(path)
         except BaseException as err:  # PanicException of lazrs is a BaseException
             outcome, text = _classify(err, path)
-            detail = text if outcome != "traceback" else f"{text} | " + traceback.format_exc(limit=-4)
+            detail = (
+                text if outcome != "traceback" else f"{text} | " + traceback.format_exc(limit=-4)
+            )
         else:
             outcome, detail = "result", ""
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -510,13 +524,15 @@ def main(argv: list[str] | None = None) -> int:
         case_timeout=args.case_timeout,
         memory_mb=args.memory_mb,
     )
-    print(format_table(rows))
-    for r in rows:
-        for ex in r.examples[:5]:
-            print(f"  {r.format}: {ex}")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps([asdict(r) for r in rows], indent=1))
+    print(format_table(rows))
+    for r in rows:
+        for ex in r.examples[:5]:
+            print(
+                f"  {r.format}: {ex['outcome']} {ex['seed']} {ex['mutation']}: {ex.get('detail', '')[:300]}"
+            )
     bad = sum(r.traceback + r.hang + r.signal + r.unclear for r in rows)
     return 1 if bad else 0
 

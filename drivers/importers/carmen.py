@@ -249,6 +249,9 @@ def load_carmen_log(
                 continue
             where = f"{path}:{number}: {message}"
             ranges, laser, odom, stamp, this_layout = parse(words, where)
+            if not all(math.isfinite(v) for v in (*laser, *odom, stamp, *(this_layout or ()))):
+                msg = f"{where}: the pose, time and beam layout must be finite numbers"
+                raise CarmenError(msg)
             if n_beams is None:
                 n_beams, layout = ranges.size, this_layout
             elif ranges.size != n_beams:

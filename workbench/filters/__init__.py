@@ -72,7 +72,7 @@ def _member(entry: Mapping[str, Any], *, source: str, prefix: str) -> tuple[Filt
     if "method" not in entry:
         raise ConfigError(source, f"{prefix}.method", "missing key (required)")
     method = entry["method"]
-    if method not in REGISTRY:
+    if not isinstance(method, str) or method not in REGISTRY:
         raise ConfigError(
             source,
             f"{prefix}.method",

@@ -235,7 +235,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
     body = len(raw) - pos
     # the fewest bytes POINTS points can take (ascii: one character a value; LZF inflates at
     # most ~100 times): a count the file cannot hold is refused before anything is allocated
-    least = {"binary": n * dtype.itemsize, "ascii": n * sum(counts)}.get(
+    least = {"binary": 0, "ascii": n * sum(counts)}.get(  # binary: "truncated" below
         encoding, n * dtype.itemsize // 100
     )
     if least > body:
