@@ -5,7 +5,7 @@ prefix:
 
 * **core** — the maths and the data model (`scan`, `geometry`, `rangelog`, `schema`, `errors`,
   `cloud`, `metrics`, `mount`, `filters`, `maps`, `survey`, and the stdlib leaves `messages`,
-  `switches`, `atomic`, `resources`): imports only the core, and no open3d/trimesh/matplotlib/
+  `switches`, `atomic`, `resources`, `npzfile`): imports only the core, and no open3d/trimesh/matplotlib/
   serial at module level;
 * **outputs** — `io`, `viz`, `report`: the core and each other, never drivers or the app;
 * **study** — `study` (the comparison grid): outputs, and the drivers whose drives it simulates;
@@ -33,6 +33,7 @@ CORE = ("workbench.scan", "workbench.geometry", "workbench.rangelog", "workbench
 CORE += ("workbench.errors", "workbench.cloud", "workbench.metrics", "workbench.mount")
 CORE += ("workbench.filters", "workbench.maps", "workbench.survey")
 CORE += ("workbench.messages", "workbench.switches", "workbench.atomic", "workbench.resources")
+CORE += ("workbench.npzfile",)
 LAYERS: dict[str, tuple[str, ...]] = {
     "face": (),  # `workbench` itself (its __init__): the few names a user needs
     "core": CORE,

@@ -145,9 +145,10 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
         msg = f"{path}: the first element must be 'vertex'"
         raise PlyError(msg, path=path)
     _, n, props = elements[0]
-    if n * max(len(props), 1) > len(data) - body_start:  # >= 1 byte a value in every format
+    unsupported = fmt not in ("binary_little_endian", "ascii")  # Open3D's: checked here first
+    if unsupported and n * max(len(props), 1) > len(data) - body_start:  # >= 1 byte a value
         msg = (
-            f"{path}: element vertex {n} with {len(props)} properties cannot fit in the "
+            f"{path}: truncated: element vertex {n} with {len(props)} properties cannot fit in the "
             f"{len(data) - body_start} bytes after the header"
         )
         raise PlyError(msg, path=path, field="vertex", offset=body_start)
