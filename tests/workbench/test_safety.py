@@ -42,7 +42,7 @@ def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return save_range_log(path, drive_log(n_scans=60, boxes=BOXES, noise=0.002, seed=2))
 
 
-def _refused(argv: list[str], path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def _refused(argv: list[str], path: Path, capsys: pytest.CaptureFixture[str]) -> str:
     """The command exits 2 with one line naming `path` and --force; `path` is untouched."""
     before = path.read_bytes() if path.is_file() else sorted(p.name for p in path.iterdir())
     capsys.readouterr()
@@ -52,6 +52,7 @@ def _refused(argv: list[str], path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert str(path) in err and "--force" in err, err
     after = path.read_bytes() if path.is_file() else sorted(p.name for p in path.iterdir())
     assert after == before
+    return err
 
 
 def _sentinel(path: Path) -> Path:
@@ -108,11 +109,21 @@ def test_replay_and_record_refuse_an_existing_file(log, tmp_path, capsys) -> Non
 def test_map_refuses_a_run_directory_and_force_replaces_it_whole(log, tmp_path, capsys) -> None:
     out = tmp_path / "run"
     assert main(["map", "-i", str(log), "-o", str(out), "--filter", "none"]) == 0
-    (out / "extra.txt").write_text("from the old run\n")
+    old = file_sha256(out / "map.npz")
     _refused(["map", "-i", str(log), "-o", str(out), "--filter", "none"], out, capsys)
+    (out / "maps").mkdir()
+    (out / "maps" / "extra.txt").write_text("not from the old run\n")
+    # a file the old run's manifest does not list: refused even with --force, naming it
+    line = _refused(
+        ["map", "-i", str(log), "-o", str(out), "--filter", "none", "--force"], out, capsys
+    )
+    assert "maps/extra.txt" in line
+    assert (out / "maps" / "extra.txt").exists() and file_sha256(out / "map.npz") == old
+    (out / "maps" / "extra.txt").unlink()
+    (out / "maps").rmdir()
+    (out / "obstacles.json").unlink()  # a file of the old run missing is fine
     assert main(["map", "-i", str(log), "-o", str(out), "--filter", "none", "--force"]) == 0
-    # replaced as a whole: nothing of the old run is left beside the new one
-    assert not (out / "extra.txt").exists()
+    # replaced as a whole
     assert sorted(p.name for p in out.iterdir()) == [
         MARKER,
         "manifest.json",
@@ -141,6 +152,29 @@ def test_force_never_replaces_another_commands_run_or_a_foreign_folder(
     (home / "thesis.tex").write_text("years of work\n")
     _refused(["map", "-i", str(log), "-o", str(home), "--force"], home, capsys)
     assert (home / "thesis.tex").read_text() == "years of work\n"
+
+
+@pytest.mark.parametrize("planted", ["manifest", "manifest and marker"])
+def test_force_keeps_a_folder_with_a_planted_manifest(log, tmp_path, capsys, planted) -> None:
+    """Issue 26: any manifest.json with a "command" key was trusted and the folder removed. A
+    planted manifest (and even a marker) does not make thesis.tex a file a run wrote."""
+    p = tmp_path / "p"
+    p.mkdir()
+    (p / "thesis.tex").write_text("years of work\n")
+    (p / "manifest.json").write_text('{"command": "map", "outputs": {"map.npz": {}}}')
+    if planted == "manifest and marker":
+        (p / MARKER).write_text('{"command": "map"}')
+    run = tmp_path / "run"
+    assert main(["map", "-i", str(log), "-o", str(run), "--filter", "none"]) == 0
+    for argv in (
+        ["map", "-i", str(log), "-o", str(p), "--filter", "none", "--force"],
+        ["export", str(run), "--format", "all", "--out", str(p), "--force"],
+    ):
+        line = _refused(argv, p, capsys)
+        # no marker: not a run directory; a marker: thesis.tex named (or another command's run)
+        why = "thesis.tex" if planted != "manifest" and argv[0] == "map" else MARKER
+        assert why in line or (argv[0] == "export" and "holds a `map` run" in line), line
+        assert (p / "thesis.tex").read_text() == "years of work\n"
 
 
 def test_the_demo_prints_final_paths_only(tmp_path, capsys, monkeypatch) -> None:

@@ -102,7 +102,8 @@ def _w_asc(layers: Any, path: Path, layer="height", nodata=None) -> Exported:
     from workbench.io.rasters import NODATA, write_ascii_grid
 
     write_ascii_grid(path, layers, layer=layer, nodata=NODATA if nodata is None else nodata)
-    return Exported("asc", [path], {"layer": layer, "nodata": NODATA if nodata is None else nodata})
+    info = {"layer": layer, "nodata": NODATA if nodata is None else nodata}
+    return Exported("asc", [path, path.with_suffix(".prj")], info)  # the CRS beside it
 
 
 def _w_png16(layers: Any, path: Path, layer="height", scale=None) -> Exported:

@@ -55,6 +55,7 @@ __all__ = [
     "run_directory",
     "scope",
     "staged_path",
+    "unknown_file",
     "unstage",
     "unstaged_output",
 ]
@@ -180,15 +181,55 @@ def _is_empty_dir(path: Path) -> bool:
 
 
 def run_command(path: str | Path) -> str | None:
-    """The command that wrote run directory `path` (its marker, else its manifest), or None."""
+    """The command that wrote run directory `path` (the marker the workbench wrote), or None.
+    A `manifest.json` alone is not enough: anyone can write one."""
+    try:
+        doc = json.loads((Path(path) / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    if isinstance(doc, dict) and isinstance(doc.get("command"), str):
+        return doc["command"]
+    return None
+
+
+def _listed(run_dir: Path) -> set[str]:
+    """The files the manifest of `run_dir` lists (its `outputs`, relative paths)."""
+    try:
+        doc = json.loads((run_dir / "manifest.json").read_text())
+    except (OSError, ValueError, RecursionError):
+        return set()
+    outputs = doc.get("outputs") if isinstance(doc, dict) else None
+    return {str(k) for k in outputs} if isinstance(outputs, dict) else set()
+
+
+def unknown_file(path: str | Path) -> Path | None:
+    """The first file under run directory `path` that no run wrote, or None: every file must be
+    a run's marker or manifest, or be listed in the manifest of a run directory it lies in (a
+    bundle exported into a run lists its files in both)."""
     path = Path(path)
-    for name, key in ((MARKER, "command"), ("manifest.json", "command")):
-        try:
-            doc = json.loads((path / name).read_text())
-        except (OSError, ValueError):
-            continue
-        if isinstance(doc, dict) and isinstance(doc.get(key), str):
-            return doc[key]
+    runs: dict[Path, set[str]] = {}
+    above = path.absolute().parent  # a bundle inside a run: the run's manifest lists its files
+    while (above / MARKER).is_file():
+        runs[above] = _listed(above)
+        above = above.parent
+    for here, dirs, files in os.walk(path.absolute()):
+        dirs.sort()
+        folder = Path(here)
+        if MARKER in files:
+            runs[folder] = _listed(folder)
+        for name in sorted(files):
+            f = folder / name
+            if f.is_symlink() or not f.is_file():
+                return f
+            if folder in runs and name in (MARKER, "manifest.json"):
+                continue
+            if name.startswith(".") and name.endswith(".lock") and f.stat().st_size == 0:
+                continue  # the flock file of a run directory inside (`dir_lock`)
+            if not any(
+                f.is_relative_to(run) and str(f.relative_to(run)) in listed
+                for run, listed in runs.items()
+            ):
+                return f
     return None
 
 
@@ -219,7 +260,7 @@ def _check_dir(
     owner = run_command(path)
     if owner is None:
         msg = (
-            f"{path}: not a workbench run directory (no {MARKER} or manifest.json); "
+            f"{path}: not a workbench run directory (no {MARKER} written by the workbench); "
             "not replacing it even with --force: pass another --out"
         )
         raise OutputExistsError(msg)
@@ -227,6 +268,14 @@ def _check_dir(
         msg = (
             f"{path}: holds a `{owner}` run; `{command} --force` replaces only a `{command}` "
             "run: pass another --out"
+        )
+        raise OutputExistsError(msg)
+    stranger = unknown_file(path) if force and not resume else None
+    if stranger is not None:
+        msg = (
+            f"{path}: {stranger.relative_to(path.absolute())} is not a file the previous `{command}` run "
+            "wrote (its manifest does not list it); not replacing the directory even with "
+            "--force: move that file away or pass another --out"
         )
         raise OutputExistsError(msg)
 

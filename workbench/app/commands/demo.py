@@ -252,7 +252,7 @@ def run(args: argparse.Namespace) -> int:
 
     from workbench.app.commands import CommandError
     from workbench.io.manifest import Manifest
-    from workbench.io.rundirs import StagedDir, unstaged_output
+    from workbench.io.rundirs import MARKER, StagedDir, unstaged_output
 
     steps = STEPS
     if args.steps:
@@ -287,6 +287,12 @@ def run(args: argparse.Namespace) -> int:
         report = ctx.out / "report.html"
         if report.exists():
             manifest.add_output(report, "report")
+        # every file the steps wrote into the demo's folder is the demo's (what --force may
+        # replace: `workbench.io.rundirs.unknown_file`)
+        for path in sorted(ctx.out.rglob("*")):
+            if path.is_file() and path.name not in (MARKER, "manifest.json", "report.html"):
+                if not (path.name.startswith(".") and path.name.endswith(".lock")):
+                    manifest.add_output(path, "step")
         manifest.write()
 
     start = time.perf_counter()
