@@ -19,6 +19,10 @@ Rows:
 - **bit flips in recordings**: one random bit flipped in an MCAP recording of several chunks,
   then `workbench replay`. Survived: replay exits 0 or 2 (a clear error) and keeps every scan
   outside the damaged chunk. Lost: the scans beyond the damaged chunk that replay dropped.
+- **hostile input** (a second table): mutated files of every format the workbench reads
+  (truncations, byte flips, inflated header counts, TOML values of the wrong type) through the
+  reader each command calls (`experiments/fuzz.py`): cases, results, clear errors naming the
+  file, tracebacks, hangs, signals (each must be 0) and peak memory, per format.
 - **telegram fuzzer**: random bytes and mutated telegrams into the parser and the decoder for
   `--fuzz-seconds` (60). Crashes: any exception other than the driver's typed errors, or a
   buffer beyond one frame. CRC-passing mutations are counted (what the CRC lets through).
@@ -469,6 +473,15 @@ def campaign(
     return rows
 
 
+def reader_campaign(cases: int, seed: int, work: Path) -> list[Any]:
+    """Hostile input (issue 26): `cases` mutations (truncations, byte flips, inflated counts,
+    TOML values of the wrong type) of seeds of every format through the reader a command calls:
+    cases, results, clear errors naming the file, tracebacks, hangs, signals, peak memory."""
+    from experiments.fuzz import campaign as fuzz_campaign
+
+    return fuzz_campaign(cases=cases, seed=seed + 26, work=work)
+
+
 def format_table(rows: list[Row]) -> str:
     head = f"{'fault':44s} {'injected':>9s} {'survived':>9s} {'lost':>6s} {'crashes':>8s}  note"
     lines = [head, "-" * len(head)]
@@ -490,7 +503,15 @@ def main(argv: list[str] | None = None) -> int:
         "--out", type=Path, default=Path("runs/faults/faults.json"), help="JSON table to write"
     )
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
+    p.add_argument(
+        "--reader-cases",
+        type=int,
+        default=None,
+        help="mutated inputs per reader format (default 1000, --quick 100)",
+    )
     args = p.parse_args(argv)
+    if args.reader_cases is None:
+        args.reader_cases = 100 if args.quick else 1000
     from workbench.atomic import write_text_atomic
     from workbench.io.rundirs import OutputExistsError, check_file
 
@@ -504,13 +525,27 @@ def main(argv: list[str] | None = None) -> int:
         rows = campaign(
             quick=args.quick, seed=args.seed, fuzz_seconds=args.fuzz_seconds, work=Path(tmp)
         )
+        readers = reader_campaign(args.reader_cases, args.seed, Path(tmp) / "readers")
     table = format_table(rows)
     print(table)
+    from experiments import fuzz as reader_fuzz
+
+    print("\nhostile input: mutated files through every reader (experiments/fuzz.py)")
+    print(reader_fuzz.format_table(readers))
     lost, crashes = sum(r.lost for r in rows), sum(r.crashes for r in rows)
+    bad = sum(r.traceback + r.hang + r.signal + r.unclear for r in readers)
     print(
-        f"\n{len(rows)} fault kinds in {time.perf_counter() - start:.0f} s: {lost} lost, {crashes} crashes"
+        f"\n{len(rows)} fault kinds in {time.perf_counter() - start:.0f} s: {lost} lost, {crashes} crashes; "
+        f"{sum(r.cases for r in readers)} mutated inputs: {bad} tracebacks, hangs, signals or errors not naming the file"
     )
-    doc = {"rows": [asdict(r) for r in rows], "lost": lost, "crashes": crashes, "quick": args.quick}
+    doc = {
+        "rows": [asdict(r) for r in rows],
+        "readers": [asdict(r) for r in readers],
+        "lost": lost,
+        "crashes": crashes,
+        "reader_failures": bad,
+        "quick": args.quick,
+    }
     write_text_atomic(args.out, json.dumps(doc, indent=2, default=str) + "\n")
     print(f"{args.out}")
     return 0
