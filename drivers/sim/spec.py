@@ -53,6 +53,12 @@ MESH_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".gltf", ".off")
 # -- configuration -----------------------------------------------------------------------------
 
 
+#: the largest |coordinate| of a ground's extent (metres): a scene is a site, not a country
+EXTENT_LIMIT_M = 10_000.0
+#: the most cells a ground's noise or height grid may have (float64: 128 MB, and a filtered copy)
+GRID_CELL_LIMIT = 16_000_000
+
+
 def _positive_components(name: str, values: tuple[float, ...]) -> None:
     if any(v <= 0 for v in values):
         raise ConfigValueError(
@@ -77,11 +83,36 @@ class GroundConfig:
 
     def __post_init__(self) -> None:
         x0, x1, y0, y1 = self.extent
+        if not all(math.isfinite(v) and abs(v) <= EXTENT_LIMIT_M for v in self.extent):
+            raise ConfigValueError(
+                "extent",
+                f"every component must be a finite number within ±{EXTENT_LIMIT_M:g} m, "
+                f"got {list(self.extent)!r}",
+            )
         if not (x0 < x1 and y0 < y1):
             raise ConfigValueError(
                 "extent",
                 f"must be [x_min, x_max, y_min, y_max] with min < max, got {list(self.extent)!r}",
             )
+        if self.noise_amplitude_m > 0:  # the noise grid: a quarter of noise_scale_m a cell
+            step, pad = self.noise_scale_m / 4.0, 4 * self.noise_scale_m
+            cells = ((x1 - x0 + 2 * pad) / step + 1) * ((y1 - y0 + 2 * pad) / step + 1)
+            if cells > GRID_CELL_LIMIT:
+                least = 4.4 * math.sqrt((x1 - x0) * (y1 - y0) / GRID_CELL_LIMIT)
+                raise ConfigValueError(
+                    "noise_scale_m",
+                    f"{self.noise_scale_m:g} m over the extent {list(self.extent)!r} makes a "
+                    f"noise grid of {cells:.3g} cells, more than the limit of {GRID_CELL_LIMIT:.3g} "
+                    f"(use noise_scale_m >= {least:.3g} m or a smaller extent)",
+                )
+        if self.kind == "heightfield":
+            cells = ((x1 - x0) / self.cell_m + 1) * ((y1 - y0) / self.cell_m + 1)
+            if cells > GRID_CELL_LIMIT:
+                raise ConfigValueError(
+                    "cell_m",
+                    f"{self.cell_m:g} m over the extent {list(self.extent)!r} makes a height "
+                    f"grid of {cells:.3g} cells, more than the limit of {GRID_CELL_LIMIT:.3g}",
+                )
         if self.kind == "heightfield" and not self.formula and self.noise_amplitude_m == 0:
             raise ConfigValueError(
                 "formula", "a heightfield ground needs a formula or noise_amplitude_m > 0"

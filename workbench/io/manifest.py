@@ -18,7 +18,15 @@ from typing import Any
 
 from workbench.errors import InputError, MissingFileError
 
-__all__ = ["Manifest", "file_sha256", "jsonable", "load_manifest"]
+__all__ = [
+    "MAX_DEPTH",
+    "SCHEMA",
+    "Manifest",
+    "check_manifest",
+    "file_sha256",
+    "jsonable",
+    "load_manifest",
+]
 
 
 def file_sha256(path: str | Path) -> str:
@@ -164,7 +172,69 @@ def load_manifest(run_dir: str | Path) -> dict[str, Any]:
     except json.JSONDecodeError as err:
         msg = f"{path}: not valid JSON: {err}"
         raise InputError(msg) from err
+    except RecursionError as err:
+        msg = f"{path}: nested deeper than a manifest can be (more than {MAX_DEPTH} levels)"
+        raise InputError(msg) from err
+    return check_manifest(doc, path)
+
+
+#: how deep a manifest's values may nest (ours: 4 levels)
+MAX_DEPTH = 64
+#: the documented keys of a manifest and the JSON type each must have
+SCHEMA: dict[str, tuple[type, ...]] = {
+    "command": (str,),
+    "argv": (list,),
+    "started": (int, float),
+    "finished": (int, float),
+    "versions": (dict,),
+    "inputs": (dict,),
+    "config": (dict,),
+    "seeds": (dict,),
+    "outputs": (dict,),
+    "results": (dict,),
+    "history": (list,),
+}
+
+
+def check_manifest(doc: Any, path: str | Path) -> dict[str, Any]:
+    """`doc` when it follows the manifest schema (`SCHEMA`: each documented key of its type,
+    every output an object with a string `kind`, every history entry an object, no nesting
+    deeper than `MAX_DEPTH`); an `InputError` naming the file and the key otherwise."""
     if not isinstance(doc, dict):
         msg = f"{path}: expected a JSON object, got {type(doc).__name__}"
         raise InputError(msg)
+    stack: list[tuple[Any, int]] = [(doc, 1)]
+    while stack:  # iteratively: a lying manifest must not exhaust the recursion limit
+        value, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            msg = f"{path}: nested deeper than a manifest can be (more than {MAX_DEPTH} levels)"
+            raise InputError(msg)
+        if isinstance(value, dict):
+            stack.extend((v, depth + 1) for v in value.values())
+        elif isinstance(value, list):
+            stack.extend((v, depth + 1) for v in value)
+    for key, types in SCHEMA.items():
+        if key in doc and doc[key] is not None and not isinstance(doc[key], types):
+            want = " or ".join(_JSON_NAMES[t] for t in types)
+            msg = f"{path}: key {key!r} must be {want}, got {_JSON_NAMES.get(type(doc[key]), type(doc[key]).__name__)}"
+            raise InputError(msg)
+    for rel, info in (doc.get("outputs") or {}).items():
+        if not isinstance(info, dict) or not isinstance(info.get("kind", ""), str):
+            msg = f"{path}: key 'outputs.{rel}' must be an object with a string 'kind'"
+            raise InputError(msg)
+    for k, entry in enumerate(doc.get("history") or []):
+        if not isinstance(entry, dict):
+            msg = f"{path}: key 'history[{k}]' must be an object"
+            raise InputError(msg)
     return doc
+
+
+_JSON_NAMES = {
+    str: "a string",
+    list: "an array",
+    dict: "an object",
+    int: "a number",
+    float: "a number",
+    bool: "true/false",
+    type(None): "null",
+}

@@ -4,7 +4,6 @@ bundle: every planner/GIS/3D format that fits the run, written in one go.
 
 from __future__ import annotations
 
-import json
 import logging
 import zipfile
 from dataclasses import dataclass, field
@@ -13,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.errors import InputError, MissingFileError
+from workbench.errors import MissingFileError
 
 __all__ = ["BUNDLE", "RunContents", "export_bundle", "find_run"]
 
@@ -122,20 +121,9 @@ def find_run(run_dir: str | Path) -> RunContents:
         raise MissingFileError(msg)
     manifest: dict[str, Any] = {}
     if (run_dir / "manifest.json").exists():
-        try:
-            manifest = json.loads((run_dir / "manifest.json").read_text())
-        except json.JSONDecodeError as err:
-            msg = f"{run_dir / 'manifest.json'}: not valid JSON: {err}"
-            raise InputError(msg) from err
-        except UnicodeDecodeError as err:
-            msg = f"{run_dir / 'manifest.json'}: not UTF-8 text (byte offset {err.start})"
-            raise InputError(msg) from err
-        if not isinstance(manifest, dict):
-            msg = f"{run_dir / 'manifest.json'}: expected a JSON object, got {type(manifest).__name__}"
-            raise InputError(msg)
-        if not isinstance(manifest.get("outputs", {}), dict):
-            msg = f"{run_dir / 'manifest.json'}: key 'outputs' must be an object"
-            raise InputError(msg)
+        from workbench.io.manifest import load_manifest
+
+        manifest = load_manifest(run_dir)  # the documented schema only (InputError otherwise)
     run = RunContents(run_dir=run_dir, manifest=manifest)
     outputs = manifest.get("outputs", {})
     by_kind: dict[str, list[Path]] = {}
