@@ -218,3 +218,47 @@ def test_close_waits_for_a_subscribed_client_and_ends_when_it_leaves() -> None:
     thread.join()
     assert left.is_set() and server.clients_subscribed == 0
     assert waited < 30.0  # ended by the client leaving, not by the 60 s linger
+
+
+def test_a_burst_of_subscribers_gets_the_latched_map_with_one_resend() -> None:
+    """Issue 26: every subscription resent the latched maps (~333 kB) to every client, on its own
+    timer thread: 200 clients cost 5.8 GB. A burst of subscriptions now shares one resend, and
+    every subscriber still gets the latched message."""
+    from drivers.recording import Encoded
+    from workbench.app.live import LiveServer
+
+    server = LiveServer(port=0)
+    server.publish(
+        Encoded("/map/height", "std_msgs/String", "ros2msg", b"string data", "cdr", b"", 7)
+    )
+    n = 8
+    got = [0] * n
+
+    async def viewer(k: int) -> None:
+        async with websockets.connect(server.url, subprotocols=["foxglove.sdk.v1"]) as ws:
+            async for raw in ws:
+                if isinstance(raw, str):
+                    msg = json.loads(raw)
+                    if msg["op"] == "advertise":
+                        sub = {"id": 1, "channelId": msg["channels"][0]["id"]}
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
+                    continue
+                if raw[0] == 1:  # message data: the latched message reached this client
+                    got[k] += 1
+                    break
+
+    async def viewers() -> None:
+        await asyncio.wait_for(asyncio.gather(*(viewer(k) for k in range(n))), 60)
+
+    try:
+        asyncio.run(viewers())
+        assert all(g == 1 for g in got), got
+        before = server.relatched
+        for _ in range(200):  # 200 subscriptions at once: one resend, one timer thread
+            server._schedule_relatch("/map/height")
+        deadline = threading.Event()
+        while server._relatch_due and not deadline.wait(0.05):
+            pass
+        assert server.relatched == before + 1
+    finally:
+        server.close(linger=0)

@@ -5,7 +5,8 @@ channels of `workbench.io.foxglove` — so the Foxglove app shows a run while it
 Open it in Foxglove: *Open connection* → *Foxglove WebSocket* → ``ws://127.0.0.1:8765``.
 The server speaks the Foxglove WebSocket protocol (subprotocol ``foxglove.sdk.v1``).
 Messages published once (/tf_static, /robot_description) and the newest map are latched: a
-client that subscribes later gets them again.
+client that subscribes later gets them again (one resend for a burst of subscriptions; each
+client's queue holds at most `BACKLOG` messages, the oldest dropped for a slow client).
 """
 
 from __future__ import annotations
@@ -16,13 +17,27 @@ from typing import Any
 
 from workbench.errors import WorkbenchError
 
-__all__ = ["DEFAULT_PORT", "LATCHED", "LINGER_S", "LiveServer", "LiveServerError", "parse_live"]
+__all__ = [
+    "BACKLOG",
+    "DEFAULT_PORT",
+    "LATCHED",
+    "LINGER_S",
+    "RELATCH_DELAY_S",
+    "LiveServer",
+    "LiveServerError",
+    "parse_live",
+]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_PORT = 8765
 #: how long `LiveServer.close` waits at most for queued messages to reach a subscribed client
 LINGER_S = 3.0
+#: messages queued at most for each client (the sdk drops a slow client's oldest data message;
+#: its default is 1024: with a map of ~333 kB every update, 256 bound a stalled client to ~85 MB)
+BACKLOG = 256
+#: seconds after a subscription when the latched messages are resent (a burst shares one)
+RELATCH_DELAY_S = 0.05
 #: topics whose last message a late subscriber gets again
 LATCHED = frozenset(
     (
@@ -67,8 +82,9 @@ class _Listener:
         self.server = server
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
-        # after the subscription is in place: resend the latched message of the channel
-        threading.Timer(0.05, self.server._relatch, args=(str(channel.topic),)).start()
+        # after the subscription is in place: resend the latched message of the channel, once
+        # for every burst of subscriptions (200 clients connecting: a few resends, not 200)
+        self.server._schedule_relatch(str(channel.topic))
         with self.server._lock:
             self.server._subscribed_topics.add(str(channel.topic))
             self.server._subscriptions.add((_client_id(client), str(channel.topic)))
@@ -111,6 +127,9 @@ class LiveServer:
         self._subscribed_topics: set[str] = set()
         #: (client, topic) of every subscription in place now
         self._subscriptions: set[tuple[Any, str]] = set()
+        self._relatch_due: set[str] = set()
+        #: latched messages resent for new subscribers (one per burst of subscriptions)
+        self.relatched = 0
         try:
             self.server = foxglove.start_server(
                 name=name,
@@ -118,6 +137,7 @@ class LiveServer:
                 port=port,
                 context=self.context,
                 server_listener=_Listener(self),
+                message_backlog_size=BACKLOG,  # per client: a slow one loses its oldest, not us
             )
         except Exception as err:  # the sdk raises its own error types (address in use, ...)
             msg = f"--live {host}:{port}: the Foxglove WebSocket server does not start: {err}"
@@ -192,12 +212,25 @@ class LiveServer:
         for m in messages:
             self.publish(m)
 
+    def _schedule_relatch(self, topic: str) -> None:
+        """Resend `topic`'s latched message `RELATCH_DELAY_S` from now, unless a resend is
+        already due: the subscriptions of a burst share one (one timer thread at most a topic)."""
+        with self._lock:
+            if topic in self._relatch_due:
+                return
+            self._relatch_due.add(topic)
+        timer = threading.Timer(RELATCH_DELAY_S, self._relatch, args=(topic,))
+        timer.daemon = True
+        timer.start()
+
     def _relatch(self, topic: str) -> None:
         with self._lock:
+            self._relatch_due.discard(topic)
             latched = self._latched.get(topic)
             channel = self._channels.get(topic)
-        if latched is not None and channel is not None:
+        if latched is not None and channel is not None and self.server is not None:
             channel.log(latched[0], log_time=latched[1])
+            self.relatched += 1
 
     @property
     def clients_subscribed(self) -> int:
@@ -209,6 +242,10 @@ class LiveServer:
         """Stop the server (clients are disconnected). While a client is still subscribed, first
         give the messages still queued up to `linger` seconds to reach it (the sdk drops them on
         stop): the wait ends early when every client has disconnected."""
+        with self._lock:
+            due = sorted(self._relatch_due)
+        for topic in due:  # a resend still waiting on its timer goes out before the server stops
+            self._relatch(topic)
         server, self.server = getattr(self, "server", None), None
         if server is not None:
             if self._subscribed.is_set() and linger > 0:
