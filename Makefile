@@ -5,6 +5,10 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 APT_PACKAGES := libusb-1.0-0 libgomp1 libvulkan1 mesa-vulkan-drivers xvfb
+# The compiled kernels (numba, cache=True) compiled once at install, not on a user's first map:
+# redone after an install and whenever a kernel's source changes (numba's cache is keyed on it).
+KERNELS := $(VENV)/.kernels-ready
+KERNEL_SOURCES := $(wildcard workbench/maps/_kernels/*.py) workbench/filters/_daf_kernels.py
 
 .PHONY: help test lint format sysdeps install test-browser clean bench paper demo faults docs
 
@@ -40,7 +44,11 @@ $(STAMP): pyproject.toml
 	@rm -f $(VENV)/.installed-*
 	@touch $@
 
-install: sysdeps $(STAMP)
+$(KERNELS): $(STAMP) $(KERNEL_SOURCES)
+	$(BIN)/python -m workbench.app.kernels
+	@touch $@
+
+install: sysdeps $(STAMP) $(KERNELS)
 
 test: install
 	@$(BIN)/python -m pytest; rc=$$?; \

@@ -1,16 +1,24 @@
 """The compiled kernels made ready before a timed run.
 
 numba compiles a kernel on its first call and caches the machine code on disk (``cache=True``):
-the first run after an install or an update spends seconds compiling (the maps' kernels ~10 s on
-2 cores), every later run loads them in a fraction of a second. `prepare` does that work up
-front, so a command's throughput ("scans/s") never includes it and the command can say what it
-cost. With ``WORKBENCH_MAPS_KERNELS=0`` / ``WORKBENCH_FILTERS_KERNELS=0`` (the numpy reference
-paths) there is nothing to prepare.
+the first run after an install or an update spends ~30 s compiling (the maps' and the DAF's
+kernels on 2 cores), every later run loads them in ~0.5 s. `prepare` does that work up front,
+so a command's throughput ("scans/s") never includes it and the command can say what it cost.
+With ``WORKBENCH_MAPS_KERNELS=0`` / ``WORKBENCH_FILTERS_KERNELS=0`` (the numpy reference paths)
+there is nothing to prepare.
+
+``python -m workbench.app.kernels`` is the install's build step (``make install`` runs it after
+``pip install`` and again whenever a kernel's source changes): it fills numba's on-disk cache
+(``__pycache__`` beside each kernel module of the tree, or ``NUMBA_CACHE_DIR``), so the first
+``workbench map`` after an install loads every kernel it calls instead of compiling it
+(tests/workbench/test_kernels_prepare.py holds `prepare` to every specialisation a map calls).
 """
 
 from __future__ import annotations
 
-__all__ = ["prepare"]
+import sys
+
+__all__ = ["main", "prepare"]
 
 
 def prepare(*, maps: bool = True, filters: bool = True) -> float | None:
@@ -30,3 +38,17 @@ def prepare(*, maps: bool = True, filters: bool = True) -> float | None:
         seconds += _kernels.compile_all()
         any_on = True
     return seconds if any_on else None
+
+
+def main() -> int:
+    """Compile (or load) every kernel into numba's on-disk cache and say how long it took."""
+    seconds = prepare()
+    if seconds is None:
+        print("kernels: switched to the numpy references, nothing to compile")
+    else:
+        print(f"kernels: ready in numba's cache ({seconds:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

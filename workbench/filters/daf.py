@@ -278,7 +278,9 @@ def kernel_rule(
         per_metre=np.array([sc.per_metre for sc in SCALES]),
         motion=np.array([float(sc.length(motion)) for sc in SCALES]),
         bounds=np.array([sc.bound(sc.length(values)) for sc in SCALES]),
-        inner=table.inner if table is not None else _NO_EDGES,
+        # a writeable copy: a read-only array is another type to numba, one more specialisation
+        # of every DAF kernel that `_daf_kernels.compile_all` would not have warmed
+        inner=np.array(table.inner) if table is not None else _NO_EDGES,
         code_tolerance=CODE_TOLERANCE,
     )
 
