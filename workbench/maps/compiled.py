@@ -93,6 +93,12 @@ class TickMapper:
         self._touched = np.empty((0, 3), np.int64)
         self._row_ptr = np.empty(0, np.int64)
         self._mark = np.zeros(0, np.uint8)
+        self._pools: tuple[Any, ...] | None = None  # `_records`
+        self._work: Any = None
+        # the compiled functions behind the two kernels for this mapper's argument types
+        # (`_compiled_for`), bound at the first call
+        self._deskew_fn: Any = None
+        self._map_fn: Any = None
 
     # -- input ---------------------------------------------------------------------------------
     def start(self, block: ScanBlock) -> None:
@@ -143,6 +149,7 @@ class TickMapper:
         if self._pts.shape[0] > CHUNK_SCANS * self.ranges.shape[1]:
             self._pts = np.empty((0, 4))
             self._touched = np.empty((0, 3), np.int64)
+            self._work = None
 
     def record(self, block: ScanBlock) -> None:
         """The kinematics of the scans of `block` (checked by the caller: layout, time order)."""
@@ -278,32 +285,54 @@ class TickMapper:
         pool = self.height_map.grid.data["height"].size
         if self._mark.size * 8 < pool:
             self._mark = np.zeros((pool + 7) // 8, np.uint8)
+        self._work = None
+
+    def _records(self) -> tuple[Any, Any, Any]:
+        """The kernels' records of the pools and the scratch, rebuilt only when a pool or a
+        scratch array was replaced (new tiles replace a grid's directory, and its pools with it:
+        `TileGrid._create`; `_scratch`, `_shrink` and a larger `missing` drop `_work`) — a push
+        of one scan maps a tick or none, and building three records a tick was a tenth of it."""
+        hm, mem = self.height_map, self.memory
+        hm_dir, mem_dir = hm.grid.directory(), mem.grid.directory()
+        pools = self._pools
+        if pools is None or pools[0] is not hm_dir[0] or pools[1] is not mem_dir[0]:
+            data = hm.grid.data
+            mean = hm.aggregate == "mean"
+            grid = _ticks.HeightPools(
+                data["height"], data["hits"], data["last_hit"],
+                data["zsum"] if mean else _NO_I64, data["vcount"] if mean else _NO_I32, *hm_dir,
+            )  # fmt: skip
+            memory = _ticks.MemoryPools(mem.grid.data["memory"], *mem_dir)
+            pools = self._pools = (hm_dir[0], mem_dir[0], grid, memory)
+        if self._work is None:
+            self._work = _ticks.Scratch(
+                self.clock, self._touched, self._mark, self._missing, self.counts
+            )
+        return pools[2], pools[3], self._work
 
     def _call(self, a: int, b: int, n_rows: int) -> None:
         hm, mem = self.height_map, self.memory
         while True:
-            data = hm.grid.data
+            grid, memory, work = self._records()
             if (
                 (b - a) * self.ranges.shape[1] > self._pts.shape[0]
                 or self._row_ptr.size <= b - a
-                or self._mark.size * 8 < data["height"].size  # tiles made elsewhere, too
+                or self._mark.size * 8 < grid.height.size  # tiles made elsewhere, too
             ):
                 self._scratch(b - a)
-            mean = hm.aggregate == "mean"
-            grid = _ticks.HeightPools(
-                data["height"], data["hits"], data["last_hit"],
-                data["zsum"] if mean else _NO_I64, data["vcount"] if mean else _NO_I32,
-                *hm.grid.directory(),
-            )  # fmt: skip
-            memory = _ticks.MemoryPools(mem.grid.data["memory"], *mem.grid.directory())
-            work = _ticks.Scratch(self.clock, self._touched, self._mark, self._missing, self.counts)
-            k = _deskew.deskew_points(
+                work = self._records()[2]
+            deskew_args = (
                 self.ranges, self.kin, a, b, n_rows, self.cos_l, self.sin_l, self.beam_time,
                 self.order, self.deskew_params, self._pts, self._row_ptr,
             )  # fmt: skip
-            status = _ticks.map_scans(
-                self._pts, self._row_ptr, k, self.kin, a, b, grid, memory, self.params, work
-            )
+            k = (self._deskew_fn or _deskew.deskew_points)(*deskew_args)
+            map_args = (
+                self._pts, self._row_ptr, k, self.kin, a, b, grid, memory, self.params, work,
+            )  # fmt: skip
+            status = (self._map_fn or _ticks.map_scans)(*map_args)
+            if self._map_fn is None:
+                self._deskew_fn = _compiled_for(_deskew.deskew_points, deskew_args)
+                self._map_fn = _compiled_for(_ticks.map_scans, map_args)
             if status == 0:
                 break
             if status > 0:  # new ground: create the tiles, then map again
@@ -312,6 +341,7 @@ class TickMapper:
                 mem.grid.index(cells, create=True)
             else:  # -2: a larger `missing`
                 self._missing = np.empty(4 * self._missing.size, np.int64)
+                self._work = None
         t0 = float(self.clock[0])
         if t0 == t0:  # started
             mem.t0 = t0
@@ -332,6 +362,17 @@ class TickMapper:
                 self._missing,
             )
         )  # fmt: skip
+
+
+def _compiled_for(kernel: Any, args: tuple) -> Any:
+    """The machine code numba's dispatcher `kernel` runs for `args` (after a call with them):
+    calling it directly skips the dispatcher's typing of every argument, ~8 µs of a call on the
+    records (`HeightPools` …) against ~3 µs of the work of a tick — a live push maps a tick or
+    none. Only for arguments whose types never change: `TickMapper` allocates every array it
+    passes with its dtype and layout (the pools are `TileGrid`'s, one dtype per field; the
+    records and parameters are built once), so each later call has the first call's types."""
+    types = tuple(kernel.typeof_pyval(arg) for arg in args)
+    return kernel.overloads[types].entry_point
 
 
 def _grown(rows: np.ndarray, capacity: int) -> np.ndarray:

@@ -360,21 +360,22 @@ class MapPipeline:
 
     def _map_compiled(self, info: UpdateInfo, *, final: bool) -> None:
         mapper = self._mapper
-        far, mapper.dropped_range = mapper.dropped_range, 0
-        info.dropped_range += far
-        self.stats.dropped_range += far
+        far = mapper.dropped_range
+        if far:
+            mapper.dropped_range = 0
+            info.dropped_range += far
+            self.stats.dropped_range += far
+        counts = mapper.counts
         # points beyond the grid's reach and outside the window, dropped by the kernel
-        beyond, outside = int(mapper.counts[4]), int(mapper.counts[5])
+        beyond, outside = int(counts[4]), int(counts[5])
         scans, (points, ticks, observed, obstacles) = mapper.map(final=final)
-        beyond = int(mapper.counts[4]) - beyond
-        outside = int(mapper.counts[5]) - outside
-        info.dropped_reach += beyond
-        self.stats.dropped_reach += beyond
-        info.dropped_window += outside
-        self.stats.dropped_window += outside
-        if scans:
+        if scans:  # (the counts move only when scans are mapped)
+            beyond = int(counts[4]) - beyond
+            outside = int(counts[5]) - outside
             self.height_map.n_points += points
             for target in (info, self.stats):
+                target.dropped_reach += beyond
+                target.dropped_window += outside
                 target.scans_mapped += scans
                 target.ticks += ticks
                 target.points += points
