@@ -268,14 +268,33 @@ def measure_interleaved(
     return {name: statistics.median(v) for name, v in times.items()}, loads
 
 
-def compile_seconds() -> tuple[float, float]:
-    """(cold, cached) seconds of the `compile_all` of the maps' kernels, offline and live, and of
-    the DAF's (`maps._kernels.compile_all`, `filters._daf_kernels.compile_all`) in
-    fresh processes: first with an empty numba cache directory (compiling), then with the cache
-    it wrote (loading)."""
+#: `workbench map` in a child that prints the wall-clock time of its first `MapPipeline.push`
+_FIRST_SCAN = """
+import sys, time
+from workbench.maps import pipeline
+push = pipeline.MapPipeline.push
+def first(self, block):
+    print("FIRST", time.time(), flush=True)
+    pipeline.MapPipeline.push = push
+    return push(self, block)
+pipeline.MapPipeline.push = first
+from workbench.app.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def compile_seconds() -> tuple[float, float, float]:
+    """(cold, cached, first map) seconds: the `compile_all` of the maps' kernels, offline and
+    live, and of the DAF's (`maps._kernels.compile_all`, `filters._daf_kernels.compile_all`) in
+    fresh processes, first with an empty numba cache directory (compiling: what ``make install``
+    does once, `workbench.app.kernels`), then with the cache it wrote (loading); and the set-up a
+    user then waits for: from starting ``workbench map`` on a range log to its first scan."""
     import os
     import subprocess
     import tempfile
+    import time
+
+    from workbench.rangelog import save_range_log
 
     code = (
         "from workbench.maps import _kernels as k; "
@@ -290,7 +309,16 @@ def compile_seconds() -> tuple[float, float]:
                 [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
             )
             out.append(float(proc.stdout.strip().splitlines()[-1]))
-    return out[0], out[1]
+        log = save_range_log(Path(cache) / "drive.npz", drive_block(200))
+        args = ["map", "-i", str(log), "-o", str(Path(cache) / "run")]
+        started = time.time()
+        proc = subprocess.run(
+            [sys.executable, "-c", _FIRST_SCAN, *args],
+            capture_output=True, text=True, env=env, check=True,
+        )  # fmt: skip
+        first = next(line for line in proc.stdout.splitlines() if line.startswith("FIRST"))
+        out.append(float(first.split()[1]) - started)
+    return out[0], out[1], out[2]
 
 
 def bench(quick: bool = False) -> list[dict[str, Any]]:
@@ -302,7 +330,7 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
     scans = list(block)
     mount = Mount()
     rows = []
-    cold, cached = compile_seconds()
+    cold, cached, first = compile_seconds()
     rows.append(
         _row(
             "maps kernels: compile (first call, then cached)",
@@ -311,8 +339,21 @@ def bench(quick: bool = False) -> list[dict[str, Any]]:
             None,
             1,
             f"numba, cache=True (the maps' kernels and the streaming DAF's): {cold:.1f} s "
-            "compiling in a fresh process with an empty cache, "
-            f"{cached:.2f} s loading the cache in the next; excluded from every rate below",
+            "compiling in a fresh process with an empty cache (make install does it once: "
+            f"python -m workbench.app.kernels), {cached:.2f} s loading the cache in the next; "
+            "excluded from every rate below",
+        )
+    )
+    rows.append(
+        _row(
+            "first workbench map after the install: set-up before its first scan",
+            first,
+            "s",
+            None,
+            1,
+            "wall clock from starting `workbench map -i LOG` (a fresh process, the cache the "
+            "install step wrote) to its first MapPipeline.push: interpreter, imports, the "
+            "kernels loaded (target <= 2 s)",
         )
     )
 
