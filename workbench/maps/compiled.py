@@ -15,6 +15,7 @@ Pure numpy + numba.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -245,15 +246,16 @@ class TickMapper:
             return stop
         return f0 + int(np.searchsorted(kin[f0 - k0 : f1 - k0, 9], limit, side="left"))
 
-    def map(self, *, final: bool) -> tuple[int, tuple[int, int, int, int]]:
+    def map(self, *, final: bool) -> tuple[int, Sequence[int]]:
         """Map every complete tick; returns (scans mapped, what was added: points, ticks, cells
-        observed, obstacle observations)."""
+        observed, obstacle observations, points beyond the grid's reach, points outside the
+        window — the deltas of `counts`)."""
         stop = self.ready(final=final)
         start = self.n_mapped
         if stop == start:
-            return 0, (0, 0, 0, 0)
+            return 0, _NOTHING
         counts = self.counts
-        before = (int(counts[0]), int(counts[1]), int(counts[2]), int(counts[3]))
+        before = counts.tolist()
         a = start
         while a < stop:
             b = min(stop, a + CHUNK_SCANS)
@@ -268,12 +270,7 @@ class TickMapper:
         needed = self.n_in - max(self.n_mapped - 1, self.k0)
         if self.kin.shape[0] > 4 * _ROWS and needed < self.kin.shape[0] // 8:
             self._shrink()
-        return stop - start, (
-            int(counts[0]) - before[0],
-            int(counts[1]) - before[1],
-            int(counts[2]) - before[2],
-            int(counts[3]) - before[3],
-        )
+        return stop - start, [x - y for x, y in zip(counts.tolist(), before, strict=True)]
 
     def _scratch(self, rows: int) -> None:
         readings = rows * self.ranges.shape[1]
@@ -385,6 +382,7 @@ def _grown(rows: np.ndarray, capacity: int) -> np.ndarray:
 _ROWS = 64
 
 _NO_I64 = np.zeros(0, np.int64)
+_NOTHING = (0, 0, 0, 0, 0, 0)
 _NO_POSE = np.zeros((0, 6))
 _NO_KEEP = np.zeros((0, 0), np.bool_)
 _NO_I32 = np.zeros(0, np.int32)

@@ -365,13 +365,10 @@ class MapPipeline:
             mapper.dropped_range = 0
             info.dropped_range += far
             self.stats.dropped_range += far
-        counts = mapper.counts
-        # points beyond the grid's reach and outside the window, dropped by the kernel
-        beyond, outside = int(counts[4]), int(counts[5])
-        scans, (points, ticks, observed, obstacles) = mapper.map(final=final)
-        if scans:  # (the counts move only when scans are mapped)
-            beyond = int(counts[4]) - beyond
-            outside = int(counts[5]) - outside
+        # beyond, outside: points beyond the grid's reach and outside the window, dropped by
+        # the kernel
+        scans, (points, ticks, observed, obstacles, beyond, outside) = mapper.map(final=final)
+        if scans:
             self.height_map.n_points += points
             for target in (info, self.stats):
                 target.dropped_reach += beyond
