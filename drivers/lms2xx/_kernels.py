@@ -22,12 +22,14 @@ process loads the kernels (`_switch._warm_kernels`) — the decoder its tables.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
 from workbench import switches
 
-__all__ = ["ENV", "decode_words", "enabled", "frame_crcs", "screen_values"]
+__all__ = ["ENV", "compile_all", "decode_words", "enabled", "frame_crcs", "screen_values"]
 
 #: the environment variable; 0, false, no or off select the numpy path
 ENV = switches.LMS2XX
@@ -179,3 +181,20 @@ def screen_values(
             out[i] = False
         return False
     return True
+
+
+def compile_all() -> float:
+    """Compile (or load from the cache) every kernel with the argument types the parser and the
+    screen pass; returns the seconds it took (`workbench.app.kernels.prepare`: before the first
+    telegram, so that no scan waits for a compile while the port fills)."""
+    from drivers.lms2xx import _switch
+
+    start = time.perf_counter()
+    _switch._warm_kernels()
+    v = np.full(8, 100, np.int64)
+    par = np.array([0.05, 0.03, 3.0, 0.02, 0.01])
+    masks = np.array([1, 2, 4], np.int64)
+    out = np.zeros(8, np.bool_)
+    screen_values(v, np.empty(0, np.int64), 8183, masks, par, out)
+    screen_values(v, v.copy(), 8183, masks, par, out)
+    return time.perf_counter() - start

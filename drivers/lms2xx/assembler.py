@@ -10,6 +10,7 @@ beam times of `timing.beam_layout`.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -25,6 +26,13 @@ from workbench.scan import ScanBlock
 __all__ = ["ClientCounters", "ScanAssembler", "scan_block"]
 
 log = logging.getLogger(__name__)
+
+#: seconds a telegram's send time may seem to precede the moment the port was last found empty
+#: (device clock drift, the link time of the telegram itself): far below one turn of the 8-bit
+#: scan index (256 scans ≥ 3.4 s)
+_SEND_SLACK_S = 0.5
+#: host seconds (and 5 scans) of the stream before its indices are judged to follow wall time
+_WALL_SPAN_S = 0.1
 
 
 @dataclass
@@ -144,7 +152,9 @@ class ScanAssembler:
             lay = self._layouts[n_values] = beam_layout(*variant)
         return lay
 
-    def _index(self, m: P.MeasurementTelegram, host: float, period: float) -> int | None:
+    def _index(
+        self, m: P.MeasurementTelegram, host: float, period: float, earliest: float | None
+    ) -> int | None:
         c = self.counters
         last = self._last_idx
         if m.scan_index is None:
@@ -164,11 +174,9 @@ class ScanAssembler:
             idx = last + max(1, round((host - (self._last_host or host)) / period))
         else:
             delta = (raw - self._last_raw) % 256
-            k = 0
-            if self._device_runs_at_wall_speed(period):
-                # a long gap (a pulled cable) may hide whole turns of the 8-bit counter
-                expected = (host - (self._last_host or host)) / period
-                k = max(0, round((expected - delta) / 256))
+            # a long gap (a pulled cable, a stalled reader) may hide whole turns of the 8-bit
+            # counter: host time says how many, from the first scans on
+            k = self._turns(last + delta, host, earliest, period)
             if delta == 0 and k == 0:
                 c.duplicates += 1
                 return None
@@ -185,21 +193,49 @@ class ScanAssembler:
         self._last_tidx = m.telegram_index
         return idx
 
+    def _turns(self, first: int, host: float, earliest: float | None, period: float) -> int:
+        """How many whole turns of the 8-bit scan index lie between the last scan and this one,
+        whose smallest candidate index is `first` (0 unless host time says otherwise).
+
+        With `earliest` (the host time the port was last found empty before this telegram was
+        read) the telegram was sent after it: the fewest turns that put its send time at or
+        after `earliest`, counting from the last scan's receive time (its send time at the
+        latest). A stalled reader's backlog (sent long before it was read: no turn) and a
+        pulled cable (sent just before it was read) are told apart that way. Without it (a
+        replayed recording) the candidate nearest the host time elapsed. Either only once the
+        device is seen to scan at wall speed.
+        """
+        last_host = self._last_host
+        if last_host is None or self._last_idx is None:
+            return 0
+        if not self._device_runs_at_wall_speed(period):
+            return 0
+        if earliest is not None:
+            need = self._last_idx + (earliest - _SEND_SLACK_S - last_host) / period
+            return max(0, math.ceil((need - first) / 256))
+        expected = self._last_idx + (host - last_host) / period
+        return max(0, round((expected - first) / 256))
+
     def _device_runs_at_wall_speed(self, period: float) -> bool:
         """Whether scan indices have advanced with the host clock so far (a real LMS, a paced
         virtual one): only then can host time tell how often the 8-bit index wrapped. An
-        unpaced virtual device only scans while it is read, so host time says nothing."""
+        unpaced virtual device only scans while it is read, so host time says nothing. Judged
+        from the first scans on (5 scans, 0.1 s), not after a second."""
         if self._span_host is None or self._last_host is None or self._last_idx is None:
             return False
         host0, idx0 = self._span_host
         elapsed = self._last_host - host0
-        if elapsed < 1.0 or self._last_idx - idx0 < 5:
+        if elapsed < _WALL_SPAN_S or self._last_idx - idx0 < 5:
             return False
         ratio = (self._last_idx - idx0) * period / elapsed
         return 0.5 < ratio < 2.0
 
-    def push(self, tel: P.Telegram, host_time: float) -> ScanBlock | None:
-        """The scan in `tel`, or None when it is no usable scan (counted)."""
+    def push(
+        self, tel: P.Telegram, host_time: float, *, earliest: float | None = None
+    ) -> ScanBlock | None:
+        """The scan in `tel`, or None when it is no usable scan (counted). `earliest`: the host
+        time the port was last found empty before `tel` was read (unknown: None), which tells a
+        backlog from a gap when the 8-bit scan index may have wrapped."""
         c = self.counters
         try:
             m = P.decode_measurement(tel, measuring_mode=self.measuring_mode)
@@ -228,7 +264,7 @@ class ScanAssembler:
             self._span_host = None
         self._n = m.n_values
         period = lay.scan_period
-        idx = self._index(m, host_time, period)
+        idx = self._index(m, host_time, period, earliest)
         if idx is None:
             return None
         if self._last_idx is not None and idx <= self._last_idx:

@@ -85,7 +85,7 @@ class Streaming:
                 for k, (item, host) in enumerate(items):
                     if not isinstance(item, P.Telegram) or item.command != P.Reply.MEASUREMENT:
                         continue
-                    block = asm.push(item, host)
+                    block = asm.push(item, host, earliest=self.rx_earliest)
                     if block is None:
                         continue
                     self.last_telegram = (item.raw, host)

@@ -15,7 +15,10 @@ import serial
 
 from drivers.lms2xx.errors import ConnectionLost, DriverError, DriverTimeout
 
-__all__ = ["SerialTransport"]
+__all__ = ["READ_SIZE", "SerialTransport"]
+
+#: bytes asked of the port per read: a read returning fewer took all there was
+READ_SIZE = 65536
 
 #: [TK]: 55 µs between bytes for a picky RS-422 adapter (`slow_writes`)
 _SLOW_BYTE_GAP_S = 55e-6
@@ -109,13 +112,13 @@ class SerialTransport:
             msg = f"{self.url}: not connected"
             raise DriverError(msg)
         try:
-            data = port.read(65536)
+            data = port.read(READ_SIZE)
             if not data:
                 if self._fileno is not None:
                     select.select([self._fileno], [], [], 0.02)
                 else:
                     time.sleep(0.002)
-                data = port.read(65536)
+                data = port.read(READ_SIZE)
         except (serial.SerialException, OSError, ValueError) as err:
             raise ConnectionLost(f"{self.url}: the port went away ({err})") from err
         return data

@@ -14,6 +14,7 @@ from workbench.rangelog import save_range_log
 def test_prepare_loads_the_kernels_and_is_nothing_on_the_reference_paths(monkeypatch) -> None:
     assert prepare() >= 0.0
     monkeypatch.setenv("WORKBENCH_MAPS_KERNELS", "0")
+    monkeypatch.setenv("WORKBENCH_LMS2XX_KERNELS", "0")
     assert prepare(filters=False) is None
     monkeypatch.setenv("WORKBENCH_FILTERS_KERNELS", "off")
     assert prepare() is None

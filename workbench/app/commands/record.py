@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
+
+from workbench.app.pump import Stage
 
 #: pyserial URL schemes and our LMS schemes: these ports are an LMS, everything else a source
 _LMS_SCHEMES = ("socket", "rfc2217", "loop", "lms", "lms+socket", "spy", "alt", "hwgrep")
@@ -101,12 +104,17 @@ def run(args: argparse.Namespace) -> int:
     written = 0
     robot = load_robot(args.robot)
     ros = {"mount": robot.mount.to_mount(), "robot_description": robot_description(robot)}
+    from workbench.app.kernels import prepare
+
+    # compiled (or loaded from the cache) before the port opens: no scan waits for a compile
+    prepare(maps=args.map, filters=args.map, lms2xx=_is_lms_port(args.port))
     live_map = None
     if args.map:
         from workbench.app.commands._acquisition import LiveMap
 
         live_map = LiveMap(robot, args.map_config, filter_name=args.filter)
     with contextlib.ExitStack() as stack:
+        lms = None
         if _is_lms_port(args.port):
             from drivers.lms2xx.client import LMS2xx
             from workbench.app.commands._ports import wanted_baud
@@ -121,10 +129,6 @@ def run(args: argparse.Namespace) -> int:
             }
             rec = stack.enter_context(Recorder(args.out, metadata=meta, joint_states=False, **ros))
             scans = lms.stream(args.count, clock=args.clock)
-
-            def write(block: object) -> None:
-                rec.write(block, telegram=lms.last_telegram, measuring_mode=lms.measuring_mode)  # type: ignore[arg-type]
-
         else:
             from drivers.url import open_source
 
@@ -134,9 +138,11 @@ def run(args: argparse.Namespace) -> int:
                     args.out, metadata={"source": args.port, "command": " ".join(sys.argv)}, **ros
                 )
             )
+        mode = lms.measuring_mode if lms is not None else 0
 
-            def write(block: object) -> None:
-                rec.write(block)  # type: ignore[arg-type]
+        def write(item: tuple[Any, Any]) -> None:
+            block, telegram = item
+            rec.write(block, telegram=telegram, measuring_mode=mode)
 
         live = open_live(args.live, encoder=rec.encoder, maps=args.map, wait=args.live_wait)
         if live is not None:  # the live view shows what is recorded
@@ -148,26 +154,66 @@ def run(args: argparse.Namespace) -> int:
             pipeline=None if live_map is None else live_map.pipe,
             map_every=args.map_every,
         )
+        # this thread reads the port and nothing else: the recorder and the map run behind
+        # bounded queues (a scan that finds one full is dropped there and counted)
+        writer = Stage("record-writer", write, capacity=WRITE_QUEUE)
+        mapper = None
+        if live_map is not None:
+
+            def map_block(block: Any) -> None:
+                live_map.push(block)
+                publisher.push(block, scans=False)
+
+            mapper = Stage("record-map", map_block, capacity=MAP_QUEUE)
         bar = stack.enter_context(progress.bar(total=args.count, unit="scan"))
         try:
-            for block in scans:
-                write(block)
-                if live_map is not None:
-                    live_map.push(block)
-                    publisher.push(block, scans=False)
-                written += block.n_scans
-                bar.update(block.n_scans)
-                if args.count is not None and written >= args.count:
-                    break
-                if deadline is not None and time.monotonic() >= deadline:
-                    break
-        except KeyboardInterrupt:
-            print("workbench record: interrupted, closing the recording", file=sys.stderr)
-        if live_map is not None and written:
+            try:
+                for block in scans:
+                    telegram = lms.last_telegram if lms is not None else None
+                    writer.offer((block, telegram))
+                    if mapper is not None:
+                        mapper.offer(block)
+                    written += block.n_scans
+                    bar.update(block.n_scans)
+                    if args.count is not None and written >= args.count:
+                        break
+                    if deadline is not None and time.monotonic() >= deadline:
+                        break
+            except KeyboardInterrupt:
+                print("workbench record: interrupted, closing the recording", file=sys.stderr)
+        finally:
+            writer.close()
+            if mapper is not None:
+                mapper.close()
+        if live_map is not None and mapper is not None and mapper.done:
             publisher.finish()
-        extra = ""
-        if _is_lms_port(args.port):
-            c = lms.counters
-            extra = f"; telegrams: {c.good} good, {c.crc_failures} CRC failures, {c.lost} lost"
-    print(f"{args.out}: {written} scans{extra}")
+        counters = None if lms is None else lms.counters
+    print(summary(args.out, written, writer.dropped, counters, mapper))
     return 0
+
+
+#: scans that may wait for the recorder (~30 s of an LMS291 at 75 Hz, ~6 kB each)
+WRITE_QUEUE = 2048
+#: scans that may wait for the live map
+MAP_QUEUE = 1024
+
+
+def summary(out: Path, read: int, dropped: int, counters: Any, mapper: Any) -> str:
+    """The closing line: scans recorded and scans lost = skipped by the device + lost on the
+    link (CRC failures, bytes the port dropped) + dropped behind the recorder; the map's own
+    drops apart (those scans are in the recording, not in the map)."""
+    recorded = read - dropped
+    text = f"{out}: {recorded} scans"
+    if counters is not None:
+        c = counters
+        lost = c.skipped_by_device + c.lost + dropped
+        text += (
+            f"; {lost} lost ({c.skipped_by_device} skipped by the device, {c.lost} lost on the "
+            f"link with {c.crc_failures} CRC failures, {dropped} dropped behind the recorder); "
+            f"telegrams: {c.good} good"
+        )
+    elif dropped:
+        text += f"; {dropped} dropped behind the recorder"
+    if mapper is not None:
+        text += f"; map: {mapper.done} scans mapped, {mapper.dropped} dropped behind the map"
+    return text
