@@ -33,6 +33,17 @@ log = logging.getLogger(__name__)
 _SEND_SLACK_S = 0.5
 #: host seconds (and 5 scans) of the stream before its indices are judged to follow wall time
 _WALL_SPAN_S = 0.1
+#: how far the scan rate over the stream so far may differ from the mirror's for the device to
+#: count as scanning at wall speed (an unpaced virtual one does not), and how fast the device
+#: clock's anchor may creep (s per host s, at most _CREEP_MAX_S per scan: a stall of any length
+#: moves it less than one turn of the index, 3.4 s, less the slack)
+_WALL_RATE = 0.1
+_CREEP_MAX_S = 1.0
+#: a read this long after the port was last found drained may be a backlog (the reader was away)
+_PROMPT_S = 0.25
+#: the largest scan-index step inside a backlog (1: consecutive scans, 2: a scan the device
+#: skipped for a busy link, or one telegram lost): a larger one ends the backlog
+_BACKLOG_GAP = 2
 
 
 @dataclass
@@ -117,6 +128,11 @@ class ScanAssembler:
         self._quiet = False
         self._warned = False
         self._span_host: tuple[float, int] | None = None  # (host time, index) where the span starts
+        self._span_end: tuple[float, int] | None = None  # the last scan read promptly
+        self._stale: float | None = None  # the `earliest` of the backlog being read
+        self._resumed = 0.0  # host time of the first read of that backlog
+        #: host time of scan index 0 by the least-delayed telegram (min of host − index·period)
+        self._anchor: float | None = None
         #: the plausibility screen behind the CRC (None: off)
         self.screen = PlausibilityScreen(measuring_mode=measuring_mode) if screen else None
         #: drop (NaN) the readings the screen finds a bit flip away from their surface; off,
@@ -199,19 +215,27 @@ class ScanAssembler:
 
         With `earliest` (the host time the port was last found empty before this telegram was
         read) the telegram was sent after it: the fewest turns that put its send time at or
-        after `earliest`, counting from the last scan's receive time (its send time at the
-        latest). A stalled reader's backlog (sent long before it was read: no turn) and a
-        pulled cable (sent just before it was read) are told apart that way. Without it (a
-        replayed recording) the candidate nearest the host time elapsed. Either only once the
-        device is seen to scan at wall speed.
+        after `earliest`, its send time on the device clock anchored at the least-delayed
+        telegram (`_anchor`). A stalled reader's backlog (sent long before it was read: no
+        turn) and a pulled cable (sent just before it was read) are told apart that way.
+        Without it (a replayed recording) the candidate nearest the host time elapsed. Either
+        only once the device is seen to scan at wall speed.
         """
         last_host = self._last_host
-        if last_host is None or self._last_idx is None:
+        if last_host is None or self._last_idx is None or self._anchor is None:
             return 0
         if not self._device_runs_at_wall_speed(period):
             return 0
+        if earliest is not None and host - earliest > _PROMPT_S:  # the reader was away: a backlog
+            if self._stale != earliest:
+                self._stale, self._resumed = earliest, host  # the first read after it
+            if first - self._last_idx > _BACKLOG_GAP:
+                # a backlog is the stream from the stall on, gapless (the port drops the newest
+                # bytes when full): a gap ends it, and what follows was sent after the reader
+                # came back
+                earliest = self._resumed
         if earliest is not None:
-            need = self._last_idx + (earliest - _SEND_SLACK_S - last_host) / period
+            need = (earliest - _SEND_SLACK_S - self._anchor) / period
             return max(0, math.ceil((need - first) / 256))
         expected = self._last_idx + (host - last_host) / period
         return max(0, round((expected - first) / 256))
@@ -220,15 +244,17 @@ class ScanAssembler:
         """Whether scan indices have advanced with the host clock so far (a real LMS, a paced
         virtual one): only then can host time tell how often the 8-bit index wrapped. An
         unpaced virtual device only scans while it is read, so host time says nothing. Judged
-        from the first scans on (5 scans, 0.1 s), not after a second."""
-        if self._span_host is None or self._last_host is None or self._last_idx is None:
+        from the first scans on (5 scans, 0.1 s), not after a second, over the telegrams read
+        promptly (a backlog read after a stall says nothing about the device's rate)."""
+        if self._span_host is None or self._span_end is None:
             return False
         host0, idx0 = self._span_host
-        elapsed = self._last_host - host0
-        if elapsed < _WALL_SPAN_S or self._last_idx - idx0 < 5:
+        host1, idx1 = self._span_end
+        elapsed = host1 - host0
+        if elapsed < _WALL_SPAN_S or idx1 - idx0 < 5:
             return False
-        ratio = (self._last_idx - idx0) * period / elapsed
-        return 0.5 < ratio < 2.0
+        ratio = (idx1 - idx0) * period / elapsed
+        return 1.0 - _WALL_RATE < ratio < 1.0 + _WALL_RATE
 
     def push(
         self, tel: P.Telegram, host_time: float, *, earliest: float | None = None
@@ -261,7 +287,8 @@ class ScanAssembler:
                     m = replace(m, ranges=np.where(drop, np.nan, m.ranges))
         if self._n is not None and self._n != m.n_values:
             self._rebase = True  # new variant: a new scan period
-            self._span_host = None
+            self._span_host = self._span_end = None
+            self._anchor = None
         self._n = m.n_values
         period = lay.scan_period
         idx = self._index(m, host_time, period, earliest)
@@ -274,9 +301,17 @@ class ScanAssembler:
             t = self.t0 + idx * period
         else:
             t = host_time if self._last_t is None else max(host_time, self._last_t + 1e-6)
+        sent = host_time - idx * period  # host time of scan 0 by this telegram's delay
+        if self._anchor is None or self._last_host is None:
+            self._anchor = sent
+        else:  # the least-delayed telegram, creeping to follow a device clock a little slow
+            creep = min(_WALL_RATE * max(0.0, host_time - self._last_host), _CREEP_MAX_S)
+            self._anchor = min(self._anchor + creep, sent)
         self._last_idx, self._last_host, self._last_t = idx, host_time, t
         if self._span_host is None:
             self._span_host = (host_time, idx)
+        if earliest is None or host_time - earliest <= _PROMPT_S:
+            self._span_end = (host_time, idx)
         c.scans += 1
         meta = {
             **self.meta,

@@ -120,9 +120,8 @@ class LMS2xx(Streaming, Probing, Settings, Transactions):
         self._baud: int | None = None
         self._streaming = False
         self._stash: list[tuple[P.Telegram | P.Control, float]] = []
-        #: host time (time.time()) the port was last found drained, and the same before the
-        #: last read: its data arrived after that (None: unknown, e.g. stashed items)
-        self._drained_at: float | None = None
+        #: host time (time.time()) the port was last found empty before the last read's data
+        #: arrived (None: unknown, e.g. stashed items)
         self.rx_earliest: float | None = None
         self._rx_bytes = 0
         self._last_rx = time.monotonic()

@@ -13,7 +13,6 @@ from collections.abc import Callable
 
 from drivers.lms2xx import protocol as P
 from drivers.lms2xx.errors import DriverError, DriverTimeout, RefusedError
-from drivers.lms2xx.transport import READ_SIZE
 
 __all__ = ["Transactions"]
 
@@ -63,11 +62,9 @@ class Transactions:
             items, self._stash = self._stash, []
             self.rx_earliest = None
             return items
-        self.rx_earliest = self._drained_at
         data = self._link.read()
         host = time.time()
-        if len(data) < READ_SIZE:  # the read took all there was: what comes next came later
-            self._drained_at = host
+        self.rx_earliest = self._link.empty_at  # the data arrived after the port was empty
         if data:
             self._rx_bytes += len(data)
             self._last_rx = time.monotonic()

@@ -15,10 +15,10 @@ import serial
 
 from drivers.lms2xx.errors import ConnectionLost, DriverError, DriverTimeout
 
-__all__ = ["READ_SIZE", "SerialTransport"]
+__all__ = ["SerialTransport"]
 
-#: bytes asked of the port per read: a read returning fewer took all there was
-READ_SIZE = 65536
+#: bytes asked of the port per read
+_READ_SIZE = 65536
 
 #: [TK]: 55 µs between bytes for a picky RS-422 adapter (`slow_writes`)
 _SLOW_BYTE_GAP_S = 55e-6
@@ -37,6 +37,9 @@ class SerialTransport:
         self.slow_writes = False
         self._port: serial.SerialBase | None = None
         self._fileno: int | None = None
+        #: host time (time.time()) a `read` last found the port empty: what it reads later
+        #: arrived after that (None: never yet)
+        self.empty_at: float | None = None
 
     @property
     def is_open(self) -> bool:
@@ -112,13 +115,14 @@ class SerialTransport:
             msg = f"{self.url}: not connected"
             raise DriverError(msg)
         try:
-            data = port.read(READ_SIZE)
+            data = port.read(_READ_SIZE)
             if not data:
+                self.empty_at = time.time()
                 if self._fileno is not None:
                     select.select([self._fileno], [], [], 0.02)
                 else:
                     time.sleep(0.002)
-                data = port.read(READ_SIZE)
+                data = port.read(_READ_SIZE)
         except (serial.SerialException, OSError, ValueError) as err:
             raise ConnectionLost(f"{self.url}: the port went away ({err})") from err
         return data

@@ -321,6 +321,11 @@ def _acquire_and_write(
             if publisher is not None:
                 publisher.push(blk)
 
+    from workbench.app.kernels import prepare
+
+    # compiled (or loaded) before the first telegram: no scan waits for a compile
+    mapping = live_map is not None
+    kernel_seconds = prepare(maps=mapping, filters=mapping, lms2xx=via != "inprocess")
     start = time.perf_counter()
     try:
         block = acq.run(via, on_block=on_block, progress=bar.update)
@@ -356,6 +361,7 @@ def _acquire_and_write(
         "wall_seconds": round(elapsed, 3),
         "realtime_ratio": round(block.n_scans * acq.layout.scan_period / max(elapsed, 1e-9), 2),
         "via": via,
+        "kernel_seconds": None if kernel_seconds is None else round(kernel_seconds, 3),
     }
     if sim and block.labels is not None:
         counts = np.bincount(block.labels.ravel(), minlength=5)

@@ -141,6 +141,9 @@ def run_stream(args: argparse.Namespace) -> int:
         msg = "--fov-deg and --res-deg go together"
         raise CommandError(msg)
 
+    from workbench.app.kernels import prepare
+
+    prepare(maps=False, filters=False)  # the parser's kernels before the first telegram
     signal.signal(signal.SIGTERM, terminate)  # like Ctrl-C: keep what arrived
     blocks = []
     lost: DriverError | None = None
