@@ -102,8 +102,11 @@ class RosEncoder:
         Epoch nanoseconds of device time 0 (an export: the run's start minus its first scan time).
 
     Stamps are epoch times: `origin_ns` + the scan's device time; unless given, the origin is
-    fixed by the first scan (its host receive time, else the wall clock, minus its device time);
-    a source whose times are epoch times already (the client's host clock) gets origin 0.
+    fixed by the first scan (its host receive time, else the wall clock, minus its device time)
+    or by the least-delayed of the first scans (`set_origin_least_delayed`, what `record`
+    does); a source whose times are epoch times already (the client's host clock) gets origin
+    0. A scan with a telegram is never stamped after the telegram's receive time (its log
+    time): a scan that arrived faster than the origin's gets its receive time.
     """
 
     def __init__(
@@ -170,6 +173,14 @@ class RosEncoder:
                 self.origin_ns = round(wall * 1e9) - round(t0 * 1e9)
         return self.origin_ns
 
+    def set_origin_least_delayed(self, times: list[tuple[float, float]]) -> int:
+        """Fix the clock origin on the least-delayed of the first scans: `times` holds their
+        (device time, host receive time) pairs, s. A telegram that waited in a buffer arrives
+        late; anchored on it, every later scan would be stamped after its own receipt."""
+        if self.origin_ns is None and times:
+            self.origin_ns = min(round(host * 1e9) - round(t * 1e9) for t, host in times)
+        return int(self.origin_ns or 0)
+
     def scans(
         self,
         block: ScanBlock,
@@ -192,6 +203,7 @@ class RosEncoder:
             t = float(block.t[k])
             stamp_ns = origin + round(t * 1e9)
             log_ns = round(telegram[1] * 1e9) if telegram is not None else stamp_ns
+            stamp_ns = min(stamp_ns, log_ns)  # a scan is never stamped after its receipt
             seq = self._seq & 0xFFFFFFFF
             self._seq += 1
             stamp = _stamp_ns(stamp_ns)

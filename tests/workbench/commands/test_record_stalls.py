@@ -40,6 +40,30 @@ class IndexSource:
         return Measurement(ranges=ranges, codes=np.zeros(times.size, np.uint16))
 
 
+def doctor(path: Path) -> int:
+    """What `mcap doctor` checks of the times, with the `mcap` library: log times in order on
+    every channel, and every header stamp (LaserScan, JointState, PoseStamped) at or before its
+    message's log time (its receive time). Returns the scans checked."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    last: dict[str, int] = {}
+    scans = 0
+    with path.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _schema, channel, message, decoded in reader.iter_decoded_messages(
+            topics=["/lms/scan"]
+        ):
+            stamp = decoded.header.stamp
+            assert stamp.sec * 10**9 + stamp.nanosec <= message.log_time, channel.topic
+            scans += 1
+        fh.seek(0)
+        for _schema, channel, message in make_reader(fh).iter_messages(log_time_order=False):
+            assert message.log_time >= last.get(channel.topic, 0), channel.topic
+            last[channel.topic] = message.log_time
+    return scans
+
+
 def device_indices(blocks: list) -> np.ndarray:
     ranges = np.concatenate([b.ranges for b in blocks])
     per_scan = np.nanmedian(ranges, axis=1)
@@ -81,6 +105,7 @@ def test_a_stalled_recorder_drops_behind_its_queue_and_says_how_many(
     truth = int(idx[-1] - idx[0] + 1 - len(idx))  # the device's scans the recording lacks
     assert truth > 0 and "dropped behind the recorder" in line
     assert lost == truth
+    assert doctor(tmp_path / "run.mcap") == recorded
     t = np.concatenate([b.t for b in blocks])
     np.testing.assert_allclose(t - t[0], (idx - idx[0]) * PERIOD, atol=1e-6)
 
@@ -108,5 +133,64 @@ def test_a_stalled_reader_loses_more_than_a_turn_of_the_index_and_counts_it(
     gaps = np.diff(idx)
     assert gaps.max() > 256  # the stall hid a whole turn of the 8-bit index
     assert lost == int(idx[-1] - idx[0] + 1 - len(idx))
+    assert doctor(tmp_path / "run.mcap") == recorded
     t = np.concatenate([b.t for b in blocks])
     np.testing.assert_allclose(t - t[0], (idx - idx[0]) * PERIOD, atol=1e-6)
+
+
+def test_record_map_with_a_slow_map_loses_no_telegram(
+    port: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    """A mapping step that takes 0.2 s per scan (10× the LMS's period, a cold cache or a loaded
+    machine) starves neither the reader nor the recorder: the recording has every scan the
+    device sent from its first to its last (counted by the device's own index), the map what
+    its queue held, its drops printed."""
+    from workbench.app.commands import _acquisition
+
+    monkeypatch.setattr(record_cmd, "MAP_QUEUE", 4)
+    real_push = _acquisition.LiveMap.push
+
+    def slow_push(self, block):
+        time.sleep(0.2)
+        return real_push(self, block)
+
+    monkeypatch.setattr(_acquisition.LiveMap, "push", slow_push)
+    out = tmp_path / "run.mcap"
+    args = ["record", "--port", port, "--baud", "500000", "--out", str(out), "--count", "60"]
+    assert main([*args, "--map", "--filter", "none"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    recorded, lost = (int(v) for v in re.search(r": (\d+) scans; (\d+) lost", line).groups())
+    mapped, dropped = (
+        int(v) for v in re.search(r"map: (\d+) scans mapped, (\d+) dropped", line).groups()
+    )
+    idx = device_indices(list(read_recording(out)))
+    assert recorded == len(idx) == 60
+    assert lost == int(idx[-1] - idx[0] + 1 - len(idx))
+    assert mapped + dropped == 60 and dropped > 0
+    assert doctor(out) == 60
+
+
+def test_a_late_first_telegram_does_not_stamp_the_recording_in_the_future(
+    port: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    """The reader stalls 0.6 s before its first scan (what a compile on the first telegram did):
+    the first scans arrive as a backlog, the rest on time. The clock is anchored on the
+    least-delayed telegram, so no LaserScan is stamped after its receipt, and the stamps keep
+    the device's spacing (t = index · period)."""
+    real_push = assembler_mod.ScanAssembler.push
+    seen = []
+
+    def late_first(self, tel, host_time, **kwargs):
+        if not seen and threading.current_thread() is threading.main_thread():
+            seen.append(1)
+            time.sleep(0.6)
+            host_time = time.time()  # read after the stall
+        return real_push(self, tel, host_time, **kwargs)
+
+    monkeypatch.setattr(assembler_mod.ScanAssembler, "push", late_first)
+    recorded, lost, blocks, _ = _record(port, tmp_path / "run.mcap", 60, capsys)
+    assert recorded == 60 == doctor(tmp_path / "run.mcap")
+    idx = device_indices(blocks)
+    assert lost == int(idx[-1] - idx[0] + 1 - len(idx))
+    t = np.concatenate([b.t for b in blocks])
+    np.testing.assert_allclose(t - t[0], (idx - idx[0]) * PERIOD, atol=1e-3)

@@ -166,11 +166,30 @@ def run(args: argparse.Namespace) -> int:
 
             mapper = Stage("record-map", map_block, capacity=MAP_QUEUE)
         bar = stack.enter_context(progress.bar(total=args.count, unit="scan"))
+        # an LMS's first scans wait until the clock origin is fixed on the least-delayed of them
+        held: list[tuple[Any, Any]] | None = (
+            [] if lms is not None and args.clock == "device" else None
+        )
+
+        def release() -> None:
+            nonlocal held
+            if held is None:
+                return
+            items, held = held, None
+            rec.encoder.set_origin_least_delayed([(float(b.t[0]), tel[1]) for b, tel in items])
+            for item in items:
+                writer.offer(item)
+
         try:
             try:
                 for block in scans:
                     telegram = lms.last_telegram if lms is not None else None
-                    writer.offer((block, telegram))
+                    if held is None:
+                        writer.offer((block, telegram))
+                    else:
+                        held.append((block, telegram))
+                        if telegram[1] - held[0][1][1] >= ORIGIN_WINDOW_S:
+                            release()
                     if mapper is not None:
                         mapper.offer(block)
                     written += block.n_scans
@@ -182,6 +201,7 @@ def run(args: argparse.Namespace) -> int:
             except KeyboardInterrupt:
                 print("workbench record: interrupted, closing the recording", file=sys.stderr)
         finally:
+            release()
             writer.close()
             if mapper is not None:
                 mapper.close()
@@ -192,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+#: host seconds of an LMS's first scans among which the least-delayed fixes the clock origin
+ORIGIN_WINDOW_S = 0.25
 #: scans that may wait for the recorder (~30 s of an LMS291 at 75 Hz, ~6 kB each)
 WRITE_QUEUE = 2048
 #: scans that may wait for the live map
