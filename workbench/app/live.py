@@ -5,7 +5,15 @@ channels of `workbench.io.foxglove` — so the Foxglove app shows a run while it
 Open it in Foxglove: *Open connection* → *Foxglove WebSocket* → ``ws://127.0.0.1:8765``.
 The server speaks the Foxglove WebSocket protocol (subprotocol ``foxglove.sdk.v1``).
 Messages published once (/tf_static, /robot_description) and the newest map are latched: a
-client that subscribes later gets them again.
+client that subscribes later gets them again — once per topic however many subscribe at once
+(one resend at most every `RELATCH_S` s per topic, on one thread; the SDK cannot address one
+client, so the clients already subscribed get the copy too).
+
+A viewer cannot be turned against the run: the SDK's server listens on a private loopback port
+behind `workbench.app.liveguard.Guard` (``Origin`` checked, at most `MAX_CLIENTS` clients, a
+client that does not take its bytes dropped and counted), every client has a queue of
+`BACKLOG` messages in the SDK (the oldest dropped when full), and publishing never waits for a
+client.
 """
 
 from __future__ import annotations
@@ -16,11 +24,27 @@ from typing import Any
 
 from workbench.errors import WorkbenchError
 
-__all__ = ["DEFAULT_PORT", "LATCHED", "LINGER_S", "LiveServer", "LiveServerError", "parse_live"]
+__all__ = [
+    "BACKLOG",
+    "DEFAULT_PORT",
+    "LATCHED",
+    "LINGER_S",
+    "MAX_CLIENTS",
+    "RELATCH_S",
+    "LiveServer",
+    "LiveServerError",
+    "parse_live",
+]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_PORT = 8765
+#: clients connected at once (one more is refused with 503)
+MAX_CLIENTS = 8
+#: messages queued per client in the SDK (the oldest is dropped when a client lags)
+BACKLOG = 256
+#: seconds between two resends of one latched topic, however many clients subscribe
+RELATCH_S = 0.5
 #: how long `LiveServer.close` waits at most for queued messages to reach a subscribed client
 LINGER_S = 3.0
 #: topics whose last message a late subscriber gets again
@@ -68,7 +92,7 @@ class _Listener:
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         # after the subscription is in place: resend the latched message of the channel
-        threading.Timer(0.05, self.server._relatch, args=(str(channel.topic),)).start()
+        self.server._want_relatch(str(channel.topic))
         with self.server._lock:
             self.server._subscribed_topics.add(str(channel.topic))
             self.server._subscriptions.add((_client_id(client), str(channel.topic)))
@@ -98,9 +122,17 @@ class LiveServer:
     """
 
     def __init__(
-        self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, *, name: str = "turret-workbench"
+        self,
+        host: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        *,
+        name: str = "turret-workbench",
+        allowed_origins: Any = None,
+        max_clients: int = MAX_CLIENTS,
     ) -> None:
         import foxglove
+
+        from workbench.app.liveguard import FOXGLOVE_ORIGINS, Guard
 
         self._foxglove = foxglove
         self.context = foxglove.Context()
@@ -111,24 +143,51 @@ class LiveServer:
         self._subscribed_topics: set[str] = set()
         #: (client, topic) of every subscription in place now
         self._subscriptions: set[tuple[Any, str]] = set()
+        self._relatch_due: dict[str, float] = {}  # topic → monotonic time of its next resend
+        self._relatch_sent: dict[str, float] = {}
+        self._relatch_wake = threading.Event()
+        self._closing = threading.Event()
+        #: latched resends sent (each to every subscriber of its topic)
+        self.relatched = 0
         try:
             self.server = foxglove.start_server(
                 name=name,
-                host=host,
-                port=port,
+                host="127.0.0.1",
+                port=0,  # private: clients come in through the guard
                 context=self.context,
                 server_listener=_Listener(self),
+                message_backlog_size=BACKLOG,
             )
-        except Exception as err:  # the sdk raises its own error types (address in use, ...)
+        except Exception as err:  # the sdk raises its own error types
             msg = f"--live {host}:{port}: the Foxglove WebSocket server does not start: {err}"
             raise LiveServerError(msg) from err
+        try:
+            self.guard = Guard(
+                host,
+                port,
+                ("127.0.0.1", self._sdk_port()),
+                allowed_origins=FOXGLOVE_ORIGINS if allowed_origins is None else allowed_origins,
+                max_clients=max_clients,
+            )
+        except OSError as err:
+            self.server.stop()
+            msg = f"--live {host}:{port}: the live view cannot listen there: {err}"
+            raise LiveServerError(msg) from err
+        self._relatcher = threading.Thread(
+            target=self._relatch_loop, name="live-relatch", daemon=True
+        )
+        self._relatcher.start()
         self.host = host
         self.published = 0
 
-    @property
-    def port(self) -> int:
+    def _sdk_port(self) -> int:
         port = self.server.port  # a property in foxglove-sdk 0.30 (a method before)
         return int(port() if callable(port) else port)
+
+    @property
+    def port(self) -> int:
+        """The port clients connect to (the guard's)."""
+        return self.guard.port
 
     @property
     def url(self) -> str:
@@ -192,12 +251,44 @@ class LiveServer:
         for m in messages:
             self.publish(m)
 
+    def _want_relatch(self, topic: str) -> None:
+        """A client subscribed to `topic`: resend its latched message soon (after the
+        subscription is in place), once for every subscription that comes meanwhile."""
+        import time
+
+        with self._lock:
+            if topic not in self._relatch_due:
+                soonest = self._relatch_sent.get(topic, -RELATCH_S) + RELATCH_S
+                self._relatch_due[topic] = max(time.monotonic() + 0.05, soonest)
+        self._relatch_wake.set()
+
+    def _relatch_loop(self) -> None:
+        import time
+
+        while not self._closing.is_set():
+            with self._lock:
+                due = min(self._relatch_due.values(), default=None)
+            timeout = None if due is None else max(0.0, due - time.monotonic())
+            if timeout is None or timeout > 0:
+                self._relatch_wake.wait(timeout)
+                self._relatch_wake.clear()
+                continue
+            now = time.monotonic()
+            with self._lock:
+                topics = [t for t, d in self._relatch_due.items() if d <= now]
+                for topic in topics:
+                    del self._relatch_due[topic]
+                    self._relatch_sent[topic] = now
+            for topic in topics:
+                self._relatch(topic)
+
     def _relatch(self, topic: str) -> None:
         with self._lock:
             latched = self._latched.get(topic)
             channel = self._channels.get(topic)
         if latched is not None and channel is not None:
             channel.log(latched[0], log_time=latched[1])
+            self.relatched += 1
 
     @property
     def clients_subscribed(self) -> int:
@@ -210,6 +301,8 @@ class LiveServer:
         give the messages still queued up to `linger` seconds to reach it (the sdk drops them on
         stop): the wait ends early when every client has disconnected."""
         server, self.server = getattr(self, "server", None), None
+        self._closing.set()
+        self._relatch_wake.set()
         if server is not None:
             if self._subscribed.is_set() and linger > 0:
                 import time
@@ -218,3 +311,4 @@ class LiveServer:
                 while self.clients_subscribed and time.monotonic() < end:
                     threading.Event().wait(0.05)
             server.stop()
+            self.guard.close()
