@@ -13,6 +13,7 @@ import logging
 import pkgutil
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import workbench
 from workbench.app import commands
@@ -66,6 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress.set_quiet(was_quiet or args.quiet)
     from workbench.io.rundirs import scope
 
+    previous = _on_sigterm()
     try:
         with scope():  # a failing command leaves no staged run directory behind
             return int(args.run(args) or 0)
@@ -81,6 +83,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # the operating system's refusal of one file (missing, a directory, no permission)
         print(f"workbench: error: {err}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("workbench: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("workbench: interrupted", file=sys.stderr)
         return 130
@@ -89,6 +94,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     finally:
         progress.set_quiet(was_quiet)
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM: unwinds like Ctrl-C (every ``finally`` and ``with`` ends what it started: the
+    worker pools, the staged run directory), the exit status 143 (128 + 15)."""
+
+
+def _terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _on_sigterm() -> Any:
+    """SIGTERM raises `Terminated` in the main thread, unless someone chose another handler
+    (a command installs its own: `record` and `lms stream` keep what arrived); returns the
+    handler to put back, or None."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous not in (signal.SIG_DFL, None):
+        return None
+    signal.signal(signal.SIGTERM, _terminated)
+    return previous
 
 
 def _bug(err: BaseException) -> None:

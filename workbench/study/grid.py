@@ -198,8 +198,23 @@ def _run_pool(cells: list[dict], fn: Callable, workers: int, record: bool, progr
         except BaseException:
             for future in futures:
                 future.cancel()
+            _end_workers(pool)  # Ctrl-C, SIGTERM, a failed cell: nothing of ours keeps running
             raise
     return results
+
+
+def _end_workers(pool: Any) -> None:
+    """Terminate the pool's worker processes (the running cells with them) and the forkserver
+    that made them: an interrupted grid leaves no process behind."""
+    import multiprocessing.forkserver
+
+    for proc in list(getattr(pool, "_processes", {}).values()):  # the executor's own record
+        proc.terminate()
+    pool.shutdown(wait=True, cancel_futures=True)
+    server = getattr(multiprocessing.forkserver, "_forkserver", None)
+    stop = getattr(server, "_stop", None)
+    if stop is not None:
+        stop()
 
 
 def _run_dask(cells: list[dict], fn: Callable, address: str, record: bool, progress: bool) -> list:
