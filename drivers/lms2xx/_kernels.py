@@ -187,10 +187,11 @@ def compile_all() -> float:
     """Compile (or load from the cache) every kernel with the argument types the parser and the
     screen pass; returns the seconds it took (`workbench.app.kernels.prepare`: before the first
     telegram, so that no scan waits for a compile while the port fills)."""
-    from drivers.lms2xx import _switch
+    from drivers.lms2xx.telegram import MAX_LEN, STX, Reply, reply
 
     start = time.perf_counter()
-    _switch._warm_kernels()
+    frame_crcs(np.frombuffer(reply(Reply.MODE, b"\x00") * 2, np.uint8), STX, MAX_LEN)
+    decode_words(np.zeros(4, np.uint8), 1, 0x1FFF, 100.0)
     v = np.full(8, 100, np.int64)
     par = np.array([0.05, 0.03, 3.0, 0.02, 0.01])
     masks = np.array([1, 2, 4], np.int64)
