@@ -201,10 +201,12 @@ def run(args: argparse.Namespace) -> int:
             except KeyboardInterrupt:
                 print("workbench record: interrupted, closing the recording", file=sys.stderr)
         finally:
-            release()
-            writer.close()
-            if mapper is not None:
-                mapper.close()
+            try:
+                release()
+                writer.close()
+            finally:
+                if mapper is not None:
+                    mapper.close()
         if live_map is not None and mapper is not None and mapper.done:
             publisher.finish()
         counters = None if lms is None else lms.counters
