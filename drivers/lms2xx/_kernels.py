@@ -190,8 +190,11 @@ def compile_all() -> float:
     from drivers.lms2xx.telegram import MAX_LEN, STX, Reply, reply
 
     start = time.perf_counter()
-    frame_crcs(np.frombuffer(reply(Reply.MODE, b"\x00") * 2, np.uint8), STX, MAX_LEN)
-    decode_words(np.zeros(4, np.uint8), 1, 0x1FFF, 100.0)
+    frames = np.frombuffer(reply(Reply.MODE, b"\x00") * 2, np.uint8)
+    data = np.frombuffer(bytes(4), np.uint8)
+    for writable in (False, True):  # numba specialises on it: bytes read-only, a buffer not
+        frame_crcs(frames.copy() if writable else frames, STX, MAX_LEN)
+        decode_words(data.copy() if writable else data, 1, 0x1FFF, 100.0)
     v = np.full(8, 100, np.int64)
     par = np.array([0.05, 0.03, 3.0, 0.02, 0.01])
     masks = np.array([1, 2, 4], np.int64)

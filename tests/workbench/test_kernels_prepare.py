@@ -25,3 +25,42 @@ def test_map_writes_the_kernel_time_beside_its_throughput(tmp_path) -> None:
     assert main(["map", "-i", str(log), "-o", str(tmp_path / "run"), "--filter", "none"]) == 0
     results = json.loads((tmp_path / "run" / "manifest.json").read_text())["results"]["map"]
     assert results["kernel_seconds"] >= 0.0 and results["scans_per_s"] > 0
+
+
+def test_after_prepare_a_recording_with_a_map_compiles_nothing(tmp_path) -> None:
+    """`record --map` through the virtual LMS291 after `prepare`: no compiled kernel gains a
+    specialisation (numba compiles one per argument type: a read-only buffer is another type),
+    so no scan waits for a compile while the port fills."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+
+    from drivers.lms2xx.virtual import VirtualLMS291
+
+    modules = [
+        "workbench.maps._kernels",
+        "workbench.maps._live_kernels",
+        "workbench.filters._kernels",
+        "drivers.lms2xx._kernels",
+    ]
+
+    def signatures() -> dict[str, set[str]]:
+        out = {}
+        for name in modules:
+            mod = importlib.import_module(name)
+            for attr in dir(mod):
+                fn = getattr(mod, attr)
+                if isinstance(fn, CPUDispatcher):
+                    out[f"{name}.{attr}"] = {str(s) for s in fn.signatures}
+        return out
+
+    prepare()
+    before = signatures()
+    with VirtualLMS291(paced=False) as dev:
+        port = dev.serve_pty()
+        argv = ["--quiet", "record", "--port", port, "--baud", "500000", "--count", "60"]
+        assert main([*argv, "--out", str(tmp_path / "run.mcap"), "--map"]) == 0
+    after = signatures()
+    assert {
+        k: after[k] - before.get(k, set()) for k in after if after[k] - before.get(k, set())
+    } == {}
