@@ -38,9 +38,11 @@ def test_after_prepare_a_recording_with_a_map_compiles_nothing(tmp_path) -> None
     from drivers.lms2xx.virtual import VirtualLMS291
 
     modules = [
-        "workbench.maps._kernels",
-        "workbench.maps._live_kernels",
-        "workbench.filters._kernels",
+        "workbench.maps._kernels.deskew",
+        "workbench.maps._kernels.ticks",
+        "workbench.maps._kernels.dense",
+        "workbench.maps._kernels.live",
+        "workbench.filters._daf_kernels",
         "drivers.lms2xx._kernels",
     ]
 

@@ -364,6 +364,8 @@ def compile_all() -> float:
         neighbour_dmin(r, eight)
         for pose in (False, True):
             for bands in (1, 2):
+                inner = np.full(bands - 1, 2.0)
+                inner.flags.writeable = False  # as `SigmaTable.inner` and `daf._NO_EDGES` are
                 rule = Rule(
                     eight=eight,
                     pose=pose,
@@ -372,7 +374,7 @@ def compile_all() -> float:
                     per_metre=scales,
                     motion=np.zeros(3),
                     bounds=np.full((3, bands), 0.5),
-                    inner=np.full(bands - 1, 2.0),
+                    inner=inner,
                     code_tolerance=1e-6,
                 )
                 daf_keep(r, r, np.zeros(2), 0, rule)

@@ -249,6 +249,7 @@ def _daf(
 
 
 _NO_EDGES = np.zeros(0)
+_NO_EDGES.flags.writeable = False  # read-only like `SigmaTable.inner`: one kernel type
 
 
 def kernel_rule(
