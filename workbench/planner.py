@@ -9,7 +9,8 @@ collision); only free cells outside the inflation are passable — unknown cells
 
 Per static object of the truth, on the map's grid:
 
-- an obstacle (flagged ``obstacle``, at least `min_height` high or deep) is ``reachable`` when the
+- an obstacle (flagged ``obstacle``, or with a true step such as a ramp's far face; at least
+  `min_height` high or deep) is ``reachable`` when the
   robot's centre can reach one of its true step cells (eq. 12 on the true heights above
   `threshold`, on or next to its footprint: where its body would hit the box or drop into the
   ditch; for a box the step ring has to be crossed to reach its top), else ``blocked``;
@@ -175,7 +176,7 @@ def planner_metrics(
         n_steps = int((steps & reach).sum())
         fraction = float((footprint & reach).sum() / footprint.sum())
         verdict = None
-        if ob.get("obstacle", True) and abs(height) >= min_height:
+        if (ob.get("obstacle", True) or steps.any()) and abs(height) >= min_height:
             verdict = "reachable" if n_steps else "blocked"
         elif abs(height) < threshold:
             verdict = "passable" if fraction >= passable_fraction else "not passable"

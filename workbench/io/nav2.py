@@ -25,6 +25,7 @@ __all__ = [
     "OCCUPIED",
     "UNKNOWN",
     "Nav2Error",
+    "exported_occupancy",
     "map_server_occupancy",
     "memory_occupancy",
     "read_nav2",
@@ -256,3 +257,21 @@ def read_nav2(path: str | Path) -> tuple[np.ndarray, dict[str, Any]]:
         opaque=opaque,
     )
     return from_north_up(occupancy), doc
+
+
+def exported_occupancy(
+    layers: Any, directory: str | Path | None = None, **options: Any
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """`layers` written as ``obstacles.yaml`` (`write_nav2`, `options`) into `directory` (a
+    temporary one when None) and read back as map_server reads it (`read_nav2`): the map a
+    Nav2 planner would plan on, for `workbench.planner.planner_metrics`."""
+    import tempfile
+
+    if directory is not None:
+        path = Path(directory) / "obstacles.yaml"
+        write_nav2(path, layers, **options)
+        return read_nav2(path)
+    with tempfile.TemporaryDirectory(prefix="workbench-nav2-") as tmp:
+        path = Path(tmp) / "obstacles.yaml"
+        write_nav2(path, layers, **options)
+        return read_nav2(path)
