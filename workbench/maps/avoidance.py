@@ -1,0 +1,183 @@
+"""Segmentation for avoidance (the paper's Fig. 6c): the obstacle memory of eq. (13) turned into
+the map a planner drives on. Pure numpy/scipy.
+
+Eq. (13) marks a cell where eq. (12) fires, which on a flat-topped box is its outline only — and
+only where the scans saw the step: the outline has gaps wider than a robot, and the box top
+between them reads as free space. A ditch is worse: its near edge drops into a shadow the laser
+never sees, so nothing fires there at all. `avoidance_layer` adds, to the memory's obstacle cells:
+
+1. **raised and sunken regions**: observed cells at least `threshold` above (below) the local
+   ground — the grey opening (closing) of the smoothed heights over `ground_window` metres, which
+   removes anything narrower than the window and follows a slope — joined to an obstacle cell
+   of the memory (a box top between the pieces of its outline; isolated noise is left alone);
+2. **closed regions**: the obstacle cells closed by a disc of `robot_radius` (outline pieces
+   closer than the robot is wide are joined) and every hole they enclose up to `max_fill_area`
+   m² filled (a box whose top was not seen); larger holes (a walled yard) stay as they are;
+3. **negative obstacles**: a shadow — a connected unobserved region of at least `min_shadow_area`
+   m² inside the observed area — whose observed border is nowhere `threshold` above the
+   border's median (no raised occluder casts it) and whose far side is seen at least `threshold`
+   below it (only a drop explains it) makes its border cells obstacle edges.
+
+Only obstacle components of at least `min_cells` cells (the segmentation's ``min_cells``) seed
+rules 1 and 2: a stray marked cell stays what it is and does not grow.
+
+Unobserved cells stay unknown (−1) and cells below the threshold stay free: a bump lower than
+`threshold` is passable. Added cells get the value `mark` (the memory's own values are kept).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from workbench.errors import InputError
+
+__all__ = ["RULES", "avoidance_layer"]
+
+#: the three rules of the module docstring, in order
+RULES = ("height", "closed", "shadow")
+
+_EIGHT = np.ones((3, 3), bool)
+
+
+def _disc(radius_cells: float) -> np.ndarray:
+    r = int(np.floor(radius_cells))
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return xx * xx + yy * yy <= radius_cells * radius_cells + 1e-9
+
+
+def _ground(height: np.ndarray, size: int, *, lower: bool) -> np.ndarray:
+    """Grey opening (`lower`) or closing of `height` (NaN = unknown, ignored) over size × size
+    cells; NaN where the window saw nothing."""
+    known = np.isfinite(height)
+    first, second = (
+        (ndimage.minimum_filter, ndimage.maximum_filter)
+        if lower
+        else (ndimage.maximum_filter, ndimage.minimum_filter)
+    )
+    fill = np.inf if lower else -np.inf
+    a = first(np.where(known, height, fill), size=size, mode="constant", cval=fill)
+    b = second(np.where(np.isfinite(a), a, -fill), size=size, mode="constant", cval=-fill)
+    return np.where(np.isfinite(b), b, np.nan)
+
+
+def _joined(region: np.ndarray, marked: np.ndarray) -> np.ndarray:
+    """The 8-connected components of `region` that touch a `marked` cell."""
+    labels, count = ndimage.label(region, structure=_EIGHT)
+    if count == 0:
+        return region
+    touch = np.unique(labels[ndimage.binary_dilation(marked, _EIGHT) & region])
+    return np.isin(labels, touch[touch > 0])
+
+
+def avoidance_layer(
+    memory: np.ndarray,
+    height: np.ndarray,
+    *,
+    cell: float,
+    threshold: float = 0.04,
+    robot_radius: float = 0.15,
+    ground_window: float = 0.9,
+    max_fill_area: float = 1.0,
+    min_shadow_area: float = 0.1,
+    min_cells: int = 4,
+    rules: tuple[str, ...] = RULES,
+    observed: np.ndarray | None = None,
+    mark: int = 1,
+) -> np.ndarray:
+    """The avoidance segmentation of the module docstring, (n_x, n_y) int8 like the memory.
+
+    Parameters
+    ----------
+    memory : (n_x, n_y) int — eq. (13): −1 unknown, 0 free, ≥ 1 obstacle.
+    height : (n_x, n_y) float — metres (the smoothed height where observed), NaN unknown.
+    cell : m; threshold : m (eq. 12's step); robot_radius : m.
+    ground_window : m — the local ground removes anything narrower (the largest object).
+    max_fill_area : m² — larger enclosed holes are not filled.
+    min_shadow_area : m² — smaller unobserved holes are sampling gaps, not shadows.
+    observed : bool, optional — the observed cells (default memory ≥ 0).
+    """
+    memory = np.asarray(memory)
+    height = np.asarray(height, np.float64)
+    if memory.ndim != 2 or height.shape != memory.shape:
+        msg = f"avoidance_layer: memory {memory.shape} and height {height.shape} must be the same 2-D shape"
+        raise InputError(msg)
+    if cell <= 0 or robot_radius < 0 or ground_window <= 0:
+        msg = f"avoidance_layer: cell {cell}, robot_radius {robot_radius} and ground_window {ground_window} must be positive"
+        raise InputError(msg)
+    seen = (memory >= 0) if observed is None else np.asarray(observed, bool)
+    out = np.asarray(memory, np.int8).copy()
+    marked = _large(memory >= 1, min_cells)
+    if not marked.any() or not seen.any():
+        return out
+    h = np.where(seen, height, np.nan)
+    size = max(3, round(ground_window / cell) | 1)
+    raised = seen & (h - _ground(h, size, lower=True) >= threshold)
+    sunken = seen & (_ground(h, size, lower=False) - h >= threshold)
+    obstacle = marked.copy()
+    if "height" in rules:
+        obstacle |= _joined(raised | sunken | marked, marked)
+    if "closed" in rules:
+        _close(obstacle, robot_radius / cell, max_fill_area / (cell * cell))
+    if "shadow" in rules:
+        _shadows(obstacle, seen, h, threshold, min_shadow_area / (cell * cell))
+    new = obstacle & (memory < 1) & seen
+    out[new] = mark
+    return out
+
+
+def _close(obstacle: np.ndarray, radius_cells: float, max_cells: float) -> None:
+    """Rule 2 in place: close by a disc, fill the enclosed holes of at most `max_cells`."""
+    disc = _disc(radius_cells)
+    pad = disc.shape[0]
+    closed = ndimage.binary_closing(np.pad(obstacle, pad), structure=disc)[pad:-pad, pad:-pad]
+    filled = ndimage.binary_fill_holes(closed)
+    holes, n_holes = ndimage.label(filled & ~obstacle, structure=_EIGHT)
+    if n_holes:
+        small = np.bincount(holes.ravel(), minlength=n_holes + 1) <= max_cells
+        small[0] = False
+        obstacle |= small[holes]
+
+
+def _shadows(
+    obstacle: np.ndarray, seen: np.ndarray, h: np.ndarray, threshold: float, min_cells: float
+) -> None:
+    """Rule 3 in place: the observed border of every shadow only a drop explains."""
+    shadows, n_shadows = ndimage.label(~seen, structure=_EIGHT)
+    if not n_shadows:
+        return
+    outside = set(np.unique(shadows[_edge(seen.shape)]).tolist())
+    size = np.bincount(shadows.ravel(), minlength=n_shadows + 1)
+    for k, sl in enumerate(ndimage.find_objects(shadows), start=1):
+        if sl is None or size[k] < min_cells or k in outside:
+            continue
+        grow = tuple(slice(max(s.start - 1, 0), s.stop + 1) for s in sl)
+        hole = shadows[grow] == k
+        border = ndimage.binary_dilation(hole, _EIGHT) & seen[grow]
+        ring = h[grow][border]
+        ring = ring[np.isfinite(ring)]
+        if ring.size and _drop(ring, threshold):
+            obstacle[grow] |= border
+
+
+def _large(mask: np.ndarray, min_cells: int) -> np.ndarray:
+    """The 8-connected components of `mask` with at least `min_cells` cells."""
+    labels, count = ndimage.label(mask, structure=_EIGHT)
+    if count == 0:
+        return mask
+    keep = np.bincount(labels.ravel(), minlength=count + 1) >= min_cells
+    keep[0] = False
+    return keep[labels]
+
+
+def _drop(ring: np.ndarray, threshold: float) -> bool:
+    """A shadow's observed border that only a drop explains: nothing `threshold` above its
+    median (no raised occluder), and a far side seen at least `threshold` below it."""
+    median = float(np.median(ring))
+    return bool(ring.max() - median < threshold and median - ring.min() >= threshold)
+
+
+def _edge(shape: tuple[int, int]) -> np.ndarray:
+    edge = np.zeros(shape, bool)
+    edge[0, :] = edge[-1, :] = edge[:, 0] = edge[:, -1] = True
+    return edge
