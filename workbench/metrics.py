@@ -231,6 +231,7 @@ def map_metrics(
     min_height: float = 0.05,
     strict_fraction: float = 0.5,
     marked: np.ndarray | None = None,
+    layer: str | None = None,
 ) -> dict[str, Any]:
     """A height map and obstacle memory against the truth (eq. 7, 12, 13).
 
@@ -246,11 +247,13 @@ def map_metrics(
         cells (its true step cells within one cell of its footprint: what a perfect map marks)
         seen by the scans that must be marked.
     marked : (n_x, n_y) bool, optional — the cells to score as obstacles instead of
-        ``memory ≥ 1`` (e.g. every cell ever marked during a drive).
+        ``layer ≥ 1`` (e.g. every cell ever marked during a drive).
+    layer : the obstacle layer scored: None = ``avoidance`` (what the Nav2 export writes and a
+        planner reads) when the map has it, else ``memory`` (eq. 13).
 
     Returns
     -------
-    dict — ``observed_cells``, ``obstacle_cells``;
+    dict — ``layer`` (the one scored), ``observed_cells``, ``obstacle_cells``;
     ``objects`` (one record per static object: name, kind, height, obstacle, ``counts`` (an
     obstacle ≥ `min_height`), ``seen`` (≥ 3 observed cells on or next to it), ``found`` (lenient:
     a marked cell on or next to it), ``footprint_fraction``, ``found_strict``);
@@ -288,8 +291,10 @@ def map_metrics(
 
     from workbench.maps.gradient import gradient
 
+    if layer is None:
+        layer = "avoidance" if "avoidance" in layers.layers else "memory"
     observed = np.asarray(layers.layers["hits"]) > 0
-    memory_marked = np.asarray(layers.layers["memory"]) >= 1
+    memory_marked = np.asarray(layers.layers[layer]) >= 1
     marked = (memory_marked if marked is None else np.asarray(marked, bool)) & observed
     heights = np.asarray(truth.heights, np.float64)
     inside = np.isfinite(heights)
@@ -305,6 +310,7 @@ def map_metrics(
     regions, n_regions = ndimage.label(marked, structure=_RING)
     right = np.unique(regions[(near_true | moving) & marked])
     out: dict[str, Any] = {
+        "layer": layer,
         "observed_cells": int(observed.sum()),
         "obstacle_cells": int(marked.sum()),
         "step_recall": _frac(int((steps_seen & near_marked).sum()), int(steps_seen.sum())),

@@ -144,7 +144,12 @@ def _w_obstacles_png(layers: Any, path: Path) -> Exported:
 
 def _nav2_writer(mode: str) -> Callable[..., Exported]:
     def write(
-        layers: Any, path: Path, occupied_thresh=None, free_thresh=None, memory_cap=9
+        layers: Any,
+        path: Path,
+        occupied_thresh=None,
+        free_thresh=None,
+        memory_cap=9,
+        layer=None,
     ) -> Exported:
         from workbench.io.nav2 import write_nav2
 
@@ -155,6 +160,7 @@ def _nav2_writer(mode: str) -> Callable[..., Exported]:
             occupied_thresh=occupied_thresh,
             free_thresh=free_thresh,
             memory_cap=memory_cap,
+            layer=layer,
         )
         return Exported("nav2" if mode == "trinary" else f"nav2-{mode}", paths, info)
 
@@ -331,7 +337,7 @@ _fmt(
     "Nav2 map_server YAML + trinary PGM",
     _nav2_writer("trinary"),
     None,
-    ("occupied_thresh", "free_thresh"),
+    ("occupied_thresh", "free_thresh", "layer"),
 )
 _fmt(
     "nav2-raw",
@@ -340,7 +346,7 @@ _fmt(
     "Nav2 map_server YAML + raw PGM of the memory count",
     _nav2_writer("raw"),
     None,
-    ("memory_cap",),
+    ("memory_cap", "layer"),
 )
 _fmt(
     "nav2-scale",
@@ -349,7 +355,7 @@ _fmt(
     "Nav2 map_server YAML + scale PNG (alpha = unknown)",
     _nav2_writer("scale"),
     None,
-    ("memory_cap",),
+    ("memory_cap", "layer"),
 )
 _fmt("obstacles-json", (".json",), "map", "segmented obstacle list (JSON)", _w_obstacles_json)
 _fmt(

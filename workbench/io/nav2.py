@@ -1,4 +1,7 @@
-"""The obstacle memory (eq. 13) as a Nav2 map_server map: a YAML file and its image.
+"""The obstacle map as a Nav2 map_server map: a YAML file and its image. By default the
+segmentation for avoidance (the ``avoidance`` layer, `workbench.maps.avoidance`: closed obstacle
+regions, drop-offs) where the map has one, else the eq. (13) memory; ``layer="memory"`` writes
+the raw memory.
 
 map_server reads pixel value x (0–255) as shade s = x/255 and occupancy p = 1 − s (negate 0);
 trinary mode: occupied if p > occupied_thresh, free if p < free_thresh, else unknown. The pixels
@@ -96,12 +99,15 @@ def write_nav2(
     occupied_thresh: float | None = None,
     free_thresh: float | None = None,
     memory_cap: int = 9,
+    layer: str | None = None,
 ) -> tuple[list[Path], dict[str, Any]]:
     """Write `path` (.yaml) and its image (.pgm; .png with alpha in scale mode) for map_server.
 
     Parameters
     ----------
-    layers : MapLayers with a `memory` layer (eq. 13: −1 unknown, 0 free, ≥ 1 obstacle).
+    layers : MapLayers with a `memory` layer (eq. 13: −1 unknown, 0 free, ≥ 1 obstacle) and
+        optionally an `avoidance` layer (the same values, closed for a planner).
+    layer : the layer to write: None = ``avoidance`` when the map has it, else ``memory``.
     mode : {'trinary', 'raw', 'scale'} — trinary: occupied / free / unknown; raw and scale: the
         memory count as occupancy round(100 · memory / memory_cap).
     occupied_thresh, free_thresh : defaults 0.65 / 0.1 (trinary), 1.0 / 0.0 (scale, raw). They
@@ -115,8 +121,13 @@ def write_nav2(
     if mode not in MODES:
         msg = f"{path}: map mode must be one of {', '.join(MODES)}, got {mode!r}"
         raise Nav2Error(msg, path=path)
-    if "memory" not in layers.layers:
-        msg = f"{path}: the map has no 'memory' layer (eq. 13) to write as an obstacle map"
+    if layer is None:
+        layer = "avoidance" if "avoidance" in layers.layers else "memory"
+    if layer not in ("avoidance", "memory") or layer not in layers.layers:
+        msg = (
+            f"{path}: the map has no {layer!r} layer to write as an obstacle map "
+            "(layer must be 'avoidance' or 'memory', eq. 13)"
+        )
         raise Nav2Error(msg, path=path)
     occupied_thresh = (
         (0.65 if mode == "trinary" else 1.0) if occupied_thresh is None else occupied_thresh
@@ -125,7 +136,7 @@ def write_nav2(
     if not 0.0 <= free_thresh < occupied_thresh <= 1.0:
         msg = f"{path}: need 0 <= free_thresh < occupied_thresh <= 1, got {free_thresh} / {occupied_thresh}"
         raise Nav2Error(msg, path=path)
-    memory = north_up(layers.layers["memory"])
+    memory = north_up(layers.layers[layer])
     if mode == "trinary":
         want = np.where(memory >= 1, 100, np.where(memory == 0, 0, -1)).astype(np.int8)
         pixels = np.where(memory >= 1, OCCUPIED, np.where(memory == 0, FREE, UNKNOWN)).astype(
@@ -157,7 +168,8 @@ def write_nav2(
         )
         raise Nav2Error(msg, path=path)
     image_path = path.with_suffix(".png" if mode == "scale" else ".pgm")
-    comment = f"workbench obstacle memory, mode {mode}, north up"
+    what = "segmentation for avoidance" if layer == "avoidance" else "obstacle memory"
+    comment = f"workbench {what}, mode {mode}, north up"
     if mode == "scale":
         from PIL import Image
 
@@ -186,6 +198,7 @@ def write_nav2(
     ]
     write_text_atomic(path, "\n".join(lines) + "\n")
     info = {
+        "layer": layer,
         "mode": mode,
         "occupied_thresh": occupied_thresh,
         "free_thresh": free_thresh,

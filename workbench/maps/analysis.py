@@ -1,6 +1,7 @@
 """Every layer of a map at once, on a dense window: the height map's layers (eq. 7, 11), the
-gradient (eq. 12), the obstacle memory (eq. 13) and the obstacle list. The final (offline) analysis
-of the pipeline and the survey path. Pure numpy/scipy.
+gradient (eq. 12), the obstacle memory (eq. 13), the segmentation for avoidance (metric mode:
+`workbench.maps.avoidance`, the layer a planner reads) and the obstacle list. The final
+(offline) analysis of the pipeline and the survey path. Pure numpy/scipy.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import numpy as np
 
 from workbench.errors import InputError
 from workbench.maps import memory as eq13
+from workbench.maps.avoidance import avoidance_layer
 from workbench.maps.gradient import TerrainMode, _check_mode, gradient, is_obstacle
 from workbench.maps.heightmap import HeightMap
 from workbench.maps.layers import MapLayers
@@ -241,6 +243,16 @@ def _finish(
         once = eq13.step(np.full(obst.shape, eq13.UNKNOWN), obst, increment=increment, cap=cap)
         seen = layers["hits"] >= min_hits
         layers["memory"] = np.where(seen, once, eq13.UNKNOWN).astype(np.int8)
+    if mode == "metric":  # the paper's map as printed (mode "paper") is the memory alone
+        seen = layers["hits"] >= min_hits
+        layers["avoidance"] = avoidance_layer(
+            layers["memory"],
+            np.where(seen, layers["height_smoothed"], np.nan),
+            cell=height_map.cell,
+            threshold=threshold,
+            min_cells=min_cells,
+            observed=layers["memory"] >= 0,
+        )
     origin = np.array(height_map.cell_corner(m0, n0))
     obstacles = segment_obstacles(
         layers["memory"],

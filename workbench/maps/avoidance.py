@@ -6,10 +6,10 @@ only where the scans saw the step: the outline has gaps wider than a robot, and 
 between them reads as free space. A ditch is worse: its near edge drops into a shadow the laser
 never sees, so nothing fires there at all. `avoidance_layer` adds, to the memory's obstacle cells:
 
-1. **raised and sunken regions**: observed cells at least `threshold` above (below) the local
-   ground — the grey opening (closing) of the smoothed heights over `ground_window` metres, which
-   removes anything narrower than the window and follows a slope — joined to an obstacle cell
-   of the memory (a box top between the pieces of its outline; isolated noise is left alone);
+1. **raised and sunken regions**: observed cells at least `threshold` above the local ground
+   (the grey opening of the heights over `ground_window` metres, which removes anything raised
+   and narrower than the window and follows a slope) or below it (its grey closing after the
+   opening: a box beside a shadow makes no valley) — joined to an obstacle cell of the memory (a box top between the pieces of its outline; isolated noise is left alone);
 2. **closed regions**: the obstacle cells closed by a disc of `robot_radius` (outline pieces
    closer than the robot is wide are joined) and every hole they enclose up to `max_fill_area`
    m² filled (a box whose top was not seen); larger holes (a walled yard) stay as they are;
@@ -47,8 +47,8 @@ def _disc(radius_cells: float) -> np.ndarray:
 
 
 def _ground(height: np.ndarray, size: int, *, lower: bool) -> np.ndarray:
-    """Grey opening (`lower`) or closing of `height` (NaN = unknown, ignored) over size × size
-    cells; NaN where the window saw nothing."""
+    """Grey opening (`lower`) or closing of `height` over size × size cells, both passes over the
+    known cells only (an unobserved shadow is no surface to bridge); NaN where none."""
     known = np.isfinite(height)
     first, second = (
         (ndimage.minimum_filter, ndimage.maximum_filter)
@@ -57,7 +57,7 @@ def _ground(height: np.ndarray, size: int, *, lower: bool) -> np.ndarray:
     )
     fill = np.inf if lower else -np.inf
     a = first(np.where(known, height, fill), size=size, mode="constant", cval=fill)
-    b = second(np.where(np.isfinite(a), a, -fill), size=size, mode="constant", cval=-fill)
+    b = second(np.where(known, a, -fill), size=size, mode="constant", cval=-fill)
     return np.where(np.isfinite(b), b, np.nan)
 
 
@@ -112,8 +112,9 @@ def avoidance_layer(
         return out
     h = np.where(seen, height, np.nan)
     size = max(3, round(ground_window / cell) | 1)
-    raised = seen & (h - _ground(h, size, lower=True) >= threshold)
-    sunken = seen & (_ground(h, size, lower=False) - h >= threshold)
+    ground = _ground(h, size, lower=True)  # raised objects removed
+    raised = seen & (h - ground >= threshold)
+    sunken = seen & (_ground(ground, size, lower=False) - h >= threshold)  # then the ditches
     obstacle = marked.copy()
     if "height" in rules:
         obstacle |= _joined(raised | sunken | marked, marked)

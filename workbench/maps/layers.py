@@ -30,6 +30,7 @@ LAYER_DTYPES: dict[str, Any] = {
     "height_smoothed": np.float64,  # m, eq. (11) normalised smoothing; NaN where still unknown
     "gradient": np.float64,  # m, eq. (12) max 3×3 step (quanta × quantum); NaN unknown
     "memory": np.int8,  # eq. (13): −1 unknown, 0 free, 1 … 9 obstacle
+    "avoidance": np.int8,  # maps.avoidance: the memory closed for a planner (−1 / 0 / ≥ 1)
     "hits": np.int32,  # points that fell into the cell
     "last_hit": np.float64,  # s, data time of the last point; NaN never hit
     "unknown": np.bool_,  # True where no point ever fell (before smoothing)

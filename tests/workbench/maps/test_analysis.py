@@ -28,6 +28,7 @@ def test_analyse_window_equals_whole_map_and_survey_memory():
         "height_smoothed",
         "gradient",
         "memory",
+        "avoidance",
         "hits",
         "last_hit",
         "unknown",

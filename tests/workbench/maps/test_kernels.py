@@ -346,15 +346,17 @@ def test_tile_extents_kernel_equals_the_height_maps(log):
     assert kern.tile_extents(empty.data["hits"], *empty.directory(), empty.bits).shape == (0, 6)
 
 
-def _digest(layers) -> str:
-    """sha256 of every layer (floats rounded to 1e-9: a libm may differ in the last bit) and of
-    the obstacles' cells."""
+def _digest(layers, names: tuple[str, ...] | None = None) -> str:
+    """sha256 of every layer but ``avoidance`` (or of the layers `names`; floats rounded to 1e-9:
+    a libm may differ in the last bit) and of the obstacles' cells."""
     h = hashlib.sha256()
     for name, arr in layers.layers.items():
+        if (name == "avoidance") if names is None else (name not in names):
+            continue
         h.update(name.encode())
         a = np.round(arr, 9) if arr.dtype.kind == "f" else arr
         h.update(np.ascontiguousarray(a).tobytes())
-    for ob in layers.obstacles:
+    for ob in layers.obstacles if names is None else ():
         key = (ob["id"], ob["kind"], ob["cells"], ob["cell_bbox"], ob["memory"], ob["hits"])
         h.update(repr(key).encode())
     return h.hexdigest()[:16]
@@ -374,6 +376,18 @@ KNOWN_MAPS = {
 }
 
 
+#: the segmentation for avoidance of the same maps (issue 22; the paper's map has none)
+KNOWN_AVOIDANCE = {
+    "straight-daf": "b9bc5f3f2ab7c6eb",
+    "loop-daf": "21ae20e741629db4",
+    "boxes-default": "3b4b7e0f0df39a4f",
+    "boxes-paper": "e3b0c44298fc1c14",  # (no layer: the sha256 of nothing)
+    "boxes-mean": "5e9a24f8428379e4",
+    "boxes-min-hits-3-radius-2": "ffff1151868684b4",
+    "moving-daf": "78bf38227eca59a2",
+}
+
+
 @pytest.mark.parametrize("name", list(KNOWN_MAPS))
 def test_compiled_maps_of_seeded_drives_are_the_known_maps(log, name):
     daf = [{"method": "daf", "sigma": 0.02, "v_target": 1.0, "v_robot": 0.25}]
@@ -388,7 +402,9 @@ def test_compiled_maps_of_seeded_drives_are_the_known_maps(log, name):
     }[name]
     pipe = MapPipeline(None, config, filters, kernels=True)
     pipe.push(block)
-    assert _digest(pipe.finish()) == KNOWN_MAPS[name]
+    layers = pipe.finish()
+    assert _digest(layers) == KNOWN_MAPS[name]
+    assert _digest(layers, ("avoidance",)) == KNOWN_AVOIDANCE[name]
 
 
 def test_dense_kernel_refuses_huge_windows_as_the_reference():
