@@ -277,7 +277,7 @@ def exported_occupancy(
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """`layers` written as ``obstacles.yaml`` (`write_nav2`, `options`) into `directory` (a
     temporary one when None) and read back as map_server reads it (`read_nav2`): the map a
-    Nav2 planner would plan on, for `workbench.planner.planner_metrics`."""
+    Nav2 planner would plan on, for `workbench.metrics.planner_metrics`."""
     import tempfile
 
     if directory is not None:

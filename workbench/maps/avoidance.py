@@ -10,9 +10,10 @@ never sees, so nothing fires there at all. `avoidance_layer` adds, to the memory
    (the grey opening of the heights over `ground_window` metres, which removes anything raised
    and narrower than the window and follows a slope) or below it (its grey closing after the
    opening: a box beside a shadow makes no valley) — joined to an obstacle cell of the memory (a box top between the pieces of its outline; isolated noise is left alone);
-2. **closed regions**: the obstacle cells closed by a disc of `robot_radius` (outline pieces
+2. **closed regions**: the obstacle cells grown by a disc of `robot_radius` (outline pieces
    closer than the robot is wide are joined) and every hole they enclose up to `max_fill_area`
-   m² filled (a box whose top was not seen); larger holes (a walled yard) stay as they are;
+   m² filled, out to the outline and across its gaps (a box whose top rule 1 cannot tell from
+   the ground: wider than the window, or its top unseen); larger holes (a walled yard) stay;
 3. **negative obstacles**: a shadow — a connected unobserved region of at least `min_shadow_area`
    m² inside the observed area — whose observed border is nowhere `threshold` above the
    border's median (no raised occluder casts it) and whose far side is seen at least `threshold`
@@ -128,16 +129,20 @@ def avoidance_layer(
 
 
 def _close(obstacle: np.ndarray, radius_cells: float, max_cells: float) -> None:
-    """Rule 2 in place: close by a disc, fill the enclosed holes of at most `max_cells`."""
+    """Rule 2 in place: the obstacle cells grown by a disc (gaps narrower than the robot shut),
+    every hole of the grown mask of at most `max_cells` cells grown back by the disc (reaching
+    the outline's inner edge and the gaps) and marked."""
     disc = _disc(radius_cells)
     pad = disc.shape[0]
-    closed = ndimage.binary_closing(np.pad(obstacle, pad), structure=disc)[pad:-pad, pad:-pad]
-    filled = ndimage.binary_fill_holes(closed)
-    holes, n_holes = ndimage.label(filled & ~obstacle, structure=_EIGHT)
-    if n_holes:
-        small = np.bincount(holes.ravel(), minlength=n_holes + 1) <= max_cells
-        small[0] = False
-        obstacle |= small[holes]
+    grown = ndimage.binary_dilation(np.pad(obstacle, pad), structure=disc)
+    inner = ndimage.binary_fill_holes(grown) & ~grown
+    holes, n_holes = ndimage.label(inner, structure=_EIGHT)
+    if not n_holes:
+        return
+    small = np.bincount(holes.ravel(), minlength=n_holes + 1) <= max_cells
+    small[0] = False
+    inside = ndimage.binary_dilation(small[holes], structure=disc)
+    obstacle |= inside[pad:-pad, pad:-pad]
 
 
 def _shadows(
