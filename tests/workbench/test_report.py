@@ -119,6 +119,9 @@ def test_the_summary_comes_first_with_the_scorers_numbers(run_dir) -> None:
     assert "<b>2 of 3</b>" in summary
     row = summary[summary.index("<b>2 of 3</b>") :].split("</tr>")[0]
     assert "<td class=num>2 (" in row
+    # the planner check on the map as the Nav2 export writes it, from the drive's route: the
+    # object the map missed is the one the robot can drive into
+    assert "<b>blocked 2 of 3</b> (reachable: object-3)" in row
     # configuration collapsed, numbers for people
     config = text[text.index("Configuration, inputs and seeds") :]
     assert text.rfind("<details>", 0, text.index("Configuration, inputs and seeds")) > 0

@@ -79,10 +79,32 @@ def _truth_for(sec: _Section, by_dir: dict[Path, _Section]) -> Path | None:
     return None
 
 
+def _route(sec: _Section) -> np.ndarray | None:
+    """(k, 2) world x, y of the robot during the run the map was made from (None: no poses)."""
+    for block in (sec.filtered, sec.run.load_block()):
+        if block is not None and block.pose is not None and block.n_scans:
+            return np.asarray(block.pose[:, :2], np.float64)
+    return None
+
+
 def _map_scores(sec: _Section, truth: Path) -> dict[str, Any]:
-    """The map against the truth on disk, scored by the one map scorer."""
-    from workbench.metrics import map_metrics, map_truth
+    """The map against the truth on disk, scored by the one map scorer, and the planner check
+    on the map as the Nav2 export writes it (read back as map_server reads it)."""
+    from workbench.io.nav2 import exported_occupancy
+    from workbench.metrics import map_metrics, map_truth, planner_metrics
 
     threshold = float(sec.layers.meta.get("config", {}).get("terrain", {}).get("threshold", 0.04))
     truth_grid = map_truth(_DiskTruth(truth), sec.layers)
-    return map_metrics(sec.layers, truth_grid, threshold=threshold)
+    scores = map_metrics(sec.layers, truth_grid, threshold=threshold)
+    route = _route(sec)
+    if route is not None and "memory" in sec.layers.layers:
+        occupancy, doc = exported_occupancy(sec.layers)
+        scores["planner"] = planner_metrics(
+            occupancy,
+            truth_grid,
+            origin=doc["origin"][:2],
+            resolution=doc["resolution"],
+            start=route,
+            threshold=threshold,
+        )
+    return scores

@@ -149,14 +149,17 @@ def _summary(run_dir: Path, sections: list[_Section]) -> str:
             "obstacle cell on or next to them; strict: at least half of their true obstacle cells "
             "marked); true steps of the height field with an obstacle "
             "cell within one cell; obstacle cells on observed flat ground; height error on "
-            "observed free ground</p>"
+            "observed free ground; the planner check: the map as the Nav2 export writes it, read "
+            "back by map_server's rule, occupied cells inflated by a 0.15 m robot, unknown not "
+            "passable, reached from the robot's route — obstacles of 5 cm or more blocked, bumps "
+            "under the threshold passable</p>"
         )
         rows = []
         for sec, truth, s in maps:
             listed = len(sec.layers.obstacles)
             if s is None:
                 why = "no ground truth on disk" if truth is None else "scoring failed"
-                rows.append([_esc(sec.title), str(listed), why, "", "", "", ""])
+                rows.append([_esc(sec.title), str(listed), why, "", "", "", "", ""])
                 continue
             footprint = s.get("footprint_recall", s.get("step_recall"))
             rows.append(
@@ -170,13 +173,25 @@ def _summary(run_dir: Path, sections: list[_Section]) -> str:
                     f"{_num(s.get('false_obstacles'))} ({_pct(s.get('false_obstacle_fraction'), 2)})",
                     _cm(s.get("height_rmse_m")),
                     _cm(s.get("height_bias_m"), sign=True),
+                    _planner_cell(s.get("planner")),
                 ]
             )
         with_fp = any(s is not None and "footprint_recall" in s for _, _, s in maps)
         head = ["map", "obstacles listed", "objects found"]
         head.append("footprint marked" if with_fp else "true steps marked")
-        parts.append(
-            _grid(rows, [*head, "false obstacle cells", "height RMSE", "bias"], num_from=1)
-        )
+        head += ["false obstacle cells", "height RMSE", "bias", "planner (0.15 m robot)"]
+        parts.append(_grid(rows, head, num_from=1))
     parts.append("</section>")
     return "".join(parts)
+
+
+def _planner_cell(p: dict[str, Any] | None) -> str:
+    """blocked k of n (reachable: names), bumps passable j of m."""
+    if not p:
+        return "—"
+    text = f"<b>blocked {p['planner_blocked']} of {p['planner_counted']}</b>"
+    if p["planner_reachable"]:
+        text += f" (reachable: {_esc(', '.join(p['planner_reachable']))})"
+    if p["planner_low"]:
+        text += f"; bumps passable {p['planner_passable']} of {p['planner_low']}"
+    return text
