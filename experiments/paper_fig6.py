@@ -82,7 +82,7 @@ def _fig6_figure(scene, layers, truth: Any, path: Path, speed: float, chain_name
     axes[0].set_title(
         f"(b) filtered height map (eq. 7, 11), {chain_name}, {100 * speed:.0f} cm/s", fontsize=9
     )
-    memory = np.asarray(layers.layers["memory"], np.int64)
+    memory = np.asarray(layers.layers.get("avoidance", layers.layers["memory"]), np.int64)
     seg = np.where(memory < 0, 0, np.where(memory >= 1, 2, 1))
     seg_cmap = ListedColormap([UNKNOWN_GREY, "#dcebc9", "#c62828"])
     axes[1].imshow(
@@ -109,10 +109,12 @@ def _fig6_figure(scene, layers, truth: Any, path: Path, speed: float, chain_name
             )
         )
         axes[1].annotate(ob["name"], (bx0, by1), fontsize=6, color="#1f3d7a", va="bottom")
-    axes[1].set_title("(c) free / obstacle segmentation (eq. 12, 13)", fontsize=9)
+    axes[1].set_title(
+        "(c) free / obstacle segmentation for avoidance (eq. 12, 13, maps.avoidance)", fontsize=9
+    )
     legend = [
         Patch(color="#dcebc9", label="free"),
-        Patch(color="#c62828", label="obstacle (memory ≥ 1)"),
+        Patch(color="#c62828", label="obstacle (what the Nav2 export writes)"),
         Patch(color=UNKNOWN_GREY, label="unknown"),
         Patch(fill=False, ls="--", edgecolor="#1f3d7a", label="true object"),
     ]
@@ -166,11 +168,13 @@ def fig6_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
     """Fig. 6 over `seeds`: drives at 0.20 and 0.35 m/s at tilt −45° through the DAF (the worked
     example's δ = 8 cm), each mapped twice — the default (metric) map and the paper's map as
     printed (`configs/maps/paper.toml`) — and scored by `workbench.metrics.map_metrics`: objects
-    found (any cell / strict), 5 cm discrimination, false cells, RMSE."""
+    found (any cell / strict), the planner check on the Nav2 export read back (0.15 m robot,
+    from the drive's route), 5 cm discrimination, false cells, RMSE."""
     from workbench.app.root import build_map
     from workbench.filters.chainfiles import load_chain
+    from workbench.io.nav2 import exported_occupancy
     from workbench.maps.config import MapConfig, load_map_config
-    from workbench.metrics import map_metrics, map_truth
+    from workbench.metrics import ROBOT_RADIUS, map_metrics, map_truth, planner_metrics
 
     seeds = _seeds(seeds)
     chain = load_chain(FIG6_FILTERS)
@@ -183,6 +187,15 @@ def fig6_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
                 layers = build_map(block, mount=acq.mount, filters=chain, config=config)
                 truth = map_truth(acq.scene, layers, times=block.t)
                 score = map_metrics(layers, truth, threshold=config.terrain.threshold)
+                occupancy, doc = exported_occupancy(layers)
+                score["planner"] = planner_metrics(
+                    occupancy,
+                    truth,
+                    origin=doc["origin"][:2],
+                    resolution=doc["resolution"],
+                    start=block.pose[:, :2],
+                    threshold=config.terrain.threshold,
+                )
                 score.update(seed=seed, speed=speed, mode=mode, scans=block.n_scans)
                 score["obstacles"] = len(layers.obstacles)
                 runs.append(score)
@@ -208,8 +221,9 @@ def fig6_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
         f"{f' (quick: {QUICK_DISTANCE} m from x = {QUICK_START} m)' if quick else ''}, "
         f"{_seed_text(seeds)}, DAF {FIG6_FILTERS.relative_to(REPO)}; map vs the scene's ground "
         "truth by `workbench.metrics.map_metrics`: an object is found (any cell) when a marked "
-        "cell (memory ≥ 1) touches its footprint, strictly when ≥ 50 % of its true obstacle "
-        "cells (its true step cells) are marked"
+        "cell (the default map's avoidance layer, the paper's map's memory ≥ 1) touches its "
+        "footprint, strictly when ≥ 50 % of its true obstacle cells (its true step cells) are "
+        "marked"
     )
 
     def objects(mode: str) -> str:
@@ -242,7 +256,24 @@ def fig6_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
             for s in FIG6_SPEEDS
         )
 
+    def planner(mode: str) -> str:
+        rs = [r["planner"] for r in runs if r["mode"] == mode]
+        safe = sum(p["planner_safe"] for p in rs)
+        reached: dict[str, int] = {}
+        for p in rs:
+            for name in p["planner_reachable"]:
+                reached[name] = reached.get(name, 0) + 1
+        low = sum(p["planner_low"] for p in rs)
+        text = f"safe in {safe}/{len(rs)} runs"
+        if reached:
+            text += " (reachable: " + ", ".join(f"{k} {v}×" for k, v in sorted(reached.items()))
+            text += ")"
+        if low:
+            text += f", bumps < 4 cm passable {sum(p['planner_passable'] for p in rs)}/{low}"
+        return text
+
     n = len(seeds)
+    safe_runs = [float(r["planner"]["planner_safe"]) for r in runs if r["mode"] == "metric"]
     recall = {m: stat("object_recall", m) for m in configs}
     strict = {m: stat("object_recall_strict", m) for m in configs}
     return [
@@ -274,6 +305,21 @@ def fig6_rows(seeds: int | Sequence[int], *, quick: bool, figures: Path | None =
                 "strict": strict["paper"].mean,
                 "strict_sd": strict["paper"].sd,
             },
+            n=n,
+        ),
+        Row(
+            "fig6_planner",
+            f"planner check: no obstacle ≥ 5 cm reachable by a {ROBOT_RADIUS:.2f} m robot "
+            "(default map / paper's map)",
+            "segmented for avoidance (c)",
+            f"default map: {planner('metric')} / paper's map: {planner('paper')}",
+            "same drives: the Nav2 export (`obstacles.yaml`, the avoidance layer of the default "
+            "map, the memory of the paper's) read back by map_server's trinary rule, occupied "
+            f"cells inflated by {ROBOT_RADIUS} m, unknown not passable, reached 8-connected from "
+            "the drive's route (`workbench.metrics.planner_metrics`): an obstacle is reachable "
+            "when the robot's centre reaches one of its true step cells",
+            float(np.mean(safe_runs)) if safe_runs else None,
+            {"runs": [{k: r[k] for k in ("seed", "speed", "mode", "planner")} for r in runs]},
             n=n,
         ),
         paper_gradient_row(),
