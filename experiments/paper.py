@@ -14,7 +14,8 @@ driver's encoder. The rows: `experiments.paper_rows`; the filter figures:
 Every figure that involves a random draw is measured over several seeds (10 by default, 2 with
 --quick) and reported as mean ± sample sd with the seed list; Fig. 4 also with the background
 0.5, 1 and 3 m behind the edge; Fig. 6 with the lenient ("any cell") and the strict criterion
-of `workbench.metrics.map_metrics`, on the default map and on the paper's map as printed.
+of `workbench.metrics.map_metrics`, on the default map and on the paper's map as printed, and
+the planner check of `workbench.metrics.planner_metrics` on their Nav2 exports.
 
 Writes ``paper.md`` (the table), ``paper.json`` (rows with the measured values),
 ``figures/*.png`` and ``manifest.json`` to --out.
@@ -96,6 +97,7 @@ ROW_KEYS = (
     "dynamic_pedestrian",
     "fig6_objects",
     "fig6_objects_paper_map",
+    "fig6_planner",
     "fig6_paper_gradient",
     "fig6_discrimination",
     "fig6_false_cells",

@@ -178,6 +178,17 @@ def test_quick_run_writes_every_row_with_measured_values(tmp_path) -> None:
             assert 0.0 < run["height_rmse_m"] < 0.05
             assert run["objects_found_strict"] <= run["objects_found"] <= run["objects_seen"]
         assert 0.0 <= by_key[key].extra["strict"] <= by_key[key].value <= 1.0
+    # the planner check on each map's Nav2 export, from the drive's route
+    planner = by_key["fig6_planner"].extra["runs"]
+    assert [(r["seed"], r["speed"], r["mode"]) for r in planner] == [
+        (s, v, m) for s in result["seeds"] for v in paper.FIG6_SPEEDS for m in ("metric", "paper")
+    ]
+    for run in planner:
+        p = run["planner"]
+        assert p["start_cell"] is not None and p["reachable_cells"] > 1000
+        assert p["planner_blocked"] + len(p["planner_reachable"]) == p["planner_counted"]
+        assert p["planner_safe"] == (not p["planner_reachable"])
+    assert 0.0 <= by_key["fig6_planner"].value <= 1.0
 
     figures = {p.name for p in result["figures"]}
     assert {
