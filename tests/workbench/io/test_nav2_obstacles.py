@@ -137,6 +137,32 @@ def test_nav2_needs_a_memory_layer(tmp_path, layers) -> None:
         write_nav2(tmp_path / "m.yaml", layers)
 
 
+def test_nav2_writes_the_avoidance_layer_by_default_and_the_memory_on_request(
+    tmp_path, layers
+) -> None:
+    memory = layers.layers["memory"]
+    avoidance = memory.copy()
+    avoidance[(memory == 0) & (np.arange(memory.shape[0])[:, None] % 3 == 0)] = 1  # closed
+    layers.layers["avoidance"] = avoidance
+    out = export(layers, tmp_path / "map.yaml")
+    assert out.info["layer"] == "avoidance"
+    assert "segmentation for avoidance" in (tmp_path / "map.yaml").read_text()
+    occupancy, _ = read_nav2(tmp_path / "map.yaml")
+    want = np.where(avoidance >= 1, 100, np.where(avoidance == 0, 0, -1))
+    np.testing.assert_array_equal(occupancy, want)
+    raw = export(layers, tmp_path / "raw.yaml", layer="memory")
+    assert raw.info["layer"] == "memory"
+    occupancy, _ = read_nav2(tmp_path / "raw.yaml")
+    np.testing.assert_array_equal(
+        occupancy, np.where(memory >= 1, 100, np.where(memory == 0, 0, -1))
+    )
+    with pytest.raises(Nav2Error, match=r"no 'height' layer to write"):
+        write_nav2(tmp_path / "h.yaml", layers, layer="height")
+    del layers.layers["avoidance"]
+    with pytest.raises(Nav2Error, match=r"no 'avoidance' layer"):
+        write_nav2(tmp_path / "a.yaml", layers, layer="avoidance")
+
+
 def _inside(px: float, py: float, rings) -> bool:
     """Even-odd rule over all rings of a polygon (exterior and holes)."""
     inside = False

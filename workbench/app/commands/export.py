@@ -32,7 +32,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--format", "-f", dest="fmt", default=None, help="format name, or 'all'")
     p.add_argument("--list", action="store_true", help="list the formats and exit")
     p.add_argument(
-        "--layer", default=None, help="map layer for asc/png16/height-png (default height)"
+        "--layer",
+        default=None,
+        help="map layer for asc/png16/height-png (default height); for nav2*: avoidance "
+        "(default, the segmentation for avoidance) or memory (the raw eq. 13 memory)",
     )
     p.add_argument("--layers", default=None, help="comma-separated GeoTIFF bands (default height)")
     p.add_argument("--voxel", type=float, default=None, help="down-sample clouds to this voxel (m)")
