@@ -17,7 +17,8 @@ never sees, so nothing fires there at all. `avoidance_layer` adds, to the memory
 3. **negative obstacles**: a shadow — a connected unobserved region of at least `min_shadow_area`
    m² inside the observed area — whose observed border is nowhere `threshold` above the
    border's median (no raised occluder casts it) and whose far side is seen at least `threshold`
-   below it (only a drop explains it) makes its border cells obstacle edges.
+   below it (only a drop explains it) makes its border cells obstacle edges; so does any shadow
+   touching a sunken region of rule 1 (the unseen part of a ditch whose bottom was seen).
 
 Only obstacle components of at least `min_cells` cells (the segmentation's ``min_cells``) seed
 rules 1 and 2: a stray marked cell stays what it is and does not grow.
@@ -122,7 +123,8 @@ def avoidance_layer(
     if "closed" in rules:
         _close(obstacle, robot_radius / cell, max_fill_area / (cell * cell))
     if "shadow" in rules:
-        _shadows(obstacle, seen, h, threshold, min_shadow_area / (cell * cell))
+        sunk = _joined(sunken | marked, marked) & sunken if "height" in rules else None
+        _shadows(obstacle, seen, h, threshold, min_shadow_area / (cell * cell), sunk)
     new = obstacle & (memory < 1) & seen
     out[new] = mark
     return out
@@ -146,20 +148,32 @@ def _close(obstacle: np.ndarray, radius_cells: float, max_cells: float) -> None:
 
 
 def _shadows(
-    obstacle: np.ndarray, seen: np.ndarray, h: np.ndarray, threshold: float, min_cells: float
+    obstacle: np.ndarray,
+    seen: np.ndarray,
+    h: np.ndarray,
+    threshold: float,
+    min_cells: float,
+    sunken: np.ndarray | None = None,
 ) -> None:
-    """Rule 3 in place: the observed border of every shadow only a drop explains."""
+    """Rule 3 in place: the observed border of every shadow only a drop explains — one that
+    touches a sunken region of rule 1 (the unseen part of a ditch whose bottom was seen), or
+    one of at least `min_cells` whose border says so (`_drop`)."""
     shadows, n_shadows = ndimage.label(~seen, structure=_EIGHT)
     if not n_shadows:
         return
     outside = set(np.unique(shadows[_edge(seen.shape)]).tolist())
     size = np.bincount(shadows.ravel(), minlength=n_shadows + 1)
     for k, sl in enumerate(ndimage.find_objects(shadows), start=1):
-        if sl is None or size[k] < min_cells or k in outside:
+        if sl is None or k in outside:
             continue
         grow = tuple(slice(max(s.start - 1, 0), s.stop + 1) for s in sl)
         hole = shadows[grow] == k
         border = ndimage.binary_dilation(hole, _EIGHT) & seen[grow]
+        if sunken is not None and sunken[grow][border].any():
+            obstacle[grow] |= border
+            continue
+        if size[k] < min_cells:
+            continue
         ring = h[grow][border]
         ring = ring[np.isfinite(ring)]
         if ring.size and _drop(ring, threshold):
