@@ -18,6 +18,8 @@ eq. (12)   3×3 step g, the obstacle test g > 2 quanta  `maps.gradient` (`gradie
 eq. (13)   obstacle memory +2 / 0, cap 9, forgetting   `maps.memory` (`reference_cell`, `step`,
                                                        `ObstacleMemory`)
 —          connected obstacle cells → obstacles        `maps.segmentation.segment_obstacles`
+Fig. 6c    segmentation for avoidance: closed          `maps.avoidance.avoidance_layer` (the
+           regions, box tops, drop-offs                ``avoidance`` layer, metric mode)
 —          every layer of a window at once             `maps.analysis.analyse`
 —          the layers (result type)                    `maps.layers.MapLayers`
 —          source → filters → map, live or offline     `maps.pipeline` (`MapPipeline`,
