@@ -33,12 +33,14 @@ def test_map_writes_layers_obstacles_and_manifest(log_path, tmp_path, capsys, ho
         "height_smoothed",
         "gradient",
         "memory",
+        "avoidance",
         "hits",
         "last_hit",
         "unknown",
     }
     want = build_map(f"npz://{log_path}", filters="none")
     assert np.array_equal(layers.layers["memory"], want.layers["memory"])
+    assert np.array_equal(layers.layers["avoidance"], want.layers["avoidance"])
     doc = json.loads((out / "obstacles.json").read_text())
     assert len(doc["obstacles"]) == len(layers.obstacles) >= 2
     manifest = json.loads((out / "manifest.json").read_text())
