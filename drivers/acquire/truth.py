@@ -10,6 +10,8 @@ import numpy as np
 from drivers.acquire.errors import AcquisitionError
 from drivers.sim.scene import Scene
 from workbench.geometry import Mount, scan_to_world
+from workbench.maps.layers import MapLayers
+from workbench.metrics import map_truth
 from workbench.scan import Label, ScanBlock
 
 __all__ = ["observed_ground_truth"]
@@ -29,8 +31,10 @@ def observed_ground_truth(
     The grid is the bounding box of the valid-labelled world points (all finite ones without
     labels), padded by `margin`, clipped to the scene and snapped to multiples of `cell`.
     Returns arrays for `ground_truth.npz`: heights (n_x, n_y) float32 m (NaN outside),
-    obstacle int8 (+1 / -1 / 0), object_ids int32, origin (2,), cell, min_height, and
-    `objects` (a JSON string: the object list with heights).
+    obstacle int8 (+1 / -1 / 0), object_ids int32, moving bool (the cells a pedestrian covered
+    during the run, as `workbench.metrics.map_truth` marks them: left out of the free ground
+    when a map is scored), origin (2,), cell, min_height, and `objects` (a JSON string: the
+    object list with heights).
     """
     pts = scan_to_world(block, mount)
     ok = np.isfinite(block.ranges)
@@ -49,10 +53,15 @@ def observed_ground_truth(
         msg = f"ground truth grid of {shape[0]} x {shape[1]} cells exceeds {max_cells}; use a larger cell"
         raise AcquisitionError(msg)
     gt = scene.ground_truth(origin, cell, (int(shape[0]), int(shape[1])))
+    grid = MapLayers(
+        origin=origin, cell=cell, quantum=0.02, layers={"height": np.zeros(gt.heights.shape)}
+    )
+    moving = map_truth(scene, grid, times=block.t[::8]).moving
     return {
         "heights": gt.heights.astype(np.float32),
         "obstacle": gt.obstacle,
         "object_ids": gt.object_ids,
+        "moving": np.asarray(moving, bool),
         "origin": origin.astype(np.float64),
         "cell": np.float64(cell),
         "min_height": np.float64(scene.config.obstacle_min_height_m),

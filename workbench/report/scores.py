@@ -4,6 +4,7 @@ with the ground truth a simulated run wrote on disk in the shape the map scorer 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,8 @@ class _DiskTruth:
             self.origin = np.asarray(npz["origin"], np.float64)
             self.cell = float(npz["cell"])
             self.objects = json.loads(str(npz["objects"])) if "objects" in npz.files else []
+            # the cells a pedestrian covered (older runs: none recorded)
+            self.moving = np.asarray(npz["moving"], bool) if "moving" in npz.files else None
         self.path = path
 
     def ground_truth(self, origin: Any, cell: float, shape: tuple[int, int]) -> Any:
@@ -52,7 +55,11 @@ class _DiskTruth:
         )
         inside = ok_x[:, None] & ok_y[None, :]
         pick = np.ix_(ix, iy)
+        moving = None
+        if self.moving is not None:
+            moving = inside & self.moving[pick]
         return SimpleNamespace(
+            moving=moving,
             heights=np.where(inside, self.heights[pick], np.nan),
             obstacle=np.where(inside, self.obstacle[pick], 0).astype(self.obstacle.dtype),
             object_ids=np.where(inside, self.object_ids[pick], 0).astype(self.object_ids.dtype),
@@ -94,7 +101,11 @@ def _map_scores(sec: _Section, truth: Path) -> dict[str, Any]:
     from workbench.metrics import map_metrics, map_truth, planner_metrics
 
     threshold = float(sec.layers.meta.get("config", {}).get("terrain", {}).get("threshold", 0.04))
-    truth_grid = map_truth(_DiskTruth(truth), sec.layers)
+    disk = _DiskTruth(truth)
+    truth_grid = map_truth(disk, sec.layers)
+    moving = disk.ground_truth(sec.layers.origin, sec.layers.cell, sec.layers.shape).moving
+    if moving is not None:  # the pedestrians' trail is no free ground to score
+        truth_grid = replace(truth_grid, moving=moving)
     scores = map_metrics(sec.layers, truth_grid, threshold=threshold)
     route = _route(sec)
     if route is not None and "memory" in sec.layers.layers:

@@ -217,6 +217,16 @@ def test_drive_of_the_yard() -> None:
     x0, y0 = truth["origin"]
     assert x0 <= cloud["x"][valid].min() and y0 <= cloud["y"][valid].min()
     assert x0 + h.shape[0] * 0.03 >= cloud["x"][valid].max()
+    # the pedestrians' trail: the walker, at x = 13 … 11.4 m during these 2 s, is off this grid;
+    # moved onto it (the grid's origin shifted under the walker), its disc is the trail
+    assert truth["moving"].shape == h.shape and not truth["moving"].any()
+    walker = acq.scene.pedestrian_positions(blk.t[:1])
+    ((wx, wy),) = [p[0] for p in walker.values()]
+    shifted = blk.replace(pose=blk.poses() + np.array([wx - 0.5, wy - 1.0, 0, 0, 0, 0]))
+    moved = observed_ground_truth(acq.scene, shifted, acq.mount)
+    m = int((wx - moved["origin"][0]) / 0.03)
+    n = int((wy - moved["origin"][1]) / 0.03)
+    assert moved["moving"][m, n] and moved["moving"].sum() < 0.1 * moved["moving"].size
 
 
 def test_sim_source_url() -> None:
