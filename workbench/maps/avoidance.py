@@ -9,7 +9,8 @@ never sees, so nothing fires there at all. `avoidance_layer` adds, to the memory
 1. **raised and sunken regions**: observed cells at least `threshold` above the local ground
    (the grey opening of the heights over `ground_window` metres, which removes anything raised
    and narrower than the window and follows a slope) or below it (its grey closing after the
-   opening: a box beside a shadow makes no valley) — joined to an obstacle cell of the memory (a box top between the pieces of its outline; isolated noise is left alone);
+   opening: a box beside a shadow makes no valley) — joined to an obstacle cell of the memory
+   (a box top between the pieces of its outline; isolated noise is left alone);
 2. **closed regions**: the obstacle cells grown by a disc of `robot_radius` (outline pieces
    closer than the robot is wide are joined) and every hole they enclose up to `max_fill_area`
    m² filled, out to the outline and across its gaps (a box whose top rule 1 cannot tell from
@@ -105,7 +106,10 @@ def avoidance_layer(
         msg = f"avoidance_layer: memory {memory.shape} and height {height.shape} must be the same 2-D shape"
         raise InputError(msg)
     if cell <= 0 or robot_radius < 0 or ground_window <= 0:
-        msg = f"avoidance_layer: cell {cell}, robot_radius {robot_radius} and ground_window {ground_window} must be positive"
+        msg = (
+            f"avoidance_layer: cell {cell} and ground_window {ground_window} must be positive, "
+            f"robot_radius {robot_radius} not negative"
+        )
         raise InputError(msg)
     seen = (memory >= 0) if observed is None else np.asarray(observed, bool)
     out = np.asarray(memory, np.int8).copy()
