@@ -21,10 +21,11 @@ occupied cell's centre is in collision); only free cells outside the inflation a
 unknown cells are not (Nav2's ``allow_unknown: false``); the robot reaches every passable cell
 8-connected to its start. Per static object of the truth: an obstacle (flagged ``obstacle``, or
 with a true step such as a ramp's far face; at least `min_height` high or deep) is
-``reachable`` when the robot's centre can reach one of its true step cells (eq. 12 on the true
-heights above `threshold`, on or next to its footprint: where its body would hit the box or
-drop into the ditch; for a box the step ring has to be crossed to reach its top), else
-``blocked``; an object below `threshold` (a bump the robot drives over) is ``passable`` when
+``reachable`` when the robot's centre can reach one of its true step cells of at least
+`min_height` (eq. 12 on the true heights, on or next to its footprint: where its body would hit
+the box or drop into the ditch; for a box the step ring has to be crossed to reach its top; the
+part of a ramp's side lower than `min_height` is in the 4–5 cm band where neither verdict is
+asked, as for a 4.5 cm box), else ``blocked``; an object below `threshold` (a bump the robot drives over) is ``passable`` when
 at least `passable_fraction` of its footprint cells are reachable, else ``not passable``.
 """
 
@@ -508,7 +509,9 @@ def planner_metrics(
         occupancy, origin=origin, resolution=resolution, start=start, robot_radius=robot_radius
     )
     inside = np.isfinite(heights)
-    true_step = inside & (gradient(np.where(inside, heights, np.nan)) > threshold)
+    g = gradient(np.where(inside, heights, np.nan))
+    true_step = inside & (g > threshold)
+    high_step = inside & (g >= min_height - 1e-6)  # (float32 truth on disk)
     first = np.asarray(start, np.float64).reshape(-1, 2)[0]
     offset = math.nan
     if seed is not None:
@@ -522,8 +525,9 @@ def planner_metrics(
         if not footprint.any():
             continue
         height = float(ob["height"])
-        steps = ndimage.binary_dilation(footprint, _EIGHT) & true_step
-        n_steps = int((steps & reach).sum())
+        near = ndimage.binary_dilation(footprint, _EIGHT)
+        steps = near & true_step
+        n_steps = int((near & high_step & reach).sum())
         fraction = float((footprint & reach).sum() / footprint.sum())
         verdict = None
         if (ob.get("obstacle", True) or steps.any()) and abs(height) >= min_height:

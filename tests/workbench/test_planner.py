@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from tests.workbench.maps.synth import drive_log
 from workbench.errors import InputError
@@ -157,3 +158,25 @@ def test_the_pipelines_map_blocks_every_box_and_an_outline_gap_opens_it(drive_ma
     cut.layers["avoidance"] = avoid
     opened = _check(cut, truth, start=route)
     assert opened["planner_reachable"] == ["box-1"]
+
+
+def test_a_ramp_side_is_an_obstacle_from_min_height_on():
+    # a 6 m ramp rising to 15 cm, 0.6 m wide: its side steps are 4–5 cm over 0.4 m
+    shape = (260, 60)
+    heights = np.zeros(shape)
+    ids = np.zeros(shape, np.int32)
+    x = (np.arange(200) + 0.5) * CELL
+    heights[30:230, 20:40] = (0.15 * x / 6.0)[:, None]
+    ids[30:230, 20:40] = 1
+    ramp = {"id": 1, "name": "ramp", "kind": "ramp", "height": 0.15, "obstacle": False}
+    truth = MapTruth(heights, np.zeros(shape, np.int8), ids, (ramp,))
+    occ = np.zeros(shape, np.int8)
+    high = np.zeros(shape, bool)
+    high[30:230, 20:40] = heights[30:230, 20:40] >= 0.05
+    occ[ndimage.binary_dilation(high, np.ones((3, 3), bool))] = 100  # marked from 5 cm on
+    kw = {"origin": (0, 0), "resolution": CELL, "start": (0.3, 0.3)}
+    assert planner_metrics(occ, truth, **kw)["objects"][0]["verdict"] == "blocked"
+    low = planner_metrics(occ, truth, min_height=0.04, **kw)["objects"][0]
+    assert low["verdict"] == "reachable" and low["reachable_steps"] > 0
+    occ[:] = 0  # nothing marked: the robot drives into its 15 cm far face
+    assert planner_metrics(occ, truth, **kw)["objects"][0]["verdict"] == "reachable"
