@@ -14,7 +14,8 @@ never sees, so nothing fires there at all. `avoidance_layer` adds, to the memory
 2. **closed regions**: the obstacle cells grown by a disc of `robot_radius` (outline pieces
    closer than the robot is wide are joined) and every hole they enclose up to `max_fill_area`
    m² filled, out to the outline and across its gaps (a box whose top rule 1 cannot tell from
-   the ground: wider than the window, or its top unseen); larger holes (a walled yard) stay;
+   the ground: wider than the window, or its top unseen) when one obstacle encloses it; larger
+   holes (a walled yard) and the space between several obstacles stay;
 3. **negative obstacles**: a shadow — a connected unobserved region of at least `min_shadow_area`
    m² inside the observed area — whose observed border is nowhere `threshold` above the
    border's median (no raised occluder casts it) and whose far side is seen at least `threshold`
@@ -147,6 +148,14 @@ def _close(obstacle: np.ndarray, radius_cells: float, max_cells: float) -> None:
         return
     small = np.bincount(holes.ravel(), minlength=n_holes + 1) <= max_cells
     small[0] = False
+    # only a hole one obstacle encloses (a box's outline), not the space between several
+    parts, _ = ndimage.label(np.pad(obstacle, pad), structure=_EIGHT)
+    reach = _disc(radius_cells + 2)  # (the holes lie more than the radius from the obstacles)
+    ring = ndimage.binary_dilation(inner, structure=reach) & (parts > 0)
+    near = ndimage.grey_dilation(holes, footprint=reach)  # the hole each ring cell is next to
+    pairs = np.unique(np.stack([near[ring], parts[ring]]), axis=1)
+    owners = np.bincount(pairs[0][pairs[0] > 0], minlength=n_holes + 1)
+    small &= owners == 1
     inside = ndimage.binary_dilation(small[holes], structure=disc)
     obstacle |= inside[pad:-pad, pad:-pad]
 
