@@ -114,6 +114,7 @@ class Recorder:
         self._channels: dict[str, int] = {}
         self._lock = threading.Lock()
         self._pending = 0  # message bytes in the chunk in progress
+        self._last_log = 0  # the latest log time written, epoch ns
         self._last_flush = time.monotonic()
         self._dirty = False
         self._closed = False
@@ -202,11 +203,18 @@ class Recorder:
             if m.schema_encoding == "ros2msg" and m.schema_name in MSGDEFS:
                 self._announce(m.topic, m.schema_name, self._channels[m.topic], self._schemas[key])
         self._pending += len(m.data)
+        log_ns = m.log_ns
+        if m.topic.startswith("/map/") and self._last_log:
+            # a map product is logged when it is written, at the latest log time before it:
+            # made on its own thread from scans already recorded, it would otherwise log a time
+            # later scans precede (its data time is its header stamp)
+            log_ns = self._last_log
+        self._last_log = max(self._last_log, log_ns)
         self._writer.add_message(
             self._channels[m.topic],
-            log_time=m.log_ns,
+            log_time=log_ns,
             data=m.data,
-            publish_time=m.log_ns,
+            publish_time=log_ns,
             sequence=m.sequence,
         )
         for listener in self.listeners:

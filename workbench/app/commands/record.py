@@ -155,8 +155,9 @@ def run(args: argparse.Namespace) -> int:
             map_every=args.map_every,
         )
         # this thread reads the port and nothing else: the recorder and the map run behind
-        # bounded queues (a scan that finds one full is dropped there and counted)
-        writer = Stage("record-writer", write, capacity=WRITE_QUEUE)
+        # bounded queues (a device's scan that finds one full is dropped there and counted; a
+        # file or the simulator waits for room: it loses nothing by waiting)
+        writer = Stage("record-writer", write, capacity=WRITE_QUEUE, wait=lms is None)
         mapper = None
         if live_map is not None:
 
@@ -164,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
                 live_map.push(block)
                 publisher.push(block, scans=False)
 
-            mapper = Stage("record-map", map_block, capacity=MAP_QUEUE)
+            mapper = Stage("record-map", map_block, capacity=MAP_QUEUE, wait=lms is None)
         bar = stack.enter_context(progress.bar(total=args.count, unit="scan"))
         # an LMS's first scans wait until the clock origin is fixed on the least-delayed of them
         held: list[tuple[Any, Any]] | None = (
