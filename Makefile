@@ -8,7 +8,8 @@ APT_PACKAGES := libusb-1.0-0 libgomp1 libvulkan1 mesa-vulkan-drivers xvfb
 # The compiled kernels (numba, cache=True) compiled once at install, not on a user's first map:
 # redone after an install and whenever a kernel's source changes (numba's cache is keyed on it).
 KERNELS := $(VENV)/.kernels-ready
-KERNEL_SOURCES := $(wildcard workbench/maps/_kernels/*.py) workbench/filters/_daf_kernels.py
+KERNEL_SOURCES := $(wildcard workbench/maps/_kernels/*.py) workbench/filters/_daf_kernels.py \
+  drivers/lms2xx/_kernels.py
 
 .PHONY: help test lint format sysdeps install test-browser clean bench paper demo faults docs
 

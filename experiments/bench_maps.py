@@ -309,6 +309,9 @@ def compile_seconds() -> tuple[float, float, float]:
                 [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
             )
             out.append(float(proc.stdout.strip().splitlines()[-1]))
+        # the install step (every kernel `prepare` makes ready, the LMS2xx parser's too)
+        step = [sys.executable, "-m", "workbench.app.kernels"]
+        subprocess.run(step, capture_output=True, text=True, env=env, check=True)
         log = save_range_log(Path(cache) / "drive.npz", drive_block(200))
         args = ["map", "-i", str(log), "-o", str(Path(cache) / "run")]
         started = time.time()

@@ -23,12 +23,22 @@ made (`warm`), so that a compile never falls inside a transaction's timeout.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
 from workbench import switches
 
-__all__ = ["ENV", "decode_words", "enabled", "frame_crcs", "screen_values", "warm"]
+__all__ = [
+    "ENV",
+    "compile_all",
+    "decode_words",
+    "enabled",
+    "frame_crcs",
+    "screen_values",
+    "warm",
+]
 
 #: the environment variable; 0, false, no or off select the numpy path
 ENV = switches.LMS2XX
@@ -187,3 +197,24 @@ def warm() -> None:
     it when it is made, not when the first stream arrives."""
     frame_crcs(np.zeros(8, np.uint8), 0x02, 812)
     decode_words(np.zeros(4, np.uint8), 1, 0x1FFF, 100.0)
+
+
+def compile_all() -> float:
+    """Compile (or load from the cache) every kernel with the argument types the parser and the
+    screen pass; returns the seconds it took (`workbench.app.kernels.prepare`: before the first
+    telegram, so that no scan waits for a compile while the port fills)."""
+    from drivers.lms2xx.telegram import MAX_LEN, STX, Reply, reply
+
+    start = time.perf_counter()
+    frames = np.frombuffer(reply(Reply.MODE, b"\x00") * 2, np.uint8)
+    data = np.frombuffer(bytes(4), np.uint8)
+    for writable in (False, True):  # numba specialises on it: bytes read-only, a buffer not
+        frame_crcs(frames.copy() if writable else frames, STX, MAX_LEN)
+        decode_words(data.copy() if writable else data, 1, 0x1FFF, 100.0)
+    v = np.full(8, 100, np.int64)
+    par = np.array([0.05, 0.03, 3.0, 0.02, 0.01])
+    masks = np.array([1, 2, 4], np.int64)
+    out = np.zeros(8, np.bool_)
+    screen_values(v, np.empty(0, np.int64), 8183, masks, par, out)
+    screen_values(v, v.copy(), 8183, masks, par, out)
+    return time.perf_counter() - start

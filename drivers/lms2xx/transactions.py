@@ -60,9 +60,11 @@ class Transactions:
         """What arrived within the port timeout, parsed, each with its host receive time."""
         if self._stash:
             items, self._stash = self._stash, []
+            self.rx_earliest = None
             return items
         data = self._link.read()
         host = time.time()
+        self.rx_earliest = self._link.empty_at  # the data arrived after the port was empty
         if data:
             self._rx_bytes += len(data)
             self._last_rx = time.monotonic()

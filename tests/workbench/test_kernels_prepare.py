@@ -22,6 +22,7 @@ REPO = Path(__file__).resolve().parents[2]
 def test_prepare_loads_the_kernels_and_is_nothing_on_the_reference_paths(monkeypatch) -> None:
     assert prepare() >= 0.0
     monkeypatch.setenv("WORKBENCH_MAPS_KERNELS", "0")
+    monkeypatch.setenv("WORKBENCH_LMS2XX_KERNELS", "0")
     assert prepare(filters=False) is None
     monkeypatch.setenv("WORKBENCH_FILTERS_KERNELS", "off")
     assert prepare() is None
@@ -84,3 +85,44 @@ def test_after_the_install_step_a_map_needs_no_other_kernel(tmp_path) -> None:
     )
     assert "ready in numba's cache" in child.stdout
     assert json.loads(child.stdout.strip().splitlines()[-1]) == {}
+
+
+def test_after_prepare_a_recording_with_a_map_compiles_nothing(tmp_path) -> None:
+    """`record --map` through the virtual LMS291 after `prepare`: no compiled kernel gains a
+    specialisation (numba compiles one per argument type: a read-only buffer is another type),
+    so no scan waits for a compile while the port fills."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+
+    from drivers.lms2xx.virtual import VirtualLMS291
+
+    modules = [
+        "workbench.maps._kernels.deskew",
+        "workbench.maps._kernels.ticks",
+        "workbench.maps._kernels.dense",
+        "workbench.maps._kernels.live",
+        "workbench.filters._daf_kernels",
+        "drivers.lms2xx._kernels",
+    ]
+
+    def signatures() -> dict[str, set[str]]:
+        out = {}
+        for name in modules:
+            mod = importlib.import_module(name)
+            for attr in dir(mod):
+                fn = getattr(mod, attr)
+                if isinstance(fn, CPUDispatcher):
+                    out[f"{name}.{attr}"] = {str(s) for s in fn.signatures}
+        return out
+
+    prepare()
+    before = signatures()
+    with VirtualLMS291(paced=False) as dev:
+        port = dev.serve_pty()
+        argv = ["--quiet", "record", "--port", port, "--baud", "500000", "--count", "60"]
+        assert main([*argv, "--out", str(tmp_path / "run.mcap"), "--map"]) == 0
+    after = signatures()
+    assert {
+        k: after[k] - before.get(k, set()) for k in after if after[k] - before.get(k, set())
+    } == {}

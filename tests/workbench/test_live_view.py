@@ -252,8 +252,8 @@ def test_a_burst_of_subscribers_gets_the_latched_map_with_one_resend() -> None:
         asyncio.run(viewers())
         assert all(g == 1 for g in got), got
         before = server.relatched
-        for _ in range(200):  # 200 subscriptions at once: one resend, one timer thread
-            server._schedule_relatch("/map/height")
+        for _ in range(200):  # 200 subscriptions at once: one resend on the one relatch thread
+            server._want_relatch("/map/height")
         deadline = threading.Event()
         while server._relatch_due and not deadline.wait(0.05):
             pass
