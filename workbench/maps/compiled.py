@@ -369,7 +369,8 @@ def _compiled_for(kernel: Any, args: tuple) -> Any:
     passes with its dtype and layout (the pools are `TileGrid`'s, one dtype per field; the
     records and parameters are built once), so each later call has the first call's types."""
     types = tuple(kernel.typeof_pyval(arg) for arg in args)
-    return kernel.overloads[types].entry_point
+    compiled = kernel.overloads.get(types)  # (absent if numba converted an argument: dispatch)
+    return kernel if compiled is None else compiled.entry_point
 
 
 def _grown(rows: np.ndarray, capacity: int) -> np.ndarray:
