@@ -40,10 +40,20 @@ $(STAMP): pyproject.toml
 	@rm -f $(VENV)/.installed-*
 	@touch $@
 
-install: sysdeps $(STAMP)
+#: the Khronos glTF validator, the reader the GLB conformance test runs (npm; best effort:
+#: without node the test says it skips)
+GLTF_VALIDATOR := $(VENV)/node/node_modules/gltf-validator
+
+$(GLTF_VALIDATOR):
+	@if command -v npm >/dev/null; then \
+	  npm install --silent --no-audit --no-fund --prefix $(VENV)/node gltf-validator@2.0.0-dev.3.10 \
+	    || echo "npm could not install gltf-validator: its conformance test skips"; \
+	else echo "no npm: the Khronos glTF validator test skips"; fi
+
+install: sysdeps $(STAMP) $(GLTF_VALIDATOR)
 
 test: install
-	@$(BIN)/python -m pytest; rc=$$?; \
+	@NODE_PATH=$(abspath $(VENV))/node/node_modules $(BIN)/python -m pytest; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing on purpose"; fi; exit $$rc
 
 bench: install
