@@ -88,10 +88,25 @@ def _truth_for(sec: _Section, by_dir: dict[Path, _Section]) -> Path | None:
 
 def _route(sec: _Section) -> np.ndarray | None:
     """(k, 2) world x, y of the robot during the run the map was made from (None: no poses)."""
-    for block in (sec.filtered, sec.run.load_block()):
+    for block in (sec.filtered, sec.run.load_block(), _source_block(sec)):
         if block is not None and block.pose is not None and block.n_scans:
             return np.asarray(block.pose[:, :2], np.float64)
     return None
+
+
+def _source_block(sec: _Section) -> Any:
+    """The range log a map run was made from (`inputs.source` of its manifest; found where it is
+    now, in the staging directory of a demo being written), or None."""
+    from workbench.io.rundirs import staged_path
+    from workbench.rangelog import load_range_log
+
+    source = str(sec.manifest.get("inputs", {}).get("source", ""))
+    if "://" in source:
+        source = source.split("://", 1)[1]
+    if not source.endswith(".npz"):
+        return None
+    path = staged_path(Path(source))
+    return load_range_log(path) if path.exists() else None
 
 
 def _map_scores(sec: _Section, truth: Path) -> dict[str, Any]:

@@ -97,3 +97,6 @@ def test_demo_quick(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert manifest["results"]["map"]["map"]["scans"] == 563
     assert 0.0 <= manifest["results"]["filter"]["metrics"]["impulse_removed"] <= 1.0
     assert (out / "report.html").exists() and "report.html" in manifest["outputs"]
+    # both maps carry the planner check: their route comes from the range log they were made of
+    page = (out / "report.html").read_text()
+    assert page.count("<b>blocked ") == 2, "a map of the demo has no planner check"
