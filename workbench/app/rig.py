@@ -23,7 +23,7 @@ from workbench import mount as _meta
 from workbench.geometry import Mount
 from workbench.mount import RigError, mount_from_meta, mount_to_meta
 
-__all__ = ["Rig", "default_mount", "resolve_mount", "resolve_rig"]
+__all__ = ["Rig", "default_mount", "resolve_mount", "resolve_rig", "robot_mount"]
 
 log = logging.getLogger(__name__)
 
@@ -104,3 +104,13 @@ def resolve_rig(
         return Rig(found, name, "recording")
     mount = default_mount(source)
     return Rig(mount, load_robot().name, f"default {_default_robot_path()}")
+
+
+def robot_mount(robot: str | Path | None) -> Mount | None:
+    """The mount of ``--robot ROBOT.toml``, or None when the option is not given (then each
+    input's own mount counts, else the default robot's)."""
+    if robot is None:
+        return None
+    from workbench.app.config import load_robot
+
+    return load_robot(robot).mount.to_mount()

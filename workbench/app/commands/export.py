@@ -182,13 +182,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.input.exists():
         msg = f"{args.input}: no such file or directory"
         raise CommandError(msg)
-    from workbench.app.rig import default_mount
+    from workbench.app.rig import default_mount, robot_mount
 
-    mount = None
-    if args.robot is not None:
-        from workbench.app.config import load_robot
-
-        mount = load_robot(args.robot).mount.to_mount()
+    mount = robot_mount(args.robot)
     out = args.out
     georef = _georef(args)
     if georef is None and args.input.is_dir():

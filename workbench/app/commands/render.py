@@ -67,13 +67,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.input.exists():
         msg = f"{args.input}: no such file or directory"
         raise CommandError(msg)
-    from workbench.app.rig import default_mount
+    from workbench.app.rig import default_mount, robot_mount
 
-    mount = None
-    if args.robot is not None:
-        from workbench.app.config import load_robot
-
-        mount = load_robot(args.robot).mount.to_mount()
+    mount = robot_mount(args.robot)
     layers = load(args.map) if args.map is not None else None
     if args.input.is_dir():
         run_dir = find_run(args.input)

@@ -41,10 +41,9 @@ def run(args: argparse.Namespace) -> int:
             "[--color height|keep|label|class] [--view iso|top|front|side]"
         )
         return 1
-    from workbench.app.config import load_robot
-    from workbench.app.rig import default_mount
+    from workbench.app.rig import default_mount, robot_mount
 
-    mount = load_robot(args.robot).mount.to_mount() if args.robot is not None else None
+    mount = robot_mount(args.robot)
     view(args.input, mount=mount, default_mount=default_mount, screenshot=args.screenshot)
     if args.screenshot is not None:
         print(args.screenshot)
