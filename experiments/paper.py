@@ -6,8 +6,10 @@ functions; Fig. 4 and 5 on the filter study's labelled scenes (`experiments/filt
 Fig. 6 by driving the simulator's yard at −45° at 0.20 and 0.35 m/s through the DAF and the map
 pipeline (eq. 7, 11–13) and scoring the map against the scene's ground truth; the 0.9 % garbling
 through the driver's parser (`experiments/bench_driver.py`); the 732-byte telegram with the
-driver's encoder. The rows: `experiments.paper_rows`; the filter figures:
-`experiments.paper_fig4_fig5`; Fig. 6: `experiments.paper_fig6`.
+driver's encoder; issue 22's targets on the seeded random layouts of `configs/scenes/clutter.toml`
+and `swell.toml` (a new layout per seed, drives and the turret survey). The rows:
+`experiments.paper_rows`; the filter figures: `experiments.paper_fig4_fig5`; Fig. 6:
+`experiments.paper_fig6`; the layouts: `experiments.paper_layouts` (also ``layouts.md``).
 
     python -m experiments.paper [--quick] [--out runs/paper] [--seed 0 | --seeds 0-9]   (make paper)
 
@@ -17,8 +19,8 @@ Every figure that involves a random draw is measured over several seeds (10 by d
 of `workbench.metrics.map_metrics`, on the default map and on the paper's map as printed, and
 the planner check of `workbench.metrics.planner_metrics` on their Nav2 exports.
 
-Writes ``paper.md`` (the table), ``paper.json`` (rows with the measured values),
-``figures/*.png`` and ``manifest.json`` to --out.
+Writes ``paper.md`` (the table), ``layouts.md`` (the layouts' table), ``paper.json`` (rows with
+the measured values), ``figures/*.png`` and ``manifest.json`` to --out.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ import numpy as np
 from experiments.filter_scores import GAPS
 from experiments.paper_fig4_fig5 import MAIN_GAP, dynamic_row, fig4_rows, fig5_rows
 from experiments.paper_fig6 import FIG6_SPEEDS, fig6_rows, paper_gradient_row
+from experiments.paper_layouts import SCENES as LAYOUT_SCENES
+from experiments.paper_layouts import layout_rows
 from experiments.paper_rows import N_SEEDS, QUICK_SEEDS, Row
 from experiments.seeds import parse_seeds, seed_list
 from workbench.app.config import load_robot
@@ -63,6 +67,7 @@ __all__ = [
     "fig5_rows",
     "fig6_rows",
     "garbling_rows",
+    "layout_rows",
     "main",
     "markdown",
     "paper_gradient_row",
@@ -102,6 +107,7 @@ ROW_KEYS = (
     "fig6_discrimination",
     "fig6_false_cells",
     "fig6_height_rmse",
+    *(f"layouts_{name}" for name in LAYOUT_SCENES),
     "garbling_undetected",
     "telegram_bytes",
     "telegram_ms",
@@ -300,6 +306,7 @@ def run(
     rows += fig5_rows(seeds, quick=quick, figures=figs)
     rows.append(dynamic_row(seeds, quick=quick))
     rows += fig6_rows(seeds, quick=quick, figures=figs)
+    rows += layout_rows(seeds, quick=quick, out=out)
     rows += garbling_rows(quick=quick)
     rows += telegram_rows()
     seconds = time.perf_counter() - started
@@ -329,6 +336,7 @@ def run(
     )
     manifest.add_output(md_path, "table (Markdown)")
     manifest.add_output(json_path, "rows with measured values (JSON)")
+    manifest.add_output(out / "layouts.md", "issue 22's targets on the random layouts (Markdown)")
     for png in sorted(fig_dir.glob("*.png")):
         manifest.add_output(png, "figure")
     manifest.results["paper"] = {r.key: r.value for r in rows}
