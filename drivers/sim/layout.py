@@ -32,12 +32,15 @@ from typing import Any, Literal
 
 import numpy as np
 
+from drivers.sim.spec import rect_corners
 from workbench.schema import ConfigError, ConfigValueError, from_mapping, spec
 
 __all__ = ["LayoutConfig", "ScatterSpec", "draw_layout", "expand_layout"]
 
 #: how many places a group's object tries before the layout is declared too crowded
-TRIES = 2000
+TRIES = 500
+#: how many times a layout that found no place for an object is drawn again
+RESTARTS = 20
 
 
 def _range(name: str, values: tuple[float, float], *, positive: bool = True) -> None:
@@ -95,12 +98,6 @@ class LayoutConfig:
             )
 
 
-def _corners(x: float, y: float, length: float, width: float, yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    local = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [length / 2, width / 2]
-    return local @ np.array([[c, s], [-s, c]]) + [x, y]
-
-
 def _draws(group: ScatterSpec, gen: np.random.Generator) -> list[dict[str, Any]]:
     """The group's objects before placing: kind, height, size, yaw."""
     heights = (
@@ -140,26 +137,21 @@ def _table(group: ScatterSpec, k: int, d: dict[str, Any], x: float, y: float) ->
     }
 
 
-def draw_layout(config: LayoutConfig, source: str = "<scene>") -> list[dict[str, Any]]:
-    """The `[[objects]]` tables of `config`'s groups placed by its seed (module docstring).
-    Groups are placed largest footprint first; a group that finds no place in `TRIES` draws
-    raises `ConfigError` naming the group."""
-    gen = np.random.default_rng(config.seed)
-    groups = []
-    for i, table in enumerate(config.objects):
-        where = f"{source}: random.objects[{i}]"
-        group = from_mapping(table, ScatterSpec, source=where)
-        groups.append((i, where, group, _draws(group, gen)))
+def _place(
+    jobs: list[tuple[int, str, ScatterSpec, int, dict[str, Any]]],
+    config: LayoutConfig,
+    gen: np.random.Generator,
+) -> dict[tuple[int, int], dict[str, Any]] | tuple[str, int]:
+    """Every job placed in turn (up to `TRIES` draws each): the tables, or (where, k) of the
+    first job that found no place."""
     x0, x1, y0, y1 = config.region
     placed: list[tuple[float, float, float]] = []  # x, y, radius of the enclosing circle
-    jobs = [(i, where, g, k, d) for i, where, g, ds in groups for k, d in enumerate(ds)]
-    jobs.sort(key=lambda j: -math.hypot(j[4]["length"], j[4]["width"]))
     tables: dict[tuple[int, int], dict[str, Any]] = {}
     for i, where, group, k, d in jobs:
         radius = 0.5 * math.hypot(d["length"], d["width"])
         for _ in range(TRIES):
             x, y = float(gen.uniform(x0, x1)), float(gen.uniform(y0, y1))
-            c = _corners(x, y, d["length"], d["width"], math.radians(d["yaw"]))
+            c = rect_corners((x, y), d["length"], d["width"], math.radians(d["yaw"]))
             if c[:, 0].min() < x0 or c[:, 0].max() > x1 or c[:, 1].min() < y0 or c[:, 1].max() > y1:
                 continue
             if np.abs(c[:, 1] - config.path_y).min() < config.path_clearance_m or (
@@ -169,15 +161,37 @@ def draw_layout(config: LayoutConfig, source: str = "<scene>") -> list[dict[str,
             if all(math.hypot(x - a, y - b) >= radius + r + config.gap_m for a, b, r in placed):
                 break
         else:
-            raise ConfigError(
-                where,
-                "count",
-                f"no room for object {k + 1} in region {list(config.region)!r} after {TRIES} "
-                f"draws (seed {config.seed}): fewer or smaller objects, or a larger region",
-            )
+            return where, k
         placed.append((x, y, radius))
         tables[(i, k)] = _table(group, k, d, x, y)
-    return [tables[key] for key in sorted(tables)]
+    return tables
+
+
+def draw_layout(config: LayoutConfig, source: str = "<scene>") -> list[dict[str, Any]]:
+    """The `[[objects]]` tables of `config`'s groups placed by its seed (module docstring), in
+    the groups' order. Objects are placed largest footprint first; when one finds no place in
+    `TRIES` draws the whole layout is placed again (up to `RESTARTS` times, the same seed the
+    same result), then `ConfigError` names the group."""
+    gen = np.random.default_rng(config.seed)
+    groups = []
+    for i, table in enumerate(config.objects):
+        where = f"{source}: random.objects[{i}]"
+        group = from_mapping(table, ScatterSpec, source=where)
+        groups.append((i, where, group, _draws(group, gen)))
+    jobs = [(i, where, g, k, d) for i, where, g, ds in groups for k, d in enumerate(ds)]
+    jobs.sort(key=lambda j: -math.hypot(j[4]["length"], j[4]["width"]))
+    for _ in range(RESTARTS):
+        result = _place(jobs, config, gen)
+        if isinstance(result, dict):
+            return [result[key] for key in sorted(result)]
+    where, k = result
+    raise ConfigError(
+        where,
+        "count",
+        f"no room for object {k + 1} in region {list(config.region)!r} after {RESTARTS} "
+        f"layouts of {TRIES} draws each (seed {config.seed}): fewer or smaller objects, or a "
+        "larger region",
+    )
 
 
 def expand_layout(

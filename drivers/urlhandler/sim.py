@@ -1,8 +1,9 @@
 """``sim://configs/scenes/yard.toml?mode=drive&seconds=10&seed=1``: the simulator as a source.
 
 mode survey|drive; survey: plan=TOML; drive: path=TOML, speed, seconds, tilt_deg; both: seed,
-scans per block, via=inprocess|pty, robot=TOML (default the paper's MORCS-1), and any field of
-the beam model (``impulse_rate=0.01``). Relative paths that do not exist are looked up among the
+layout_seed (the scene's random layout drawn with that seed, `drivers.sim.layout`), scans per
+block, via=inprocess|pty, robot=TOML (default the paper's MORCS-1), and any field of the beam
+model (``impulse_rate=0.01``). Relative paths that do not exist are looked up among the
 shipped configs.
 """
 
@@ -16,6 +17,7 @@ from typing import Any
 from drivers import acquire
 from drivers.robot_config import load_robot_config
 from drivers.sim.beam import BeamModel
+from drivers.sim.scene import load_scene
 from drivers.urlhandler import SourceError
 from drivers.urlhandler._query import parse_value
 from workbench.resources import resolve_shipped
@@ -25,6 +27,7 @@ __all__ = ["open_url"]
 _QUERY_KEYS = {
     "mode",
     "seed",
+    "layout_seed",
     "seconds",
     "speed",
     "tilt_deg",
@@ -55,10 +58,11 @@ def open_url(target: str, query: dict[str, str]) -> Iterator[Iterator[Any]]:
         seconds = float(query["seconds"]) if "seconds" in query else None
         speed = float(query["speed"]) if "speed" in query else None
         tilt_deg = float(query["tilt_deg"]) if "tilt_deg" in query else None
+        layout_seed = int(query["layout_seed"]) if "layout_seed" in query else None
     except ValueError as err:
         msg = f"sim://{target}: {err}"
         raise SourceError(msg) from err
-    scene = acquire.as_scene(resolve_shipped(target))
+    scene = load_scene(resolve_shipped(target), seed=layout_seed)
     robot_cfg = load_robot_config(query.get("robot"))
     via = query.get("via", "inprocess")
     if mode == "survey":
