@@ -180,6 +180,13 @@ def summarise(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     seen = sum(r["objects_seen"] for r in runs)
     free = sum(r["free_cells_0.2m"] for r in runs)
     p99 = [r["height_p99_m"] for r in runs if math.isfinite(r["height_p99_m"])]
+    by_height: dict[str, list[int]] = {}
+    for r in runs:
+        for o in r["objects"]:
+            if o["verdict"] in ("passable", "not passable"):
+                tally = by_height.setdefault(f"{100 * o['height']:g} cm", [0, 0])
+                tally[0] += o["verdict"] == "passable"
+                tally[1] += 1
     reached: dict[str, int] = {}
     for r in runs:
         for name in r["planner_reachable"]:
@@ -190,6 +197,7 @@ def summarise(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "safe": sum(r["planner_safe"] for r in runs) / len(runs) if runs else math.nan,
         "passable": sum(r["bumps_passable"] for r in runs) / bumps if bumps else math.nan,
         "bumps": bumps,
+        "bumps_by_height": dict(sorted(by_height.items())),
         "strict": sum(r["objects_found_strict"] for r in runs) / seen if seen else math.nan,
         "seen": seen,
         "false": sum(r["false_cells_0.2m"] for r in runs) / free if free else math.nan,
@@ -217,10 +225,12 @@ def table(summaries: dict[tuple[str, str], dict[str, Any]]) -> str:
     ]
     for (scene, mode), s in summaries.items():
         reach = ", ".join(f"{k} {v}×" for k, v in sorted(s["reachable_kinds"].items())) or "—"
+        heights = ", ".join(f"{k} {a}/{b}" for k, (a, b) in s["bumps_by_height"].items())
         lines.append(
             f"| {scene} | {mode} ({s['runs']} runs) "
             f"| {_pct(s['safe'], 0)}{_mark(s['safe'] >= t['safe'])} "
-            f"| {_pct(s['passable'], 0)} of {s['bumps']}{_mark(s['passable'] >= t['passable'])} "
+            f"| {_pct(s['passable'], 0)} of {s['bumps']}{_mark(s['passable'] >= t['passable'])}"
+            f" ({heights}) "
             f"| {_pct(s['strict'])} of {s['seen']}{_mark(s['strict'] >= t['strict'])} "
             f"| {_pct(s['false'], 3)}{_mark(s['false'] <= t['false'])} "
             f"| {100 * s['p99_max']:.1f} / {100 * s['p99_mean']:.1f} cm"
