@@ -20,7 +20,12 @@ never sees, so nothing fires there at all. `avoidance_layer` adds, to the memory
    m² inside the observed area — whose observed border is nowhere `threshold` above the
    border's median (no raised occluder casts it) and whose far side is seen at least `threshold`
    below it (only a drop explains it) makes its border cells obstacle edges; so does any shadow
-   touching a sunken region of rule 1 (the unseen part of a ditch whose bottom was seen).
+   touching a sunken region of rule 1 (the unseen part of a ditch whose bottom was seen); and,
+   locally, any observed border cell of a shadow of at least `min_shadow_area` m² (the unseen
+   space around the map too) that stands
+   `threshold` above at least `drop_cells` border cells of the same shadow within `drop_reach`
+   metres is the top of a drop whose face the laser did not see (a ramp's or a kerb's side
+   falling into its own shadow, a ditch's near edge when its shadow joins another one).
 
 Only obstacle components of at least `min_cells` cells (the segmentation's ``min_cells``) seed
 rules 1 and 2: a stray marked cell stays what it is and does not grow.
@@ -84,6 +89,8 @@ def avoidance_layer(
     ground_window: float = 0.9,
     max_fill_area: float = 1.0,
     min_shadow_area: float = 0.1,
+    drop_reach: float = 0.3,
+    drop_cells: int = 3,
     min_cells: int = 4,
     rules: tuple[str, ...] = RULES,
     observed: np.ndarray | None = None,
@@ -99,6 +106,8 @@ def avoidance_layer(
     ground_window : m — the local ground removes anything narrower (the largest object).
     max_fill_area : m² — larger enclosed holes are not filled.
     min_shadow_area : m² — smaller unobserved holes are sampling gaps, not shadows.
+    drop_reach : m; drop_cells — rule 3's local drop: a border cell `threshold` above this many
+        border cells of its shadow within this distance.
     observed : bool, optional — the observed cells (default memory ≥ 0).
     """
     memory = np.asarray(memory)
@@ -129,7 +138,16 @@ def avoidance_layer(
         _close(obstacle, robot_radius / cell, max_fill_area / (cell * cell))
     if "shadow" in rules:
         sunk = _joined(sunken | marked, marked) & sunken if "height" in rules else None
-        _shadows(obstacle, seen, h, threshold, min_shadow_area / (cell * cell), sunk)
+        _shadows(
+            obstacle,
+            seen,
+            h,
+            threshold,
+            min_shadow_area / (cell * cell),
+            sunk,
+            reach_cells=drop_reach / cell,
+            drop_cells=drop_cells,
+        )
     new = obstacle & (memory < 1) & seen
     out[new] = mark
     return out
@@ -167,10 +185,14 @@ def _shadows(
     threshold: float,
     min_cells: float,
     sunken: np.ndarray | None = None,
+    *,
+    reach_cells: float = 0.0,
+    drop_cells: int = 3,
 ) -> None:
     """Rule 3 in place: the observed border of every shadow only a drop explains — one that
     touches a sunken region of rule 1 (the unseen part of a ditch whose bottom was seen), or
-    one of at least `min_cells` whose border says so (`_drop`)."""
+    one of at least `min_cells` whose border says so (`_drop`); then the local drops
+    (`_local_drops`)."""
     shadows, n_shadows = ndimage.label(~seen, structure=_EIGHT)
     if not n_shadows:
         return
@@ -191,6 +213,62 @@ def _shadows(
         ring = ring[np.isfinite(ring)]
         if ring.size and _drop(ring, threshold):
             obstacle[grow] |= border
+    if reach_cells > 0:
+        obstacle |= _local_drops(seen, h, threshold, min_cells, reach_cells, drop_cells)
+
+
+def _local_drops(
+    seen: np.ndarray,
+    h: np.ndarray,
+    threshold: float,
+    min_cells: float,
+    reach_cells: float,
+    drop_cells: int,
+) -> np.ndarray:
+    """Rule 3's local drops. The solid shadows — the unobserved cells that survive a 3 × 3
+    opening (not the sieve that sparse scans leave far away), in components of at least
+    `min_cells` that do not reach the map's edge —; the observed cells within two cells of one
+    (its edge); an edge cell standing `threshold` above at least `drop_cells` edge cells of the
+    same shadow within `reach_cells` (cell centres) across it (the midpoint between them in
+    the shadow) is the top of a drop whose face the laser did not see. Tops in runs of fewer
+    than `drop_cells` cells are left out (noise)."""
+    from scipy.spatial import cKDTree
+
+    tops = np.zeros(seen.shape, bool)
+    solid, n_solid = ndimage.label(ndimage.binary_opening(~seen, _EIGHT), structure=_EIGHT)
+    if not n_solid:
+        return tops
+    outside = set(np.unique(solid[_edge(seen.shape)]).tolist())
+    size = np.bincount(solid.ravel(), minlength=n_solid + 1)
+    for k, sl in enumerate(ndimage.find_objects(solid), start=1):
+        if sl is None or size[k] < min_cells:
+            continue
+        grow = tuple(slice(max(s.start - 2, 0), s.stop + 2) for s in sl)
+        hole = solid[grow] == k
+        hg = h[grow]
+        edge = ndimage.binary_dilation(hole, _EIGHT, iterations=2) & seen[grow] & np.isfinite(hg)
+        ms, ns = np.nonzero(edge)
+        if ms.size <= drop_cells:
+            continue
+        z = hg[ms, ns]
+        # only a cell `threshold` above the `drop_cells`-th lowest can be a top
+        low_z = np.partition(z, drop_cells - 1)[drop_cells - 1]
+        candidates = np.nonzero(z >= low_z + threshold)[0]
+        if not candidates.size:
+            continue
+        tree = cKDTree(np.column_stack([ms, ns]))
+        points = np.column_stack([ms[candidates], ns[candidates]])
+        found = tops[grow]
+        for i, near in zip(candidates, tree.query_ball_point(points, reach_cells), strict=True):
+            near = np.asarray(near)
+            low = near[z[near] <= z[i] - threshold]
+            if low.size < drop_cells:
+                continue
+            mid_m = (ms[i] + ms[low] + 1) // 2
+            mid_n = (ns[i] + ns[low] + 1) // 2
+            if np.count_nonzero(hole[mid_m, mid_n]) >= drop_cells:
+                found[ms[i], ns[i]] = True
+    return _large(tops, drop_cells)
 
 
 def _large(mask: np.ndarray, min_cells: int) -> np.ndarray:

@@ -402,7 +402,7 @@ KNOWN_AVOIDANCE = {
     "boxes-paper": "e3b0c44298fc1c14",  # (no layer: the sha256 of nothing)
     "boxes-mean": "5e9a24f8428379e4",
     "boxes-min-hits-3-radius-2": "ffff1151868684b4",
-    "moving-daf": "762d994ec6e0b74e",
+    "moving-daf": "389b3f1dea753191",  # (rule 3's local drops, issue 22: 21 cells more)
 }
 
 
