@@ -1,5 +1,6 @@
 """Segmentation for avoidance (workbench.maps.avoidance): a box top between the pieces of its
-outline, a closed outline filled, a ditch's shadow, a bump below the threshold, unknown kept; the
+outline, a closed outline filled, a ditch's shadow, a ramp's side falling into its shadow, a bump
+below the threshold, unknown kept; the
 planner check passes on the avoidance layer where it fails on the raw eq. (13) memory."""
 
 from __future__ import annotations
@@ -111,6 +112,65 @@ def test_a_shadow_only_a_drop_explains_is_an_obstacle_edge():
     occluded[35:41, 20:80] = 2
     got = avoidance_layer(occluded, np.where(occluded >= 0, raised, np.nan), cell=CELL)
     assert (got[56, 20:80] == 0).all()  # the far side of the shadow stays free
+
+
+def _ramp_side(noise: float = 0.0, seed: int = 0):
+    """A ramp along x rising 3 → 12 cm across rows 20–80, its top columns 30–65 (1.08 m: wider
+    than rule 1's ground window); the laser at y < 30 sees the top but not the side face at
+    column 65: a 6-cell shadow (columns 66–71) beyond it, then the ground. Its planner truth:
+    the ramp, counted from the 5 cm side step."""
+    gen = np.random.default_rng(seed)
+    heights = np.zeros((N, N))
+    rise = np.linspace(0.03, 0.12, 60)[:, None]
+    heights[20:80, 30:66] = rise
+    seen = np.ones((N, N), bool)
+    seen[20:80, 66:72] = False
+    memory = np.where(seen, 0, -1).astype(np.int8)
+    memory[78:81, 30:66] = 2  # the far end's face, where eq. (12) fires
+    memory[20:80, 29:31][heights[20:80, 30] > 0.04] = 2  # and the side facing the laser
+    h = np.where(seen, heights + gen.normal(0.0, noise, (N, N)), np.nan)
+    ids = np.zeros((N, N), np.int32)
+    ids[20:80, 30:66] = 1
+    ob = {"id": 1, "name": "ramp", "kind": "ramp", "height": 0.12, "obstacle": False}
+    return memory, h, MapTruth(heights, np.zeros((N, N), np.int8), ids, (ob,))
+
+
+def test_a_ramp_side_falling_into_its_shadow_is_an_obstacle_edge():
+    memory, h, truth = _ramp_side(noise=0.005)
+    assert _planner(memory, truth) == "reachable"  # its top runs free up to the side's shadow
+    off = avoidance_layer(memory, h, cell=CELL, drop_reach=0.0)  # the local drops off
+    assert _planner(off, truth) == "reachable"
+    layer = avoidance_layer(memory, h, cell=CELL)
+    added = (layer >= 1) & (off < 1)
+    assert not added[:, :63].any() and not added[:, 66:].any()  # only the top's side edge
+    side = layer[20:80, 65] >= 1  # the top's last column, beside the shadow
+    assert side[(h[20:80, 65] >= 0.04 + 0.01)].all()  # where it stands 4 cm above the far ground
+    assert not side[h[20:80, 65] < 0.025].any()  # clearly lower than the threshold: no drop
+    assert (layer[20:80, 66:72] == -1).all()  # the shadow stays unknown
+    assert _planner(layer, truth) == "blocked"
+
+
+def test_local_drops_need_a_solid_shadow_and_a_run_of_tops():
+    # the same heights with the shadow a sieve (every other cell seen): sparse sampling, no drop
+    memory, h, _ = _ramp_side()
+    sieve = memory.copy()
+    sieve[20:80:2, 66:72] = 0
+    sieve[21:80:2, 66:72] = -1
+    hs = np.where(sieve >= 0, np.nan_to_num(h, nan=0.0), np.nan)
+    layer = avoidance_layer(sieve, hs, cell=CELL)
+    assert (layer == avoidance_layer(sieve, hs, cell=CELL, drop_reach=0.0)).all()
+    # flat ground with a shadow and two isolated cells 5 cm high beside it: no run, no drop
+    ground = np.zeros((N, N))
+    seen = np.ones((N, N), bool)
+    seen[40:60, 40:46] = False
+    ground[45, 39] = ground[52, 39] = 0.05
+    flat = np.where(seen, 0, -1).astype(np.int8)
+    flat[10:13, 10:13] = 2  # (some obstacle elsewhere, so the rules run)
+    got = avoidance_layer(flat, np.where(seen, ground, np.nan), cell=CELL)
+    assert (got[30:70, 30:56] == np.where(seen, 0, -1)[30:70, 30:56]).all()
+    ground[45:48, 39] = 0.05  # three in a run: a drop's top
+    got = avoidance_layer(flat, np.where(seen, ground, np.nan), cell=CELL)
+    assert (got[45:48, 39] >= 1).all() and (got[30:70, 30:56] >= 1).sum() == 3
 
 
 def test_avoidance_refuses_mismatched_layers():
