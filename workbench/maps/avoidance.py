@@ -21,11 +21,12 @@ never sees, so nothing fires there at all. `avoidance_layer` adds, to the memory
    border's median (no raised occluder casts it) and whose far side is seen at least `threshold`
    below it (only a drop explains it) makes its border cells obstacle edges; so does any shadow
    touching a sunken region of rule 1 (the unseen part of a ditch whose bottom was seen); and,
-   locally, any observed border cell of a shadow of at least `min_shadow_area` m² (the unseen
-   space around the map too) that stands
-   `threshold` above at least `drop_cells` border cells of the same shadow within `drop_reach`
+   locally, an observed cell within two cells of a solid shadow (unobserved cells surviving a
+   3 × 3 opening, at least `min_shadow_area` m², the unseen space around the map too) standing
+   `threshold` above at least `drop_cells` such cells across the shadow within `drop_reach`
    metres is the top of a drop whose face the laser did not see (a ramp's or a kerb's side
-   falling into its own shadow, a ditch's near edge when its shadow joins another one).
+   falling into its own shadow, a ditch's near edge whose shadow joins the unseen space);
+   tops in runs of fewer than `drop_cells` cells are noise.
 
 Only obstacle components of at least `min_cells` cells (the segmentation's ``min_cells``) seed
 rules 1 and 2: a stray marked cell stays what it is and does not grow.
@@ -227,7 +228,7 @@ def _local_drops(
 ) -> np.ndarray:
     """Rule 3's local drops. The solid shadows — the unobserved cells that survive a 3 × 3
     opening (not the sieve that sparse scans leave far away), in components of at least
-    `min_cells` that do not reach the map's edge —; the observed cells within two cells of one
+    `min_cells`, the unseen space around the map too —; the observed cells within two cells of one
     (its edge); an edge cell standing `threshold` above at least `drop_cells` edge cells of the
     same shadow within `reach_cells` (cell centres) across it (the midpoint between them in
     the shadow) is the top of a drop whose face the laser did not see. Tops in runs of fewer
@@ -238,7 +239,6 @@ def _local_drops(
     solid, n_solid = ndimage.label(ndimage.binary_opening(~seen, _EIGHT), structure=_EIGHT)
     if not n_solid:
         return tops
-    outside = set(np.unique(solid[_edge(seen.shape)]).tolist())
     size = np.bincount(solid.ravel(), minlength=n_solid + 1)
     for k, sl in enumerate(ndimage.find_objects(solid), start=1):
         if sl is None or size[k] < min_cells:
