@@ -21,14 +21,10 @@ MISSES = {
     ("clutter", "drive-0.35", "passable"): "bumps passable 2/4 (the 3.5 cm box 0/2)",
     ("clutter", "survey", "safe"): "planner-safe 0/2 runs (the ditch reachable in both)",
     ("clutter", "survey", "passable"): "bumps passable 0/1 (the 3.5 cm box)",
-    ("clutter", "survey", "strict"): "strict 12/14 (the ditch both times)",
-    ("swell", "drive-0.20", "safe"): "planner-safe 1/2 runs (a 19 cm ditch reachable)",
-    ("swell", "drive-0.20", "strict"): "strict 13/14 (the same ditch)",
-    ("swell", "drive-0.35", "safe"): "planner-safe 1/2 runs (a 19 cm ditch reachable)",
-    ("swell", "drive-0.35", "strict"): "strict 13/14 (the same ditch)",
+    ("clutter", "survey", "strict"): "strict 13/14 (a ditch)",
     ("swell", "survey", "safe"): "planner-safe 1/2 runs (a ditch and the kerb down reachable)",
     ("swell", "survey", "passable"): "bumps passable 1/2 (the 3.5 cm box)",
-    ("swell", "survey", "strict"): "strict 11/15 (ditches, the kerb down, a 5 cm box)",
+    ("swell", "survey", "strict"): "strict 12/15 (ditches, the kerb down)",
 }
 
 
@@ -74,6 +70,37 @@ def test_issue22_target(summaries, scene: str, mode: str, target: str) -> None:
     assert _holds(s, target), (
         f"{scene} {mode}: {target} = {s[target if target != 'p99' else 'p99_max']!r}"
     )
+
+
+def test_the_yard_drives_ramp_is_blocked() -> None:
+    """The demo's yard drive (its path at 0.30 m/s, seed 0) through the demo's chain: the ramp's
+    side falls 5–9 cm into its own shadow; before the local drops of the avoidance layer the
+    planner reached it in every run."""
+    from drivers.acquire import Acquisition
+    from workbench.filters.chainfiles import load_chain
+    from workbench.io.nav2 import exported_occupancy
+    from workbench.maps import MapConfig, build_map
+    from workbench.metrics import map_truth, planner_metrics
+    from workbench.resources import CONFIG_DIR
+
+    acq = Acquisition.drive(CONFIG_DIR / "scenes" / "yard.toml", seed=0)
+    block = acq.run("inprocess")
+    layers = build_map(
+        block, mount=acq.mount, filters=load_chain(pl.DRIVE_CHAIN), config=MapConfig()
+    )
+    truth = map_truth(acq.scene, layers, times=block.t)
+    occupancy, doc = exported_occupancy(layers)
+    got = planner_metrics(
+        occupancy,
+        truth,
+        origin=doc["origin"][:2],
+        resolution=doc["resolution"],
+        start=block.pose[:, :2],
+    )
+    verdicts = {o["name"]: o["verdict"] for o in got["objects"]}
+    assert verdicts["ramp"] == "blocked"
+    assert verdicts["box-3cm"] == "passable"
+    assert got["planner_safe"], got["planner_reachable"]
 
 
 def test_free_ground_scores_known_answers() -> None:
