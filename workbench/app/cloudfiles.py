@@ -126,17 +126,30 @@ def _to_utm(fields: dict[str, np.ndarray], crs: Any, source: Path) -> tuple[Any,
 
     lon, lat = np.asarray(fields["x"]), np.asarray(fields["y"])
     ok = np.isfinite(lon) & np.isfinite(lat)
+    for name, values, low, high in (("x", lon, -180.0, 360.0), ("y", lat, -90.0, 90.0)):
+        bad = ok & ((values < low) | (values > high))
+        if bad.any():
+            worst = float(values[bad][np.argmax(np.abs(values[bad]))])
+            msg = (
+                f"{source}: field {name!r}: the CRS {crs.name!r} is geographic but "
+                f"{int(bad.sum())} of {lon.size} points are not degrees ({name} = {worst:g}, "
+                f"outside {low:g} … {high:g}); reproject the file to a projected CRS in metres"
+            )
+            raise InputError(msg)
     lon0, lat0 = float(np.median(lon[ok])), float(np.median(lat[ok]))
-    if not (-180 <= lon0 <= 360 and -90 <= lat0 <= 90):
-        msg = (
-            f"{source}: the CRS {crs.name!r} is geographic but the points are not degrees "
-            f"(median x {lon0:g}, y {lat0:g}); reproject the file to a projected CRS in metres"
-        )
-        raise InputError(msg)
     zone = int((((lon0 + 180) % 360) // 6) + 1)
     utm = CRS.from_epsg((32600 if lat0 >= 0 else 32700) + zone)
     to_utm = Transformer.from_crs(crs, utm, always_xy=True)
-    fields["x"], fields["y"] = (np.asarray(a, np.float64) for a in to_utm.transform(lon, lat))
+    x, y = (np.asarray(a, np.float64) for a in to_utm.transform(lon, lat))
+    lost = ok & ~(np.isfinite(x) & np.isfinite(y))
+    if lost.any():  # pyproj gives inf where the projection does not reach
+        msg = (
+            f"{source}: field 'x': {int(lost.sum())} of {lon.size} points cannot be projected "
+            f"from {crs.name} to {utm.name} (too far from its zone); reproject the file to a "
+            "projected CRS in metres"
+        )
+        raise InputError(msg)
+    fields["x"], fields["y"] = x, y
     note = f"{source}: geographic {crs.name} (degrees) projected to {utm.name} ({_crs_text(utm)})"
     return utm, note
 
@@ -147,7 +160,7 @@ def _read_one(path: Path) -> tuple[dict[str, np.ndarray], str | None, list[str]]
     fields = read_cloud(path)
     notes: list[str] = []
     crs = las_crs(path) if path.suffix.lower() in (".las", ".laz") else None
-    if crs is None:
+    if crs is None or not np.isfinite(np.asarray(fields["x"])).any():  # no point: nothing to move
         return fields, None, notes
     horizontal = crs.sub_crs_list[0] if crs.is_compound else crs
     if horizontal.is_geographic:

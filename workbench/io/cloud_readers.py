@@ -69,12 +69,67 @@ def read_cloud(path: str | Path) -> dict[str, np.ndarray]:
     else:
         msg = f"{path}: unknown point cloud suffix {suffix!r} (known: {' '.join(CLOUD_SUFFIXES)})"
         raise CloudReadError(msg)
+    fields = _standard_names(fields)
+    _colours_to_8bit(fields)
     for axis in ("x", "y", "z"):
         if axis not in fields:
             msg = f"{path}: no field {axis!r} (fields: {', '.join(fields) or 'none'})"
             raise CloudReadError(msg)
         fields[axis] = np.asarray(fields[axis], dtype=np.float64).reshape(-1)
     return fields
+
+
+#: field names other tools spell in their own case (PDAL's PCD and text writers: X Y Z
+#: Intensity GpsTime Red Green Blue), by their lower-case form without underscores
+_STANDARD_NAMES = {
+    "x": "x",
+    "y": "y",
+    "z": "z",
+    "intensity": "intensity",
+    "red": "red",
+    "green": "green",
+    "blue": "blue",
+    "classification": "classification",
+    "gpstime": "gps_time",
+}
+_COLOUR_FIELDS = ("red", "green", "blue")
+
+
+def _standard_names(fields: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The fields with the standard names of `_STANDARD_NAMES` in lower case (``X`` → ``x``,
+    ``GpsTime`` → ``gps_time``), unless the file has that name already."""
+    out: dict[str, np.ndarray] = {}
+    for name, values in fields.items():
+        key = _STANDARD_NAMES.get(name.lower().replace("_", ""))
+        if key is not None and key != name and key not in fields and key not in out:
+            out[key] = values
+        else:
+            out[name] = values
+    return out
+
+
+def _colours_to_8bit(fields: dict[str, np.ndarray]) -> None:
+    """red/green/blue as uint8 in place: integer colours up to 255 kept (the common 8-bit values
+    in 16-bit fields), wider ones (16-bit, up to 65535) scaled by 255/65535; float colours in
+    0…1 scaled by 255."""
+    if not all(c in fields for c in _COLOUR_FIELDS):
+        return
+    cols = [np.asarray(fields[c]) for c in _COLOUR_FIELDS]
+    if all(c.dtype == np.uint8 for c in cols):
+        return
+    with np.errstate(invalid="ignore"):
+        values = np.stack([c.astype(np.float64).reshape(-1) for c in cols])
+    finite = values[np.isfinite(values)]
+    top = float(finite.max()) if finite.size else 0.0
+    if all(c.dtype.kind == "f" for c in cols) and top <= 1.0:
+        scale = 255.0
+    elif top <= 255.0:
+        scale = 1.0
+    else:
+        scale = 255.0 / 65535.0
+    scaled = np.clip(np.round(np.nan_to_num(values) * scale), 0, 255).astype(np.uint8)
+    for name, col in zip(_COLOUR_FIELDS, scaled, strict=True):
+        fields[name] = col
 
 
 def check_points(fields: dict[str, np.ndarray], source: str | Path) -> np.ndarray:
@@ -172,14 +227,16 @@ _E57_NAMES = {
 def read_e57(path: str | Path) -> dict[str, np.ndarray]:
     """Every scan of an E57 file in one cloud: points in the file's common frame (each scan's
     pose applied; spherical scans converted), invalid points dropped, `station` = scan index,
-    and intensity, colours (red/green/blue), row/column, return and time fields when present."""
+    and intensity, colours (red/green/blue, 0-255 from the file's colour limits: 16-bit colours
+    are scaled, not refused), row/column, return and time fields when present. A libE57 error
+    is one line naming the file (and the field libE57 names)."""
     import pye57
 
     path = Path(path)
     try:
         e57 = pye57.E57(str(path))
     except Exception as err:  # libE57 raises its own exception types
-        msg = f"{path}: not a readable E57 file: {err}"
+        msg = f"{path}: not a readable E57 file: {_e57_message(err)}"
         raise CloudReadError(msg) from err
     parts: list[dict[str, np.ndarray]] = []
     try:
@@ -187,7 +244,7 @@ def read_e57(path: str | Path) -> dict[str, np.ndarray]:
     except CloudReadError:
         raise
     except Exception as err:  # libE57's E57Exception, pye57's KeyError/ValueError on odd fields
-        msg = f"{path}: E57 scan data cannot be read: {err}"
+        msg = f"{path}: E57 scan data cannot be read: {_e57_message(err)}"
         raise CloudReadError(msg) from err
     finally:
         e57.close()
@@ -198,9 +255,96 @@ def read_e57(path: str | Path) -> dict[str, np.ndarray]:
     return {k: np.concatenate([p[k] for p in parts]) for k in common}
 
 
+def _e57_message(err: BaseException) -> str:
+    """libE57's message in one line: its first line and the `context:` line (which names the
+    field and value), without the C++ source locations that follow."""
+    lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
+    if not lines:
+        return type(err).__name__
+    context = next((ln for ln in lines if ln.startswith("context:")), None)
+    return f"{lines[0]} ({context})" if context else lines[0]
+
+
+#: E57 point fields read (as float64; libE57 converts), each to its cloud name
+_E57_READ = (
+    "cartesianX",
+    "cartesianY",
+    "cartesianZ",
+    "cartesianInvalidState",
+    "sphericalRange",
+    "sphericalAzimuth",
+    "sphericalElevation",
+    "sphericalInvalidState",
+    *_E57_NAMES,
+)
+_E57_COLOURS = ("colorRed", "colorGreen", "colorBlue")
+_E57_INTEGERS = ("row", "column", "return_index", "return_count")
+
+
+def _e57_limits(header: Any, prototype: Any, name: str) -> tuple[float, float] | None:
+    """(minimum, maximum) of colour field `name`: the scan's colorLimits, else the range of
+    the field's node in the points' prototype."""
+    from pye57 import libe57
+
+    node = header.node
+    if node.isDefined("colorLimits"):
+        limits = libe57.StructureNode(node.get("colorLimits"))
+        lo, hi = f"{name}Minimum", f"{name}Maximum"
+        if limits.isDefined(lo) and limits.isDefined(hi):
+            values = []
+            for key in (lo, hi):
+                child = limits.get(key)
+                kind = child.type()
+                if kind == libe57.NodeType.E57_FLOAT:
+                    values.append(float(libe57.FloatNode(child).value()))
+                elif kind == libe57.NodeType.E57_SCALED_INTEGER:
+                    values.append(float(libe57.ScaledIntegerNode(child).scaledValue()))
+                else:
+                    values.append(float(libe57.IntegerNode(child).value()))
+            if values[1] > values[0]:
+                return values[0], values[1]
+    child = prototype.get(name)
+    kind = child.type()
+    if kind == libe57.NodeType.E57_INTEGER:
+        typed = libe57.IntegerNode(child)
+        lo_v, hi_v = float(typed.minimum()), float(typed.maximum())
+    elif kind == libe57.NodeType.E57_SCALED_INTEGER:
+        typed = libe57.ScaledIntegerNode(child)
+        lo_v, hi_v = float(typed.scaledMinimum()), float(typed.scaledMaximum())
+    else:
+        typed = libe57.FloatNode(child)
+        lo_v, hi_v = float(typed.minimum()), float(typed.maximum())
+    return (lo_v, hi_v) if hi_v > lo_v else None
+
+
+def _e57_raw(e57: Any, header: Any) -> dict[str, np.ndarray]:
+    """The scan's fields of `_E57_READ` as float64 (libE57 converts integers; pye57's own
+    `read_scan_raw` reads colours into uint8 and fails on 16-bit colours), colours scaled to
+    0-255 by their limits."""
+    from pye57 import libe57
+
+    n = header.point_count
+    prototype = libe57.StructureNode(header.points.prototype())
+    data: dict[str, np.ndarray] = {}
+    buffers = libe57.VectorSourceDestBuffer()
+    for name in _E57_READ:
+        if prototype.isDefined(name):
+            data[name] = np.empty(n, np.float64)
+            buffers.append(libe57.SourceDestBuffer(e57.image_file, name, data[name], n, True, True))
+    if data:
+        header.points.reader(buffers).read()
+    for name in _E57_COLOURS:
+        if name in data:
+            limits = _e57_limits(header, prototype, name)
+            lo, hi = limits if limits is not None else (0.0, 255.0)
+            scaled = np.round((data[name] - lo) * (255.0 / (hi - lo)))
+            data[name] = np.clip(np.nan_to_num(scaled), 0, 255).astype(np.uint8)
+    return data
+
+
 def _e57_scans(path: Path, e57: Any) -> list[dict[str, np.ndarray]]:
     """Every scan of an open E57 file, each one's point count checked against the file size
-    before pye57 allocates its buffers."""
+    before its buffers are allocated."""
     parts: list[dict[str, np.ndarray]] = []
     size = path.stat().st_size
     for index in range(e57.scan_count):
@@ -211,7 +355,7 @@ def _e57_scans(path: Path, e57: Any) -> list[dict[str, np.ndarray]]:
                 f"more than a {size}-byte file can hold"
             )
             raise CloudReadError(msg)
-        raw = e57.read_scan_raw(index, ignore_unsupported_fields=True)
+        raw = _e57_raw(e57, header)
         if "cartesianX" in raw:
             xyz = np.column_stack([raw["cartesianX"], raw["cartesianY"], raw["cartesianZ"]])
             invalid = raw.get("cartesianInvalidState")
@@ -236,7 +380,10 @@ def _e57_scans(path: Path, e57: Any) -> list[dict[str, np.ndarray]]:
         part = {"x": xyz[keep, 0], "y": xyz[keep, 1], "z": xyz[keep, 2]}
         for src, dst in _E57_NAMES.items():
             if src in raw:
-                part[dst] = np.asarray(raw[src])[keep]
+                values = np.asarray(raw[src])[keep]
+                if dst in _E57_INTEGERS:
+                    values = values.astype(np.int32)
+                part[dst] = values
         part["station"] = np.full(int(keep.sum()), index, np.int32)
         parts.append(part)
     return parts
@@ -285,7 +432,8 @@ def _header_names(line: str, path: Path) -> tuple[list[str], list[str | None]] |
     except ValueError:
         pass
     names, units = [], []
-    for w in words:
+    for quoted in words:
+        w = quoted.strip("\"'")  # "X","Y","Z" (PDAL's text writer quotes the names)
         m = _NAME_UNIT.match(w)
         if m is None:
             msg = f"{path}: header field {w!r} is not a name (like x, x[m] or x_mm)"
@@ -296,6 +444,10 @@ def _header_names(line: str, path: Path) -> tuple[list[str], list[str | None]] |
             msg = f"{path}: field {m.group(1)!r} has unknown unit {unit!r} (known: {', '.join(_UNITS)})"
             raise CloudReadError(msg)
         units.append(unit.lower() if unit else None)
+    twice = next((n for k, n in enumerate(names) if n in names[:k]), None)
+    if twice is not None:
+        msg = f"{path}: the header names field {twice!r} twice ({' '.join(names)})"
+        raise CloudReadError(msg)
     return names, units
 
 

@@ -181,8 +181,8 @@ def _header_int(path: Path, key: str, word: str, *, low: int = 0) -> int:
 def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
     """Read a PCD v0.5–0.7 file (DATA ascii, binary or binary_compressed) into {field: array}.
 
-    PCL names map back to the workbench's (normal_x → nx …); a packed `rgb` becomes
-    red/green/blue uint8. Fields with COUNT > 1 become (n_points, count) arrays.
+    PCL names map back to the workbench's (normal_x → nx …); a packed `rgb` or `rgba` becomes
+    red/green/blue uint8. ascii values may be separated by commas as well as white space. Fields with COUNT > 1 become (n_points, count) arrays.
     """
     path = Path(path)
     raw = path.read_bytes()
@@ -251,7 +251,8 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
         table = np.frombuffer(raw, dtype=dtype, count=n, offset=pos)
     elif encoding == "ascii":
         try:
-            rows = raw[pos:].decode("ascii").split()
+            # values are separated by white space; some writers (PDAL's tests) use commas
+            rows = raw[pos:].decode("ascii").replace(",", " ").split()
         except UnicodeDecodeError as err:
             msg = f"{path}: byte offset {pos + err.start}: not ASCII in an ascii PCD DATA section"
             raise CloudFileError(msg, path=path, field="DATA", offset=pos + err.start) from err
@@ -285,7 +286,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
         if name == "_":  # PCL padding
             continue
         column = np.array(table[name])
-        if name == "rgb" and column.dtype.itemsize == 4:
+        if name in ("rgb", "rgba") and column.dtype.itemsize == 4:  # packed 0xAARRGGBB
             packed = column.view(np.uint32)
             out["red"] = ((packed >> 16) & 0xFF).astype(np.uint8)
             out["green"] = ((packed >> 8) & 0xFF).astype(np.uint8)
