@@ -109,9 +109,9 @@ def _standard_names(fields: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def _colours_to_8bit(fields: dict[str, np.ndarray]) -> None:
-    """red/green/blue as uint8 in place: integer colours up to 255 kept (the common 8-bit values
-    in 16-bit fields), wider ones (16-bit, up to 65535) scaled by 255/65535; float colours in
-    0…1 scaled by 255."""
+    """red/green/blue as uint8 in place: colours up to 255 kept (the common 8-bit values in
+    16-bit fields), wider ones (16-bit, up to 65535) by their high byte, as `las_fields` takes
+    them; float colours all in 0…1 scaled by 255."""
     if not all(c in fields for c in _COLOUR_FIELDS):
         return
     cols = [np.asarray(fields[c]) for c in _COLOUR_FIELDS]
@@ -121,13 +121,12 @@ def _colours_to_8bit(fields: dict[str, np.ndarray]) -> None:
         values = np.stack([c.astype(np.float64).reshape(-1) for c in cols])
     finite = values[np.isfinite(values)]
     top = float(finite.max()) if finite.size else 0.0
+    values = np.nan_to_num(values)
     if all(c.dtype.kind == "f" for c in cols) and top <= 1.0:
-        scale = 255.0
-    elif top <= 255.0:
-        scale = 1.0
-    else:
-        scale = 255.0 / 65535.0
-    scaled = np.clip(np.round(np.nan_to_num(values) * scale), 0, 255).astype(np.uint8)
+        values = np.round(values * 255.0)
+    elif top > 255.0:
+        values = np.floor(values / 256.0)  # 16-bit: the high byte, as the LAS reader takes it
+    scaled = np.clip(np.round(values), 0, 255).astype(np.uint8)
     for name, col in zip(_COLOUR_FIELDS, scaled, strict=True):
         fields[name] = col
 
@@ -337,7 +336,11 @@ def _e57_raw(e57: Any, header: Any) -> dict[str, np.ndarray]:
         if name in data:
             limits = _e57_limits(header, prototype, name)
             lo, hi = limits if limits is not None else (0.0, 255.0)
-            scaled = np.round((data[name] - lo) * (255.0 / (hi - lo)))
+            if prototype.get(name).type() == libe57.NodeType.E57_INTEGER:
+                # the top 8 bits of the range (0…65535 → the high byte, as for LAS)
+                scaled = np.floor((data[name] - lo) * (256.0 / (hi - lo + 1.0)))
+            else:
+                scaled = np.round((data[name] - lo) * (255.0 / (hi - lo)))
             data[name] = np.clip(np.nan_to_num(scaled), 0, 255).astype(np.uint8)
     return data
 
@@ -451,6 +454,28 @@ def _header_names(line: str, path: Path) -> tuple[list[str], list[str | None]] |
     return names, units
 
 
+def _text_fault(lines: list[str], start: int) -> str | None:
+    """Where a text cloud's rows stop being a table: the first line (1-based, as an editor
+    counts) with another number of values than the first row, or a value that is no number."""
+    width = None
+    first = 0
+    for k in range(start, len(lines)):
+        line = lines[k]
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        words = re.sub(r"[,;]", " ", line).split()
+        for w in words:
+            try:
+                float(w)
+            except ValueError:
+                return f"line {k + 1}: {w!r} is not a number"
+        if width is None:
+            width, first = len(words), k + 1
+        elif len(words) != width:
+            return f"line {k + 1} has {len(words)} values, line {first} has {width}"
+    return None
+
+
 def read_text_cloud(path: str | Path) -> dict[str, np.ndarray]:
     """A text cloud: one point per line, columns separated by spaces, tabs, commas or
     semicolons. Without a header the columns are x y z then (4) intensity or (6) red green blue
@@ -482,7 +507,7 @@ def read_text_cloud(path: str | Path) -> dict[str, np.ndarray]:
     try:
         table = np.loadtxt(body.splitlines() or [], dtype=np.float64, ndmin=2)
     except ValueError as err:
-        msg = f"{path}: not a text cloud of numbers: {err}"
+        msg = f"{path}: not a text cloud of numbers: {_text_fault(lines, start) or err}"
         raise CloudReadError(msg) from err
     n_cols = table.shape[1] if table.size else (len(names) if names else 3)
     if names is None:
