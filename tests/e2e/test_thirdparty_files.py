@@ -290,3 +290,44 @@ def test_16_bit_e57_colours_are_scaled_not_refused() -> None:
     for ours, theirs in zip(("red", "green", "blue"), raw.values(), strict=True):
         np.testing.assert_array_equal(cloud[ours], theirs >> 8)
     assert {int(v) for v in np.unique(cloud["red"])} == {0, 255}
+
+
+BAGS = sorted(str(p.relative_to(DATA)) for p in DATA.rglob("*.bag"))
+
+
+def _laserscan_readings(path: Path) -> tuple[int, int]:
+    """(LaserScan messages, finite ranges within [range_min, range_max]) as rosbags reads
+    them."""
+    from rosbags.highlevel import AnyReader
+
+    scans = readings = 0
+    with AnyReader([path]) as reader:
+        connections = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/LaserScan"]
+        for connection, _, raw in reader.messages(connections=connections):
+            msg = reader.deserialize(raw, connection.msgtype)
+            r = np.asarray(msg.ranges, np.float64)
+            scans += 1
+            readings += int((np.isfinite(r) & (r >= msg.range_min) & (r <= msg.range_max)).sum())
+    return scans, readings
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", BAGS)
+def test_a_real_bag_with_laserscan_and_no_jointstate_maps_every_reading(
+    name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SICK's own LMS1xx bag (with /rosout, radar and PointCloud2 topics, no JointState):
+    `map --input X.bag --filter none` maps every reading rosbags finds in range."""
+    path = DATA / name
+    assert f"`{name}`" in (DATA / "SOURCES.md").read_text()
+    assert (path.parent / "LICENSE").is_file()
+    scans, readings = _laserscan_readings(path)
+    assert scans > 0 and readings > 0
+    out = tmp_path / "run"
+    with time_limit(HANG_S):
+        code = main(["map", "--input", str(path), "--filter", "none", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 0 and "Traceback" not in err, err
+    layers = load_map(out / "map.npz")
+    assert layers.meta["scans"] == scans
+    assert layers.meta["points"] == readings
