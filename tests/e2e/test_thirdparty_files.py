@@ -148,6 +148,7 @@ def test_the_corpus_is_there_and_covers_the_formats() -> None:
     suffixes = {Path(f).suffix.lower() for f in FILES}
     assert {".las", ".laz", ".e57", ".pcd", ".ply", ".txt"} <= suffixes
     assert set(REFUSED) <= set(FILES)
+    assert list(DATA.rglob("*.bag")), "the ROS bag of a real scanner"
     sources = (DATA / "SOURCES.md").read_text()
     for name in FILES:
         assert f"`{name}`" in sources, name
@@ -331,3 +332,29 @@ def test_a_real_bag_with_laserscan_and_no_jointstate_maps_every_reading(
     layers = load_map(out / "map.npz")
     assert layers.meta["scans"] == scans
     assert layers.meta["points"] == readings
+
+
+@pytest.mark.parametrize(
+    ("name", "factor"),
+    [
+        ("pdal/las_mvk-thin.las", 1200.0 / 3937.0),  # EPSG:26995 (metres) + ProjLinearUnits ftUS
+        ("pdal/las_4_6_crop.las", 1200.0 / 3937.0),  # EPSG:2903, a CRS in ftUS itself
+        ("laspy/autzen_trim.laz", 0.3048),  # a user-defined Lambert in international feet
+        ("pdal/las_utm17.las", 1.0),  # EPSG:32617 + ProjLinearUnits metre
+    ],
+)
+def test_las_units_from_the_crs_and_the_geotiff_units_key(name: str, factor: float) -> None:
+    """Coordinates in metres whatever unit the file states: the CRS's own unit, or the GeoTIFF
+    key ProjLinearUnits (3076) and VerticalUnits (4099) where they override the EPSG code, as
+    libgeotiff reads them (PDAL's mvk-thin.las was mapped 3.28 times too large before)."""
+    import laspy
+
+    from workbench.app.cloudfiles import read_clouds
+
+    path = DATA / name
+    las = laspy.read(str(path))
+    cloud = read_clouds([path])
+    np.testing.assert_allclose(cloud.fields["x"], np.asarray(las.x) * factor, rtol=1e-12)
+    np.testing.assert_allclose(cloud.fields["y"], np.asarray(las.y) * factor, rtol=1e-12)
+    np.testing.assert_allclose(cloud.fields["z"], np.asarray(las.z) * factor, rtol=1e-12)
+    assert any("converted to metres" in n for n in cloud.notes) == (factor != 1.0)

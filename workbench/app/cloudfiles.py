@@ -81,6 +81,46 @@ def las_crs(path: Path) -> Any:
         return None
 
 
+#: GeoTIFF keys of the LAS GeoKeyDirectory VLR that give the units of the coordinates
+_PROJ_LINEAR_UNITS, _VERTICAL_UNITS = 3076, 4099
+_WKT_RECORD = 2112
+#: EPSG units of length a GeoTIFF key may name: (name, metres per unit)
+_GEOKEY_UNITS = {
+    9001: ("metre", 1.0),
+    9002: ("foot", 0.3048),
+    9003: ("US survey foot", 1200.0 / 3937.0),
+    9005: ("Clarke's foot", 0.3047972654),
+    9036: ("kilometre", 1000.0),
+}
+
+
+def geokey_units(path: Path) -> dict[int, tuple[str, float]]:
+    """{GeoTIFF key: (unit name, m per unit)} of the units a LAS/LAZ's GeoTIFF keys state
+    (ProjLinearUnits 3076, VerticalUnits 4099), when its CRS comes from those keys (no WKT
+    VLR). libgeotiff and PDAL let ProjLinearUnits override the units of the EPSG code
+    (PDAL's `mvk-thin.las`: EPSG:26995, metres, with its coordinates in US feet); laspy's
+    `parse_crs` does not."""
+    import laspy
+
+    try:
+        with laspy.open(str(path)) as reader:
+            vlrs = list(reader.header.vlrs)
+    except Exception:  # an unreadable header has no units to give (the reader says why)
+        return {}
+    if any(getattr(v, "record_id", None) == _WKT_RECORD for v in vlrs):
+        return {}
+    for vlr in vlrs:
+        keys = getattr(vlr, "geo_keys", None)
+        if keys:
+            found = {k.id: k.value_offset for k in keys if k.tiff_tag_location == 0}
+            return {
+                key: _GEOKEY_UNITS[found[key]]
+                for key in (_PROJ_LINEAR_UNITS, _VERTICAL_UNITS)
+                if found.get(key) in _GEOKEY_UNITS
+            }
+    return {}
+
+
 def metric_crs(crs: Any, source: str | Path) -> tuple[Any, float, float, str | None]:
     """(the CRS with its axes in metres, m per horizontal unit, m per vertical unit, a note).
 
@@ -170,6 +210,16 @@ def _read_one(path: Path) -> tuple[dict[str, np.ndarray], str | None, list[str]]
     metric, factor, v_factor, note = metric_crs(crs, path)
     if note:
         notes.append(note)
+    units = geokey_units(path)
+    if _PROJ_LINEAR_UNITS in units and abs(units[_PROJ_LINEAR_UNITS][1] - factor) > 1e-9:
+        name, factor = units[_PROJ_LINEAR_UNITS]
+        v_factor = factor
+        notes.append(
+            f"{path}: coordinates in {name} ({factor:.10g} m) by the GeoTIFF key "
+            f"ProjLinearUnits (not the units of {horizontal.name}), converted to metres"
+        )
+    if _VERTICAL_UNITS in units:
+        v_factor = units[_VERTICAL_UNITS][1]
     if factor != 1.0:
         fields["x"] = fields["x"] * factor
         fields["y"] = fields["y"] * factor
