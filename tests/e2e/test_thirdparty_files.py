@@ -358,3 +358,29 @@ def test_las_units_from_the_crs_and_the_geotiff_units_key(name: str, factor: flo
     np.testing.assert_allclose(cloud.fields["y"], np.asarray(las.y) * factor, rtol=1e-12)
     np.testing.assert_allclose(cloud.fields["z"], np.asarray(las.z) * factor, rtol=1e-12)
     assert any("converted to metres" in n for n in cloud.notes) == (factor != 1.0)
+
+
+E57_FILES = [n for n in FILES if n.endswith(".e57") and n not in REFUSED]
+
+
+@pytest.mark.parametrize("name", E57_FILES)
+def test_e57_points_are_pye57s_in_the_common_frame(name: str) -> None:
+    """Every scan's points (two scans in PDAL's A_B, A_moved_B, A_B_different_dims; none of
+    these files has a pose other than the identity) in file order, as pye57's own `read_scan`
+    gives them in the common frame; `station` numbers the scans."""
+    import pye57
+
+    path = DATA / name
+    e57 = pye57.E57(str(path))
+    try:
+        scans = [e57.read_scan(k, ignore_missing_fields=True) for k in range(e57.scan_count)]
+    finally:
+        e57.close()
+    expected = np.concatenate(
+        [np.column_stack([s["cartesianX"], s["cartesianY"], s["cartesianZ"]]) for s in scans]
+    )
+    cloud = read_cloud(path)
+    got = np.column_stack([cloud["x"], cloud["y"], cloud["z"]])
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
+    sizes = [s["cartesianX"].size for s in scans]
+    np.testing.assert_array_equal(cloud["station"], np.repeat(np.arange(len(sizes)), sizes))
