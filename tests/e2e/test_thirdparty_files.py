@@ -384,3 +384,29 @@ def test_e57_points_are_pye57s_in_the_common_frame(name: str) -> None:
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
     sizes = [s["cartesianX"].size for s in scans]
     np.testing.assert_array_equal(cloud["station"], np.repeat(np.arange(len(sizes)), sizes))
+
+
+@pytest.mark.slow
+def test_a_lazrs_panic_is_one_line_on_the_terminal(tmp_path: Path) -> None:
+    """lazrs panics on LASzip 1.2's variable chunks without a chunk table; its Rust panic hook
+    wrote the panic and (RUST_BACKTRACE=1) ~80 lines of backtrace to the terminal before our
+    error line. The whole standard error of the command is that one line."""
+    import os
+    import subprocess
+    import sys
+
+    path = DATA / "pdal" / "laz_simple-laszip-compressor-version-1.2r0.laz"
+    argv = [sys.executable, "-m", "workbench.app.cli", "map", "--input", str(path)]
+    env = {**os.environ, "RUST_BACKTRACE": "1"}
+    done = subprocess.run(
+        [*argv, "--out", str(tmp_path / "run")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=HANG_S,
+        check=False,
+    )
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("workbench: error:"), done.stderr
+    assert str(path) in lines[0] and "chunk table" in lines[0]

@@ -118,6 +118,20 @@ def _las_fields_here(path: str) -> dict[str, np.ndarray]:
         raise LasReadError(msg, path=path) from err
 
 
+def _laz_fields_quiet(path: str) -> dict[str, np.ndarray]:
+    """`_las_fields_here` in the worker with its standard error closed: lazrs' Rust panic
+    hook prints the panic (and, with RUST_BACKTRACE set, some 80 lines of Rust backtrace) to
+    file descriptor 2 before Python sees the `PanicException` whose message we report."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+    finally:
+        os.close(devnull)
+    return _las_fields_here(path)
+
+
 def read_las_fields(path: str | Path) -> dict[str, np.ndarray]:
     """{field: array} of a LAS/LAZ file (see `workbench.io.las.las_fields`), header checked
     first; a LAZ decoded in a worker process with a time limit."""
@@ -131,7 +145,7 @@ def read_las_fields(path: str | Path) -> dict[str, np.ndarray]:
     limit = base + per_mb * path.stat().st_size / 1e6
     try:
         return run_in_worker(
-            _las_fields_here,
+            _laz_fields_quiet,
             {"path": str(path)},
             timeout=limit,
             what=f"{path}: decoding the LAZ points",
