@@ -410,3 +410,39 @@ def test_a_lazrs_panic_is_one_line_on_the_terminal(tmp_path: Path) -> None:
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("workbench: error:"), done.stderr
     assert str(path) in lines[0] and "chunk table" in lines[0]
+
+
+def test_pdal_pcd_with_las_dimensions_exports_them_as_las(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """PDAL writes a LAS's dimensions into PCD as X Y Z Intensity ReturnNumber … GpsTime Red
+    Green Blue (16-bit): `export` to LAS carries them into the LAS standard dimensions (it
+    failed with "a cloud needs fields x, y, z", and a run made from it with "field 'gps_time'
+    occurs more than once", a traceback)."""
+    import laspy
+    import pypcd4
+
+    path = DATA / "pdal" / "pcd_autzen-utm.pcd"
+    theirs = pypcd4.PointCloud.from_path(path).pc_data
+    out = tmp_path / "cloud.las"
+    assert main(["export", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    las = laspy.read(str(out))
+    pairs = {
+        "intensity": "Intensity",
+        "classification": "Classification",
+        "return_number": "ReturnNumber",
+        "number_of_returns": "NumberOfReturns",
+        "point_source_id": "PointSourceId",
+        "gps_time": "GpsTime",
+    }
+    for ours, pdal in pairs.items():
+        np.testing.assert_array_equal(np.asarray(las[ours]), theirs[pdal], err_msg=ours)
+    assert int(theirs["Red"].max()) <= 255  # 8-bit values in 16-bit fields: written × 257
+    np.testing.assert_array_equal(np.asarray(las.red), theirs["Red"].astype(np.uint16) * 257)
+    assert "gps_time" not in las.point_format.extra_dimension_names
+    run = tmp_path / "run"
+    assert main(["map", "--input", str(path), "--out", str(run)]) == 0
+    capsys.readouterr()
+    assert main(["export", str(run), "--out", str(tmp_path / "run.las")]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+    assert laspy.read(str(tmp_path / "run.las")).header.point_count == theirs.size

@@ -27,6 +27,7 @@ __all__ = [
     "read_cloud",
     "read_e57",
     "read_text_cloud",
+    "standard_fields",
     "write_e57",
 ]
 
@@ -69,8 +70,7 @@ def read_cloud(path: str | Path) -> dict[str, np.ndarray]:
     else:
         msg = f"{path}: unknown point cloud suffix {suffix!r} (known: {' '.join(CLOUD_SUFFIXES)})"
         raise CloudReadError(msg)
-    fields = _standard_names(fields)
-    _colours_to_8bit(fields)
+    fields = standard_fields(fields)
     for axis in ("x", "y", "z"):
         if axis not in fields:
             msg = f"{path}: no field {axis!r} (fields: {', '.join(fields) or 'none'})"
@@ -91,6 +91,12 @@ _STANDARD_NAMES = {
     "blue": "blue",
     "classification": "classification",
     "gpstime": "gps_time",
+    "returnnumber": "return_number",
+    "numberofreturns": "number_of_returns",
+    "scandirectionflag": "scan_direction_flag",
+    "edgeofflightline": "edge_of_flight_line",
+    "userdata": "user_data",
+    "pointsourceid": "point_source_id",
 }
 _COLOUR_FIELDS = ("red", "green", "blue")
 
@@ -105,6 +111,15 @@ def _standard_names(fields: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             out[key] = values
         else:
             out[name] = values
+    return out
+
+
+def standard_fields(fields: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The fields of a cloud another tool wrote, in the workbench's names and types: standard
+    names in lower case (``X`` → ``x``, ``GpsTime`` → ``gps_time``) and colours as uint8
+    (`read_cloud` and `export`'s loader both call it)."""
+    out = _standard_names(fields)
+    _colours_to_8bit(out)
     return out
 
 

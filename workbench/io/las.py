@@ -111,9 +111,13 @@ def write_las(
     header.offsets = np.floor(xyz.min(axis=0)) if n else np.zeros(3)
     header.scales = np.full(3, scale)
     own_class = "classification" in cloud  # the cloud's LAS classes win over the map's
+    if "time" not in cloud and "gps_time" in cloud:  # a cloud from PDAL's PCD (GpsTime)
+        cloud = {**cloud, "time": cloud["gps_time"]}
+    # the point format's own dimensions (gps_time, X, red …) are never extra bytes too
+    reserved = {"x", "y", "z", "time", *_COLOUR, *header.point_format.dimension_names}
     extra = []
     for name, values in cloud.items():
-        if name in {"x", "y", "z", "time", *_COLOUR} or name in _LAS_STANDARD:
+        if name in reserved or name in _LAS_STANDARD:
             continue
         if name == "class" and not own_class:
             continue

@@ -245,6 +245,9 @@ def load(path: str | Path, fmt: str | None = None) -> Any:
         raise ExportError(msg)
     obj = f.loader(path)
     if f.kind == "cloud" and isinstance(obj, dict):
+        from workbench.io.cloud_readers import standard_fields
+
+        obj = standard_fields(obj)  # PDAL's PCD: X Y Z, 16-bit Red Green Blue
         missing = [k for k in ("x", "y", "z") if k not in obj]
         if missing:
             msg = f"{path}: a cloud needs fields x, y, z; missing {', '.join(missing)}"
