@@ -446,3 +446,22 @@ def test_pdal_pcd_with_las_dimensions_exports_them_as_las(
     assert main(["export", str(run), "--out", str(tmp_path / "run.las")]) == 0
     assert "Traceback" not in capsys.readouterr().err
     assert laspy.read(str(tmp_path / "run.las")).header.point_count == theirs.size
+
+
+@pytest.mark.parametrize(
+    ("name", "dimension"),
+    [("laspy/extrabytes.las", "Colors"), ("laspy/unregistered_extra_bytes.las", "ExtraBytes")],
+)
+def test_array_extra_bytes_export_part_by_part(name: str, dimension: str, tmp_path: Path) -> None:
+    """An extra-bytes dimension of several values (laspy's test files: 3 float64 `Colors`, 4
+    undocumented bytes) is one field per part (`Colors_0` …), so the file exports (it was
+    refused: "field 'Colors' has shape (1065, 3)")."""
+    import laspy
+
+    path = DATA / name
+    theirs = np.asarray(laspy.read(str(path))[dimension])
+    out = tmp_path / "cloud.las"
+    assert main(["export", str(path), "--out", str(out)]) == 0
+    back = laspy.read(str(out))
+    for k in range(theirs.shape[1]):
+        np.testing.assert_array_equal(np.asarray(back[f"{dimension}_{k}"]), theirs[:, k])

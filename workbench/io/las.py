@@ -195,7 +195,8 @@ def las_fields(las: Any, standard: tuple[str, ...] = ()) -> dict[str, np.ndarray
     """{field: array} of a read `laspy.LasData`: x y z (scaled, float64), time (gps_time), the
     `standard` point-format dimensions present (e.g. intensity), 8-bit colours (16-bit values
     shifted down; files that store 8-bit values in the 16-bit fields, all ≤ 255, kept as they
-    are) and every extra-bytes dimension."""
+    are) and every extra-bytes dimension (an array one, like laspy's ``Colors`` of 3 values,
+    as ``Colors_0`` … ``Colors_2``)."""
     out = {
         "x": np.asarray(las.x, np.float64),
         "y": np.asarray(las.y, np.float64),
@@ -213,5 +214,10 @@ def las_fields(las: Any, standard: tuple[str, ...] = ()) -> dict[str, np.ndarray
         for k, c in enumerate(_COLOUR):
             out[c] = (rgb[k] >> shift).astype(np.uint8)
     for name in las.point_format.extra_dimension_names:
-        out[name] = np.asarray(las[name])
+        values = np.asarray(las[name])
+        if values.ndim == 2:  # an array dimension (laspy's `3f8`, undocumented bytes): per part
+            for k in range(values.shape[1]):
+                out[f"{name}_{k}"] = values[:, k]
+        else:
+            out[name] = values
     return out
