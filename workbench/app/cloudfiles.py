@@ -81,6 +81,46 @@ def las_crs(path: Path) -> Any:
         return None
 
 
+#: GeoTIFF keys of the LAS GeoKeyDirectory VLR that give the units of the coordinates
+_PROJ_LINEAR_UNITS, _VERTICAL_UNITS = 3076, 4099
+_WKT_RECORD = 2112
+#: EPSG units of length a GeoTIFF key may name: (name, metres per unit)
+_GEOKEY_UNITS = {
+    9001: ("metre", 1.0),
+    9002: ("foot", 0.3048),
+    9003: ("US survey foot", 1200.0 / 3937.0),
+    9005: ("Clarke's foot", 0.3047972654),
+    9036: ("kilometre", 1000.0),
+}
+
+
+def geokey_units(path: Path) -> dict[int, tuple[str, float]]:
+    """{GeoTIFF key: (unit name, m per unit)} of the units a LAS/LAZ's GeoTIFF keys state
+    (ProjLinearUnits 3076, VerticalUnits 4099), when its CRS comes from those keys (no WKT
+    VLR). libgeotiff and PDAL let ProjLinearUnits override the units of the EPSG code
+    (PDAL's `mvk-thin.las`: EPSG:26995, metres, with its coordinates in US feet); laspy's
+    `parse_crs` does not."""
+    import laspy
+
+    try:
+        with laspy.open(str(path)) as reader:
+            vlrs = list(reader.header.vlrs)
+    except Exception:  # an unreadable header has no units to give (the reader says why)
+        return {}
+    if any(getattr(v, "record_id", None) == _WKT_RECORD for v in vlrs):
+        return {}
+    for vlr in vlrs:
+        keys = getattr(vlr, "geo_keys", None)
+        if keys:
+            found = {k.id: k.value_offset for k in keys if k.tiff_tag_location == 0}
+            return {
+                key: _GEOKEY_UNITS[found[key]]
+                for key in (_PROJ_LINEAR_UNITS, _VERTICAL_UNITS)
+                if found.get(key) in _GEOKEY_UNITS
+            }
+    return {}
+
+
 def metric_crs(crs: Any, source: str | Path) -> tuple[Any, float, float, str | None]:
     """(the CRS with its axes in metres, m per horizontal unit, m per vertical unit, a note).
 
@@ -126,17 +166,30 @@ def _to_utm(fields: dict[str, np.ndarray], crs: Any, source: Path) -> tuple[Any,
 
     lon, lat = np.asarray(fields["x"]), np.asarray(fields["y"])
     ok = np.isfinite(lon) & np.isfinite(lat)
+    for name, values, low, high in (("x", lon, -180.0, 360.0), ("y", lat, -90.0, 90.0)):
+        bad = ok & ((values < low) | (values > high))
+        if bad.any():
+            worst = float(values[bad][np.argmax(np.abs(values[bad]))])
+            msg = (
+                f"{source}: field {name!r}: the CRS {crs.name!r} is geographic but "
+                f"{int(bad.sum())} of {lon.size} points are not degrees ({name} = {worst:g}, "
+                f"outside {low:g} … {high:g}); reproject the file to a projected CRS in metres"
+            )
+            raise InputError(msg)
     lon0, lat0 = float(np.median(lon[ok])), float(np.median(lat[ok]))
-    if not (-180 <= lon0 <= 360 and -90 <= lat0 <= 90):
-        msg = (
-            f"{source}: the CRS {crs.name!r} is geographic but the points are not degrees "
-            f"(median x {lon0:g}, y {lat0:g}); reproject the file to a projected CRS in metres"
-        )
-        raise InputError(msg)
     zone = int((((lon0 + 180) % 360) // 6) + 1)
     utm = CRS.from_epsg((32600 if lat0 >= 0 else 32700) + zone)
     to_utm = Transformer.from_crs(crs, utm, always_xy=True)
-    fields["x"], fields["y"] = (np.asarray(a, np.float64) for a in to_utm.transform(lon, lat))
+    x, y = (np.asarray(a, np.float64) for a in to_utm.transform(lon, lat))
+    lost = ok & ~(np.isfinite(x) & np.isfinite(y))
+    if lost.any():  # pyproj gives inf where the projection does not reach
+        msg = (
+            f"{source}: field 'x': {int(lost.sum())} of {lon.size} points cannot be projected "
+            f"from {crs.name} to {utm.name} (too far from its zone); reproject the file to a "
+            "projected CRS in metres"
+        )
+        raise InputError(msg)
+    fields["x"], fields["y"] = x, y
     note = f"{source}: geographic {crs.name} (degrees) projected to {utm.name} ({_crs_text(utm)})"
     return utm, note
 
@@ -147,7 +200,7 @@ def _read_one(path: Path) -> tuple[dict[str, np.ndarray], str | None, list[str]]
     fields = read_cloud(path)
     notes: list[str] = []
     crs = las_crs(path) if path.suffix.lower() in (".las", ".laz") else None
-    if crs is None:
+    if crs is None or not np.isfinite(np.asarray(fields["x"])).any():  # no point: nothing to move
         return fields, None, notes
     horizontal = crs.sub_crs_list[0] if crs.is_compound else crs
     if horizontal.is_geographic:
@@ -157,6 +210,16 @@ def _read_one(path: Path) -> tuple[dict[str, np.ndarray], str | None, list[str]]
     metric, factor, v_factor, note = metric_crs(crs, path)
     if note:
         notes.append(note)
+    units = geokey_units(path)
+    if _PROJ_LINEAR_UNITS in units and abs(units[_PROJ_LINEAR_UNITS][1] - factor) > 1e-9:
+        name, factor = units[_PROJ_LINEAR_UNITS]
+        v_factor = factor
+        notes.append(
+            f"{path}: coordinates in {name} ({factor:.10g} m) by the GeoTIFF key "
+            f"ProjLinearUnits (not the units of {horizontal.name}), converted to metres"
+        )
+    if _VERTICAL_UNITS in units:
+        v_factor = units[_VERTICAL_UNITS][1]
     if factor != 1.0:
         fields["x"] = fields["x"] * factor
         fields["y"] = fields["y"] * factor
