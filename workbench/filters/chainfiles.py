@@ -20,6 +20,7 @@ from workbench.resources import CONFIG_DIR
 from workbench.schema import ConfigError, load_config, read_toml
 
 __all__ = [
+    "chosen_chain",
     "default_motion_chain",
     "load_chain",
     "load_sigma_table",
@@ -106,3 +107,11 @@ def default_motion_chain() -> list[dict[str, Any]]:
     """The chain `workbench map` and `workbench drive` use when none is given
     (`workbench.filters.DEFAULT_MOTION_CHAIN` under ``configs/filters/``)."""
     return load_chain(CONFIG_DIR / "filters" / DEFAULT_MOTION_CHAIN)
+
+
+def chosen_chain(name: str | None = None, path: str | Path | None = None) -> list[dict[str, Any]]:
+    """The chain a command's ``--filters TOML`` (`path`) or ``--filter NAME`` (`name`, with its
+    default parameters) selects; neither: the default motion chain (the DAF in motion)."""
+    if path is not None:
+        return load_chain(path)
+    return [{"method": name}] if name else default_motion_chain()

@@ -141,14 +141,9 @@ class LiveMap:
         self.robot = robot
         self.config_path = config
         self.config = load_map_config(config)
-        if filters_path is not None:
-            from workbench.filters.chainfiles import load_chain
+        from workbench.filters.chainfiles import chosen_chain
 
-            chain: Any = load_chain(filters_path)
-        else:
-            from workbench.filters.chainfiles import default_motion_chain
-
-            chain = [{"method": filter_name}] if filter_name else default_motion_chain()
+        chain = chosen_chain(filter_name, filters_path)
         try:
             self.pipe = MapPipeline(robot, self.config, chain)
         except ValueError as err:

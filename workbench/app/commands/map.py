@@ -205,14 +205,9 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(err)) from err
     # refused now if --out exists (without --force); written beside it, renamed in at the end
     stage = StagedDir(args.out, command="map", force=args.force)
-    if args.filters is not None:
-        from workbench.filters.chainfiles import load_chain
+    from workbench.filters.chainfiles import chosen_chain
 
-        chain = load_chain(args.filters)
-    else:
-        from workbench.filters.chainfiles import default_motion_chain
-
-        chain = [{"method": args.filter}] if args.filter else default_motion_chain()
+    chain = chosen_chain(args.filter, args.filters)
     url, total = _source(args.input)
 
     from drivers.url import open_source
